@@ -1,0 +1,47 @@
+"""Shared hypothesis strategies: random finite MDPs, softmax policies, gamma and alpha.
+
+Sizes stay small (S <= 6, A <= 4) so that exact solves are instantaneous; policies range from
+uniform to near-deterministic (logit scale up to 8, i.e. probabilities down to ~1e-7).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import strategies as st
+
+from tabular_mdps import FiniteMDP, SoftmaxPolicy, random_mdp
+
+__all__ = ["gammas", "alphas", "seeds", "mdps", "policies", "mdp_and_policy", "GAMMA_MAX"]
+
+#: The largest discount factor the property tests use (the paper's experiments use 0.99).
+GAMMA_MAX = 0.99
+
+seeds = st.integers(min_value=0, max_value=2**32 - 1)
+gammas = st.floats(min_value=0.05, max_value=GAMMA_MAX, allow_nan=False)
+alphas = st.floats(min_value=0.0, max_value=0.95, allow_nan=False)
+logit_scales = st.sampled_from([0.0, 0.5, 1.0, 2.0, 4.0, 8.0])
+
+
+@st.composite
+def mdps(draw, max_states: int = 6, max_actions: int = 4, gamma=None) -> FiniteMDP:
+    """A random dense (Dirichlet) or Garnet MDP with S <= max_states, A <= max_actions."""
+    S = draw(st.integers(1, max_states))
+    A = draw(st.integers(1, max_actions))
+    g = draw(gammas) if gamma is None else gamma
+    branching = draw(st.one_of(st.none(), st.integers(1, S)))
+    return random_mdp(S, A, gamma=g, branching=branching, rng=draw(seeds))
+
+
+@st.composite
+def policies(draw, n_states: int, n_actions: int) -> SoftmaxPolicy:
+    """A tabular softmax policy with Gaussian logits of a random scale (uniform to near-deterministic)."""
+    scale = draw(logit_scales)
+    rng = np.random.default_rng(draw(seeds))
+    return SoftmaxPolicy(scale * rng.standard_normal((n_states, n_actions)))
+
+
+@st.composite
+def mdp_and_policy(draw, max_states: int = 6, max_actions: int = 4, gamma=None):
+    """A pair ``(mdp, policy)`` of matching sizes."""
+    mdp = draw(mdps(max_states, max_actions, gamma=gamma))
+    return mdp, draw(policies(mdp.n_states, mdp.n_actions))
