@@ -1,0 +1,166 @@
+"""The built-in verification suite: which MDPs and policies, and which cases run on them.
+
+The default suite: random dense MDPs of several sizes and discount factors, a Garnet MDP, a
+RiverSwim-like chain, a slippery gridworld and, when the optional ``gymnasium`` extra is installed,
+FrozenLake. Each MDP comes with a fixed policy (seeded Gaussian logits), so every number of the
+report is reproducible from ``--seed``. ``--quick`` uses a smaller suite and fewer samples.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .runner import Case
+
+__all__ = ["SuiteMDP", "build_mdps", "build_cases", "payload", "describe", "save_mdps",
+           "ESTIMATOR_CONFIGS", "from_payload"]
+
+#: (label, registry name, params) of every estimator the audit runs.
+ESTIMATOR_CONFIGS = (
+    ("reinforce", "reinforce", {}),
+    ("gpomdp", "gpomdp", {}),
+    ("pgt", "pgt", {}),
+    ("ugpomdp", "ugpomdp", {}),
+    ("alpha_ugpomdp_0.5", "alpha_ugpomdp", {"alpha": 0.5}),
+    ("qpgt", "qpgt", {}),
+    ("alpha_qpgt_0.25", "alpha_qpgt", {"alpha": 0.25}),
+    ("rpg", "rpg", {}),
+)
+
+
+class SuiteMDP:
+    """An MDP of the suite with its policy logits and a description."""
+
+    def __init__(self, name: str, mdp, theta: np.ndarray, description: str):
+        self.name = name
+        self.mdp = mdp
+        self.theta = np.asarray(theta, dtype=np.float64)
+        self.description = description
+
+
+def _logits(rng, S, A, scale):
+    return scale * rng.standard_normal((S, A))
+
+
+def build_mdps(seed: int = 0, quick: bool = False, files=None) -> dict[str, SuiteMDP]:
+    """The suite's MDPs, keyed by a short name; ``files`` replaces the built-in suite.
+
+    Raises a ``ValueError`` subclass naming the file for any unreadable or malformed MDP file.
+    """
+    from tabular_mdps import load_mdp, random_mdp
+
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+    out: dict[str, SuiteMDP] = {}
+    if files:
+        for i, f in enumerate(files):
+            m = load_mdp(f)
+            name = f"file{i}_{Path(f).stem}"
+            out[name] = SuiteMDP(name, m, _logits(rng, m.n_states, m.n_actions, 1.0), f"loaded from {f}")
+        return out
+    specs = [("rand_s3a2_g0.5", 3, 2, 0.5, None, 1.0)]
+    if quick:
+        specs += [("rand_s4a3_g0.8", 4, 3, 0.8, None, 1.5)]
+    else:
+        specs += [("rand_s5a3_g0.9", 5, 3, 0.9, None, 1.5),
+                  ("rand_s8a4_g0.95", 8, 4, 0.95, None, 1.0),
+                  ("garnet_s12a3b3_g0.9", 12, 3, 0.9, 3, 3.0)]
+    for name, S, A, g, b, scale in specs:
+        m = random_mdp(S, A, gamma=g, branching=b, rng=rng)
+        out[name] = SuiteMDP(name, m, _logits(rng, S, A, scale),
+                             f"random MDP S={S} A={A} gamma={g}" + (f" branching={b}" if b else "")
+                             + f", Gaussian logits x{scale}")
+    try:
+        from tabular_mdps import classic
+    except ImportError:  # pragma: no cover - classic MDPs are part of the package
+        classic = None
+    if classic is not None:
+        ch = classic.chain(n_states=5 if quick else 6, gamma=0.9)
+        out["chain"] = SuiteMDP("chain", ch, _logits(rng, ch.n_states, ch.n_actions, 0.5),
+                                f"RiverSwim-like chain S={ch.n_states} gamma=0.9")
+        if not quick:
+            gw = classic.gridworld(rng=rng, gamma=0.9) if _accepts_rng(classic.gridworld) \
+                else classic.gridworld(gamma=0.9)
+            out["gridworld"] = SuiteMDP("gridworld", gw, _logits(rng, gw.n_states, gw.n_actions, 0.5),
+                                        f"gridworld S={gw.n_states} gamma=0.9")
+            fl = _frozen_lake()
+            if fl is not None:
+                out["frozenlake"] = SuiteMDP("frozenlake", fl, _logits(rng, fl.n_states, fl.n_actions, 0.5),
+                                             "Gymnasium FrozenLake-v1 4x4 (slippery), gamma=0.95")
+    return out
+
+
+def _accepts_rng(fn) -> bool:
+    import inspect
+
+    return "rng" in inspect.signature(fn).parameters
+
+
+def _frozen_lake():
+    try:
+        import gymnasium  # noqa: F401
+    except ImportError:
+        return None
+    from tabular_mdps.classic import from_gymnasium
+    import gymnasium as gym
+
+    env = gym.make("FrozenLake-v1")
+    try:
+        return from_gymnasium(env, gamma=0.95)
+    finally:
+        env.close()
+
+
+def payload(s: SuiteMDP) -> dict:
+    """The picklable arrays a worker needs to rebuild an MDP and its policy."""
+    m = s.mdp.to_dense()
+    return {"P": np.asarray(m.P), "r": np.asarray(m.r), "rho": np.asarray(m.rho),
+            "gamma": np.float64(m.gamma), "theta": s.theta}
+
+
+def from_payload(p: dict):
+    """``(mdp, policy)`` rebuilt from :func:`payload`."""
+    from tabular_mdps import FiniteMDP, SoftmaxPolicy
+
+    return FiniteMDP(p["P"], p["r"], p["rho"], float(p["gamma"])), SoftmaxPolicy(p["theta"])
+
+
+def describe(s: SuiteMDP) -> dict:
+    """JSON-ready description of a suite MDP."""
+    return {"description": s.description, "n_states": s.mdp.n_states, "n_actions": s.mdp.n_actions,
+            "gamma": s.mdp.gamma, "r_max": s.mdp.r_max}
+
+
+def save_mdps(mdps: dict[str, SuiteMDP], folder: Path) -> None:
+    """Write every suite MDP (and its logits) to ``folder/<name>.npz`` atomically."""
+    from tabular_mdps import save_mdp
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, s in mdps.items():
+        save_mdp(s.mdp, folder / f"{name}.npz")
+        tmp = folder / f".{name}.theta.tmp.npy"
+        np.save(tmp, s.theta)
+        tmp.replace(folder / f"{name}.theta.npy")
+
+
+def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False) -> list[Case]:
+    """Every case of the audit, in a fixed order (the order fixes the seeds)."""
+    n_mc = 20_000 if quick else 200_000
+    cases: list[Case] = []
+    for name in mdps:
+        for label, est, params in ESTIMATOR_CONFIGS:
+            cases.append(Case(f"estimator.{name}.{label}", "estimator",
+                              {"estimator": est, "params": params, "n": n_mc}, mdp=name))
+        cases.append(Case(f"bounds.{name}", "bounds",
+                          {"alphas": [0.0, 0.25, 0.5, 0.75], "n": n_mc // 4}, mdp=name))
+        cases.append(Case(f"smoothness.{name}", "smoothness",
+                          {"n_policies": 3 if quick else 10}, mdp=name))
+        cases.append(Case(f"mse_budget.{name}", "mse_budget",
+                          {"budgets": [1e3, 1e4, 1e5]}, mdp=name))
+    first = next(iter(mdps))
+    cases.append(Case(f"convergence.{first}", "convergence",
+                      {"K": 30 if quick else 200, "R": 4 if quick else 10, "m": 4}, mdp=first))
+    cases.append(Case("tightness", "tightness", {"budget_seconds": 3.0 if quick else 30.0}))
+    cases.append(Case("proofs", "proofs", {}))
+    return cases
