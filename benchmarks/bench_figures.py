@@ -1,0 +1,98 @@
+"""Time to build the four paper heat maps (Figs. 1, 2, 6, 7) and to render and save them.
+
+Prints, for an n x n grid (default 400 x 400):
+
+* seconds to compute the values of all four grids (``heatmap_values``), and the full grids
+  including the refined argmin-alpha curves of Figs. 2 and 7 (``heatmap_grid``);
+* seconds to render and save all four figures as PNG and PDF;
+* a naive baseline -- a Python double loop over cells calling the printed eqs. (30)/(31) with
+  ``math``-module floats -- timed on a smaller grid and scaled to n x n, and its ratio to the
+  vectorised values.
+
+Run ``python benchmarks/bench_figures.py [--n 400] [--baseline-n 100] [--repeat 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+
+from figures import heatmaps
+from figures.output import write_figure
+
+
+def _best_of(repeat, fn):
+    best, result = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, result
+
+
+def _naive_cell(kind, g, a):
+    """One cell from the printed formulas with math floats (alpha = 0 via the limit x -> 1)."""
+    x = g**a
+    if x == 1.0:
+        f1 = 3.0 / (1 - g) ** 3 - 2.0 / (1 - g) ** 2
+        f2 = 2.0 / (1 - g) ** 2 - 1.0 / (1 - g)
+    else:
+        f1 = (((1 - x) ** 2 - (1 - x) * (x - g) - (x - g) ** 2) / ((1 - g) ** 2 * (1 - x) ** 3)
+              + x * (x - g) * ((1 - x) + (1 - g * x)) / ((1 - x) ** 3 * (1 - g * x) ** 2))
+        f2 = ((1 - g) - 2 * (x - g)) / ((1 - g) * (1 - x) ** 2) + x * (x - g) / ((1 - x) ** 2 * (1 - g * x))
+    eh = 1.0 / (1.0 - g ** (1.0 - a))
+    if kind == "fig1":
+        return f1
+    if kind == "fig2":
+        return f1 * eh
+    if kind == "fig6":
+        return f2 / (1 - g) ** 2
+    return f2 / (1 - g) ** 2 * eh
+
+
+def _naive_grids(alphas, gammas):
+    out = {}
+    for kind in heatmaps.KINDS:
+        rows = []
+        for g in gammas:
+            rows.append([_naive_cell(kind, float(g), float(a)) for a in alphas])
+        out[kind] = rows
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=400, help="grid points per axis (default 400)")
+    parser.add_argument("--baseline-n", type=int, default=100, help="grid points per axis of the naive loop")
+    parser.add_argument("--repeat", type=int, default=3, help="repetitions; the best time is reported")
+    args = parser.parse_args(argv)
+
+    alphas, gammas = heatmaps.default_alphas(args.n), heatmaps.default_gammas(args.n)
+    t_values, _ = _best_of(args.repeat, lambda: [heatmaps.heatmap_values(k, alphas, gammas)
+                                                  for k in heatmaps.KINDS])
+    t_grids, grids = _best_of(args.repeat, lambda: [heatmaps.heatmap_grid(k, alphas=alphas, gammas=gammas)
+                                                     for k in heatmaps.KINDS])
+    with tempfile.TemporaryDirectory() as tmp:
+        t_render, _ = _best_of(1, lambda: [write_figure(heatmaps.heatmap_figure(gr), tmp, gr.kind)
+                                           for gr in grids])
+
+    nb = args.baseline_n
+    b_alphas, b_gammas = heatmaps.default_alphas(nb), heatmaps.default_gammas(nb)
+    t_naive_small, _ = _best_of(args.repeat, lambda: _naive_grids(b_alphas, b_gammas))
+    t_naive = t_naive_small * (args.n * args.n) / (nb * nb)
+
+    cells = 4 * args.n * args.n
+    print(f"grid {args.n} x {args.n}, 4 figures ({cells} cells)")
+    print(f"  values (heatmap_values), all four:         {t_values:9.4f} s  ({cells / t_values:,.0f} cells/s)")
+    print(f"  grids incl. argmin curves (heatmap_grid):  {t_grids:9.4f} s")
+    print(f"  render + save PNG and PDF, all four:       {t_render:9.4f} s")
+    print(f"naive baseline (Python loop, printed formula, math floats) on {nb} x {nb}, scaled to {args.n} x {args.n}:")
+    print(f"  values, all four:                          {t_naive:9.4f} s  (measured {t_naive_small:.4f} s)")
+    print(f"  speed-up of heatmap_values over baseline:  {t_naive / t_values:9.1f} x")
+    print(f"  speed-up of heatmap_grid over baseline:    {t_naive / t_grids:9.1f} x  (grid also refines the argmin)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,449 @@
+r"""Heat maps of Figs. 1, 2, 6 and 7: :math:`\nu` and :math:`\nu\,\mathbb{E}[H]` over (alpha, gamma).
+
+Section 4.2 and Remark 10 of the paper plot, with :math:`G = r_{\max} = 1`,
+
+* Fig. 1 -- :math:`\nu` of alpha-UGPOMDP, :math:`f_1(\gamma^\alpha)` (eqs. 29, 30);
+* Fig. 2 -- :math:`\nu\,\mathbb{E}[H]` of alpha-UGPOMDP with :math:`\mathbb{E}[H] = 1/(1-\gamma^{1-\alpha})`
+  (Lemma 2), the :math:`\alpha`-dependent factor of the sample complexity (50);
+* Fig. 6 -- :math:`\nu` of alpha-QPGT, :math:`f_2(\gamma^\alpha)/(1-\gamma)^2` (eqs. 29, 31);
+* Fig. 7 -- :math:`\nu\,\mathbb{E}[H]` of alpha-QPGT.
+
+:func:`heatmap_grid` returns the data (no plotting); :func:`heatmap_figure` builds a
+``matplotlib.figure.Figure`` on the Agg canvas (no pyplot state).  All values come from
+:mod:`upg_theory.bounds`, so they are finite and accurate on the whole grid, including the
+``alpha = 0`` column and rows with gamma close to 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
+
+from upg_theory import bounds
+
+from .output import write_csv, write_data, write_figure
+
+__all__ = [
+    "KINDS",
+    "DEFAULT_N",
+    "MARKED_GAMMAS",
+    "HeatmapGrid",
+    "PaperFigure",
+    "PAPER_FIGURES",
+    "default_alphas",
+    "default_gammas",
+    "heatmap_values",
+    "argmin_alpha",
+    "heatmap_grid",
+    "heatmap_figure",
+    "generate_paper_figures",
+]
+
+#: Figure kinds, named after the paper's figure numbers.
+KINDS = ("fig1", "fig2", "fig6", "fig7")
+#: Default number of grid points on each axis.
+DEFAULT_N = 200
+#: Rows marked on every figure: gamma = 0.95 (white, Pendulum) and gamma = 0.99 (red, Acrobot).
+MARKED_GAMMAS = ((0.95, "white"), (0.99, "red"))
+
+_ESTIMATOR = {"fig1": "alpha_ugpomdp", "fig2": "alpha_ugpomdp", "fig6": "alpha_qpgt", "fig7": "alpha_qpgt"}
+_WITH_HORIZON = {"fig2", "fig7"}
+_TITLES = {
+    "fig1": r"Fig. 1: $\nu$ of $\alpha$-UGPOMDP, $f_1(\gamma^\alpha)$, eqs. (29)-(30)",
+    "fig2": r"Fig. 2: $\nu\,\mathbb{{E}}[H]$ of $\alpha$-UGPOMDP, eqs. (29)-(30), (50); {eh}",
+    "fig6": r"Fig. 6: $\nu$ of $\alpha$-QPGT, $f_2(\gamma^\alpha)/(1-\gamma)^2$, eqs. (29), (31)",
+    "fig7": r"Fig. 7: $\nu\,\mathbb{{E}}[H]$ of $\alpha$-QPGT, eqs. (29), (31), (50); {eh}",
+}
+_EH_TEXT = {
+    "lemma": r"$\mathbb{E}[H]=1/(1-\gamma^{1-\alpha})$ (Lemma 2)",
+    "corollary3": r"$\mathbb{E}[H]$ as in the proof of Cor. 3",
+    "sampled": r"$\mathbb{E}[H]$ = expected pairs visited",
+}
+# dense alpha grid used to locate the global minimiser before refinement
+_SEARCH_ALPHAS = np.linspace(0.0, 1.0, 4001)[:-1]
+# relative improvement below which a refined minimum counts as a tie with the grid minimum
+# (the objective is evaluated to a few ulp, ~1e-15 relative)
+_TIE_RTOL = 1e-14
+
+
+# ----------------------------------------------------------------------------------------
+# data
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class HeatmapGrid:
+    r"""Data of one heat map.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    alphas : ndarray, shape (nx,)
+        Increasing values of :math:`\alpha` in [0, 1) (x axis).
+    gammas : ndarray, shape (ny,)
+        Increasing values of :math:`\gamma` in [0, 1) (y axis).
+    values : ndarray, shape (ny, nx)
+        ``values[i, j]`` is the plotted quantity at ``(alphas[j], gammas[i])``.
+    title : str
+        Mathtext title naming the equations.
+    quantity : str
+        Mathtext label of the plotted quantity (colour bar).
+    eh_convention : str
+        Convention of :math:`\mathbb{E}[H]` (see :func:`upg_theory.bounds.expected_horizon`).
+    argmin_alpha : ndarray, shape (ny,), or None
+        For figs 2 and 7: the global minimiser over :math:`\alpha \in [0, 1)` of
+        :math:`\nu\,\mathbb{E}[H]` at each gamma (refined beyond the grid).
+    argmin_value : ndarray, shape (ny,), or None
+        The minimum value at ``argmin_alpha``.
+    """
+
+    kind: str
+    alphas: np.ndarray
+    gammas: np.ndarray
+    values: np.ndarray
+    title: str
+    quantity: str
+    eh_convention: str = "lemma"
+    argmin_alpha: np.ndarray | None = field(default=None)
+    argmin_value: np.ndarray | None = field(default=None)
+
+
+def default_alphas(n: int = DEFAULT_N) -> np.ndarray:
+    """``n`` equally spaced values of alpha in [0, 1) (0 included, 1 excluded), as in the paper's x axis."""
+    n = _check_count(n, "n")
+    return np.linspace(0.0, 1.0, n + 1)[:-1]
+
+
+def default_gammas(n: int = DEFAULT_N, stop: float = 0.999) -> np.ndarray:
+    """``n`` equally spaced values of gamma in [0.9, ``stop``], as in the paper's y axis (0.9 to 1)."""
+    n = _check_count(n, "n")
+    if not (0.9 < stop < 1.0):
+        raise ValueError(f"stop must lie in (0.9, 1); got {stop!r}")
+    return np.linspace(0.9, stop, n)
+
+
+def _check_count(n, name):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"{name} must be a positive integer; got {n!r}")
+    return int(n)
+
+
+def _check_kind(kind):
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
+    return kind
+
+
+def _check_axis(values, name):
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0.0) or np.any(arr >= 1.0):
+        raise ValueError(f"{name} must lie in [0, 1)")
+    if arr.size > 1 and np.any(np.diff(arr) <= 0.0):
+        raise ValueError(f"{name} must be strictly increasing")
+    return arr
+
+
+def _check_convention(eh_convention):
+    if eh_convention not in bounds.HORIZON_CONVENTIONS:
+        raise ValueError(f"eh_convention must be one of {', '.join(bounds.HORIZON_CONVENTIONS)}; "
+                         f"got {eh_convention!r}")
+    return eh_convention
+
+
+def _quantity(kind, gammas, alphas, eh_convention):
+    """The plotted quantity, broadcast over ``gammas`` and ``alphas`` (G = r_max = 1)."""
+    est = _ESTIMATOR[kind]
+    val = bounds.nu(est, gammas, alpha=alphas, G2=1.0, r_max=1.0)
+    if kind in _WITH_HORIZON:
+        val = val * bounds.expected_horizon(est, gammas, alpha=alphas, convention=eh_convention)
+    return np.asarray(val, dtype=np.float64)
+
+
+def heatmap_values(kind, alphas, gammas, eh_convention="lemma") -> np.ndarray:
+    r"""Values of a heat map on the grid, shape ``(len(gammas), len(alphas))``.
+
+    Fig. 1: :math:`f_1(\gamma^\alpha)`; Fig. 2: :math:`f_1(\gamma^\alpha)\,\mathbb{E}[H]`;
+    Fig. 6: :math:`f_2(\gamma^\alpha)/(1-\gamma)^2`; Fig. 7: :math:`f_2(\gamma^\alpha)\,\mathbb{E}[H]/(1-\gamma)^2`
+    (eq. 29 with :math:`G = r_{\max} = 1`; :math:`\mathbb{E}[H]` from
+    :func:`upg_theory.bounds.expected_horizon` with ``eh_convention``).
+
+    Parameters
+    ----------
+    kind : {"fig1", "fig2", "fig6", "fig7"}
+    alphas, gammas : array_like, 1-D
+        Strictly increasing values in [0, 1).
+    eh_convention : {"lemma", "corollary3", "sampled"}, default "lemma"
+        Only used by figs 2 and 7.
+
+    Returns
+    -------
+    ndarray, shape (ny, nx)
+    """
+    _check_kind(kind)
+    _check_convention(eh_convention)
+    a = _check_axis(alphas, "alphas")
+    g = _check_axis(gammas, "gammas")
+    return _quantity(kind, g[:, None], a[None, :], eh_convention)
+
+
+def _golden_section(fun, lo, hi, xatol):
+    """Vectorised golden-section minimisation of ``fun`` on each interval ``[lo_i, hi_i]``."""
+    invphi = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo.astype(np.float64).copy(), hi.astype(np.float64).copy()
+    width = float(np.max(b - a)) if a.size else 0.0
+    n_iter = 0 if width <= xatol else int(math.ceil(math.log(xatol / width) / math.log(invphi)))
+    for _ in range(n_iter):
+        c = b - invphi * (b - a)
+        d = a + invphi * (b - a)
+        left = fun(c) <= fun(d)
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+    return 0.5 * (a + b)
+
+
+def argmin_alpha(kind, gammas, eh_convention="lemma", alphas=None, xatol=1e-12):
+    r"""Global minimiser over :math:`\alpha\in[0,1)` of :math:`\nu\,\mathbb{E}[H]` at each gamma.
+
+    The minimum is located on a dense grid (4000 points of [0, 1) together with ``alphas``),
+    which guards against local minima, and then refined by golden-section search on the two
+    grid cells around the grid minimiser.  The refined point is kept only if it is not worse
+    than the best grid point beyond rounding (so a boundary minimum at ``alpha = 0`` is returned
+    exactly).
+    Near the minimum the objective is flat to rounding within :math:`\sim10^{-8}` in alpha, which
+    bounds the attainable accuracy of the minimiser (not of the minimum value).
+
+    Parameters
+    ----------
+    kind : {"fig2", "fig7"}
+    gammas : array_like, 1-D
+        Values of gamma in [0, 1).
+    eh_convention : {"lemma", "corollary3", "sampled"}, default "lemma"
+    alphas : array_like, optional
+        Extra grid points to include in the search.
+    xatol : float, default 1e-12
+        Width of the final golden-section interval.
+
+    Returns
+    -------
+    alpha_star : ndarray, shape (ny,)
+    value_star : ndarray, shape (ny,)
+    """
+    _check_kind(kind)
+    if kind not in _WITH_HORIZON:
+        raise ValueError(f"argmin_alpha is defined for fig2 and fig7 only; got {kind!r}")
+    _check_convention(eh_convention)
+    g = _check_axis(gammas, "gammas")
+    grid = _SEARCH_ALPHAS if alphas is None else np.union1d(_SEARCH_ALPHAS, _check_axis(alphas, "alphas"))
+    vals = _quantity(kind, g[:, None], grid[None, :], eh_convention)
+    idx = np.argmin(vals, axis=1)
+    best_a, best_v = grid[idx], vals[np.arange(g.size), idx]
+    lo = grid[np.maximum(idx - 1, 0)]
+    hi = np.where(idx + 1 < grid.size, grid[np.minimum(idx + 1, grid.size - 1)], 0.5 * (grid[-1] + 1.0))
+    refined = _golden_section(lambda a: _quantity(kind, g, a, eh_convention), lo, hi, xatol)
+    refined_v = _quantity(kind, g, refined, eh_convention)
+    # keep the refined point only if it is better beyond rounding (ties favour the grid point,
+    # so a boundary minimum at alpha = 0 is not displaced by a 1e-9 rounding artefact)
+    better = refined_v < best_v * (1.0 - _TIE_RTOL)
+    return np.where(better, refined, best_a), np.where(better, refined_v, best_v)
+
+
+def heatmap_grid(kind, alphas=None, gammas=None, eh_convention="lemma") -> HeatmapGrid:
+    r"""Data of Fig. 1, 2, 6 or 7 (with :math:`G = r_{\max} = 1`, as in Section 4.2).
+
+    Parameters
+    ----------
+    kind : {"fig1", "fig2", "fig6", "fig7"}
+    alphas : array_like, optional
+        x axis; default :func:`default_alphas` (alpha in [0, 1)).
+    gammas : array_like, optional
+        y axis; default :func:`default_gammas` (gamma from 0.9 to 0.999).
+    eh_convention : {"lemma", "corollary3", "sampled"}, default "lemma"
+        Expected horizon of figs 2 and 7: ``"lemma"`` is the paper's
+        :math:`1/(1-\gamma^{1-\alpha})` (Lemma 2); ``"sampled"`` is the true expected number of
+        state-action pairs visited by Algorithms 6 / 7.
+
+    Returns
+    -------
+    HeatmapGrid
+        With ``argmin_alpha``/``argmin_value`` filled for figs 2 and 7.
+    """
+    _check_kind(kind)
+    _check_convention(eh_convention)
+    a = default_alphas() if alphas is None else _check_axis(alphas, "alphas")
+    g = default_gammas() if gammas is None else _check_axis(gammas, "gammas")
+    values = _quantity(kind, g[:, None], a[None, :], eh_convention)
+    if kind in _WITH_HORIZON:
+        title = _TITLES[kind].format(eh=_EH_TEXT[eh_convention])
+        quantity = r"$\nu\,\mathbb{E}[H]$"
+        am, av = argmin_alpha(kind, g, eh_convention, alphas=a)
+    else:
+        title = _TITLES[kind]
+        quantity = r"$\nu$"
+        am = av = None
+    return HeatmapGrid(kind=kind, alphas=a, gammas=g, values=values, title=title, quantity=quantity,
+                       eh_convention=eh_convention, argmin_alpha=am, argmin_value=av)
+
+
+# ----------------------------------------------------------------------------------------
+# figure
+# ----------------------------------------------------------------------------------------
+def _sci_label(value):
+    """Contour label ``m x 10^e`` in mathtext, two significant digits."""
+    exponent = int(math.floor(math.log10(value)))
+    mantissa = value / 10.0**exponent
+    return rf"${mantissa:.1f}\times10^{{{exponent}}}$"
+
+
+def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -> Figure:
+    r"""Matplotlib figure of a heat map (Agg canvas, no pyplot).
+
+    Log colour scale with a labelled colour bar, black contour lines at log-spaced levels, the
+    rows :math:`\gamma = 0.95` (white) and :math:`\gamma = 0.99` (red) marked when inside the
+    grid, and for figs 2 / 7 the curve of the minimising alpha.
+
+    Parameters
+    ----------
+    grid : HeatmapGrid
+        At least 2 x 2 points.
+    figsize : tuple of float, default (6.4, 4.8)
+    n_contours : int, default 8
+        Number of contour levels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if not isinstance(grid, HeatmapGrid):
+        raise ValueError(f"grid must be a HeatmapGrid; got {type(grid).__name__}")
+    a, g, v = grid.alphas, grid.gammas, grid.values
+    if a.size < 2 or g.size < 2:
+        raise ValueError("grid must have at least 2 alphas and 2 gammas to be drawn")
+    if not np.all(np.isfinite(v)) or np.any(v <= 0.0):
+        raise ValueError("grid values must be finite and positive for a log colour scale")
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    vmin, vmax = float(v.min()), float(v.max())
+    if vmax <= vmin:
+        vmax = vmin * (1.0 + 1e-12)
+    norm = LogNorm(vmin=vmin, vmax=vmax)
+    mesh = ax.pcolormesh(a, g, v, norm=norm, shading="nearest", cmap="viridis", rasterized=True)
+    cbar = fig.colorbar(mesh, ax=ax)
+    cbar.set_label(grid.quantity + r"  ($G = r_{\max} = 1$)")
+    if vmax > vmin * (1.0 + 1e-9):
+        levels = np.geomspace(vmin, vmax, n_contours + 2)[1:-1]
+        cs = ax.contour(a, g, v, levels=levels, colors="black", linewidths=0.6)
+        ax.clabel(cs, fmt=_sci_label, fontsize=6)
+    for gm, color in MARKED_GAMMAS:
+        if g[0] <= gm <= g[-1]:
+            ax.axhline(gm, color=color, linewidth=1.4, linestyle="--", label=rf"$\gamma = {gm}$")
+    if grid.argmin_alpha is not None:
+        ax.plot(grid.argmin_alpha, g, color="orange", linewidth=1.6, clip_on=False, zorder=5,
+                label=r"$\arg\min_{\alpha}\ \nu\,\mathbb{E}[H]$")  # visible on the alpha = 0 edge
+    ax.set_xlabel(r"$\alpha$")
+    ax.set_ylabel(r"$\gamma$")
+    ax.set_xlim(a[0], a[-1])
+    ax.set_ylim(g[0], g[-1])
+    ax.set_title(grid.title, fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower left", fontsize=7, facecolor="0.6", framealpha=0.9)
+    return fig
+
+
+# ----------------------------------------------------------------------------------------
+# registry
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PaperFigure:
+    """A paper figure that can be generated by name.
+
+    Attributes
+    ----------
+    name : str
+        Registry key (``"fig1"`` ...).
+    kind : str
+        Kind passed to :func:`heatmap_grid`.
+    caption : str
+        The paper's caption.
+    equations : str
+        The equations the values come from.
+    """
+
+    name: str
+    kind: str
+    caption: str
+    equations: str
+
+    def grid(self, alphas=None, gammas=None, eh_convention="lemma") -> HeatmapGrid:
+        """Data of this figure (see :func:`heatmap_grid`)."""
+        return heatmap_grid(self.kind, alphas=alphas, gammas=gammas, eh_convention=eh_convention)
+
+    def figure(self, alphas=None, gammas=None, eh_convention="lemma") -> Figure:
+        """Matplotlib figure of this figure (see :func:`heatmap_figure`)."""
+        return heatmap_figure(self.grid(alphas=alphas, gammas=gammas, eh_convention=eh_convention))
+
+
+#: Registry of the paper's heat maps, by name.
+PAPER_FIGURES = {
+    "fig1": PaperFigure("fig1", "fig1", "Variance of alpha-UGPOMDP", "(29), (30)"),
+    "fig2": PaperFigure("fig2", "fig2", "Sample complexity of alpha-UGPOMDP", "(29), (30), (50), Lemma 2"),
+    "fig6": PaperFigure("fig6", "fig6", "Variance of alpha-QPGT", "(29), (31)"),
+    "fig7": PaperFigure("fig7", "fig7", "Sample complexity of alpha-QPGT", "(29), (31), (50), Lemma 2"),
+}
+
+
+def generate_paper_figures(out_dir, names: Sequence[str] | None = None, formats=("png", "pdf"),
+                           n_alpha: int = DEFAULT_N, n_gamma: int = DEFAULT_N, eh_convention="lemma",
+                           data: bool = True) -> list[Path]:
+    """Build and write paper figures (image files plus their data as NPZ and CSV).
+
+    Files per figure ``<stem>`` (``<name>``, or ``<name>_<eh_convention>`` for figs 2 / 7 with a
+    non-default convention): ``<stem>.<fmt>`` for each format and, with ``data=True``,
+    ``<stem>.npz`` (alphas, gammas, values[, argmin_alpha, argmin_value]) and ``<stem>.csv``
+    (long format: gamma, alpha, value).
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+    names : sequence of str, optional
+        Keys of :data:`PAPER_FIGURES`; default all.
+    formats : sequence of str, default ("png", "pdf")
+    n_alpha, n_gamma : int, default :data:`DEFAULT_N`
+    eh_convention : {"lemma", "corollary3", "sampled"}, default "lemma"
+    data : bool, default True
+
+    Returns
+    -------
+    list of pathlib.Path
+        Every file written.
+    """
+    names = list(PAPER_FIGURES) if names is None else list(names)
+    for nm in names:
+        if nm not in PAPER_FIGURES:
+            raise ValueError(f"unknown figure {nm!r}; choose from {', '.join(PAPER_FIGURES)}")
+    _check_convention(eh_convention)
+    alphas, gammas = default_alphas(n_alpha), default_gammas(n_gamma)
+    written: list[Path] = []
+    for nm in names:
+        spec = PAPER_FIGURES[nm]
+        grid = spec.grid(alphas=alphas, gammas=gammas, eh_convention=eh_convention)
+        stem = nm if (eh_convention == "lemma" or spec.kind not in _WITH_HORIZON) else f"{nm}_{eh_convention}"
+        fig = heatmap_figure(grid)
+        written += write_figure(fig, out_dir, stem, formats=formats)
+        if data:
+            arrays = {"alphas": grid.alphas, "gammas": grid.gammas, "values": grid.values}
+            if grid.argmin_alpha is not None:
+                arrays.update(argmin_alpha=grid.argmin_alpha, argmin_value=grid.argmin_value)
+            written += write_data(out_dir, stem, **arrays)
+            G, A = np.meshgrid(grid.gammas, grid.alphas, indexing="ij")
+            table = np.column_stack([G.ravel(), A.ravel(), grid.values.ravel()])
+            written += write_csv(out_dir, stem, table, header=("gamma", "alpha", "value"))
+    return written
