@@ -46,17 +46,23 @@ def _as_float_array(name: str, value, ndim: int) -> np.ndarray:
     return arr
 
 
+def _fmt_sum(x: float) -> str:
+    """6 significant digits, or all 17 when 6 would print a sum that is off by < 5e-7 as "1"."""
+    short = f"{x:.6g}"
+    return short if float(short) != 1.0 else f"{x:.17g}"
+
+
 def _check_distribution_rows(name: str, rows: np.ndarray, shape_prefix: tuple[int, ...]) -> None:
     neg = np.argwhere(rows < 0)
     if neg.size:
         idx = tuple(neg[0])
         raise MDPValidationError(f"{name}[{_fmt_index(idx)}] is {rows[idx]:.6g}, expected >= 0")
-    sums = rows.sum(axis=-1)
-    off = np.argwhere(np.abs(sums - 1.0) > ROW_SUM_TOL)
-    if off.size:
-        idx = tuple(off[0])
+    sums = np.asarray(rows.sum(axis=-1))
+    off = np.abs(sums - 1.0) > ROW_SUM_TOL          # 0-d for rho: np.argwhere would miss it
+    if np.any(off):
+        idx = np.unravel_index(int(np.argmax(off)), off.shape)
         where = f"{name}[{_fmt_index(idx)}, :]" if shape_prefix else name
-        raise MDPValidationError(f"{where} sums to {sums[idx]:.6g}, expected 1")
+        raise MDPValidationError(f"{where} sums to {_fmt_sum(float(sums[idx]))}, expected 1")
 
 
 def _validate_sparse_P(P, S: int | None) -> sp.csr_matrix:
@@ -83,7 +89,8 @@ def _validate_sparse_P(P, S: int | None) -> sp.csr_matrix:
     if off.size:
         row = int(off[0])
         A = n_rows // n_cols
-        raise MDPValidationError(f"P[{row // A}, {row % A}, :] sums to {sums[row]:.6g}, expected 1")
+        raise MDPValidationError(
+            f"P[{row // A}, {row % A}, :] sums to {_fmt_sum(float(sums[row]))}, expected 1")
     return P
 
 
@@ -180,6 +187,11 @@ class FiniteMDP:
         """``(S, A)``."""
         return self.n_states, self.n_actions
 
+    @property
+    def _P_any(self):
+        """The kernel in a form the constructor accepts: CSR (S*A, S) or dense (S, A, S)."""
+        return self.P_matrix if self.is_sparse else self.P
+
     def to_dense(self) -> "FiniteMDP":
         """This MDP with a dense kernel (a no-op for dense MDPs)."""
         if not self.is_sparse:
@@ -195,11 +207,11 @@ class FiniteMDP:
 
     def with_gamma(self, gamma: float) -> "FiniteMDP":
         """The same MDP with another discount factor."""
-        return FiniteMDP(self.P_matrix, self.r, self.rho, gamma)
+        return FiniteMDP(self._P_any, self.r, self.rho, gamma)
 
     def with_rewards(self, r) -> "FiniteMDP":
         """The same MDP with another reward table."""
-        return FiniteMDP(self.P_matrix, r, self.rho, self.gamma)
+        return FiniteMDP(self._P_any, r, self.rho, self.gamma)
 
     def __repr__(self) -> str:
         kind = "sparse" if self.is_sparse else "dense"

@@ -163,7 +163,7 @@ def _check_output_file(path: str) -> None:
 
 
 def _cmd_figures(args) -> int:
-    from .figure_runner import run_figures
+    from figures.runner import run_figures
 
     written = run_figures(out=args.out, only=args.only, formats=args.formats, grid=args.grid,
                           mdp_path=args.mdp, seed=args.seed)
