@@ -1,10 +1,19 @@
-"""Finite MDPs, softmax policies and their exact evaluation by linear solves."""
+"""Finite MDPs, softmax policies and their exact evaluation by linear solves.
 
+The public API contract (DESIGN.md)::
+
+    from tabular_mdps import (FiniteMDP, random_mdp, load_mdp, save_mdp, SoftmaxPolicy,
+                              evaluate, policy_gradient, policy_hessian, optimal_value, els_constants)
+"""
+
+from .classic import GRID_ACTIONS, chain, from_gymnasium, grid_cells, gridworld
 from .evaluation import (Evaluation, evaluate, policy_gradient, policy_hessian, state_action_kernel,
                          state_kernel)
 from .generators import random_mdp, random_policy_logits
+from .io import MDPFileError, load_mdp, load_theta, save_mdp, save_theta
 from .linalg import Resolvent, resolvent
 from .model import ROW_SUM_TOL, FiniteMDP, MDPValidationError
+from .optimal import OptimalResult, optimal_value, policy_iteration, value_iteration
 from .policies import LogLinearPolicy, SoftmaxPolicy, els_constants, uniform_policy
 
 __all__ = [
@@ -12,4 +21,7 @@ __all__ = [
     "SoftmaxPolicy", "LogLinearPolicy", "els_constants", "uniform_policy",
     "Evaluation", "evaluate", "policy_gradient", "policy_hessian", "state_kernel",
     "state_action_kernel", "Resolvent", "resolvent",
+    "chain", "gridworld", "grid_cells", "from_gymnasium", "GRID_ACTIONS",
+    "MDPFileError", "load_mdp", "save_mdp", "load_theta", "save_theta",
+    "OptimalResult", "optimal_value", "policy_iteration", "value_iteration",
 ]

@@ -1,16 +1,20 @@
 """Exact policy evaluation by linear solves (Section 2.1-2.2, eqs. (1)-(5)).
 
 For a policy ``pi`` write ``P_pi[s, s'] = sum_a pi(a|s) P(s'|s, a)`` and ``r_pi(s) = sum_a pi(a|s) r(s, a)``.
-Then, with one LU factorisation of ``I - gamma P_pi``,
+Then, with one factorisation of ``I - gamma P_pi`` (LU; for very large sparse kernels without a
+small bandwidth, a Krylov solver to a stated residual, see :mod:`tabular_mdps.linalg`),
 
 .. math::
     V = (I - \\gamma P_\\pi)^{-1} r_\\pi, \\quad Q = r + \\gamma P V, \\quad J = \\rho^\\top V,
     \\quad d_\\rho^\\top = (1-\\gamma)\\,\\rho^\\top (I - \\gamma P_\\pi)^{-1},
 
 and the policy gradient is eq. (5),
-``G = (1-gamma)^{-1} sum_{s,a} d_rho(s) pi(a|s) Q(s,a) grad log pi(a|s)``.
-The Hessian of J is obtained by complex-step differentiation of this exact gradient (exact to
-rounding: no subtractive cancellation, unlike finite differences).
+``G = (1-gamma)^{-1} sum_{s,a} d_rho(s) pi(a|s) Q(s,a) grad log pi(a|s)``, evaluated in the
+centred form ``sum d_rho pi (Q - V) phi`` with the mean taken relative to the most likely action
+(:meth:`~tabular_mdps.policies.LogLinearPolicy.expected_score`), which keeps its relative accuracy
+for near-deterministic policies (where G and the Hessian are tiny). The Hessian of J is obtained
+by complex-step differentiation of this exact gradient (exact to rounding: no subtractive
+cancellation, unlike finite differences).
 """
 
 from __future__ import annotations
@@ -129,7 +133,8 @@ def policy_gradient(mdp: FiniteMDP, policy: LogLinearPolicy) -> np.ndarray:
     check_compatible(mdp, policy)
     pi = policy.probs
     V, Q, d = _evaluate(mdp, pi)
-    return policy.score_sum(d[:, None] * pi * Q) / (1.0 - mdp.gamma)
+    # = score_sum(d pi Q) / (1-gamma), evaluated in the cancellation-free centred form
+    return policy.expected_score(d, Q) / (1.0 - mdp.gamma)
 
 
 def policy_hessian(mdp: FiniteMDP, policy: LogLinearPolicy, step: float = 1e-30) -> np.ndarray:

@@ -16,18 +16,36 @@ __all__ = ["random_mdp", "random_policy_logits"]
 SPARSE_STATES_THRESHOLD = 2000
 
 
+#: Up to this many (row, state) pairs, distinct successors are drawn as the first ``branching``
+#: entries of a random permutation per row (one uniform key per pair); above it, by Floyd's algorithm.
+_KEYS_BUDGET = 2**22
+
+
+def _floyd_distinct_columns(n_rows: int, n_states: int, k: int, rng: np.random.Generator):
+    """A uniformly random ``k``-subset of ``{0, ..., n_states-1}`` per row, vectorised over rows.
+
+    Floyd's algorithm (Bentley & Floyd, "Programming pearls: a sample of brilliance", CACM 30(9),
+    1987): for ``j = n-k, ..., n-1`` draw ``t`` uniform on ``{0, ..., j}`` and take ``t`` unless it is
+    already taken, else ``j``. Every k-subset is equally likely; cost O(n_rows k^2), no rejection.
+    """
+    cols = np.empty((n_rows, k), dtype=np.int64)
+    for i, j in enumerate(range(n_states - k, n_states)):
+        t = rng.integers(0, j + 1, size=n_rows)
+        taken = (cols[:, :i] == t[:, None]).any(axis=1)
+        cols[:, i] = np.where(taken, j, t)
+    return cols
+
+
 def _garnet_rows(n_rows: int, n_states: int, branching: int, rng: np.random.Generator):
     """``n_rows`` distributions on ``n_states`` states, each with ``branching`` random successors."""
     if not 1 <= branching <= n_states:
         raise ValueError(f"branching is {branching}, expected 1 <= branching <= n_states = {n_states}")
-    # distinct successors per row: the first `branching` entries of a random permutation
-    keys = rng.random((n_rows, n_states)) if n_states <= 4096 else None
-    if keys is not None:
+    if n_rows * n_states <= _KEYS_BUDGET:
+        # distinct successors per row: the first `branching` entries of a random permutation
+        keys = rng.random((n_rows, n_states))
         cols = np.argpartition(keys, branching - 1, axis=1)[:, :branching]
-    else:  # large S: rejection-free sampling of distinct columns row by row in bulk
-        cols = np.empty((n_rows, branching), dtype=np.int64)
-        for i in range(n_rows):
-            cols[i] = rng.choice(n_states, size=branching, replace=False)
+    else:
+        cols = _floyd_distinct_columns(n_rows, n_states, branching, rng)
     weights = rng.dirichlet(np.ones(branching), size=n_rows)
     return cols, weights
 

@@ -30,6 +30,41 @@ def _softmax(logits: np.ndarray) -> np.ndarray:
     return z / z.sum(axis=-1, keepdims=True)
 
 
+def _complement(p: np.ndarray) -> np.ndarray:
+    """``1 - p[..., a] = sum_{b != a} p[..., b]`` as a sum of the other entries (no cancellation).
+
+    ``1 - p_a`` computed by subtraction loses all relative accuracy when ``p_a -> 1`` (a
+    near-deterministic policy); exclusive prefix + suffix sums of the non-negative entries keep it.
+    Analytic in ``p`` (sums only), so it is safe under complex-step differentiation.
+    """
+    zero = np.zeros_like(p[..., :1])
+    prefix = np.concatenate([zero, np.cumsum(p[..., :-1], axis=-1)], axis=-1)
+    suffix = np.concatenate([np.cumsum(p[..., :0:-1], axis=-1)[..., ::-1], zero], axis=-1)
+    return prefix + suffix
+
+
+def _softmax_covariances(p: np.ndarray) -> np.ndarray:
+    """``diag(p) - p p^T`` per row of ``p`` (S, A) -> (S, A, A), diagonal as ``p_a (1 - p_a)`` stably."""
+    cov = -np.einsum("sa,sb->sab", p, p)
+    idx = np.arange(p.shape[-1])
+    cov[:, idx, idx] = p * _complement(p)
+    return cov
+
+
+def _centred_values(pi: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``delta(s, a) = q(s, a) - sum_b pi(b|s) q(s, b)``, without cancellation as ``pi -> one-hot``.
+
+    With a reference action ``a*(s) = argmax_b pi(b|s)``,
+    ``delta(s, a) = (q(s,a) - q(s,a*)) - sum_b pi(b|s) (q(s,b) - q(s,a*))``: the mean is a sum of
+    terms weighted by the small probabilities, so ``delta(s, a*)`` keeps its relative accuracy.
+    (The direct form ``q - E q`` subtracts two nearly equal numbers.) Analytic in ``pi`` and ``q``.
+    """
+    ref = np.argmax(pi.real, axis=-1)
+    q_ref = np.take_along_axis(q, ref[..., None], axis=-1)
+    dq = q - q_ref
+    return dq - np.sum(pi * dq, axis=-1, keepdims=True)
+
+
 class LogLinearPolicy:
     """Log-linear softmax policy ``pi(a|s) ∝ exp(theta · phi(s, a))``.
 
@@ -83,6 +118,17 @@ class LogLinearPolicy:
         """
         w = np.asarray(w)
         return np.einsum("...sa,sad->...d", w, self.scores)
+
+    def expected_score(self, c, q) -> np.ndarray:
+        """``sum_s c(s) E_{a~pi(.|s)}[q(s,a) grad log pi(a|s)]``, shape (d,) — the form of eq. (5).
+
+        Equal to ``score_sum(c[:, None] * pi * q)``, but evaluated as
+        ``sum_{s,a} c(s) pi(a|s) delta(s,a) phi(s,a)`` with the centred values ``delta`` of
+        :func:`_centred_values` (``E_pi[delta] = 0`` removes the ``phi_bar`` term), which keeps full
+        relative accuracy for near-deterministic policies, where the gradient and Hessian are tiny.
+        """
+        w = np.asarray(c)[:, None] * self.probs * _centred_values(self.probs, np.asarray(q))
+        return np.einsum("sa,sad->d", w, self.features)
 
     def log_hessians(self) -> np.ndarray:
         """``grad^2 log pi(a|s) = -Cov_{pi(.|s)}[phi(s, .)]`` for every s, shape (S, d, d)."""
@@ -145,7 +191,9 @@ class SoftmaxPolicy(LogLinearPolicy):
         out = np.zeros((S, A, S, A), dtype=self.probs.dtype)
         idx = np.arange(S)
         out[idx, :, idx, :] = -self.probs[:, None, :]
-        out[idx[:, None], np.arange(A)[None, :], idx[:, None], np.arange(A)[None, :]] += 1.0
+        # diagonal entries 1 - pi(a|s), as the sum of the other probabilities (stable as pi -> 1)
+        out[idx[:, None], np.arange(A)[None, :], idx[:, None], np.arange(A)[None, :]] = \
+            _complement(self.probs)
         return out.reshape(S, A, S * A)
 
     def score_sum(self, w) -> np.ndarray:
@@ -154,25 +202,29 @@ class SoftmaxPolicy(LogLinearPolicy):
         out = w - w.sum(axis=-1, keepdims=True) * self.probs
         return out.reshape(*w.shape[:-2], self.n_params)
 
+    def expected_score(self, c, q) -> np.ndarray:
+        # one-hot features: component (s, a) is c(s) pi(a|s) delta(s, a)
+        w = np.asarray(c)[:, None] * self.probs * _centred_values(self.probs, np.asarray(q))
+        return w.reshape(self.n_params)
+
     def log_hessians(self) -> np.ndarray:
         S, A = self.n_states, self.n_actions
         out = np.zeros((S, S * A, S * A), dtype=self.probs.dtype)
+        cov = _softmax_covariances(self.probs)
         for s in range(S):
-            p = self.probs[s]
-            out[s, s * A:(s + 1) * A, s * A:(s + 1) * A] = np.outer(p, p) - np.diag(p)
+            out[s, s * A:(s + 1) * A, s * A:(s + 1) * A] = -cov[s]
         return out
 
     def expected_score_sq(self) -> np.ndarray:
-        # sum_a pi_a ||e_a - pi||^2 = 1 - ||pi||^2
-        p = self.probs
-        return (1.0 - np.sum(p * np.conj(p), axis=-1)).real
+        # sum_a pi_a ||e_a - pi||^2 = 1 - ||pi||^2 = sum_a pi_a (1 - pi_a), the last form without
+        # cancellation for near-deterministic policies
+        p = self.probs.real
+        return np.sum(p * _complement(p), axis=-1)
 
     def expected_log_hessian_norm(self) -> np.ndarray:
         # the Hessian is -(diag(pi_s) - pi_s pi_s^T) in the s block: its spectral norm is the
-        # largest eigenvalue of that covariance matrix
-        p = self.probs.real
-        cov = np.einsum("sa,ab->sab", p, np.eye(self.n_actions)) - np.einsum("sa,sb->sab", p, p)
-        return np.linalg.eigvalsh(cov)[:, -1]
+        # largest eigenvalue of that covariance matrix (built with a cancellation-free diagonal)
+        return np.linalg.eigvalsh(_softmax_covariances(self.probs.real))[:, -1]
 
 
 def uniform_policy(n_states: int, n_actions: int) -> SoftmaxPolicy:

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 
 from tabular_mdps import FiniteMDP, SoftmaxPolicy, random_mdp
 
-__all__ = ["gammas", "alphas", "seeds", "mdps", "policies", "mdp_and_policy", "GAMMA_MAX"]
+__all__ = ["gammas", "alphas", "seeds", "mdps", "policies", "mdp_and_policy", "GAMMA_MAX",
+           "log_linear_policies", "garnet_mdps"]
 
 #: The largest discount factor the property tests use (the paper's experiments use 0.99).
 GAMMA_MAX = 0.99
@@ -45,3 +46,28 @@ def mdp_and_policy(draw, max_states: int = 6, max_actions: int = 4, gamma=None):
     """A pair ``(mdp, policy)`` of matching sizes."""
     mdp = draw(mdps(max_states, max_actions, gamma=gamma))
     return mdp, draw(policies(mdp.n_states, mdp.n_actions))
+
+
+# ---------------------------------------------------------------------------------------------
+# tabular_mdps package tests (test_tabular_*.py): log-linear policies and sparse/dense MDP pairs
+# ---------------------------------------------------------------------------------------------
+
+@st.composite
+def log_linear_policies(draw, n_states: int, n_actions: int, max_features: int = 5):
+    """A LogLinearPolicy with Gaussian features (S, A, d), d <= max_features, and Gaussian theta."""
+    from tabular_mdps import LogLinearPolicy
+
+    d = draw(st.integers(1, max_features))
+    rng = np.random.default_rng(draw(seeds))
+    scale = draw(logit_scales)
+    phi = rng.standard_normal((n_states, n_actions, d))
+    return LogLinearPolicy(phi, scale * rng.standard_normal(d) / np.sqrt(d))
+
+
+@st.composite
+def garnet_mdps(draw, max_states: int = 6, max_actions: int = 4, gamma=None) -> FiniteMDP:
+    """A Garnet MDP (sparse successor sets, branching 1..S) with S <= max_states, A <= max_actions."""
+    S = draw(st.integers(1, max_states))
+    A = draw(st.integers(1, max_actions))
+    g = draw(gammas) if gamma is None else gamma
+    return random_mdp(S, A, gamma=g, branching=draw(st.integers(1, S)), rng=draw(seeds))

@@ -1,0 +1,192 @@
+"""Exact-moment throughput at S*A = 1000 for every estimator, against a naive pair-level baseline.
+
+The fast path (``upg_theory.exact_moments``) works at the state level (S x S factorisations, the
+selected entries of the resolvent for tabular policies). The naive baseline transcribes the
+pair-level recursions of ``docs/derivations.md`` directly: ``np.linalg.inv`` of the (S*A x S*A)
+matrices ``I - c K`` and (S*A, d) unknowns ``m_g``, ``E[gR]`` (geometric horizons), or H steps of
+(S*A x S*A) @ (S*A x d) products (fixed horizons). Both results are compared, and the timing ratio
+is printed.
+
+Usage::
+
+    python benchmarks/bench_moments.py                 # S*A = 1000 as (250, 4) and (500, 2)
+    python benchmarks/bench_moments.py --shapes 100x10 --gamma 0.99 --sparse-states 4000
+    python benchmarks/bench_moments.py --blas-threads 0   # leave the BLAS thread count alone
+
+``--blas-threads`` (default 1) is applied through the environment before NumPy is imported: on a
+shared or oversubscribed machine multi-threaded BLAS can be many times slower than one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _parser():
+    ap = argparse.ArgumentParser(description="Exact-moment throughput at S*A = 1000 vs a naive "
+                                             "pair-level baseline.")
+    ap.add_argument("--shapes", default="250x4,500x2", help="comma-separated SxA list")
+    ap.add_argument("--gamma", type=float, default=0.99)
+    ap.add_argument("--no-baseline", action="store_true", help="time the exact path only")
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many runs (exact path)")
+    ap.add_argument("--sparse-states", type=int, default=2000,
+                    help="also time a sparse Garnet MDP with this many states (0: skip)")
+    ap.add_argument("--blas-threads", type=int, default=1,
+                    help="BLAS threads (0: leave the environment unchanged)")
+    return ap
+
+
+if __name__ == "__main__":
+    _ARGS = _parser().parse_args()
+    if _ARGS.blas_threads > 0 and "numpy" not in sys.modules:
+        for _v in _THREAD_VARS:
+            os.environ[_v] = str(_ARGS.blas_threads)
+
+import numpy as np  # noqa: E402
+
+from tabular_mdps import SoftmaxPolicy, random_mdp, state_action_kernel  # noqa: E402
+from upg_theory import exact_moments as em  # noqa: E402
+
+
+# -------------------------------------------------------------------------------- baselines
+def naive_geometric(mdp, pol, alpha: float, qpgt: bool):
+    """Pair-level inverses with (S*A, d) unknowns; returns (mean, E||g||^2)."""
+    g = mdp.gamma
+    beta, p = g ** alpha, g ** (1 - alpha)
+    c = p * beta ** 2
+    S, A = mdp.n_states, mdp.n_actions
+    K = state_action_kernel(mdp, pol.probs)
+    I = np.eye(S * A)
+    Mg = np.linalg.inv(I - g * K)
+    Mc = np.linalg.inv(I - c * K)
+    psi = pol.scores.reshape(S * A, -1)
+    r = mdp.r.ravel()
+    mu0 = (mdp.rho[:, None] * pol.probs).ravel()
+    Q = Mg @ r
+    ER2 = Mc @ (r ** 2 + 2 * g * r * (K @ Q))
+    if qpgt:
+        occ = (1 - g) * (mu0 @ Mg)
+        sq = np.sum(psi ** 2, axis=1)
+        return (occ * Q) @ psi / (1 - g), float(occ @ (sq * ER2)) / (1 - g) ** 2
+    mg = Mg @ (psi * Q[:, None])
+    Kmg = K @ mg
+    EgR = Mc @ (psi * ER2[:, None] + g * r[:, None] * Kmg)
+    rhs = (np.sum(psi ** 2, axis=1) * ER2 + 2 * g * r * np.sum(psi * Kmg, axis=1)
+           + 2 * c * np.sum(psi * (K @ EgR), axis=1))
+    return mu0 @ mg, float(mu0 @ (Mc @ rhs))
+
+
+def naive_fixed(mdp, pol, H: int, reinforce: bool):
+    """Pair-level backward recursion with (S*A, d) unknowns; returns (mean, E||g||^2)."""
+    g = mdp.gamma
+    S, A = mdp.n_states, mdp.n_actions
+    K = state_action_kernel(mdp, pol.probs)
+    psi = pol.scores.reshape(S * A, -1)
+    r = mdp.r.ravel()
+    sq = np.sum(psi ** 2, axis=1)
+    mu0 = (mdp.rho[:, None] * pol.probs).ravel()
+    m1, m2 = np.zeros(S * A), np.zeros(S * A)
+    if not reinforce:
+        mg, Y, Z = np.zeros_like(psi), np.zeros_like(psi), np.zeros(S * A)
+        for _ in range(H):
+            Km1, Kmg, KY = K @ m1, K @ mg, K @ Y
+            m2n = r * r + 2 * g * r * Km1 + g * g * (K @ m2)
+            Z = (sq * m2n + 2 * g * r * np.sum(psi * Kmg, 1) + 2 * g * g * np.sum(psi * KY, 1)
+                 + g * g * (K @ Z))
+            Y = psi * m2n[:, None] + g * r[:, None] * Kmg + g * g * KY
+            m1 = r + g * Km1
+            mg = psi * m1[:, None] + g * Kmg
+            m2 = m2n
+        return mu0 @ mg, float(mu0 @ Z)
+    B0, B1, B2 = (np.zeros_like(psi) for _ in range(3))
+    C0, C1, C2 = (np.zeros(S * A) for _ in range(3))
+    for _ in range(H):
+        Km1, Km2 = K @ m1, K @ m2
+        KB0, KB1, KB2 = K @ B0, K @ B1, K @ B2
+        k0, k1, k2 = (np.sum(psi * X, 1) for X in (KB0, KB1, KB2))
+        KC0, KC1, KC2 = K @ C0, K @ C1, K @ C2
+        m1n = r + g * Km1
+        m2n = r * r + 2 * g * r * Km1 + g * g * Km2
+        B0, B1, B2 = (psi + KB0,
+                      psi * m1n[:, None] + r[:, None] * KB0 + g * KB1,
+                      psi * m2n[:, None] + (r * r)[:, None] * KB0 + 2 * g * r[:, None] * KB1
+                      + g * g * KB2)
+        C0, C1, C2 = (sq + 2 * k0 + KC0,
+                      sq * m1n + 2 * (r * k0 + g * k1) + r * KC0 + g * KC1,
+                      sq * m2n + 2 * (r * r * k0 + 2 * g * r * k1 + g * g * k2)
+                      + r * r * KC0 + 2 * g * r * KC1 + g * g * KC2)
+        m1, m2 = m1n, m2n
+    return mu0 @ B1, float(mu0 @ C2)
+
+
+# ------------------------------------------------------------------------------------ timing
+def timed(fn, repeat: int = 1):
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def cases(H: int):
+    return [
+        ("ugpomdp", lambda m, p: em.alpha_ugpomdp_moments(m, p, 0.0),
+         lambda m, p: naive_geometric(m, p, 0.0, False)),
+        ("alpha_ugpomdp(0.5)", lambda m, p: em.alpha_ugpomdp_moments(m, p, 0.5),
+         lambda m, p: naive_geometric(m, p, 0.5, False)),
+        ("qpgt", lambda m, p: em.alpha_qpgt_moments(m, p, 0.0),
+         lambda m, p: naive_geometric(m, p, 0.0, True)),
+        ("rpg", lambda m, p: em.alpha_qpgt_moments(m, p, 0.5),
+         lambda m, p: naive_geometric(m, p, 0.5, True)),
+        (f"gpomdp(H={H})", lambda m, p: em.gpomdp_moments(m, p, H),
+         lambda m, p: naive_fixed(m, p, H, False)),
+        (f"reinforce(H={H})", lambda m, p: em.reinforce_moments(m, p, H),
+         lambda m, p: naive_fixed(m, p, H, True)),
+    ]
+
+
+def run_dense(S: int, A: int, gamma: float, baseline: bool, repeat: int):
+    mdp = random_mdp(S, A, gamma=gamma, rng=0)
+    pol = SoftmaxPolicy(np.random.default_rng(1).standard_normal((S, A)))
+    H = int(round(1.0 / (1.0 - gamma)))
+    print(f"\nS={S} A={A} (S*A={S * A}, d={S * A}) dense, gamma={gamma}")
+    print(f"  {'estimator':<20} {'exact [s]':>10} {'naive [s]':>10} {'ratio':>8} {'max rel diff':>13}")
+    for name, fast, slow in cases(H):
+        t_fast, m = timed(lambda: fast(mdp, pol), repeat)
+        if baseline:
+            t_slow, (mean, second) = timed(lambda: slow(mdp, pol))
+            diff = max(np.linalg.norm(m.mean - mean) / max(np.linalg.norm(mean), 1e-300),
+                       abs(m.second_moment - second) / abs(second))
+            print(f"  {name:<20} {t_fast:10.3f} {t_slow:10.3f} {t_slow / t_fast:8.1f} {diff:13.2e}")
+        else:
+            print(f"  {name:<20} {t_fast:10.3f} {'-':>10} {'-':>8} {'-':>13}")
+
+
+def run_sparse(S: int, A: int, gamma: float, branching: int, repeat: int):
+    mdp = random_mdp(S, A, gamma=gamma, branching=branching, rng=0, sparse=True)
+    pol = SoftmaxPolicy(np.random.default_rng(1).standard_normal((S, A)))
+    print(f"\nS={S} A={A} sparse (branching {branching}), gamma={gamma}: exact only")
+    for name, fast, _ in cases(int(round(1.0 / (1.0 - gamma))))[:4]:
+        t_fast, m = timed(lambda: fast(mdp, pol), repeat)
+        print(f"  {name:<20} {t_fast:10.3f}   E||g||^2 = {m.second_moment:.6g}")
+
+
+def main(args):
+    threads = {v: os.environ.get(v, "unset") for v in _THREAD_VARS}
+    print("BLAS threads:", ", ".join(f"{k}={v}" for k, v in threads.items()),
+          f"| cpus={os.cpu_count()}")
+    for shape in args.shapes.split(","):
+        S, A = (int(v) for v in shape.lower().split("x"))
+        run_dense(S, A, args.gamma, not args.no_baseline, args.repeat)
+    if args.sparse_states:
+        run_sparse(args.sparse_states, 2, args.gamma, 5, 1)
+
+
+if __name__ == "__main__":
+    main(_ARGS)

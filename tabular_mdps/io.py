@@ -1,0 +1,282 @@
+"""Reading and writing finite MDPs and policy logits (``.npz`` and ``.json``).
+
+File formats
+------------
+``.npz`` (``numpy.savez_compressed``; always read with ``allow_pickle=False``)
+    ``P`` (S, A, S), ``r`` (S, A), ``rho`` (S,), ``gamma`` (scalar). A sparse kernel is stored
+    instead as CSR arrays ``P_data``, ``P_indices``, ``P_indptr`` and ``P_shape = (S*A, S)``.
+``.json``
+    An object with keys ``"P"`` (nested lists S x A x S), ``"r"``, ``"rho"``, ``"gamma"``; instead
+    of ``"P"`` a sparse kernel may be given as ``"P_sparse": {"shape": [S*A, S], "data": [...],
+    "indices": [...], "indptr": [...]}`` (CSR, row ``s*A + a`` holds ``P(.|s, a)``). Floats are
+    written with 17 significant digits (``repr``), so a round trip is exact.
+
+Loading always validates through :class:`~tabular_mdps.model.FiniteMDP`. Every problem raises
+:class:`MDPFileError` (a ``ValueError``) with one line naming the file and the problem. Writes go to
+a temporary file in the target directory followed by ``os.replace`` (atomic on POSIX and Windows):
+an interrupted write never leaves a half-written file under the target name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from .model import FiniteMDP, MDPValidationError
+
+__all__ = ["MDPFileError", "save_mdp", "load_mdp", "load_theta", "save_theta", "atomic_write"]
+
+_DENSE_KEYS = ("P", "r", "rho", "gamma")
+_SPARSE_NPZ_KEYS = ("P_data", "P_indices", "P_indptr", "P_shape")
+_CSR_JSON_KEYS = ("shape", "data", "indices", "indptr")
+
+
+class MDPFileError(ValueError):
+    """An MDP or parameter file cannot be read or does not hold a valid MDP / parameter array."""
+
+
+def _err(path, msg: str) -> MDPFileError:
+    return MDPFileError(f"{os.fspath(path)}: {msg}")
+
+
+def _suffix(path, allowed: tuple[str, ...], what: str) -> str:
+    suf = Path(path).suffix.lower()
+    if suf not in allowed:
+        raise _err(path, f"unsupported {what} file type {suf!r}, expected one of {', '.join(allowed)}")
+    return suf
+
+
+def atomic_write(path, write) -> None:
+    """Call ``write(fileobj)`` on a temporary file next to ``path``, then ``os.replace`` it onto ``path``.
+
+    On any exception the temporary file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+# ---------------------------------------------------------------------- saving
+def save_mdp(mdp: FiniteMDP, path) -> None:
+    """Write ``mdp`` to ``path`` (``.npz`` or ``.json``, by suffix), atomically.
+
+    Sparse MDPs are written in CSR form (``P_data``... in ``.npz``, ``"P_sparse"`` in ``.json``).
+    """
+    suf = _suffix(path, (".npz", ".json"), "MDP")
+    if suf == ".npz":
+        if mdp.is_sparse:
+            Pm = mdp.P_matrix
+            arrays = {"P_data": Pm.data, "P_indices": Pm.indices, "P_indptr": Pm.indptr,
+                      "P_shape": np.array(Pm.shape, dtype=np.int64)}
+        else:
+            arrays = {"P": mdp.P}
+        arrays.update(r=mdp.r, rho=mdp.rho, gamma=np.array(mdp.gamma))
+        atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
+        return
+    doc: dict = {}
+    if mdp.is_sparse:
+        Pm = mdp.P_matrix
+        doc["P_sparse"] = {"shape": [int(x) for x in Pm.shape], "data": Pm.data.tolist(),
+                           "indices": Pm.indices.tolist(), "indptr": Pm.indptr.tolist()}
+    else:
+        doc["P"] = mdp.P.tolist()
+    doc.update(r=mdp.r.tolist(), rho=mdp.rho.tolist(), gamma=mdp.gamma)
+    text = json.dumps(doc, allow_nan=False)
+    atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
+
+
+# ---------------------------------------------------------------------- loading
+def _build(path, P, r, rho, gamma) -> FiniteMDP:
+    try:
+        return FiniteMDP(P, r, rho, gamma)
+    except MDPValidationError as exc:
+        raise _err(path, f"invalid MDP: {exc}") from None
+
+
+def _csr(path, data, indices, indptr, shape) -> sp.csr_matrix:
+    try:
+        shape = tuple(int(x) for x in np.asarray(shape).ravel())
+        if len(shape) != 2:
+            raise ValueError(f"shape has {len(shape)} entries, expected 2")
+        m = sp.csr_matrix((np.asarray(data, dtype=np.float64),
+                           np.asarray(indices, dtype=np.int64),
+                           np.asarray(indptr, dtype=np.int64)), shape=shape)
+        m.check_format(full_check=True)
+        return m
+    except (TypeError, ValueError) as exc:
+        raise _err(path, f"malformed sparse P (CSR data/indices/indptr/shape): {exc}") from None
+
+
+def _load_npz(path) -> FiniteMDP:
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise _err(path, "no such file") from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise _err(path, f"not a readable .npz archive (truncated or corrupt?): {exc}") from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise _err(path, "holds a single array, expected an .npz archive with keys P, r, rho, gamma")
+    with archive:
+        keys = set(archive.files)
+        sparse = "P" not in keys and any(k in keys for k in _SPARSE_NPZ_KEYS)
+        needed = (_SPARSE_NPZ_KEYS if sparse else ("P",)) + ("r", "rho", "gamma")
+        missing = [k for k in needed if k not in keys]
+        if missing:
+            raise _err(path, f"missing key(s) {', '.join(missing)} (found: "
+                             f"{', '.join(sorted(keys)) or 'none'})")
+        arrays = {}
+        for k in needed:
+            try:
+                arrays[k] = archive[k]
+            except ValueError as exc:
+                if "pickle" in str(exc).lower() or "object" in str(exc).lower():
+                    raise _err(path, f"key {k!r} is an object (pickled) array; only numeric arrays "
+                                     "are accepted (allow_pickle=False)") from None
+                raise _err(path, f"key {k!r} cannot be read: {exc}") from None
+            except (zipfile.BadZipFile, OSError, EOFError, KeyError) as exc:
+                raise _err(path, f"key {k!r} cannot be read (truncated or corrupt?): {exc}") from None
+            except Exception as exc:  # zlib.error and friends from a damaged member
+                raise _err(path, f"key {k!r} cannot be read (corrupt?): {type(exc).__name__}: "
+                                 f"{exc}") from None
+            if arrays[k].dtype.kind not in "biuf":
+                raise _err(path, f"key {k!r} has dtype {arrays[k].dtype}, expected a real number "
+                                 "array")
+    gamma = arrays["gamma"]
+    if gamma.size != 1:
+        raise _err(path, f"gamma has shape {gamma.shape}, expected a scalar")
+    P = (_csr(path, arrays["P_data"], arrays["P_indices"], arrays["P_indptr"], arrays["P_shape"])
+         if sparse else arrays["P"])
+    return _build(path, P, arrays["r"], arrays["rho"], float(gamma.ravel()[0]))
+
+
+def _load_json(path) -> FiniteMDP:
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except FileNotFoundError:
+        raise _err(path, "no such file") from None
+    except OSError as exc:
+        raise _err(path, f"cannot be read: {exc}") from None
+    try:
+        doc = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise _err(path, f"is not UTF-8 text: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise _err(path, f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    if not isinstance(doc, dict):
+        raise _err(path, f"top-level JSON value is a {type(doc).__name__}, expected an object with "
+                         "keys P, r, rho, gamma")
+    if "P" in doc and "P_sparse" in doc:
+        raise _err(path, "has both 'P' and 'P_sparse', expected one of them")
+    sparse = "P_sparse" in doc
+    needed = ("P_sparse" if sparse else "P", "r", "rho", "gamma")
+    missing = [k for k in needed if k not in doc]
+    if missing:
+        raise _err(path, f"missing key(s) {', '.join(missing)} (found: "
+                         f"{', '.join(sorted(doc)) or 'none'})")
+    if sparse:
+        csr = doc["P_sparse"]
+        if not isinstance(csr, dict):
+            raise _err(path, "'P_sparse' must be an object with keys shape, data, indices, indptr")
+        miss = [k for k in _CSR_JSON_KEYS if k not in csr]
+        if miss:
+            raise _err(path, f"'P_sparse' is missing key(s) {', '.join(miss)}")
+        P = _csr(path, csr["data"], csr["indices"], csr["indptr"], csr["shape"])
+    else:
+        P = doc["P"]
+    gamma = doc["gamma"]
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)):
+        raise _err(path, f"gamma is {gamma!r}, expected a number")
+    return _build(path, P, doc["r"], doc["rho"], gamma)
+
+
+def load_mdp(path) -> FiniteMDP:
+    """Read an MDP written by :func:`save_mdp` (or by hand) from ``.npz`` or ``.json``.
+
+    Raises
+    ------
+    MDPFileError
+        One line naming the file and the problem: unknown suffix, missing file, truncated or corrupt
+        archive, pickled/object arrays, invalid JSON, missing keys (named), or a validation error of
+        :class:`FiniteMDP` (e.g. ``P[3, 1, :] sums to 0.97, expected 1``).
+    """
+    suf = _suffix(path, (".npz", ".json"), "MDP")
+    return _load_npz(path) if suf == ".npz" else _load_json(path)
+
+
+def load_theta(path, n_states: int, n_actions: int) -> np.ndarray:
+    """Read softmax logits ``theta`` (S, A) from ``.npy`` or ``.npz`` (``allow_pickle=False``).
+
+    An ``.npz`` must hold a key ``theta`` or exactly one array. Shape (S, A) or flat (S*A,) (C order)
+    is accepted; the result is a float64 (S, A) array with finite entries.
+    """
+    suf = _suffix(path, (".npy", ".npz"), "parameter")
+    try:
+        obj = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise _err(path, "no such file") from None
+    except ValueError as exc:
+        if "pickle" in str(exc).lower() or "object" in str(exc).lower():
+            raise _err(path, "holds an object (pickled) array; only numeric arrays are accepted "
+                             "(allow_pickle=False)") from None
+        raise _err(path, f"not a readable {suf} file (truncated or corrupt?): {exc}") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise _err(path, f"not a readable {suf} file (truncated or corrupt?): {exc}") from None
+    if isinstance(obj, np.lib.npyio.NpzFile):
+        with obj:
+            names = obj.files
+            key = "theta" if "theta" in names else (names[0] if len(names) == 1 else None)
+            if key is None:
+                raise _err(path, f"has keys {', '.join(names) or 'none'}, expected 'theta' or a "
+                                 "single array")
+            try:
+                arr = obj[key]
+            except ValueError as exc:
+                if "pickle" in str(exc).lower() or "object" in str(exc).lower():
+                    raise _err(path, f"key {key!r} is an object (pickled) array; only numeric "
+                                     "arrays are accepted (allow_pickle=False)") from None
+                raise _err(path, f"key {key!r} cannot be read: {exc}") from None
+            except Exception as exc:
+                raise _err(path, f"key {key!r} cannot be read (truncated or corrupt?): "
+                                 f"{type(exc).__name__}: {exc}") from None
+    else:
+        arr = obj
+    if arr.dtype.kind not in "biuf":
+        raise _err(path, f"theta has dtype {arr.dtype}, expected real numbers")
+    S, A = int(n_states), int(n_actions)
+    if arr.shape not in ((S, A), (S * A,)):
+        raise _err(path, f"theta has shape {arr.shape}, expected ({S}, {A}) or ({S * A},)")
+    theta = arr.astype(np.float64).reshape(S, A)
+    bad = np.argwhere(~np.isfinite(theta))
+    if bad.size:
+        i, j = bad[0]
+        raise _err(path, f"theta[{i}, {j}] is {theta[i, j]}, expected a finite number")
+    return theta
+
+
+def save_theta(theta, path) -> None:
+    """Write logits ``theta`` to ``.npy`` or ``.npz`` (key ``theta``), atomically."""
+    suf = _suffix(path, (".npy", ".npz"), "parameter")
+    arr = np.asarray(theta, dtype=np.float64)
+    if suf == ".npy":
+        atomic_write(path, lambda fh: np.save(fh, arr, allow_pickle=False))
+    else:
+        atomic_write(path, lambda fh: np.savez_compressed(fh, theta=arr))

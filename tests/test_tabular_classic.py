@@ -1,0 +1,241 @@
+"""Classic MDPs: RiverSwim chain, gridworld (golden test vs Sutton & Barto), Gymnasium conversion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy
+
+from tabular_mdps import (MDPValidationError, chain, evaluate, from_gymnasium, grid_cells, gridworld,
+                          optimal_value, uniform_policy)
+
+# ------------------------------------------------------------------ RiverSwim chain
+
+
+def test_default_chain_is_strehl_littman_riverswim():
+    """The six-state RiverSwim of Strehl & Littman (2008), written out from its description:
+    left = deterministic move left (stay at 0); right = 0.3 up / 0.6 stay / 0.1 down in the middle,
+    0.7 stay / 0.3 up at state 0, 0.3 stay / 0.7 down at state 5; reward 5 for left at 0 and 10000
+    on the right-action self-loop at 5; start uniformly in states 1, 2."""
+    mdp = chain()
+    P = np.zeros((6, 2, 6))
+    for s in range(6):
+        P[s, 0, max(s - 1, 0)] = 1.0
+    P[0, 1, 0], P[0, 1, 1] = 0.7, 0.3
+    for s in range(1, 5):
+        P[s, 1, s - 1], P[s, 1, s], P[s, 1, s + 1] = 0.1, 0.6, 0.3
+    P[5, 1, 4], P[5, 1, 5] = 0.7, 0.3
+    # 0.6 is stored as 1 - 0.3 - 0.1 (= 0.6000000000000001): 1 ulp
+    np.testing.assert_allclose(mdp.P, P, rtol=0, atol=2e-16)
+    r = np.zeros((6, 2))
+    r[0, 0], r[5, 1] = 5.0, 0.3 * 10_000
+    np.testing.assert_array_equal(mdp.r, r)
+    np.testing.assert_array_equal(mdp.rho, [0, 0.5, 0.5, 0, 0, 0])
+    assert mdp.gamma == 0.95
+
+
+def test_chain_variants_and_errors():
+    osband = chain(10, small_reward=0.005, large_reward=1.0, rho=np.eye(10)[0])
+    assert osband.shape == (10, 2) and osband.r[0, 0] == 0.005 and osband.r[9, 1] == 0.3
+    two = chain(2)
+    np.testing.assert_array_equal(two.rho, [0.0, 1.0])
+    assert chain(2500).is_sparse and not chain(2000).is_sparse       # CSR above 2000 states
+    np.testing.assert_array_equal(chain(50, sparse=True).to_dense().P, chain(50).P)
+    with pytest.raises(ValueError, match="n_states is 1, expected >= 2"):
+        chain(1)
+    with pytest.raises(ValueError, match="p_right \\+ p_left <= 1"):
+        chain(5, p_right=0.8, p_left=0.3)
+    with pytest.raises(MDPValidationError, match="gamma is 1.0"):
+        chain(5, gamma=1.0)
+
+
+# ------------------------------------------------------------------ gridworld
+def _exact_undiscounted_values(P: np.ndarray, pi: np.ndarray, r: np.ndarray, terminal):
+    """v = (I - Q)^{-1} r_pi on transient states and E[T^2], in exact rational arithmetic (sympy).
+
+    ``E[T] = N 1`` and ``E[T^2] = (2N - I) N 1`` with ``N = (I - Q)^{-1}`` (Kemeny & Snell, Finite
+    Markov Chains, 1960, Theorem 3.3.5). Probabilities here are multiples of 1/4, so the float
+    inputs convert to rationals exactly.
+    """
+    S = P.shape[0]
+    trans = [s for s in range(S) if s not in terminal]
+    P_pi = np.einsum("sa,sat->st", pi, P)
+    Q = sympy.Matrix([[sympy.Rational(P_pi[i, j]).limit_denominator(64) for j in trans] for i in trans])
+    rr = sympy.Matrix([sympy.Rational(np.sum(pi[i] * r[i])).limit_denominator(64) for i in trans])
+    N = (sympy.eye(len(trans)) - Q).inv()
+    v = N * rr
+    ones = sympy.ones(len(trans), 1)
+    t2 = (2 * N - sympy.eye(len(trans))) * N * ones
+    full_v, full_t2 = [0] * S, [0] * S
+    for k, s in enumerate(trans):
+        full_v[s], full_t2[s] = v[k], t2[k]
+    return full_v, full_t2
+
+
+def test_sutton_barto_example_4_1_random_policy_values():
+    """Golden test: Sutton & Barto, Reinforcement Learning: An Introduction (2nd ed., 2018),
+    Example 4.1 / Figure 4.1 (k = infinity): 4x4 grid, terminal corners, reward -1 per step,
+    equiprobable random policy, undiscounted. Published v_pi (row-major):
+    0 -14 -20 -22 / -14 -18 -20 -20 / -20 -20 -18 -14 / -22 -20 -14 0.
+
+    Our model is discounted (gamma < 1). Two checks: (a) the exact undiscounted values of the same
+    kernel, solved in rational arithmetic, are exactly the published integers; (b) the discounted
+    values with gamma = 1 - 1e-9 are within the discount bias ``|V_gamma - v| <= (1-gamma) E[T^2]/2``
+    (since ``0 <= T - (1-gamma^T)/(1-gamma) <= (1-gamma) T(T-1)/2``) plus rounding of them.
+    """
+    published = np.array([[0, -14, -20, -22],
+                          [-14, -18, -20, -20],
+                          [-20, -20, -18, -14],
+                          [-22, -20, -14, 0]], dtype=float)
+    g = 1.0 - 1e-9
+    mdp = gridworld(4, goals=[(0, 0), (3, 3)], step_reward=-1.0, goal_reward=0.0, gamma=g)
+    pi = uniform_policy(16, 4)
+    v_exact, t2 = _exact_undiscounted_values(mdp.P, pi.probs, mdp.r, terminal={0, 15})
+    assert [int(x) for x in v_exact] == published.ravel().astype(int).tolist()
+    assert all(sympy.Rational(x).q == 1 for x in v_exact)          # exactly integers
+    V = evaluate(mdp, pi).V
+    bias = (1 - g) * np.array([float(x) for x in t2]) / 2
+    # rounding: cond(I - gamma P_pi) on transient states ~ max E[T] ~ 22; 1e-12 * 22 is generous
+    assert np.all(np.abs(V - published.ravel()) <= bias + 1e-9)
+    assert np.max(bias) < 1e-5                                     # the check is not vacuous
+
+
+def test_gridworld_slip_walls_goal_and_rewards():
+    mdp = gridworld((3, 4), slip=0.2, goal_reward=2.0, step_reward=-0.1, walls=[(1, 1)], gamma=0.9)
+    cells = grid_cells((3, 4), walls=[(1, 1)])
+    assert mdp.shape == (11, 4) and len(cells) == 11 and (1, 1) not in cells
+    idx = {c: k for k, c in enumerate(cells)}
+    s = idx[(1, 2)]                                  # up: (0,2), right: (1,3), down: (2,2), left: wall
+    np.testing.assert_allclose(mdp.P[s, 0, idx[(0, 2)]], 1 - 0.75 * 0.2, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(mdp.P[s, 0, idx[(1, 2)]], 0.05, rtol=0, atol=1e-15)  # slip into wall
+    goal = idx[(2, 3)]
+    np.testing.assert_array_equal(mdp.P[goal, :, goal], 1.0)    # absorbing
+    np.testing.assert_array_equal(mdp.r[goal], 0.0)
+    near = idx[(1, 3)]                               # down enters the goal w.p. 1 - 0.15 = 0.85
+    np.testing.assert_allclose(mdp.r[near, 2], -0.1 + 2.0 * 0.85, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(mdp.r[near, 0], -0.1 + 2.0 * 0.05, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(mdp.rho, np.eye(11)[0])
+    # the optimal policy from the start reaches the goal: J* > 0 with these rewards
+    assert optimal_value(mdp, "pi").J_star > 0
+
+
+def test_gridworld_random_walls_are_seeded_and_spare_start_and_goal():
+    a = gridworld(8, wall_density=0.3, rng=5)
+    b = gridworld(8, wall_density=0.3, rng=5)
+    c = gridworld(8, wall_density=0.3, rng=6)
+    np.testing.assert_array_equal(a.P, b.P)
+    assert a.shape != c.shape or not np.array_equal(a.P, c.P)
+    assert a.n_states < 64                                 # some walls were drawn
+    uni = gridworld(3, start="uniform", goals=[(0, 0)])
+    np.testing.assert_allclose(uni.rho, np.r_[0.0, np.full(8, 1 / 8)], rtol=0, atol=1e-16)
+
+
+@pytest.mark.parametrize("kwargs, pattern", [
+    (dict(slip=1.5), "slip is 1.5"),
+    (dict(goals=[(5, 5)]), r"goals contains \(5, 5\), outside the 4x4 grid"),
+    (dict(goals=[]), "goals is empty"),
+    (dict(walls=[(0, 0)]), r"start cell \(0, 0\) is a wall"),
+    (dict(walls=[(3, 3)]), r"goals cell \(3, 3\) is a wall"),
+    (dict(wall_density=1.0), "wall_density is 1.0"),
+    (dict(start="middle"), "start is 'middle'"),
+    (dict(size=0), "size is 0"),
+])
+def test_gridworld_argument_errors(kwargs, pattern):
+    kwargs = {"size": 4, **kwargs}
+    with pytest.raises(ValueError, match=pattern):
+        gridworld(**kwargs)
+
+
+# ------------------------------------------------------------------ Gymnasium conversion
+class _FakeToyText:
+    """Stands in for a Gymnasium toy-text env: ``unwrapped.P[s][a] = [(p, s', r, terminated)]``.
+
+    A 2x2 slippery FrozenLake (F F / H G) built by FrozenLake's rule: the intended move and the two
+    perpendicular ones with probability 1/3 each (duplicates where moves hit the border), reward 1
+    on entering G, H and G terminal with self-loop rows [(1.0, s, 0, True)].
+    """
+
+    def __init__(self, slippery=True, with_isd=True):
+        moves = {0: (0, -1), 1: (1, 0), 2: (0, 1), 3: (-1, 0)}           # left, down, right, up
+        self.P = {}
+        for s in range(4):
+            row, col = divmod(s, 2)
+            self.P[s] = {}
+            for a in range(4):
+                if s in (2, 3):
+                    self.P[s][a] = [(1.0, s, 0.0, True)]
+                    continue
+                entries = []
+                for b in ([(a - 1) % 4, a, (a + 1) % 4] if slippery else [a]):
+                    dr, dc = moves[b]
+                    nr, nc = min(max(row + dr, 0), 1), min(max(col + dc, 0), 1)
+                    nxt = 2 * nr + nc
+                    entries.append((1.0 / 3 if slippery else 1.0, nxt, float(nxt == 3), nxt in (2, 3)))
+                self.P[s][a] = entries
+        if with_isd:
+            self.initial_state_distrib = np.array([1.0, 0.0, 0.0, 0.0])
+
+    @property
+    def unwrapped(self):
+        return self
+
+
+def test_from_gymnasium_merges_duplicates_and_makes_terminals_absorbing():
+    env = _FakeToyText()
+    mdp = from_gymnasium(env, gamma=0.9)
+    assert mdp.shape == (4, 4)
+    # state 0, action 0 (left): slips down (-> H=2), left (stay 0), up (stay 0)
+    np.testing.assert_allclose(mdp.P[0, 0], [2 / 3, 0, 1 / 3, 0], rtol=0, atol=1e-15)
+    # state 1, action 1 (down): slips right (stay 1), down (-> G=3), left (-> 0): reward 1/3
+    np.testing.assert_allclose(mdp.P[1, 1], [1 / 3, 1 / 3, 0, 1 / 3], rtol=0, atol=1e-15)
+    assert abs(mdp.r[1, 1] - 1 / 3) <= 1e-16
+    for t in (2, 3):                                     # terminal: absorbing, zero reward
+        np.testing.assert_array_equal(mdp.P[t, :, t], 1.0)
+        np.testing.assert_array_equal(mdp.r[t], 0.0)
+    np.testing.assert_array_equal(mdp.rho, [1, 0, 0, 0])
+
+
+def test_from_gymnasium_values_equal_episode_returns():
+    # deterministic 2x2 lake: right then down reaches G, reward 1 on the 2nd transition: J* = gamma
+    mdp = from_gymnasium(_FakeToyText(slippery=False), gamma=0.9)
+    assert abs(optimal_value(mdp, "lp").J_star - 0.9) <= 1e-9        # LP accuracy (HiGHS)
+    assert abs(optimal_value(mdp, "pi").J_star - 0.9) <= 1e-15
+
+
+def test_from_gymnasium_rho_precedence_and_errors():
+    no_isd = _FakeToyText(with_isd=False)
+    np.testing.assert_array_equal(from_gymnasium(no_isd).rho, np.full(4, 0.25))
+    np.testing.assert_array_equal(from_gymnasium(_FakeToyText(), rho=[0, 1, 0, 0]).rho, [0, 1, 0, 0])
+
+    class NoTable:
+        unwrapped = None
+    with pytest.raises(ValueError, match=r"env has no transition table env\.unwrapped\.P"):
+        from_gymnasium(NoTable())
+    env = _FakeToyText()
+    env.P[1][2] = [(1.0, 9, 0.0, False)]
+    with pytest.raises(ValueError, match=r"env\.unwrapped\.P\[1\]\[2\] has next_state 9"):
+        from_gymnasium(env)
+    env = _FakeToyText()
+    env.P[0][1] = [(0.5, 1, 0.0, False)]
+    with pytest.raises(MDPValidationError, match=r"P\[0, 1, :\] sums to 0\.5, expected 1"):
+        from_gymnasium(env)
+    env = _FakeToyText()
+    del env.P[3][3]
+    with pytest.raises(ValueError, match=r"env\.unwrapped\.P\[3\] has 3 actions, expected 4"):
+        from_gymnasium(env)
+
+
+def test_from_gymnasium_with_real_frozenlake():
+    gym = pytest.importorskip("gymnasium", reason="gymnasium is an optional extra (upg-theory[gym])")
+    env = gym.make("FrozenLake-v1", is_slippery=False)
+    mdp = from_gymnasium(env, gamma=0.9)
+    assert mdp.shape == (16, 4)
+    # the shortest safe path on the 4x4 map has 6 moves; reward 1 on the 6th transition (t = 5)
+    assert abs(optimal_value(mdp, "pi").J_star - 0.9 ** 5) <= 1e-12
+    slippery = from_gymnasium(gym.make("FrozenLake-v1", is_slippery=True), gamma=0.99)
+    # the value-iteration result widely reproduced for the slippery 4x4 map, V*(start) ~ 0.542
+    assert abs(optimal_value(slippery, "pi").J_star - 0.542) <= 1e-3
+    # CliffWalking: the optimal path along the cliff edge takes 13 steps of reward -1
+    cliff = from_gymnasium(gym.make("CliffWalking-v1" if "CliffWalking-v1" in gym.registry
+                                    else "CliffWalking-v0"), gamma=0.99)
+    assert abs(optimal_value(cliff, "pi").J_star + (1 - 0.99 ** 13) / 0.01) <= 1e-10

@@ -1,0 +1,779 @@
+r"""Exact first and second moments of the paper's policy-gradient estimators on a finite MDP.
+
+For one trajectory's estimate ``g`` this module returns the exact mean ``E[g]`` (a d-vector), the
+exact second moment ``E||g||^2``, the exact expected number of state-action pairs visited and the
+exact policy gradient ``G`` (eq. 5), so that bias, variance and the batch second moment of eq. (32)
+follow. Everything is obtained by linear solves (geometric horizons) or backward recursions in the
+number of steps remaining (fixed horizons); nothing is sampled and nothing is truncated. The
+derivation, line by line, is in ``docs/derivations.md``; the notation below follows it.
+
+Notation
+--------
+State-action pairs ``x = (s, a)`` are indexed ``s*A + a``. ``P`` is the (S*A, S) matrix of
+``P(s'|s,a)``, ``Pi`` the (S, S*A) matrix ``Pi[s, (s,a)] = pi(a|s)``, ``K = P Pi`` the pair kernel and
+``P_pi = Pi P`` the state kernel. For ``0 <= c < 1`` write ``N_c = (I - c P_pi)^{-1}`` (S x S) and
+``M_c = (I - c K)^{-1}`` (S*A x S*A). The push-through identity
+
+.. math:: K M_c = P N_c \Pi, \qquad M_c b = b + c\, P N_c \Pi b, \qquad
+          \mu_0^\top M_c = (\rho^\top N_c)\,\Pi
+
+moves every solve to the state level (S x S), where ``mu_0(s, a) = rho(s) pi(a|s)``.
+``psi_x = grad log pi(a|s)`` and ``r_x = r(s, a)``.
+
+Geometric horizons (alpha-UGPOMDP eq. 12, Alg. 6; UGPOMDP eq. 11 is alpha = 0)
+-------------------------------------------------------------------------------
+With ``beta = gamma^alpha``, ``p = gamma^(1-alpha)`` (so ``beta p = gamma``) and
+``c = p beta^2 = gamma^(1+alpha)``, the PGT form (23) and the memoryless horizon give, per start
+pair, ``R = r + C beta R'`` and ``g = psi R + C beta g'`` with ``C ~ Bern(p)``, hence
+
+.. math::
+    m_R = M_\gamma r = Q, \quad E[R^2] = M_c (r^2 + 2\gamma\, r\, K Q),
+    \quad E[gR] = M_c(\psi E[R^2] + \gamma\, r\, K m_g), \quad m_g = M_\gamma(\psi Q),
+
+.. math::
+    E\|g\|^2 = \mu_0^\top M_c\big(\|\psi\|^2 E[R^2] + 2\gamma\, r\, \psi\cdot(K m_g)
+               + 2c\, \psi\cdot(K\, E[gR])\big).
+
+The d-dimensional unknowns ``m_g`` and ``E[gR]`` only enter through the contractions
+``psi_x . (K m_g)(x)`` and ``psi_x . (K E[gR])(x)``; they are computed at the state level with two
+factorisations (``I - gamma P_pi`` and ``I - c P_pi``), and for tabular softmax policies (whose
+scores at different states are orthogonal) through the selected entries ``(P N_c)(x, s(x))`` only.
+
+Q-PGT family (alpha-QPGT eq. 13, Alg. 7; Q-PGT eq. 9 / Alg. 4 is alpha = 0; RPG is alpha = 1/2)
+-------------------------------------------------------------------------------------------------
+The pair at time ``H_1 - 1`` has law ``d_rho(s) pi(a|s)``; ``Q-hat`` from it has mean ``Q`` and second
+moment ``E[R^2]`` above, so ``E[g] = G`` (eq. 5) and
+``E||g||^2 = sum_x d_rho(s) pi(a|s) ||psi_x||^2 E[R^2](x) / (1 - gamma)^2``.
+
+Fixed horizons (GPOMDP eq. 7 = PGT eq. 8, REINFORCE eq. 6)
+-----------------------------------------------------------
+Backward recursions in the number of steps remaining ``n = 0, ..., H`` (no solves); REINFORCE needs
+the joint moments ``E[R^a]``, ``E[R^a Psi]``, ``E[R^a ||Psi||^2]`` (a = 0, 1, 2) of the discounted
+return ``R`` and the score sum ``Psi``. Their bias ``E[g] - G`` is returned (``Moments.bias``). For
+tabular policies the d-dimensional recursions are unrolled over lags, so that only S x S matrix
+products ``P_pi^k`` and ``T_L`` are propagated (``docs/derivations.md``, Section 4).
+
+Cost (dense, tabular, S*A = 1000): geometric horizons O(S^3) (milliseconds); fixed horizons
+O(H S^3) (about a second at H = 100). See ``benchmarks/bench_moments.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from tabular_mdps import FiniteMDP, LogLinearPolicy, SoftmaxPolicy, policy_gradient, resolvent
+from tabular_mdps.evaluation import check_compatible, state_kernel
+
+__all__ = [
+    "Moments",
+    "GeometricHorizon",
+    "geometric_horizon",
+    "alpha_ugpomdp_moments",
+    "alpha_qpgt_moments",
+    "gpomdp_moments",
+    "reinforce_moments",
+    "ugpomdp_moments",
+    "qpgt_moments",
+    "rpg_moments",
+    "pgt_moments",
+    "gpomdp_moments_by_horizon",
+    "reinforce_joint_moments",
+    "return_second_moment",
+]
+
+#: Entries of one dense work array (state rows x parameter columns) before the parameter
+#: columns are processed in chunks (2**22 float64 = 32 MiB).
+CHUNK_ENTRIES = 2 ** 22
+
+#: Up to this many states ``I - c P_pi`` is factored densely even for a sparse MDP: the exact
+#: moments need many columns of its inverse, which is dense, and dense LU solves with many
+#: right-hand sides are far faster than sparse triangular solves.
+DENSE_FACTOR_MAX_STATES = 4096
+
+
+# ----------------------------------------------------------------------------------- result type
+@dataclass(frozen=True)
+class Moments:
+    """Exact moments of one trajectory's gradient estimate ``g``.
+
+    Attributes
+    ----------
+    mean : ndarray, shape (d,)
+        ``E[g]``.
+    second_moment : float
+        ``E||g||^2`` of one trajectory's estimate.
+    expected_length : float
+        Expected number of state-action pairs visited (actions taken, rewards observed).
+    gradient : ndarray, shape (d,), optional
+        The exact policy gradient ``G = grad J`` (eq. 5), for :attr:`bias`.
+    """
+
+    mean: np.ndarray
+    second_moment: float
+    expected_length: float
+    gradient: np.ndarray | None = None
+
+    @property
+    def variance(self) -> float:
+        """``E||g - E g||^2 = E||g||^2 - ||E g||^2`` (rounding below 0 is clipped to 0)."""
+        return max(float(self.second_moment - self.mean @ self.mean), 0.0)
+
+    @property
+    def bias(self) -> np.ndarray:
+        """``E[g] - G``; zero (to rounding) for the unbiased estimators (Lemmas 1-2)."""
+        if self.gradient is None:
+            raise ValueError("gradient is None: these moments carry no exact gradient to compare with")
+        return self.mean - self.gradient
+
+    def batch_second_moment(self, m) -> float:
+        """Second moment of the average of ``m`` independent trajectories, eq. (32).
+
+        .. math:: E\\|\\tfrac1m \\textstyle\\sum_i g_i\\|^2 = \\|E g\\|^2 + \\mathrm{Var}(g)/m,
+
+        which equals ``(1 - 1/m) ||G||^2 + E||g||^2 / m`` when ``E g = G``.
+        """
+        if isinstance(m, bool) or not isinstance(m, numbers.Integral) or m < 1:
+            raise ValueError(f"m is {m!r}, expected an integer batch size >= 1")
+        mean_sq = float(self.mean @ self.mean)
+        return mean_sq + (float(self.second_moment) - mean_sq) / int(m)
+
+
+# -------------------------------------------------------------------------- horizon parameters
+@dataclass(frozen=True)
+class GeometricHorizon:
+    """Constants of the alpha-UPG horizon law (Section 3.2), computed without cancellation.
+
+    Attributes
+    ----------
+    beta : float
+        Reward discount ``gamma^alpha``.
+    p : float
+        Continuation probability ``gamma^(1-alpha)``; ``H - 1 ~ Geom(1 - p)``.
+    one_minus_p : float
+        ``1 - p`` as ``-expm1((1 - alpha) log gamma)``.
+    c : float
+        ``p beta^2 = gamma^(1+alpha)``, the scale of the second-moment resolvent.
+    """
+
+    beta: float
+    p: float
+    one_minus_p: float
+    c: float
+
+    @property
+    def expected_horizon(self) -> float:
+        """``E[H] = 1 / (1 - p)`` (Lemma 2)."""
+        return 1.0 / self.one_minus_p
+
+
+def _check_alpha(alpha) -> float:
+    if isinstance(alpha, bool):
+        raise ValueError(f"alpha is {alpha!r}, expected a number with 0 <= alpha < 1")
+    try:
+        a = float(alpha)
+    except (TypeError, ValueError):
+        raise ValueError(f"alpha is {alpha!r}, expected a number with 0 <= alpha < 1") from None
+    if not (0.0 <= a < 1.0):
+        raise ValueError(f"alpha is {a!r}, expected 0 <= alpha < 1")
+    return a
+
+
+def geometric_horizon(gamma: float, alpha: float = 0.0) -> GeometricHorizon:
+    """Horizon constants of alpha-UGPOMDP / alpha-QPGT (eqs. 12, 13; Algorithms 6, 7).
+
+    Parameters
+    ----------
+    gamma : float
+        Discount factor in [0, 1).
+    alpha : float
+        In [0, 1); ``alpha = 0`` gives ``beta = 1``, ``p = c = gamma`` exactly.
+
+    Returns
+    -------
+    GeometricHorizon
+    """
+    a = _check_alpha(alpha)
+    g = float(gamma)
+    if not (0.0 <= g < 1.0):
+        raise ValueError(f"gamma is {gamma!r}, expected 0 <= gamma < 1")
+    if g == 0.0:
+        # 0^0 = 1: with alpha = 0 the single reward is undiscounted; p = 0 since 1 - alpha > 0
+        return GeometricHorizon(beta=1.0 if a == 0.0 else 0.0, p=0.0, one_minus_p=1.0, c=0.0)
+    if a == 0.0:
+        # exactly the constants of UGPOMDP (11) and Q-PGT (9): beta = 1, p = c = gamma
+        return GeometricHorizon(beta=1.0, p=g, one_minus_p=1.0 - g, c=g)
+    beta = math.pow(g, a)
+    p = math.pow(g, 1.0 - a)
+    one_minus_p = -math.expm1((1.0 - a) * math.log(g))
+    return GeometricHorizon(beta=beta, p=p, one_minus_p=one_minus_p, c=g * beta)
+
+
+def _check_horizon(horizon, gamma: float) -> int:
+    if horizon is None:
+        return max(1, int(round(1.0 / (1.0 - gamma))))
+    if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral) or horizon < 1:
+        raise ValueError(f"horizon is {horizon!r}, expected an integer >= 1")
+    return int(horizon)
+
+
+# --------------------------------------------------------------------------- state-level model
+class _Model:
+    """The MDP and policy at the state level: ``P`` (S*A, S), ``P_pi`` and weighted kernels."""
+
+    def __init__(self, mdp: FiniteMDP, policy: LogLinearPolicy):
+        check_compatible(mdp, policy)
+        if np.iscomplexobj(policy.probs):
+            raise ValueError("policy has complex parameters; exact moments need real parameters")
+        self.S, self.A = mdp.n_states, mdp.n_actions
+        self.gamma = mdp.gamma
+        self.pi = np.asarray(policy.probs, dtype=np.float64)
+        self.r = np.asarray(mdp.r, dtype=np.float64)
+        self.rho = np.asarray(mdp.rho, dtype=np.float64)
+        self.sparse = mdp.is_sparse
+        self.P = mdp.P_matrix.tocsr() if self.sparse else np.asarray(mdp.P_matrix)
+        self.P3 = None if self.sparse else self.P.reshape(self.S, self.A, self.S)
+        self.P_pi = state_kernel(mdp, self.pi)
+        self.mu0 = self.rho[:, None] * self.pi
+
+    def state_mean(self, f: np.ndarray) -> np.ndarray:
+        """``(Pi f)(s) = sum_a pi(a|s) f(s, a)`` for f (S, A) -> (S,)."""
+        return np.einsum("sa,sa->s", self.pi, f)
+
+    def K(self, f: np.ndarray) -> np.ndarray:
+        """``(K f)(x) = sum_{s'} P(s'|x) sum_{a'} pi(a'|s') f(s', a')`` for f (S, A) -> (S, A)."""
+        return np.asarray(self.P @ self.state_mean(f)).reshape(self.S, self.A)
+
+    def weighted_kernel(self, w: np.ndarray):
+        """``Pi diag(w) P``: ``[s, s'] = sum_a pi(a|s) w(s, a) P(s'|s, a)`` (S, S), dense or CSR."""
+        pw = self.pi * w
+        if self.sparse:
+            rows = np.repeat(np.arange(self.S), self.A)
+            Pi_w = sp.csr_matrix((pw.ravel(), (rows, np.arange(self.S * self.A))),
+                                 shape=(self.S, self.S * self.A))
+            return (Pi_w @ self.P).tocsr()
+        return np.einsum("sa,sat->st", pw, self.P3)
+
+    def own_block_gather(self, j0: int, j1: int, X: np.ndarray) -> np.ndarray:
+        """``out[j, a, q] = sum_t P(t | s, a) X[t, j, q]`` with ``s = j0 + j``, for s in [j0, j1).
+
+        ``X`` has shape (S, j1 - j0, q): column block ``j`` belongs to state ``j0 + j``. This is the
+        "own state" part of ``P X`` that the tabular contractions need (cost ``nnz(P rows) * q``).
+        """
+        m, q = j1 - j0, X.shape[2]
+        if not self.sparse:
+            # batched (A, S) @ (S, q) products, one per state of the chunk
+            return np.matmul(self.P3[j0:j1], X.transpose(1, 0, 2))
+        sub = self.P[j0 * self.A:j1 * self.A]
+        counts = np.diff(sub.indptr)
+        rows = np.repeat(np.arange(m * self.A), counts)
+        vals = sub.data[:, None] * X[sub.indices, rows // self.A, :]
+        out = np.empty((m * self.A, q))
+        for k in range(q):
+            out[:, k] = np.bincount(rows, weights=vals[:, k], minlength=m * self.A)
+        return out.reshape(m, self.A, q)
+
+
+# ------------------------------------------------------------------------------ score algebra
+class _TabularScores:
+    """Score algebra of a tabular softmax policy, ``psi_{s,a} = e_{s,a} - pi(.|s)`` in block s.
+
+    Scores at different states are orthogonal, so every contraction only needs the own-state
+    block: the algorithms work with columns of S x S matrices, chunked by states ``[j0, j1)``.
+    """
+
+    def __init__(self, model: _Model, policy: SoftmaxPolicy):
+        self.model = model
+        self.policy = policy
+        S, A = model.S, model.A
+        pi = model.pi
+        # ||e_a - pi||^2 = 1 - 2 pi_a + ||pi||^2
+        self.sq_norms = 1.0 - 2.0 * pi + np.sum(pi * pi, axis=1, keepdims=True)
+        m = max(1, min(S, CHUNK_ENTRIES // max(1, S)))
+        self.chunks = [(j, min(S, j + m)) for j in range(0, S, m)]
+
+    def blocks(self, f: np.ndarray) -> np.ndarray:
+        """``score_sum(pi * f)`` as (S, A): row s is ``sum_a pi(a|s) f(s,a) psi_{s,a}`` (block s)."""
+        return np.asarray(self.policy.score_sum(self.model.pi * f)).reshape(self.model.S,
+                                                                             self.model.A)
+
+    def dot(self, v: np.ndarray) -> np.ndarray:
+        """``psi_{s,a} . v`` for a parameter vector v given as (..., S, A) -> (..., S, A)."""
+        return v - np.sum(self.model.pi * v, axis=-1, keepdims=True)
+
+
+class _DenseScores:
+    """Score algebra of a log-linear policy from its explicit scores (S, A, d).
+
+    Parameter columns are chunked in slices of at most ``CHUNK_ENTRIES / S`` columns.
+    """
+
+    def __init__(self, model: _Model, policy: LogLinearPolicy):
+        self.model = model
+        self.psi3 = np.asarray(policy.scores, dtype=np.float64)
+        self.d = self.psi3.shape[2]
+        self.psi = self.psi3.reshape(model.S * model.A, self.d)
+        self.sq_norms = np.einsum("sad,sad->sa", self.psi3, self.psi3)
+        m = max(1, min(self.d, CHUNK_ENTRIES // max(1, model.S)))
+        self.chunks = [(j, min(self.d, j + m)) for j in range(0, self.d, m)]
+
+    def init(self, f: np.ndarray, chunk) -> np.ndarray:
+        """``(Pi (psi f))(s) = sum_a pi(a|s) f(s,a) psi_{s,a}`` on the chunk's columns, (S, m)."""
+        j0, j1 = chunk
+        return np.einsum("sa,sad->sd", self.model.pi * f, self.psi3[:, :, j0:j1])
+
+    def contract(self, X: np.ndarray, chunk) -> np.ndarray:
+        """``psi_x . (P X)(x)`` over the chunk's columns, (S, A)."""
+        j0, j1 = chunk
+        PX = np.asarray(self.model.P @ X)
+        return np.einsum("xd,xd->x", PX, self.psi[:, j0:j1]).reshape(self.model.S, self.model.A)
+
+    def mean_vector(self, X: np.ndarray, chunk) -> np.ndarray:
+        return self.model.rho @ X
+
+
+def _scores(model: _Model, policy: LogLinearPolicy):
+    if isinstance(policy, SoftmaxPolicy):
+        return _TabularScores(model, policy)
+    return _DenseScores(model, policy)
+
+
+# ------------------------------------------------------------------------- geometric horizons
+def _return_moments(model: _Model, hz: GeometricHorizon, res_g, res_c):
+    """``V``, ``Q = M_gamma r``, ``E[R^2] = M_c (r^2 + 2 gamma r K Q)`` and ``w_c = mu_0^T M_c``."""
+    g, c = model.gamma, hz.c
+    V = res_g.solve(model.state_mean(model.r))
+    KQ = np.asarray(model.P @ V).reshape(model.S, model.A)          # K Q = P V
+    Q = model.r + g * KQ
+    f = model.r ** 2 + 2.0 * g * model.r * KQ
+    ER2 = f + c * np.asarray(model.P @ res_c.solve(model.state_mean(f))).reshape(model.S, model.A)
+    w_c = res_c.solve(model.rho, transpose=True)[:, None] * model.pi
+    return V, Q, ER2, w_c
+
+
+def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizon, res_g, res_c,
+                          same: bool, Q, ER2):
+    """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a tabular policy via selected entries.
+
+    With ``b1 = score_sum(pi Q)``, ``b2 = score_sum(pi E[R^2])`` and ``P_r = Pi diag(r) P``:
+    ``psi_x.(K m_g)(x) = (P N_gamma)(x, s) psi_x.b1`` and
+    ``psi_x.(K E[gR])(x) = (P N_c)(x, s) psi_x.b2 + gamma (P N_c P_r N_gamma)(x, s) psi_x.b1``,
+    ``s = s(x)``. The columns of ``N_gamma``, ``N_c`` are obtained by solves with unit right-hand
+    sides, in chunks of states.
+    """
+    S, A, g = model.S, model.A, model.gamma
+    P_r = model.weighted_kernel(model.r)
+    eta_g, eta_c, zeta = (np.empty((S, A)) for _ in range(3))
+    for j0, j1 in sc.chunks:
+        m = j1 - j0
+        E = np.zeros((S, m))
+        E[np.arange(j0, j1), np.arange(m)] = 1.0
+        Ng = res_g.solve(E)
+        Nc = Ng if same else res_c.solve(E)
+        W = res_c.solve(np.asarray(P_r @ Ng))
+        stacked = np.stack([Ng, Nc, W], axis=2)                        # (S, m, 3)
+        sel = model.own_block_gather(j0, j1, stacked)                  # (m, A, 3)
+        eta_g[j0:j1], eta_c[j0:j1], zeta[j0:j1] = sel[..., 0], sel[..., 1], sel[..., 2]
+    k1 = sc.dot(sc.blocks(Q))
+    k2 = sc.dot(sc.blocks(ER2))
+    return eta_g * k1, eta_c * k2 + g * zeta * k1
+
+
+def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, res_g, res_c,
+                        same: bool, Q, ER2):
+    """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a log-linear policy (d right-hand sides).
+
+    ``K m_g = P X_1`` with ``X_1 = N_gamma Pi(psi Q)`` and ``K E[gR] = P X_2`` with
+    ``X_2 = N_c (Pi(psi E[R^2]) + gamma P_r X_1)``; parameter columns in chunks.
+    """
+    P_r = model.weighted_kernel(model.r)
+    kg = np.zeros((model.S, model.A))
+    ky = np.zeros((model.S, model.A))
+    for chunk in sc.chunks:
+        X1 = res_g.solve(sc.init(Q, chunk))
+        X2 = res_c.solve(sc.init(ER2, chunk) + model.gamma * np.asarray(P_r @ X1))
+        kg += sc.contract(X1, chunk)
+        ky += sc.contract(X2, chunk)
+    return kg, ky
+
+
+def _factor(model: _Model, c: float):
+    """Factor ``I - c P_pi`` (dense LU up to DENSE_FACTOR_MAX_STATES states, else SuperLU)."""
+    P_pi = model.P_pi
+    if sp.issparse(P_pi) and model.S <= DENSE_FACTOR_MAX_STATES:
+        P_pi = P_pi.toarray()
+    return resolvent(P_pi, c)
+
+
+def _geometric_setup(mdp: FiniteMDP, policy: LogLinearPolicy, alpha):
+    hz = geometric_horizon(mdp.gamma, alpha)
+    model = _Model(mdp, policy)
+    res_g = _factor(model, model.gamma)
+    same = hz.c == model.gamma                      # alpha = 0 (or gamma = 0): one factorisation
+    res_c = res_g if same else _factor(model, hz.c)
+    return hz, model, res_g, res_c, same
+
+
+def alpha_ugpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float = 0.0) -> Moments:
+    r"""Exact moments of alpha-UGPOMDP, eq. (12) / Algorithm 6 (UGPOMDP, eq. (11), for alpha = 0).
+
+    ``H - 1 ~ Geom(1 - gamma^(1-alpha))`` and ``g = sum_{t<H} gamma^(alpha t) r_t v_t``.
+
+    .. math::
+        E\|g\|^2 = \sum_x w_c(x)\big(\|\psi_x\|^2 E[R^2](x) + 2\gamma r_x\, \psi_x\cdot(K m_g)(x)
+                    + 2c\, \psi_x\cdot(K E[gR])(x)\big),\quad w_c^\top = \mu_0^\top (I - cK)^{-1},
+
+    with ``c = gamma^(1+alpha)``; see the module docstring and ``docs/derivations.md`` (Section 2).
+    Two factorisations of size S (one when alpha = 0).
+
+    Parameters
+    ----------
+    mdp : FiniteMDP
+        Dense or sparse.
+    policy : SoftmaxPolicy or LogLinearPolicy
+    alpha : float
+        In [0, 1).
+
+    Returns
+    -------
+    Moments
+        ``mean`` equals ``G`` (Lemmas 1 and 2), ``expected_length = 1 / (1 - gamma^(1-alpha))``.
+    """
+    hz, model, res_g, res_c, same = _geometric_setup(mdp, policy, alpha)
+    V, Q, ER2, w_c = _return_moments(model, hz, res_g, res_c)
+    sc = _scores(model, policy)
+    contractions = _contractions_tabular if isinstance(sc, _TabularScores) else _contractions_dense
+    kg, ky = contractions(model, sc, hz, res_g, res_c, same, Q, ER2)
+    b = sc.sq_norms * ER2 + 2.0 * model.gamma * model.r * kg + 2.0 * hz.c * ky
+    second = float(np.sum(w_c * b))
+    # E[g] = mu_0^T M_gamma (psi Q) = score_sum(w_gamma Q), w_gamma^T = mu_0^T M_gamma
+    w_g = res_g.solve(model.rho, transpose=True)[:, None] * model.pi
+    mean = np.asarray(policy.score_sum(w_g * Q), dtype=np.float64)
+    return Moments(mean=mean, second_moment=second, expected_length=hz.expected_horizon,
+                   gradient=policy_gradient(mdp, policy))
+
+
+def alpha_qpgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float = 0.0) -> Moments:
+    r"""Exact moments of alpha-QPGT, eq. (13) / Algorithm 7 (Q-PGT, eq. (9) / Alg. 4, at alpha = 0).
+
+    ``H_1 - 1 ~ Geom(1 - gamma)`` selects the pair ``x = (s_{H_1-1}, a_{H_1-1}) ~ d_rho(s) pi(a|s)``;
+    ``Q-hat = sum_{t<H_2} gamma^(alpha t) r_t`` from x with ``H_2 - 1 ~ Geom(1 - gamma^(1-alpha))``;
+    ``g = Q-hat psi_x / (1 - gamma)``.
+
+    .. math::
+        E[g] = \frac{1}{1-\gamma}\sum_x d_\rho(s)\pi(a|s) Q(x)\psi_x = G, \qquad
+        E\|g\|^2 = \frac{1}{(1-\gamma)^2}\sum_x d_\rho(s)\pi(a|s)\|\psi_x\|^2 E[\hat Q^2](x),
+
+    with ``E[Q-hat^2] = (I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)``.
+
+    Returns
+    -------
+    Moments
+        ``expected_length = 1/(1 - gamma) + 1/(1 - gamma^(1-alpha)) - 1`` (pairs visited in both
+        phases; the pair at ``H_1 - 1`` is shared).
+    """
+    hz, model, res_g, res_c, same = _geometric_setup(mdp, policy, alpha)
+    V, Q, ER2, _ = _return_moments(model, hz, res_g, res_c)
+    g = model.gamma
+    occ = (1.0 - g) * res_g.solve(model.rho, transpose=True)[:, None] * model.pi   # d_rho(s) pi(a|s)
+    sq = _scores(model, policy).sq_norms                                          # ||psi_x||^2
+    second = float(np.sum(occ * sq * ER2)) / (1.0 - g) ** 2
+    mean = np.asarray(policy.score_sum(occ * Q), dtype=np.float64) / (1.0 - g)
+    length = 1.0 / (1.0 - g) + hz.expected_horizon - 1.0
+    return Moments(mean=mean, second_moment=second, expected_length=length,
+                   gradient=policy_gradient(mdp, policy))
+
+
+def ugpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy) -> Moments:
+    """UGPOMDP, eq. (11) / Algorithm 2: :func:`alpha_ugpomdp_moments` with alpha = 0 (Lemma 1)."""
+    return alpha_ugpomdp_moments(mdp, policy, 0.0)
+
+
+def qpgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy) -> Moments:
+    """Q-PGT, eq. (9) / Algorithm 4: :func:`alpha_qpgt_moments` with alpha = 0."""
+    return alpha_qpgt_moments(mdp, policy, 0.0)
+
+
+def rpg_moments(mdp: FiniteMDP, policy: LogLinearPolicy) -> Moments:
+    """RPG [61, Alg. 3]: :func:`alpha_qpgt_moments` with alpha = 1/2 (Section 3.2)."""
+    return alpha_qpgt_moments(mdp, policy, 0.5)
+
+
+def return_second_moment(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float = 0.0) -> np.ndarray:
+    r"""``E[R^2 | s_0, a_0]`` (S, A) of the random-horizon return ``R = sum_{t<H} gamma^(alpha t) r_t``.
+
+    This is ``E[Q-hat^2]`` of Algorithms 4 and 7:
+    ``(I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)``.
+    """
+    hz, model, res_g, res_c, _ = _geometric_setup(mdp, policy, alpha)
+    return _return_moments(model, hz, res_g, res_c)[2]
+
+
+# ----------------------------------------------------------------------------- fixed horizons
+def _check_discount(discount, gamma: float) -> float:
+    if discount is None:
+        return gamma
+    d = float(discount)
+    if not (0.0 <= d <= 1.0):
+        raise ValueError(f"discount is {discount!r}, expected 0 <= discount <= 1")
+    return d
+
+
+def _return_tables(model: _Model, delta: float, H: int):
+    """``E[R^(n)]`` and ``E[(R^(n))^2]`` for n = 0..H, each (H+1, S, A) (steps remaining n)."""
+    S, A = model.S, model.A
+    m1 = np.zeros((H + 1, S, A))
+    m2 = np.zeros((H + 1, S, A))
+    r = model.r
+    for n in range(1, H + 1):
+        Km1 = model.K(m1[n - 1])
+        m1[n] = r + delta * Km1
+        m2[n] = r * r + 2.0 * delta * r * Km1 + delta ** 2 * model.K(m2[n - 1])
+    return m1, m2
+
+
+def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coef: float):
+    """Contractions of the fixed-horizon recursions, for n = 0..H (H + 1 = len(src1)).
+
+    With ``B(f) = Pi(psi f)`` (S x d), ``X_1^(0) = X_2^(0) = 0`` and, for n >= 1,
+    ``X_1^(n) = B(src1[n]) + delta P_pi X_1^(n-1)``,
+    ``X_2^(n) = B(src2[n]) + coef delta P_r X_1^(n-1) + delta^2 P_pi X_2^(n-1)``, returns
+    ``k1[n] = psi . (P X_1^(n))``, ``k2[n] = psi . (P X_2^(n))`` (each (H+1, S, A)) and
+    ``rho^T X_1^(n)``, ``rho^T X_2^(n)`` (each (H+1, d)). GPOMDP has coef = 1
+    (X_1 = Pi m_g, X_2 = Pi E[gR]); REINFORCE coef = 2 (X_1 = Pi E[R Psi], X_2 = Pi E[R^2 Psi]).
+    """
+    if isinstance(sc, _TabularScores):
+        return _fixed_horizon_contractions_tabular(model, sc, delta, src1, src2, coef)
+    H = len(src1) - 1
+    S, A = model.S, model.A
+    P_pi = model.P_pi
+    P_r = model.weighted_kernel(model.r)
+    k1 = np.zeros((H + 1, S, A))
+    k2 = np.zeros((H + 1, S, A))
+    means1, means2 = [], []
+    for chunk in sc.chunks:
+        X1 = np.zeros_like(sc.init(src1[0], chunk))
+        X2 = np.zeros_like(X1)
+        mc1 = np.zeros((H + 1, X1.shape[1]))
+        mc2 = np.zeros((H + 1, X1.shape[1]))
+        for n in range(1, H + 1):
+            X2 = (sc.init(src2[n], chunk) + coef * delta * np.asarray(P_r @ X1)
+                  + delta ** 2 * np.asarray(P_pi @ X2))
+            X1 = sc.init(src1[n], chunk) + delta * np.asarray(P_pi @ X1)
+            k1[n] += sc.contract(X1, chunk)
+            k2[n] += sc.contract(X2, chunk)
+            mc1[n] = sc.mean_vector(X1, chunk)
+            mc2[n] = sc.mean_vector(X2, chunk)
+        means1.append(mc1)
+        means2.append(mc2)
+    return k1, k2, np.concatenate(means1, axis=1), np.concatenate(means2, axis=1)
+
+
+def _fixed_horizon_contractions_tabular(model: _Model, sc: "_TabularScores", delta: float, src1,
+                                        src2, coef: float):
+    """Tabular form of :func:`_fixed_horizon_contractions`, by lags (docs/derivations.md, 4).
+
+    Unrolling the recursions, with ``kt_i[m] = psi_x . score_sum(pi src_i[m])``,
+    ``e_k(x) = (P P_pi^k)(x, s(x))`` and ``f_L(x) = (P T_L)(x, s(x))``,
+    ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j = delta^2 P_pi T_(L-1) + delta^L P_r P_pi^L``:
+
+    ``k1[n] = sum_{k<n} delta^k e_k kt_1[n-k]``,
+    ``k2[n] = sum_{k<n} delta^(2k) e_k kt_2[n-k] + coef delta sum_{L<=n-2} f_L kt_1[n-1-L]``.
+
+    Only S x S matrix products (columns chunked by states): ``3 S^3`` flops per step instead of
+    ``3 S^2 d``.
+    """
+    H = len(src1) - 1
+    S, A = model.S, model.A
+    P_pi = model.P_pi
+    P_r = model.weighted_kernel(model.r)
+    e = np.zeros((H, S, A))
+    f = np.zeros((H, S, A))
+    for j0, j1 in sc.chunks:
+        m = j1 - j0
+        E = np.zeros((S, m))
+        E[np.arange(j0, j1), np.arange(m)] = 1.0        # columns of P_pi^0
+        T = np.asarray(P_r @ E)                          # T_0 = P_r
+        for k in range(H):
+            sel = model.own_block_gather(j0, j1, np.stack([E, T], axis=2))
+            e[k, j0:j1], f[k, j0:j1] = sel[..., 0], sel[..., 1]
+            if k + 1 < H:
+                E = np.asarray(P_pi @ E)
+                T = delta ** 2 * np.asarray(P_pi @ T) + delta ** (k + 1) * np.asarray(P_r @ E)
+    kt1 = np.stack([sc.dot(sc.blocks(s)) for s in src1])
+    kt2 = np.stack([sc.dot(sc.blocks(s)) for s in src2])
+    k1 = np.zeros((H + 1, S, A))
+    k2 = np.zeros((H + 1, S, A))
+    for k in range(H):
+        # n runs over k+1..H; kt index n-k runs over 1..H-k
+        k1[k + 1:] += delta ** k * e[k] * kt1[1:H + 1 - k]
+        k2[k + 1:] += delta ** (2 * k) * e[k] * kt2[1:H + 1 - k]
+        if k + 2 <= H:
+            # L = k: n runs over k+2..H; kt1 index n-1-L runs over 1..H-1-k
+            k2[k + 2:] += coef * delta * f[k] * kt1[1:H - k]
+    # means: rho^T X_1^(n) = sum_{k<n} delta^k nu_k B(src1[n-k]) and
+    # rho^T X_2^(n) = sum_{k<n} delta^(2k) nu_k B(src2[n-k]) + coef delta sum_{L<=n-2} tau_L B(src1[n-1-L])
+    # with rows nu_k = rho^T P_pi^k and tau_L = rho^T T_L = delta tau_(L-1) P_pi + delta^(2L) nu_L P_r
+    # (T_L unrolled from the right); B(f) rows are disjoint parameter blocks, so
+    # w^T B(f) = (w[:, None] * blocks(f)) flattened.
+    left = (lambda x, M: np.asarray(M.T @ x)) if sp.issparse(P_pi) else (lambda x, M: x @ M)
+    nu = np.zeros((H, S))
+    tau = np.zeros((H, S))
+    row = model.rho.copy()
+    for k in range(H):
+        nu[k] = row
+        tau[k] = (delta * left(tau[k - 1], P_pi) if k else 0.0) + delta ** (2 * k) * left(row, P_r)
+        row = left(row, P_pi)
+    b1 = np.stack([sc.blocks(s) for s in src1])          # (H+1, S, A)
+    b2 = np.stack([sc.blocks(s) for s in src2])
+    means1 = np.zeros((H + 1, S, A))
+    means2 = np.zeros((H + 1, S, A))
+    for k in range(H):
+        means1[k + 1:] += delta ** k * nu[k][None, :, None] * b1[1:H + 1 - k]
+        means2[k + 1:] += delta ** (2 * k) * nu[k][None, :, None] * b2[1:H + 1 - k]
+        if k + 2 <= H:
+            means2[k + 2:] += coef * delta * tau[k][None, :, None] * b1[1:H - k]
+    return k1, k2, means1.reshape(H + 1, S * A), means2.reshape(H + 1, S * A)
+
+
+def _gpomdp_tables(model: _Model, sc, delta: float, H: int):
+    """Per-horizon exact mean (H+1, d) and second moment (H+1,) of GPOMDP with discount delta."""
+    S, A = model.S, model.A
+    m1, m2 = _return_tables(model, delta, H)
+    k1, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0)
+    Z = np.zeros((S, A))
+    second = np.zeros(H + 1)
+    r = model.r
+    for n in range(1, H + 1):
+        Z = (sc.sq_norms * m2[n] + 2.0 * delta * r * k1[n - 1] + 2.0 * delta ** 2 * k2[n - 1]
+             + delta ** 2 * model.K(Z))
+        second[n] = float(np.sum(model.mu0 * Z))
+    return means, second
+
+
+def gpomdp_moments_by_horizon(mdp: FiniteMDP, policy: LogLinearPolicy, max_horizon: int,
+                              discount: float | None = None):
+    r"""Exact mean and second moment of GPOMDP (eq. 7) for every horizon ``H = 0, ..., max_horizon``.
+
+    Backward recursion in the number of steps remaining ``n`` (``docs/derivations.md``, Section 4):
+    ``R = r + delta R'``, ``g = psi R + delta g'`` with deterministic continuation.
+
+    Parameters
+    ----------
+    mdp, policy
+    max_horizon : int
+        Largest horizon (>= 1).
+    discount : float, optional
+        Reward discount ``delta`` in [0, 1] (default ``mdp.gamma``); ``delta = gamma^alpha`` gives
+        alpha-UGPOMDP conditioned on ``H`` (eq. 12 with a fixed horizon); ``delta = 1`` UGPOMDP.
+
+    Returns
+    -------
+    means : ndarray, shape (max_horizon + 1, d)
+    second_moments : ndarray, shape (max_horizon + 1,)
+    """
+    model = _Model(mdp, policy)
+    H = _check_horizon(max_horizon, mdp.gamma)
+    delta = _check_discount(discount, mdp.gamma)
+    return _gpomdp_tables(model, _scores(model, policy), delta, H)
+
+
+def gpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None = None) -> Moments:
+    r"""Exact moments of GPOMDP (eq. 7) = PGT (eq. 8) with a fixed horizon ``H``.
+
+    .. math:: g = \sum_{t<H}\gamma^t r_t \sum_{t'\le t}\psi_{t'}
+              = \sum_{t<H}\psi_t \sum_{t'=t}^{H-1}\gamma^{t'} r_{t'}.
+
+    Biased by truncation: ``||E g - G|| <= r_max G gamma^H (sqrt(H+1)/(1-gamma)
+    + gamma/(2 sqrt(H+1) (1-gamma)^2))`` with ``G^2 = max_s E||psi||^2`` (``docs/derivations.md``,
+    Section 5).
+
+    Parameters
+    ----------
+    horizon : int, optional
+        ``H >= 1``; default ``round(1 / (1 - gamma))``.
+
+    Returns
+    -------
+    Moments
+        ``expected_length = H``; ``gradient`` is the exact ``G`` so ``bias`` is the truncation bias.
+    """
+    model = _Model(mdp, policy)
+    H = _check_horizon(horizon, mdp.gamma)
+    means, second = _gpomdp_tables(model, _scores(model, policy), model.gamma, H)
+    return Moments(mean=means[H], second_moment=float(second[H]), expected_length=float(H),
+                   gradient=policy_gradient(mdp, policy))
+
+
+def pgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None = None) -> Moments:
+    """PGT, eq. (8): identical, trajectory by trajectory, to GPOMDP (7); see :func:`gpomdp_moments`."""
+    return gpomdp_moments(mdp, policy, horizon)
+
+
+def _reinforce_tables(model: _Model, sc, H: int):
+    """Joint moments of (R, Psi) with n = H steps remaining, averaged over ``mu_0``.
+
+    Returns ``ER[a]``, ``ERPsi[a]`` (d,), ``ERPsi2[a]`` for a = 0, 1, 2.
+    """
+    S, A, g = model.S, model.A, model.gamma
+    r = model.r
+    A1, A2 = _return_tables(model, g, H)            # E[R], E[R^2] per pair
+    # beta_0 = Pi E[Psi] = 0 for every n (sum_a pi(a|s) psi_{s,a} = 0), so its terms vanish;
+    # beta_1 = Pi E[R Psi] and beta_2 = Pi E[R^2 Psi] follow the GPOMDP pattern with coef = 2
+    k1, k2, mean1, mean2 = _fixed_horizon_contractions(model, sc, g, A1, A2, 2.0)
+    sq = sc.sq_norms
+    C0 = np.zeros((S, A))
+    C1 = np.zeros((S, A))
+    C2 = np.zeros((S, A))
+    for n in range(1, H + 1):
+        KC0, KC1, KC2 = model.K(C0), model.K(C1), model.K(C2)
+        C2 = (sq * A2[n] + 4.0 * g * r * k1[n - 1] + 2.0 * g * g * k2[n - 1]
+              + r * r * KC0 + 2.0 * g * r * KC1 + g * g * KC2)
+        C1 = sq * A1[n] + 2.0 * g * k1[n - 1] + r * KC0 + g * KC1
+        C0 = sq + KC0
+    mu0 = model.mu0
+    d = mean1.shape[1]
+    return {
+        "ER": np.array([1.0, np.sum(mu0 * A1[H]), np.sum(mu0 * A2[H])]),
+        "ERPsi": np.stack([np.zeros(d), mean1[H], mean2[H]]),
+        "ERPsi2": np.array([np.sum(mu0 * C0), np.sum(mu0 * C1), np.sum(mu0 * C2)]),
+    }
+
+
+def reinforce_joint_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None = None):
+    r"""Joint moments of the discounted return ``R = sum_{t<H} gamma^t r_t`` and ``Psi = sum_{t<H} psi_t``.
+
+    Returns
+    -------
+    dict
+        ``"ER"``: (3,) ``E[R^a]``; ``"ERPsi"``: (3, d) ``E[R^a Psi]``; ``"ERPsi2"``: (3,)
+        ``E[R^a ||Psi||^2]``, for a = 0, 1, 2 (``E[Psi] = 0``). REINFORCE (eq. 6) is ``g = R Psi``:
+        ``E g = E[R Psi]`` and ``E||g||^2 = E[R^2 ||Psi||^2]``.
+    """
+    model = _Model(mdp, policy)
+    H = _check_horizon(horizon, mdp.gamma)
+    return _reinforce_tables(model, _scores(model, policy), H)
+
+
+def reinforce_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None = None) -> Moments:
+    r"""Exact moments of REINFORCE (eq. 6) with a fixed horizon ``H``: ``g = R Psi``.
+
+    .. math:: E[g] = E[R\Psi], \qquad E\|g\|^2 = E[R^2\|\Psi\|^2],
+
+    from the joint backward recursion of :func:`reinforce_joint_moments`. The mean equals GPOMDP's
+    (future scores have zero conditional mean), so the truncation bias is the same.
+
+    Returns
+    -------
+    Moments
+        ``expected_length = H``; ``gradient`` is the exact ``G``.
+    """
+    model = _Model(mdp, policy)
+    H = _check_horizon(horizon, mdp.gamma)
+    jm = _reinforce_tables(model, _scores(model, policy), H)
+    return Moments(mean=jm["ERPsi"][1], second_moment=float(jm["ERPsi2"][2]),
+                   expected_length=float(H), gradient=policy_gradient(mdp, policy))
