@@ -1,0 +1,617 @@
+r"""The paper's policy-gradient estimators as objects: sampling, streaming Monte Carlo, exact moments.
+
+Registry names (:func:`make`):
+
+============== ======================================================== ===========================
+name           estimator                                                horizon(s)
+============== ======================================================== ===========================
+reinforce      eq. (6)                                                  fixed ``horizon`` H
+gpomdp         eq. (7)                                                  fixed ``horizon`` H
+pgt            eq. (8) (identical to (7) trajectory by trajectory)      fixed ``horizon`` H
+ugpomdp        eq. (11), Algorithms 2/3                                 H-1 ~ Geom(1-gamma)
+alpha_ugpomdp  eq. (12), Algorithm 6, rewards weighted gamma^(alpha t)  H-1 ~ Geom(1-gamma^(1-alpha))
+qpgt           eq. (9), Algorithm 4                                     H1-1, H2-1 ~ Geom(1-gamma)
+alpha_qpgt     eq. (13), Algorithm 7                                    H1-1 ~ Geom(1-gamma),
+                                                                        H2-1 ~ Geom(1-gamma^(1-alpha))
+rpg            alpha_qpgt with alpha = 1/2 (RPG)                        as alpha_qpgt
+============== ======================================================== ===========================
+
+The fixed horizon defaults to ``round(1 / (1 - gamma))`` (the paper's effective horizon, Appendix
+H.1), resolved when the MDP is known; ``alpha`` defaults to 1/2 for the ``alpha_*`` names and must
+lie in [0, 1) (``alpha = 0`` reproduces ugpomdp / qpgt exactly).
+
+Every estimator has ``.sample`` (all estimates, ``(n, d)``), ``.monte_carlo`` (streaming mean and
+second moment with standard errors, memory independent of ``n``), ``.moments`` (exact, from
+:mod:`upg_theory.exact_moments`) and ``.batch(m)`` (the average of ``m`` trajectories, eq. 32).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Callable, Iterator
+
+import numpy as np
+import scipy.sparse as sp
+
+from tabular_mdps import SoftmaxPolicy
+
+from .sampling import (BLOCK_SIZE, FixedHorizon, GeometricHorizon, Path, TrajectoryRule,
+                       TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation)
+
+__all__ = [
+    "Sample", "MonteCarlo", "Simulation", "Estimator", "TrajectoryEstimator", "BatchEstimator",
+    "make", "register", "available", "batch", "default_horizon", "grads_from_weights",
+]
+
+
+# ----------------------------------------------------------------------------- results
+@dataclass(frozen=True, eq=False)
+class Sample:
+    """``n`` independent estimates: ``grads`` (n, d) and ``lengths`` (n,) (state-action pairs visited)."""
+
+    grads: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.grads.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarlo:
+    """Streaming Monte Carlo summary of ``n`` independent estimates ``g_i``.
+
+    Attributes
+    ----------
+    mean, mean_se : ndarray (d,)
+        Sample mean of ``g`` and its standard error ``sqrt(s^2 / n)`` per coordinate.
+    second_moment, second_moment_se : float
+        Sample mean of ``||g_i||^2`` (estimates ``E||g||^2``) and its standard error.
+    mean_length, mean_length_se : float
+        Sample mean of the trajectory length and its standard error.
+    n : int
+    variance : float
+        Unbiased estimate of ``E||g - E g||^2`` (trace of the sample covariance).
+    second_moment_skewness : float
+        Sample skewness of ``||g_i||^2``; large values warn that the normal approximation of
+        ``second_moment`` needs a large ``n`` (see :mod:`upg_theory.statistics`).
+    """
+
+    mean: np.ndarray
+    mean_se: np.ndarray
+    second_moment: float
+    second_moment_se: float
+    mean_length: float
+    mean_length_se: float
+    n: int
+    variance: float = math.nan
+    second_moment_skewness: float = math.nan
+
+    @classmethod
+    def from_sample(cls, sample: Sample, block_size: int = BLOCK_SIZE) -> "MonteCarlo":
+        """The summary of a :class:`Sample`, accumulated in blocks of ``block_size`` rows.
+
+        With the default block size this is bitwise equal to ``monte_carlo`` on the same seed.
+        """
+        acc = _Merger()
+        g = np.asarray(sample.grads, dtype=np.float64)
+        L = np.asarray(sample.lengths)
+        for b0 in range(0, g.shape[0], block_size):
+            acc.push(_block_stats(g[b0:b0 + block_size], L[b0:b0 + block_size]))
+        return acc.result()
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """A sample with its horizons and (optionally) recorded paths, for checking the engine."""
+
+    sample: Sample
+    horizons: np.ndarray
+    paths: list[Path] | None = None
+
+
+# ----------------------------------------------------------------------------- streaming moments
+@dataclass
+class _Stats:
+    """Count, means and central moment sums (M2, M3) of one group of estimates."""
+
+    n: int
+    mean_g: np.ndarray
+    m2_g: np.ndarray
+    mean_x: float
+    m2_x: float
+    m3_x: float
+    mean_l: float
+    m2_l: float
+
+
+def _block_stats(g, lengths) -> _Stats:
+    """Two-pass moments of one block (dense (nb, d) array or CSR matrix)."""
+    nb = g.shape[0]
+    L = np.asarray(lengths, dtype=np.float64)
+    if sp.issparse(g):
+        g = sp.csr_matrix(g)
+        g2 = g.multiply(g)
+        x = np.asarray(g2.sum(axis=1)).ravel()
+        s1 = np.asarray(g.sum(axis=0)).ravel()
+        mean_g = s1 / nb
+        # one pass for sparse rows (most coordinates are 0 in most rows): clip rounding below 0
+        m2_g = np.maximum(np.asarray(g2.sum(axis=0)).ravel() - s1 * mean_g, 0.0)
+    else:
+        x = np.einsum("ij,ij->i", g, g)
+        mean_g = g.mean(axis=0)
+        dev = g - mean_g
+        m2_g = np.einsum("ij,ij->j", dev, dev)
+    mean_x = float(x.mean())
+    dx = x - mean_x
+    dx2 = dx * dx
+    mean_l = float(L.mean())
+    dl = L - mean_l
+    # numpy reductions and einsum, not BLAS dot products: their rounding does not depend on the
+    # alignment of the block in memory, so results are bitwise reproducible across chunkings
+    return _Stats(n=nb, mean_g=mean_g, m2_g=m2_g, mean_x=mean_x, m2_x=float(dx2.sum()),
+                  m3_x=float(np.sum(dx2 * dx)), mean_l=mean_l, m2_l=float(np.sum(dl * dl)))
+
+
+def _merge(a: _Stats, b: _Stats) -> _Stats:
+    """Chan et al.'s pairwise update of means and central moments (M2; M3 for ||g||^2)."""
+    n = a.n + b.n
+    fa, fb = a.n / n, b.n / n
+    dg = b.mean_g - a.mean_g
+    dx = b.mean_x - a.mean_x
+    dl = b.mean_l - a.mean_l
+    m3 = (a.m3_x + b.m3_x + dx**3 * a.n * fb * (fa - fb)
+          + 3.0 * dx * (fa * b.m2_x - fb * a.m2_x))
+    return _Stats(n=n, mean_g=a.mean_g + dg * fb, m2_g=a.m2_g + b.m2_g + dg * dg * (a.n * fb),
+                  mean_x=a.mean_x + dx * fb, m2_x=a.m2_x + b.m2_x + dx * dx * (a.n * fb), m3_x=m3,
+                  mean_l=a.mean_l + dl * fb, m2_l=a.m2_l + b.m2_l + dl * dl * (a.n * fb))
+
+
+class _Merger:
+    """Pairwise (binary-counter) merging of block statistics, in block order.
+
+    The merge tree depends only on the sequence of blocks, so the result is bitwise independent of
+    how blocks were grouped for computation; rounding grows like log(number of blocks).
+    """
+
+    def __init__(self):
+        self._stack: list[tuple[int, _Stats]] = []
+
+    def push(self, s: _Stats) -> None:
+        level = 0
+        while self._stack and self._stack[-1][0] == level:
+            _, top = self._stack.pop()
+            s = _merge(top, s)
+            level += 1
+        self._stack.append((level, s))
+
+    def result(self) -> MonteCarlo:
+        if not self._stack:
+            raise ValueError("no estimates to summarise")
+        s = self._stack[-1][1]
+        for _, t in reversed(self._stack[:-1]):
+            s = _merge(t, s)
+        n = s.n
+        if n > 1:
+            var_g = s.m2_g / (n - 1)
+            var_x = s.m2_x / (n - 1)
+            var_l = s.m2_l / (n - 1)
+            mean_se = np.sqrt(var_g / n)
+            x_se = math.sqrt(var_x / n)
+            l_se = math.sqrt(var_l / n)
+            variance = float(var_g.sum())
+            skew = (math.sqrt(n) * s.m3_x / s.m2_x**1.5) if s.m2_x > 0 else 0.0
+        else:
+            mean_se = np.full_like(s.mean_g, np.nan)
+            x_se = l_se = variance = skew = math.nan
+        return MonteCarlo(mean=s.mean_g, mean_se=mean_se, second_moment=s.mean_x,
+                          second_moment_se=x_se, mean_length=s.mean_l, mean_length_se=l_se, n=n,
+                          variance=variance, second_moment_skewness=skew)
+
+
+# ----------------------------------------------------------------------------- scores
+def grads_from_weights(policy, W):
+    r"""Gradient estimates :math:`g_i = \sum_{s,a} W_i(s,a)\nabla\log\pi(a|s)` of a block of trajectories.
+
+    Parameters
+    ----------
+    policy : SoftmaxPolicy or LogLinearPolicy
+    W : ndarray (nb, S, A) or CSR matrix (nb, S*A)
+
+    Returns
+    -------
+    ndarray (nb, d), or a CSR matrix (nb, d) for a tabular policy with CSR weights
+    """
+    S, A = policy.n_states, policy.n_actions
+    if not sp.issparse(W):
+        if type(policy).score_sum is SoftmaxPolicy.score_sum and np.isrealobj(policy.probs):
+            return _softmax_score_sum(W, np.asarray(policy.probs, dtype=np.float64))
+        return policy.score_sum(W)
+    if isinstance(policy, SoftmaxPolicy):
+        # sum_a W[s,a] (e_{s,a} - pi(.|s)) = W[s,:] - (sum_a W[s,a]) pi(s,:), row by row (sparse)
+        pairs = np.arange(S * A)
+        E = sp.csr_matrix((np.ones(S * A), (pairs, pairs // A)), shape=(S * A, S))
+        Pi = sp.csr_matrix((np.asarray(policy.probs, dtype=np.float64).ravel(), (pairs // A, pairs)),
+                           shape=(S, S * A))
+        return sp.csr_matrix(W - (W @ E) @ Pi)
+    return np.asarray(W @ np.asarray(policy.scores).reshape(S * A, -1))
+
+
+def _softmax_score_sum(W: np.ndarray, pi: np.ndarray) -> np.ndarray:
+    """``SoftmaxPolicy.score_sum`` for a block ``W`` (nb, S, A), with flat-array operations.
+
+    ``g[s, a] = W[s, a] - (sum_b W[s, b]) pi(a|s)``; the row sums are ``A - 1`` strided additions and
+    the broadcast runs over the long (S*A) axis, several times faster than reducing and broadcasting
+    over the short action axis. Only element-wise operations are used (no BLAS, no pairwise
+    reduction), so each estimate is rounded identically whatever the block's position in memory.
+    """
+    nb, S, A = W.shape
+    ws = W[:, :, 0].copy()  # row sums by element-wise additions: the same rounding for any layout
+    for a in range(1, A):
+        ws += W[:, :, a]
+    t = np.repeat(ws.ravel(), A).reshape(nb, S * A)
+    t *= pi.reshape(S * A)
+    np.subtract(W.reshape(nb, S * A), t, out=t)
+    return t
+
+
+def _densify(g) -> np.ndarray:
+    return g.toarray() if sp.issparse(g) else np.asarray(g)
+
+
+# ----------------------------------------------------------------------------- estimators
+class Estimator(ABC):
+    """A gradient estimator: draws estimates of :math:`\\nabla J` and knows its exact moments.
+
+    Subclasses implement :meth:`_blocks` (estimates in blocks of whole random-number blocks) and
+    :meth:`moments`.
+
+    Attributes
+    ----------
+    name : str
+    params : dict
+    unbiased : bool
+        Whether ``E[g] = grad J`` for every MDP and policy (Lemmas 1-2).
+    """
+
+    name: str
+    params: dict
+    unbiased: bool
+
+    @abstractmethod
+    def _blocks(self, mdp, policy, n: int, rng, chunk_size, block_size: int = BLOCK_SIZE
+                ) -> Iterator[tuple[object, np.ndarray]]:
+        """Yield ``(grads, lengths)`` per block, ``grads`` dense (nb, d) or CSR; ``n`` in total."""
+
+    @abstractmethod
+    def moments(self, mdp, policy):
+        """Exact :class:`upg_theory.exact_moments.Moments` of one estimate."""
+
+    def sample(self, mdp, policy, n: int, rng=None) -> Sample:
+        """``n`` independent estimates.
+
+        Parameters
+        ----------
+        mdp : FiniteMDP
+        policy : SoftmaxPolicy or LogLinearPolicy
+        n : int
+            Number of estimates (>= 1).
+        rng : None, int, SeedSequence or Generator
+
+        Returns
+        -------
+        Sample
+        """
+        n = _check_count(n, "n")
+        grads, lengths = [], []
+        for g, L in self._blocks(mdp, policy, n, rng, None):
+            grads.append(_densify(g))
+            lengths.append(L)
+        return Sample(grads=np.concatenate(grads), lengths=np.concatenate(lengths))
+
+    def monte_carlo(self, mdp, policy, n: int, rng=None, chunk_size: int | None = None) -> MonteCarlo:
+        """Streaming Monte Carlo moments of ``n`` estimates (memory independent of ``n``).
+
+        Results are bitwise identical for every ``chunk_size`` (it only sets how many trajectories
+        are stepped together); for one-trajectory estimators they equal
+        ``MonteCarlo.from_sample(self.sample(mdp, policy, n, rng))`` bitwise.
+
+        Returns
+        -------
+        MonteCarlo
+        """
+        n = _check_count(n, "n")
+        if chunk_size is not None:
+            chunk_size = _check_count(chunk_size, "chunk_size")
+        acc = _Merger()
+        for g, L in self._blocks(mdp, policy, n, rng, chunk_size):
+            acc.push(_block_stats(g, L))
+        return acc.result()
+
+    def batch(self, m: int) -> "BatchEstimator":
+        """The estimator averaging ``m`` independent trajectories (its moments follow eq. 32)."""
+        return BatchEstimator(self, m)
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.params.items())
+        return f"{type(self).__name__}({self.name!r}{', ' if args else ''}{args})"
+
+
+class TrajectoryEstimator(Estimator):
+    """An estimator defined by a :class:`~upg_theory.sampling.TrajectoryRule` (one trajectory each).
+
+    Parameters
+    ----------
+    name : str
+    rule : callable ``mdp -> TrajectoryRule``
+    moments : callable ``(mdp, policy) -> Moments``, optional
+    unbiased : bool
+    params : dict, optional
+    method : {"auto", "joint", "two_stage"}
+        Transition sampler of :class:`~upg_theory.sampling.TrajectorySampler`.
+    """
+
+    def __init__(self, name: str, rule: Callable, moments: Callable | None = None, *,
+                 unbiased: bool = False, params: dict | None = None, method: str = "auto"):
+        self.name = name
+        self._rule = rule
+        self._moments = moments
+        self.unbiased = bool(unbiased)
+        self.params = dict(params or {})
+        self.method = method
+
+    def rule(self, mdp) -> TrajectoryRule:
+        """The trajectory rule on this MDP (resolves gamma-dependent horizons and discounts)."""
+        return self._rule(mdp)
+
+    def _blocks(self, mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE):
+        engine = TrajectorySampler(mdp, policy, method=self.method)
+        for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size, block_size=block_size):
+            yield grads_from_weights(policy, blk.W), blk.lengths
+
+    def simulate(self, mdp, policy, n: int, rng=None, *, record_paths: bool = False,
+                 chunk_size: int | None = None) -> Simulation:
+        """Like :meth:`sample` (same seed, same estimates) and also the horizons and paths."""
+        n = _check_count(n, "n")
+        engine = TrajectorySampler(mdp, policy, method=self.method)
+        grads, lengths, hor, paths = [], [], [], []
+        for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size,
+                              record_paths=record_paths):
+            grads.append(_densify(grads_from_weights(policy, blk.W)))
+            lengths.append(blk.lengths)
+            hor.append(blk.horizons)
+            if record_paths:
+                paths.extend(blk.paths)
+        return Simulation(sample=Sample(np.concatenate(grads), np.concatenate(lengths)),
+                          horizons=np.concatenate(hor), paths=paths if record_paths else None)
+
+    def moments(self, mdp, policy):
+        if self._moments is None:
+            raise NotImplementedError(f"estimator {self.name!r} has no exact moments")
+        return self._moments(mdp, policy)
+
+
+class BatchEstimator(Estimator):
+    r"""The average of ``m`` independent estimates of ``base`` (the batch of eq. 32).
+
+    .. math:: E\|\bar g\|^2 = \|E g\|^2 + \mathrm{Var}(g)/m,
+
+    its length is the total number of state-action pairs of the ``m`` trajectories.
+    """
+
+    def __init__(self, base: Estimator, m: int):
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
+            raise ValueError(f"m is {m!r}, expected an integer batch size >= 1")
+        if isinstance(base, BatchEstimator):
+            base, m = base.base, base.m * int(m)
+        self.base = base
+        self.m = int(m)
+        self.name = base.name
+        self.params = {**base.params, "m": self.m}
+        self.unbiased = base.unbiased
+
+    def _blocks(self, mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE):
+        m = self.m
+        per_block = max(1, block_size // m)  # batches per base block: blocks hold whole batches
+        base_chunk = None if chunk_size is None else chunk_size * m
+        for g, L in self.base._blocks(mdp, policy, n * m, rng, base_chunk, per_block * m):
+            k = g.shape[0] // m
+            if sp.issparse(g):
+                avg = sp.kron(sp.identity(k, format="csr"), np.full((1, m), 1.0 / m), format="csr")
+                yield sp.csr_matrix(avg @ g), L.reshape(k, m).sum(axis=1)
+            else:
+                yield g.reshape(k, m, -1).mean(axis=1), L.reshape(k, m).sum(axis=1)
+
+    def moments(self, mdp, policy):
+        from .exact_moments import Moments
+
+        mom = self.base.moments(mdp, policy)
+        return Moments(mean=mom.mean, second_moment=mom.batch_second_moment(self.m),
+                       expected_length=self.m * float(mom.expected_length), gradient=mom.gradient)
+
+
+def batch(estimator: Estimator, m: int) -> BatchEstimator:
+    """``estimator.batch(m)``: the average of ``m`` independent estimates."""
+    return BatchEstimator(estimator, m)
+
+
+# ----------------------------------------------------------------------------- parameters
+def default_horizon(gamma: float) -> int:
+    """The effective horizon ``round(1 / (1 - gamma))`` (at least 1) of the fixed-horizon estimators."""
+    return max(1, int(round(1.0 / (1.0 - float(gamma)))))
+
+
+def _check_alpha(alpha) -> float:
+    if isinstance(alpha, bool):
+        raise ValueError(f"alpha is {alpha!r}, expected a number with 0 <= alpha < 1")
+    try:
+        a = float(alpha)
+    except (TypeError, ValueError):
+        raise ValueError(f"alpha is {alpha!r}, expected a number with 0 <= alpha < 1") from None
+    if not (0.0 <= a < 1.0):
+        raise ValueError(f"alpha is {alpha!r}, expected 0 <= alpha < 1")
+    return a
+
+
+def _check_horizon(horizon) -> int | None:
+    if horizon is None:
+        return None
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"horizon is {horizon!r}, expected an integer >= 1")
+    return int(horizon)
+
+
+def _reward_discount(gamma: float, alpha: float) -> float:
+    """``beta = gamma^alpha`` (``0^0 = 1``), as ``exp(alpha log gamma)``."""
+    if gamma == 0.0:
+        return 1.0 if alpha == 0.0 else 0.0
+    return math.exp(alpha * math.log(gamma))
+
+
+# ----------------------------------------------------------------------------- built-ins
+def _fixed_horizon_estimator(name: str, kind: str, moments_name: str, horizon) -> TrajectoryEstimator:
+    H = _check_horizon(horizon)
+
+    def resolve(mdp) -> int:
+        return default_horizon(mdp.gamma) if H is None else H
+
+    def rule(mdp):
+        return TrajectoryRule(kind=kind, discount=mdp.gamma, horizons=FixedHorizon(resolve(mdp)))
+
+    def moments(mdp, policy):
+        from . import exact_moments
+
+        return getattr(exact_moments, moments_name)(mdp, policy, resolve(mdp))
+
+    return TrajectoryEstimator(name, rule, moments, unbiased=False, params={"horizon": H})
+
+
+def _alpha_ugpomdp_estimator(name: str, alpha: float, params: dict) -> TrajectoryEstimator:
+    def rule(mdp):
+        _, q = continuation(mdp.gamma, alpha)
+        return TrajectoryRule(kind="tail", discount=_reward_discount(mdp.gamma, alpha),
+                              horizons=GeometricHorizon(q))
+
+    def moments(mdp, policy):
+        from .exact_moments import alpha_ugpomdp_moments
+
+        return alpha_ugpomdp_moments(mdp, policy, alpha)
+
+    return TrajectoryEstimator(name, rule, moments, unbiased=True, params=params)
+
+
+def _alpha_qpgt_estimator(name: str, alpha: float, params: dict) -> TrajectoryEstimator:
+    def rule(mdp):
+        g = mdp.gamma
+        _, q2 = continuation(g, alpha)
+        return TrajectoryRule(kind="q", discount=_reward_discount(g, alpha),
+                              horizons=TwoPhaseGeometricHorizon(1.0 - g, q2), scale=1.0 / (1.0 - g))
+
+    def moments(mdp, policy):
+        from .exact_moments import alpha_qpgt_moments
+
+        return alpha_qpgt_moments(mdp, policy, alpha)
+
+    return TrajectoryEstimator(name, rule, moments, unbiased=True, params=params)
+
+
+def _reinforce(horizon=None):
+    return _fixed_horizon_estimator("reinforce", "total", "reinforce_moments", horizon)
+
+
+def _gpomdp(horizon=None):
+    return _fixed_horizon_estimator("gpomdp", "tail", "gpomdp_moments", horizon)
+
+
+def _pgt(horizon=None):
+    return _fixed_horizon_estimator("pgt", "tail", "pgt_moments", horizon)
+
+
+def _ugpomdp():
+    return _alpha_ugpomdp_estimator("ugpomdp", 0.0, {})
+
+
+def _alpha_ugpomdp(alpha=0.5):
+    a = _check_alpha(alpha)
+    return _alpha_ugpomdp_estimator("alpha_ugpomdp", a, {"alpha": a})
+
+
+def _qpgt():
+    return _alpha_qpgt_estimator("qpgt", 0.0, {})
+
+
+def _alpha_qpgt(alpha=0.5):
+    a = _check_alpha(alpha)
+    return _alpha_qpgt_estimator("alpha_qpgt", a, {"alpha": a})
+
+
+def _rpg(alpha=0.5):
+    if _check_alpha(alpha) != 0.5:
+        raise ValueError(f"alpha is {alpha!r}, but rpg is alpha_qpgt with alpha = 1/2 fixed")
+    return _alpha_qpgt_estimator("rpg", 0.5, {})
+
+
+# ----------------------------------------------------------------------------- registry
+_REGISTRY: dict[str, Callable[..., Estimator]] = {}
+_PARAMS: dict[str, tuple[str, ...] | None] = {}
+
+
+def register(name: str, factory: Callable[..., Estimator], *, params: tuple[str, ...] | None = None,
+             replace: bool = False) -> None:
+    """Add an estimator to the registry under ``name``.
+
+    Parameters
+    ----------
+    name : str
+    factory : callable
+        ``factory(**params) -> Estimator``.
+    params : tuple of str, optional
+        Accepted parameter names (checked by :func:`make`); ``None`` passes everything through.
+    replace : bool
+        Allow overwriting an existing name.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name is {name!r}, expected a non-empty string")
+    if not callable(factory):
+        raise ValueError(f"factory for {name!r} is not callable")
+    if name in _REGISTRY and not replace:
+        raise ValueError(f"estimator {name!r} is already registered (pass replace=True)")
+    _REGISTRY[name] = factory
+    _PARAMS[name] = None if params is None else tuple(params)
+
+
+def available() -> tuple[str, ...]:
+    """Registered estimator names, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def make(name: str, **params) -> Estimator:
+    """The estimator registered as ``name`` with ``params`` (e.g. ``alpha``, ``horizon``).
+
+    Raises
+    ------
+    ValueError
+        Unknown name (the message lists the valid ones), unknown parameter, or a parameter out of
+        range (``alpha`` outside [0, 1), ``horizon`` < 1).
+    """
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown estimator {name!r}; valid names: {', '.join(_REGISTRY)}")
+    allowed = _PARAMS[name]
+    if allowed is not None:
+        extra = sorted(set(params) - set(allowed))
+        if extra:
+            acc = ", ".join(allowed) if allowed else "none"
+            raise ValueError(f"unknown parameter {extra[0]!r} for estimator {name!r} (accepted: {acc})")
+    return _REGISTRY[name](**params)
+
+
+for _name, _factory, _params in [
+    ("reinforce", _reinforce, ("horizon",)), ("gpomdp", _gpomdp, ("horizon",)),
+    ("pgt", _pgt, ("horizon",)), ("ugpomdp", _ugpomdp, ()),
+    ("alpha_ugpomdp", _alpha_ugpomdp, ("alpha",)), ("qpgt", _qpgt, ()),
+    ("alpha_qpgt", _alpha_qpgt, ("alpha",)), ("rpg", _rpg, ("alpha",)),
+]:
+    register(_name, _factory, params=_params)
+del _name, _factory, _params
