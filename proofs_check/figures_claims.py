@@ -1,0 +1,525 @@
+r"""What Sections 4.2, 5 and Remark 10 say Figs. 1, 2, 6 and 7 show, checked against the formulas.
+
+The figures plot, for :math:`\alpha\in[0,1)`, :math:`\gamma\in[0.9,1)` and :math:`G=r_{\max}=1`,
+
+.. math::
+    \nu_1 = f_1(\gamma^\alpha) \ (\text{Fig. 1}),\quad \nu_1\,\mathbb{E}[H] \ (\text{Fig. 2}),\quad
+    \nu_2 = \frac{f_2(\gamma^\alpha)}{(1-\gamma)^2} \ (\text{Fig. 6}),\quad \nu_2\,\mathbb{E}[H] \ (\text{Fig. 7}),
+    \qquad \mathbb{E}[H] = \frac{1}{1-\gamma^{1-\alpha}} .
+
+With the cancelled forms of :mod:`proofs_check.f1f2`,
+:math:`\nu_1 = \frac{1+\gamma-\gamma^2-\gamma^{2+\alpha}}{(1-\gamma)^2(1-\gamma^{1+\alpha})^2}` and
+:math:`\nu_2 = \frac{1+\gamma}{(1-\gamma)^3(1-\gamma^{1+\alpha})}`.  Monotonicity is decided
+symbolically (positivity of partial derivatives in :math:`x=\gamma^\alpha`); statements about
+particular :math:`\gamma` and the optimal :math:`\alpha` by 50-digit mpmath evaluation.
+"""
+
+from __future__ import annotations
+
+import mpmath as mp
+import sympy as sp
+
+from .notation import GAMMA, GAMMA_X, Y, alpha, f1_closed, f2_closed, gamma, lt_str, x, y
+from .primitives import MP_DIGITS, Domain, Verdict, all_hold, prove_equal, prove_inequality, prove_limit, prove_order
+from .registry import Registry, outcome
+
+__all__ = ["registry", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
+           "sample_complexity_2_sampled", "optimal_alpha", "GAMMA_TABLE"]
+
+registry = Registry()
+g = gamma
+#: The discount factors of the optimal-alpha table.
+GAMMA_TABLE = ("0.9", "0.95", "0.99", "0.999")
+_S42 = "Section 4.2 (Fig. 1)"
+_S42F2 = "Section 4.2 (Fig. 2)"
+_S5 = "Section 5 (Figs. 2, 3, 4)"
+_R10 = "Remark 10 (Figs. 6, 7), Appendix G.3"
+_EVAL = f"mpmath evaluation ({MP_DIGITS} digits) of the closed forms"
+
+
+# ----------------------------------------------------------------------------------------
+# the plotted quantities, in mpmath
+# ----------------------------------------------------------------------------------------
+def _one_minus_pow(gg, c):
+    """1 - gamma^c without cancellation."""
+    return -mp.expm1(c * mp.log(gg))
+
+
+def nu1(a, gg):
+    r""":math:`\nu_1 = f_1(\gamma^\alpha)` (Fig. 1), cancelled form."""
+    return (1 + gg - gg**2 - gg ** (2 + a)) / ((1 - gg) ** 2 * _one_minus_pow(gg, 1 + a) ** 2)
+
+
+def nu2(a, gg):
+    r""":math:`\nu_2 = f_2(\gamma^\alpha)/(1-\gamma)^2` (Fig. 6), cancelled form."""
+    return (1 + gg) / ((1 - gg) ** 3 * _one_minus_pow(gg, 1 + a))
+
+
+def expected_horizon(a, gg):
+    r""":math:`\mathbb{E}[H] = 1/(1-\gamma^{1-\alpha})` (Lemma 2), as used for Figs. 2 and 7."""
+    return 1 / _one_minus_pow(gg, 1 - a)
+
+
+def sample_complexity_1(a, gg):
+    r""":math:`\nu_1\,\mathbb{E}[H]` (Fig. 2)."""
+    return nu1(a, gg) * expected_horizon(a, gg)
+
+
+def sample_complexity_2(a, gg):
+    r""":math:`\nu_2\,\mathbb{E}[H]` (Fig. 7)."""
+    return nu2(a, gg) * expected_horizon(a, gg)
+
+
+def sample_complexity_2_sampled(a, gg):
+    r""":math:`\nu_2\,\mathbb{E}[H_1+H_2-1]`, the length Algorithm 7 actually samples."""
+    return nu2(a, gg) * (1 / (1 - gg) + gg ** (1 - a) / _one_minus_pow(gg, 1 - a))
+
+
+def optimal_alpha(fn, gg, n: int = 200):
+    r"""Minimiser of ``fn(alpha, gamma)`` over :math:`\alpha\in[0,1)`: grid search, then golden section.
+
+    Returns
+    -------
+    (alpha_star, value) : (mpf, mpf)
+    """
+    with mp.workdps(MP_DIGITS):
+        grid = [mp.mpf(i) / n for i in range(n)]
+        vals = [fn(a, gg) for a in grid]
+        i = min(range(n), key=lambda j: vals[j])
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
+        phi = (mp.sqrt(5) - 1) / 2
+        c, d = hi - phi * (hi - lo), lo + phi * (hi - lo)
+        fc, fd = fn(c, gg), fn(d, gg)
+        while hi - lo > mp.mpf("1e-25"):
+            if fc < fd:
+                hi, d, fd = d, c, fc
+                c = hi - phi * (hi - lo)
+                fc = fn(c, gg)
+            else:
+                lo, c, fc = c, d, fd
+                d = lo + phi * (hi - lo)
+                fd = fn(d, gg)
+        a_star = (lo + hi) / 2
+        return a_star, fn(a_star, gg)
+
+
+def _mpf(s):
+    return mp.mpf(s)
+
+
+def _fmt(v, digits=6):
+    return mp.nstr(v, digits)
+
+
+# ----------------------------------------------------------------------------------------
+# symbolic monotonicity
+# ----------------------------------------------------------------------------------------
+def _dx_positive(f):
+    return prove_inequality(0, sp.diff(f, x), GAMMA_X, strict=True)
+
+
+def _dgamma_positive(f):
+    return prove_inequality(0, sp.diff(f, g), GAMMA_X, strict=True)
+
+
+_ALPHA_CHAIN = "d/dalpha = d/dx * x log(gamma) with x = gamma^alpha and log(gamma) < 0"
+_GAMMA_CHAIN = "d/dgamma nu(gamma^alpha, gamma) = d/dgamma|_x + d/dx * alpha x/gamma"
+
+
+@registry.check("fig1.nu1_decreasing_in_alpha", f"{_S42}: 'if alpha increases, the variance of alpha-UGPOMDP decreases'")
+def fig1_decreasing():
+    v = _dx_positive(f1_closed())
+    return outcome(lt_str(sp.Derivative(sp.Function("f1")(g**alpha), alpha), 0, paper=False),
+                   Verdict(v.holds, f"0 < d f1/dx on gamma < x < 1 ({v.method}); {_ALPHA_CHAIN}", v.detail))
+
+
+@registry.check("fig1.nu1_extremes", f"{_S42}: 'minimal variance when alpha -> 1, maximum when alpha = 0'")
+def fig1_extremes():
+    v_mono = _dx_positive(f1_closed())
+    v_max = prove_equal(f1_closed(1, g), (1 + 2 * g) / (1 - g) ** 3, GAMMA)
+    v_min = prove_equal(f1_closed(g, g), 1 / (1 - g) ** 3, GAMMA)
+    v = all_hold(v_mono, v_max, v_min)
+    return outcome("Eq(Max(f1(gamma**alpha), alpha in [0, 1)), (1 + 2*gamma)/(1 - gamma)**3) & "
+                   "Eq(Inf(f1(gamma**alpha), alpha in [0, 1)), 1/(1 - gamma)**3)",
+                   Verdict(v.holds, f"monotone in alpha ({v_mono.method}) and the values at x = 1, x = gamma", v.detail),
+                   note="The infimum (alpha -> 1, GPOMDP) is not attained on [0, 1).")
+
+
+@registry.check("fig1.nu1_increasing_in_gamma", f"{_S42} (the heat map's gradient in gamma)")
+def fig1_increasing_gamma():
+    v = all_hold(_dgamma_positive(f1_closed()), _dx_positive(f1_closed()))
+    return outcome(lt_str(0, sp.Derivative(sp.Function("f1")(g**alpha), g), paper=False),
+                   Verdict(v.holds, f"{_GAMMA_CHAIN}, both terms > 0 ({v.method})", v.detail))
+
+
+def _phi1():
+    """lim_(gamma->1) (1-gamma)^3 nu1 = (3+alpha)/(1+alpha)^2, by sympy (gamma = exp(-s), s -> 0+)."""
+    s = sp.Symbol("s", positive=True)
+    gg = sp.exp(-s)
+    expr = (1 + gg - gg**2 - gg ** (2 + alpha)) / ((1 - gg) ** 2 * (1 - gg ** (1 + alpha)) ** 2) * (1 - gg) ** 3
+    return sp.simplify(sp.limit(expr, s, 0, "+"))
+
+
+def _slope_verdict(fn, limit_coefficient, alphas, label):
+    r"""Level-set slope :math:`d\gamma/d\alpha = -\partial_\alpha F/\partial_\gamma F` -> 0 like (1-gamma)."""
+    rows = []
+    ok = True
+    with mp.workdps(MP_DIGITS):
+        for a in alphas:
+            a = _mpf(a)
+            c = limit_coefficient(a)
+            prev = None
+            for e in range(2, 7):
+                u = mp.mpf(10) ** (-e)
+                gg = 1 - u
+                da = mp.diff(lambda aa: fn(aa, gg), a)
+                dg = mp.diff(lambda g2: fn(a, g2), gg)
+                slope = -da / dg
+                if prev is not None and abs(slope) >= abs(prev):
+                    ok = False
+                prev = slope
+            rel = abs(slope / u - c) / max(abs(c), mp.mpf("1e-3"))
+            ok = ok and rel < mp.mpf("1e-3")
+            rows.append(f"alpha = {_fmt(a, 3)}: slope at 1-gamma = 1e-6 is {_fmt(slope, 4)}, "
+                        f"slope/(1-gamma) = {_fmt(slope / u, 6)} (limit {_fmt(c, 6)})")
+    return Verdict(ok, f"mpmath ({MP_DIGITS} digits): slope d gamma/d alpha = -dF/dalpha / dF/dgamma of the level "
+                       f"sets of {label}, at 1-gamma = 1e-2 ... 1e-6; |slope| decreases and slope/(1-gamma) "
+                       "converges to the coefficient of the leading-order profile", "; ".join(rows))
+
+
+@registry.check("fig1.horizontal_contours", f"{_S42}: 'when gamma -> 1, the contour line becomes horizontal'")
+def fig1_contours():
+    phi = _phi1()
+    v_phi = prove_equal(phi, (3 + alpha) / (1 + alpha) ** 2, _alpha_domain())
+    coef = lambda a: (5 + a) / (3 * (1 + a) * (3 + a))  # -phi'/(3 phi)
+    v = _slope_verdict(nu1, coef, ("0.1", "0.3", "0.5", "0.7", "0.9"), "nu1 = f1(gamma^alpha)")
+    both = all_hold(v_phi, v)
+    return outcome("Eq(Limit(Derivative(gamma(alpha), alpha) on level sets of f1(gamma**alpha), gamma, 1), 0)",
+                   Verdict(both.holds, f"(1-gamma)^3 nu1 -> phi(alpha) = (3+alpha)/(1+alpha)^2 (sympy limit; "
+                                       f"{v_phi.method}); {v.method}", v.detail),
+                   note="In absolute gamma units the level sets flatten because nu1 ~ phi(alpha)/(1-gamma)^3 varies "
+                        "much faster in gamma than in alpha; see sec4_2.alpha_no_impact_as_gamma_to_1 for the "
+                        "relative variation in alpha, which does not vanish.")
+
+
+def _alpha_domain():
+    return Domain("0 < alpha < 1", box={alpha: (0, 1)})
+
+
+@registry.check("sec4_2.alpha_no_impact_as_gamma_to_1",
+                f"{_S42}: 'In this case [gamma -> 1], changing alpha will not have impact for the variance'")
+def no_impact():
+    phi = (3 + alpha) / (1 + alpha) ** 2
+    v = prove_equal(phi / phi.subs(alpha, 0), 1, _alpha_domain())
+    return outcome("Eq(Limit(f1(gamma**alpha)/f1(1), gamma, 1), 1)", v,
+                   if_refuted="lim_(gamma->1) nu1(alpha)/nu1(0) = (3+alpha)/(3(1+alpha)^2), from 1 at alpha = 0 down "
+                              "to 1/3 as alpha -> 1: at every gamma the variance bound still varies by a factor up "
+                              "to 1+2 gamma (-> 3) across alpha. Only the order (1-gamma)^-3 is alpha-independent.")
+
+
+@registry.check("sec4_2.ugpomdp_matches_gpomdp",
+                f"{_S42}: 'when gamma -> 1, the variance of UGPOMDP (alpha = 0) matches the one of GPOMDP (alpha = 1)'")
+def ugpomdp_vs_gpomdp():
+    ratio = f1_closed(1, g) / f1_closed(g, g)
+    v_ratio = prove_equal(ratio, 1 + 2 * g, GAMMA)
+    v = prove_limit(ratio, g, 1, 1, GAMMA, rational=True)
+    return outcome("Eq(Limit(f1(1)/f1(gamma), gamma, 1), 1)", v,
+                   if_refuted=f"f1(1)/f1(gamma) = 1 + 2 gamma exactly ({v_ratio.method}), -> 3; with the printed "
+                              "UGPOMDP nu 3/(1-gamma)^3 the ratio is exactly 3. The two bounds share the order "
+                              "(1-gamma)^-3 but differ by a factor 3 as gamma -> 1.")
+
+
+@registry.check("sec4_2.best_alpha_for_nu_depends_on_gamma",
+                "Section 4.2: 'There is no explicit best alpha to minimize nu and it also depends on gamma'")
+def best_alpha_nu():
+    v1 = _dx_positive(f1_closed())
+    v2 = _dx_positive(f2_closed())
+    both = all_hold(v1, v2)
+    holds = None if both.holds is None else (not both.holds)
+    return outcome("the alpha minimising nu (eq. 29) over [0, 1) depends on gamma",
+                   Verdict(holds, f"nu1 and nu2 are strictly decreasing in alpha for every gamma ({both.method})",
+                           both.detail),
+                   if_refuted="For both alpha-UGPOMDP and alpha-QPGT the variance bound decreases strictly in alpha "
+                              "at every gamma, so its infimum is approached as alpha -> 1 whatever gamma (not "
+                              "attained on [0, 1)); the same section says so for Fig. 1. The statement holds for "
+                              "nu * E[H] (Fig. 2), not for nu.")
+
+
+@registry.check("sec4_2.qpgt_nu_larger_by_order",
+                "Section 4.2: 'the nu for Q-PGT is 1/(1-gamma) bigger than the one for UGPOMDP'")
+def qpgt_nu_order():
+    ratio = (2 / (1 - g) ** 4) / (3 / (1 - g) ** 3)
+    v = prove_order(ratio, 1 / (1 - g), (g,))
+    return outcome("Eq(nu_QPGT/nu_UGPOMDP, O(1/(1 - gamma)))", v,
+                   note="Exactly, nu_QPGT/nu_UGPOMDP = 2/(3(1-gamma)): the statement holds as an order.")
+
+
+# ----------------------------------------------------------------------------------------
+# Fig. 2 and Section 5
+# ----------------------------------------------------------------------------------------
+def _s1_sym():
+    return x * f1_closed() / (x - g)
+
+
+@registry.check("fig2.optimal_alpha_interior",
+                f"{_S42F2}: 'to achieve the lowest sample complexity, the optimal alpha is between 0 and 1'")
+def fig2_interior():
+    s1 = _s1_sym()
+    d_at_1 = sp.factor(sp.diff(s1, x).subs(x, 1))
+    v_start = prove_inequality(0, d_at_1, GAMMA, strict=True)
+    v_end = prove_inequality(0, (x * f1_closed()).subs(x, g), GAMMA, strict=True)
+    v = all_hold(v_start, v_end)
+    return outcome("0 < argmin(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha in [0, 1)) < 1",
+                   Verdict(v.holds, f"with x = gamma^alpha, nu1 E[H] = x f1(x)/(x - gamma): d/dx at x = 1 is "
+                                    f"{sp.sstr(d_at_1)} > 0 ({v_start.method}), so d/dalpha < 0 at alpha = 0; as "
+                                    f"alpha -> 1 (x -> gamma+) the numerator tends to gamma f1(gamma) > 0 and the "
+                                    f"denominator to 0+, so nu1 E[H] -> oo", v.detail))
+
+
+@registry.check("fig2.optimal_alpha_vs_gamma",
+                f"{_S42F2}: 'the optimal alpha ... varies w.r.t. gamma' (optimal alpha as a function of gamma)")
+def fig2_optimal_table():
+    rows = ["gamma | alpha* of nu1 E[H] | (1-gamma)^4 * min | (alpha = 0.5)/min | (alpha = 0)/min | alpha* of nu2 E[H]",
+            "--- | --- | --- | --- | --- | ---"]
+    stars = []
+    with mp.workdps(MP_DIGITS):
+        for gs in GAMMA_TABLE:
+            gg = _mpf(gs)
+            a_star, val = optimal_alpha(sample_complexity_1, gg)
+            a2, _ = optimal_alpha(sample_complexity_2, gg)
+            stars.append(a_star)
+            a2_txt = "0 (boundary)" if a2 < mp.mpf("1e-12") else _fmt(a2, 3)
+            rows.append(f"{gs} | {_fmt(a_star, 6)} | {_fmt(val * (1 - gg) ** 4, 6)} | "
+                        f"{_fmt(sample_complexity_1(mp.mpf('0.5'), gg) / val, 5)} | "
+                        f"{_fmt(sample_complexity_1(mp.mpf(0), gg) / val, 5)} | {a2_txt}")
+        limit_star = mp.sqrt(5) - 2
+    varies = max(stars) - min(stars) > mp.mpf("1e-3")
+    interior = all(0 < a < 1 for a in stars)
+    v_lim = _psi_argmin()
+    ok = bool(varies and interior) and v_lim.holds is True and abs(stars[-1] - limit_star) < mp.mpf("1e-3")
+    with mp.workdps(MP_DIGITS):
+        p_star = _psi(limit_star)
+        rows.append(f"-> 1 | sqrt(5) - 2 = {_fmt(limit_star, 6)} | {_fmt(p_star, 6)} | "
+                    f"{_fmt(_psi(mp.mpf('0.5')) / p_star, 5)} | {_fmt(_psi(mp.mpf(0)) / p_star, 5)} | 0 (boundary)")
+    rows.append("(last row: psi(alpha) = (3+alpha)/((1+alpha)^2 (1-alpha)) = lim (1-gamma)^4 nu1 E[H])")
+    return outcome("0 < alpha*(gamma) < 1 and alpha*(gamma) is not constant, "
+                   "alpha*(gamma) = argmin(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha)",
+                   Verdict(ok, f"{_EVAL}: grid of 200 alpha then golden section to 1e-25; limit: {v_lim.method}",
+                           "\n".join(rows)),
+                   note="alpha* varies only slightly (0.229 at gamma = 0.9 to 0.236 at 0.999). For alpha-QPGT "
+                        "(Fig. 7) the optimum is alpha = 0 at every gamma.")
+
+
+def _psi_argmin():
+    """argmin of psi = (3+a)/((1+a)^2(1-a)) on (0,1) is sqrt(5) - 2 (psi'/psi numerator a^2 + 4a - 1)."""
+    psi = (3 + alpha) / ((1 + alpha) ** 2 * (1 - alpha))
+    s = sp.Symbol("s", positive=True)
+    gg = sp.exp(-s)
+    lim = sp.limit((1 + gg - gg**2 - gg ** (2 + alpha)) / ((1 - gg) ** 2 * (1 - gg ** (1 + alpha)) ** 2)
+                   / (1 - gg ** (1 - alpha)) * (1 - gg) ** 4, s, 0, "+")
+    v_lim = prove_equal(lim, psi, _alpha_domain())
+    num = sp.factor(sp.numer(sp.together(sp.diff(sp.log(psi), alpha))))
+    roots = [r for r in sp.solve(num, alpha) if r.is_real and 0 < r < 1]
+    ok = v_lim.holds is True and roots == [sp.sqrt(5) - 2]
+    return Verdict(ok, f"sympy limit (gamma = exp(-s), s -> 0+) gives psi ({v_lim.method}); "
+                       f"d log psi/d alpha has numerator {sp.sstr(num)}, root in (0,1): {roots}")
+
+
+@registry.check("fig2.alpha_half_good_choice",
+                f"{_S42F2}: 'The alpha = 0.5 seems to be a good choice to keep the sample complexity low for different gamma'")
+def fig2_alpha_half():
+    worst = mp.mpf(0)
+    worst_g = None
+    zero_better = True
+    n = 0
+    with mp.workdps(MP_DIGITS):
+        for e in range(0, 16):
+            u = mp.mpf("0.1") * mp.mpf(10) ** (-mp.mpf(e) / 3)  # 1 - gamma from 0.1 down to 1e-6
+            gg = 1 - u
+            _, best = optimal_alpha(sample_complexity_1, gg, n=50)
+            ratio = sample_complexity_1(mp.mpf("0.5"), gg) / best
+            zero_better = zero_better and sample_complexity_1(mp.mpf(0), gg) < sample_complexity_1(mp.mpf("0.5"), gg)
+            n += 1
+            if ratio > worst:
+                worst, worst_g = ratio, gg
+    ok = worst <= mp.mpf("1.15")
+    return outcome("Le(f1(gamma**(1/2))/(1 - gamma**(1/2)), 1.15*Min(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha)) "
+                   "for 0.9 <= gamma < 1",
+                   Verdict(ok, f"{_EVAL} at {n} values of gamma with 1-gamma log-spaced in [1e-6, 0.1]",
+                           f"max ratio to the optimum {_fmt(worst, 5)} (at gamma = {_fmt(worst_g, 8)}); the limit "
+                           f"ratio psi(1/2)/psi(sqrt(5)-2) = {_fmt(_psi(mp.mpf('0.5')) / _psi(mp.sqrt(5) - 2), 5)}"),
+                   note=("alpha = 0.5 stays within 15% of the best alpha, but alpha = 0 (UGPOMDP) is better than "
+                         "alpha = 0.5 at every gamma checked." if zero_better else
+                         "alpha = 0.5 stays within 15% of the best alpha.") + " The best alpha is about 0.23.")
+
+
+def _psi(a):
+    return (3 + a) / ((1 + a) ** 2 * (1 - a))
+
+
+@registry.check("fig2.worst_as_alpha_to_1",
+                f"{_S42F2}: 'The worst sample complexity is achieved when alpha -> 1 as E[H] -> oo (GPOMDP)'")
+def fig2_worst():
+    v = prove_inequality(0, (x * f1_closed()).subs(x, g), GAMMA, strict=True)
+    return outcome("Eq(Limit(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha, 1), oo)",
+                   Verdict(v.holds, f"nu1 -> f1(gamma) = 1/(1-gamma)^3 > 0 ({v.method}) while E[H] -> oo", v.detail))
+
+
+@registry.check("fig2.horizontal_contours", f"{_S42F2}: 'when gamma -> 1, we observe the same horizontal contour line'")
+def fig2_contours():
+    def coef(a):  # -psi'/(4 psi)
+        return -(1 / (3 + a) - 2 / (1 + a) + 1 / (1 - a)) / 4
+    v = _slope_verdict(sample_complexity_1, coef, ("0.1", "0.5", "0.7", "0.9"), "nu1 E[H]")
+    return outcome("Eq(Limit(Derivative(gamma(alpha), alpha) on level sets of f1(gamma**alpha)/(1 - gamma**(1 - alpha)), "
+                   "gamma, 1), 0)", v,
+                   note="Leading order: (1-gamma)^4 nu1 E[H] -> psi(alpha) = (3+alpha)/((1+alpha)^2(1-alpha)).")
+
+
+def _sc_table(gs, alphas=("0", "0.25", "0.5", "0.75")):
+    with mp.workdps(MP_DIGITS):
+        gg = _mpf(gs)
+        vals = {a: sample_complexity_1(_mpf(a), gg) for a in alphas}
+        printed0 = 3 / (1 - gg) ** 4
+    return gg, vals, printed0
+
+
+def _fmt_sc(gg, vals, printed0):
+    parts = [f"alpha = {a}: {_fmt(v * (1 - gg) ** 4, 6)}" for a, v in vals.items()]
+    return (f"(1-gamma)^4 nu1 E[H] at gamma = {_fmt(gg, 4)}: " + ", ".join(parts)
+            + f"; printed UGPOMDP nu: {_fmt(printed0 * (1 - gg) ** 4, 6)}")
+
+
+@registry.check("sec5.acrobot_alpha075_worse",
+                f"{_S5}: 'alpha = 0, 0.25, or 0.5 leads to better sample complexity than alpha = 0.75 with gamma = 0.99'")
+def acrobot():
+    gg, vals, printed0 = _sc_table("0.99")
+    ok = all(vals["0.75"] > vals[a] for a in ("0", "0.25", "0.5")) and vals["0.75"] > printed0
+    return outcome("Gt(S1(0.75, 0.99), Max(S1(0, 0.99), S1(0.25, 0.99), S1(0.5, 0.99))), "
+                   "S1(alpha, gamma) = f1(gamma**alpha)/(1 - gamma**(1 - alpha))",
+                   Verdict(ok, _EVAL, _fmt_sc(gg, vals, printed0)))
+
+
+@registry.check("sec5.pendulum_alpha075_better",
+                f"{_S5}: 'alpha = 0.75 leads to better sample complexity than alpha = 0, 0.25, or 0.5 with gamma = 0.95'")
+def pendulum():
+    gg, vals, printed0 = _sc_table("0.95")
+    ok = all(vals["0.75"] < vals[a] for a in ("0", "0.25", "0.5"))
+    return outcome("Lt(S1(0.75, 0.95), Min(S1(0, 0.95), S1(0.25, 0.95), S1(0.5, 0.95))), "
+                   "S1(alpha, gamma) = f1(gamma**alpha)/(1 - gamma**(1 - alpha))",
+                   Verdict(ok, _EVAL, _fmt_sc(gg, vals, printed0)),
+                   if_refuted="At gamma = 0.95 alpha = 0.75 has the largest nu1 E[H] of the four (the ranking is "
+                              "the same as at gamma = 0.99, and also with the printed UGPOMDP nu at alpha = 0); the "
+                              "formulas of Fig. 2 do not support the explanation of the Pendulum result.")
+
+
+@registry.check("sec5.half_beats_zero_per_fig2",
+                f"{_S5}: '0.5-UGPOMDP outperforms UGPOMDP on Acrobot (gamma = 0.99) and Pendulum (gamma = 0.95), "
+                "which validates the sample complexity analysis in Section 4.2 and Fig. 2'")
+def half_vs_zero():
+    rows = []
+    ok = True
+    for gs in ("0.99", "0.95"):
+        gg, vals, printed0 = _sc_table(gs, alphas=("0", "0.5"))
+        ok = ok and vals["0.5"] < vals["0"] and vals["0.5"] < printed0
+        rows.append(_fmt_sc(gg, vals, printed0))
+    return outcome("Lt(S1(0.5, gamma), S1(0, gamma)) for gamma in (0.99, 0.95)",
+                   Verdict(ok, _EVAL, "; ".join(rows)),
+                   if_refuted="Fig. 2's quantity is larger for alpha = 0.5 than for alpha = 0 at both gamma (also "
+                              "against the printed UGPOMDP nu), so it predicts the opposite ranking; the bound "
+                              "comparison does not validate the experiment.")
+
+
+@registry.check("sec5.fig3_variance_expectation",
+                f"{_S5}: '(0.5-)UGPOMDP does not exhibit higher variance than GPOMDP with gamma = 0.99', "
+                "'as expected from the variance analysis in Section 4.2 and Fig. 1'")
+def fig3_variance():
+    with mp.workdps(MP_DIGITS):
+        gg = _mpf("0.99")
+        gpomdp = 1 / (1 - gg) ** 3  # f1(gamma), alpha -> 1
+        r0 = nu1(mp.mpf(0), gg) / gpomdp
+        r5 = nu1(mp.mpf("0.5"), gg) / gpomdp
+    ok = r0 <= 1 and r5 <= 1
+    return outcome("Le(f1(gamma**alpha), f1(gamma)) for alpha in (0, 0.5), gamma = 0.99",
+                   Verdict(ok, _EVAL, f"nu1(0)/nu1(1-) = {_fmt(r0, 6)} (= 1 + 2 gamma), nu1(0.5)/nu1(1-) = {_fmt(r5, 6)}"),
+                   if_refuted="The variance analysis bounds UGPOMDP's and 0.5-UGPOMDP's second moments by about 3 and "
+                              "1.55 times GPOMDP's (alpha -> 1) bound at gamma = 0.99; Fig. 1 shows nu decreasing "
+                              "in alpha. Being upper bounds, they imply no empirical ordering, but they do not lead "
+                              "one to expect the observed one.")
+
+
+# ----------------------------------------------------------------------------------------
+# Figs. 6 and 7 (Remark 10)
+# ----------------------------------------------------------------------------------------
+@registry.check("fig6.nu2_decreasing_in_alpha", f"{_R10}: 'increasing alpha induces decreasing variance'")
+def fig6_decreasing():
+    v = _dx_positive(f2_closed())
+    return outcome(lt_str(sp.Derivative(sp.Function("f2")(g**alpha) / (1 - g) ** 2, alpha), 0, paper=False),
+                   Verdict(v.holds, f"0 < d f2/dx ({v.method}); {_ALPHA_CHAIN}", v.detail))
+
+
+@registry.check("fig6.nu2_increasing_in_gamma", f"{_R10} (the heat map's gradient in gamma)")
+def fig6_increasing_gamma():
+    f = f2_closed() / (1 - g) ** 2
+    v = all_hold(_dgamma_positive(f), _dx_positive(f))
+    return outcome(lt_str(0, sp.Derivative(sp.Function("f2")(g**alpha) / (1 - g) ** 2, g), paper=False),
+                   Verdict(v.holds, f"{_GAMMA_CHAIN}, both terms > 0 ({v.method})", v.detail))
+
+
+@registry.check("remark10.qpgt_larger_variance_than_rpg",
+                f"{_R10}: 'Q-PGT (alpha = 0) has bigger variance than RPG (alpha = 0.5)'")
+def qpgt_variance():
+    printed = prove_inequality(2 / ((1 - y**2) ** 3 * (1 - y**3)), 2 / (1 - y**2) ** 4, Y, strict=True)
+    exact = prove_inequality(f2_closed(y, y**2), f2_closed(1, y**2), Y, strict=True)
+    v = all_hold(printed, exact)
+    return outcome("Lt(nu_RPG, nu_QPGT) (printed rows of (29) and f2(gamma**alpha)/(1 - gamma)**2)", v)
+
+
+@registry.check("fig7.sample_complexity_increasing_in_alpha",
+                f"{_R10}: 'from Fig. 7 we observe that increasing alpha will also increase the sample complexity'")
+def fig7_increasing():
+    h = x * f2_closed() / (x - g)
+    v = prove_inequality(sp.diff(h, x), 0, GAMMA_X, strict=True)
+    return outcome(lt_str(0, sp.Derivative(sp.Function("f2")(g**alpha) / ((1 - g) ** 2 * (1 - g ** (1 - alpha))), alpha),
+                          paper=False),
+                   Verdict(v.holds, f"nu2 E[H] = x f2(x)/((1-gamma)^2 (x - gamma)) with x = gamma^alpha; d/dx < 0 "
+                                    f"({v.method}); {_ALPHA_CHAIN}", v.detail))
+
+
+@registry.check("fig7.sample_complexity_increasing_in_alpha.sampled_horizon",
+                f"{_R10}: the Fig. 7 claim with E[H] = E[H1 + H2 - 1], the length Algorithm 7 samples")
+def fig7_sampled():
+    with mp.workdps(MP_DIGITS):
+        gg = _mpf("0.99")
+        s0 = sample_complexity_2_sampled(mp.mpf(0), gg)
+        s25 = sample_complexity_2_sampled(mp.mpf("0.25"), gg)
+        s5 = sample_complexity_2_sampled(mp.mpf("0.5"), gg)
+        a_star, _ = optimal_alpha(sample_complexity_2_sampled, gg)
+    ok = not (s25 < s0)
+    s = sp.Symbol("s", positive=True)
+    gs = sp.exp(-s)
+    nu2_s = (1 + gs) / ((1 - gs) ** 3 * (1 - gs ** (1 + alpha)))
+    eh_s = 1 / (1 - gs) + gs ** (1 - alpha) / (1 - gs ** (1 - alpha))
+    profile = sp.limit(nu2_s * eh_s * (1 - gs) ** 5, s, 0, "+")
+    v_profile = prove_equal(profile, 2 * (2 - alpha) / (1 - alpha**2), _alpha_domain())
+    return outcome("nu2(alpha, gamma)*E[H1 + H2 - 1](alpha, gamma) is increasing in alpha",
+                   Verdict(ok, f"{_EVAL}: counterexample search at gamma = 0.99; leading-order profile by sympy "
+                               f"limit ({'confirmed' if v_profile.holds else 'NOT confirmed'}: {v_profile.method})",
+                           f"(1-gamma)^5 nu2 E[H1+H2-1] at gamma = 0.99: alpha = 0: {_fmt(s0 * (1 - gg) ** 5, 6)}, "
+                           f"alpha = 0.25: {_fmt(s25 * (1 - gg) ** 5, 6)}, alpha = 0.5: {_fmt(s5 * (1 - gg) ** 5, 6)}; "
+                           f"minimiser alpha = {_fmt(a_star, 5)}"),
+                   if_refuted="Counting both horizons of Algorithm 7, the sample complexity is not monotone in "
+                              "alpha: its leading-order profile (1-gamma)^5 nu2 E[H1+H2-1] -> 2(2-alpha)/(1-alpha^2) "
+                              "is minimal at alpha = 2 - sqrt(3) ~ 0.268 and equal at alpha = 0 and 1/2.")
+
+
+@registry.check("remark10.qpgt_below_rpg_any_gamma",
+                f"{_R10}: 'Q-PGT has lower sample complexity than RPG, independent to the choice of gamma'")
+def qpgt_below_rpg():
+    # Fig. 7's quantity: nu2 E[H] at alpha = 0 and 1/2 (gamma = y^2)
+    fig7 = prove_inequality(f2_closed(1, y**2) / (1 - y**2) ** 3,
+                            f2_closed(y, y**2) / ((1 - y**2) ** 2 * (1 - y)), Y, strict=True)
+    sampled = prove_inequality(1, (1 + y) / (1 + y**2), Y, strict=True)
+    v = all_hold(fig7, sampled)
+    return outcome("Lt(S2(0, gamma), S2(1/2, gamma)) for 0 < gamma < 1", v,
+                   note="Holds for Fig. 7's quantity (Lemma-2 horizon), for (52) vs (53) (remark10.factor_above_1) "
+                        "and with the sampled horizons E[H1+H2-1], where the ratio is (1+sqrt(gamma))/(1+gamma) -> 1.")

@@ -1,0 +1,124 @@
+r"""Remarks 9 and 10 (Appendix G.1, G.3): the improvement factors, line by line, and their limits.
+
+Decided in :math:`y = \sqrt\gamma` (:math:`\gamma = y^2`), where every line is rational:
+
+.. math::
+    \text{Remark 9: } \frac{(1-\gamma)(1-\gamma\sqrt\gamma)}{2(1-\sqrt\gamma)^2}
+        = \frac{1+2\gamma+2\sqrt\gamma+\gamma\sqrt\gamma}{2} \to 3, \qquad
+    \text{Remark 10: } \frac{(1-\gamma)^2}{(1-\sqrt\gamma)(1-\gamma\sqrt\gamma)}
+        = 1+\frac{\sqrt\gamma}{1+\sqrt\gamma+\gamma} \to \frac43 .
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from .corollary3 import EQ52, EQ53, NU_PRINTED, expected_horizons
+from .notation import G2, Y, eq_str, f2_closed, gamma, r_max, y
+from .primitives import Domain, all_hold, prove_equal, prove_inequality, prove_limit
+from .registry import Registry, outcome
+
+__all__ = ["registry", "REMARK9_LINES", "REMARK10_LINES", "NU_ZHANG"]
+
+registry = Registry()
+g = gamma
+_YP = Domain(Y.description, box=Y.box, to_positive=Y.to_positive, dependent=Y.dependent,
+             positive_parameters=(G2, r_max))
+
+#: nu of [61, Theorem 3.4] as quoted in Remark 9.
+NU_ZHANG = G2 * r_max**2 / ((1 - y**2) ** 2 * (1 - y) ** 2)
+
+REMARK9_LINES = (
+    NU_ZHANG / NU_PRINTED["rpg"],
+    (1 - y**2) * (1 - y**3) / (2 * (1 - y) ** 2),
+    (1 - y) * (1 + y) * (1 - y + y - y**3) / (2 * (1 - y) ** 2),
+    (1 + y) * ((1 - y) + y * (1 - y**2)) / (2 * (1 - y)),
+    (1 + y) * ((1 - y) + y * (1 - y) * (1 + y)) / (2 * (1 - y)),
+    (1 + y) * (1 - y) * (1 + y * (1 + y)) / (2 * (1 - y)),
+    (1 + y) * (1 + y**2 + y) / 2,
+    (1 + 2 * y**2 + 2 * y + y**3) / 2,
+)
+REMARK10_LINES = (
+    EQ53 / EQ52.subs(g, y**2),
+    (1 - y**2) ** 2 / ((1 - y) * (1 - y**3)),
+    ((1 - y) * (1 + y)) ** 2 / ((1 - y) * (1 - y) * (1 + y + y**2)),
+    (1 + y) ** 2 / (1 + y + y**2),
+    (1 + 2 * y + y**2) / (1 + y + y**2),
+    1 + y / (1 + y + y**2),
+)
+_R9 = "Remark 9, Appendix G.1"
+_R10 = "Remark 10, Appendix G.3"
+
+
+def _register_chain(prefix, lines, source):
+    for i in range(1, len(lines)):
+        def check(i=i):
+            return outcome(eq_str(lines[i - 1], lines[i]), prove_equal(lines[i - 1], lines[i], _YP))
+        registry.add(f"{prefix}.line{i}", f"{source}, equality {i} of the chain", check)
+
+
+_register_chain("remark9", REMARK9_LINES, _R9)
+
+
+@registry.check("remark9.limit", f"{_R9}: the factor tends to 3 as gamma -> 1 (also Section 4.2, 'three times tighter')")
+def remark9_limit():
+    return outcome(eq_str(sp.Limit(REMARK9_LINES[-1], g, 1), 3),
+                   prove_limit(REMARK9_LINES[-1], y, 1, 3, _YP, rational=True))
+
+
+@registry.check("remark9.factor_with_unrelaxed_nu",
+                f"{_R9} with nu = G^2 r_max^2 f2(sqrt(gamma))/(1-gamma)^2 (Part V before 1+gamma <= 2)")
+def remark9_unrelaxed():
+    nu_exact = G2 * r_max**2 * f2_closed(y, y**2) / (1 - y**2) ** 2
+    factor = NU_ZHANG / nu_exact
+    closed = (1 + y) * (1 + y + y**2) / (1 + y**2)
+    v = all_hold(prove_equal(factor, closed, _YP), prove_limit(closed, y, 1, 3, _YP, rational=True))
+    return outcome(eq_str(factor, closed), v,
+                   note="The improvement over [61] is (1+sqrt(gamma))(1+sqrt(gamma)+gamma)/(1+gamma), larger than "
+                        "printed for gamma < 1, with the same limit 3.")
+
+
+@registry.check("remark9.order_improvement_over_61",
+                "Section 4.2 (end): 'our RPG sample complexity result is better in terms of the order of "
+                "1/(1-gamma) thanks to the tighter bound of nu' (compared to [61])")
+def remark9_order():
+    v = prove_limit(REMARK9_LINES[-1], y, 1, sp.oo, _YP)
+    return outcome(eq_str(sp.Limit(sp.Symbol("nu_61") / sp.Symbol("nu_RPG"), g, 1), sp.oo, paper=False), v,
+                   if_refuted="The ratio of the two nu tends to 3 (Remark 9): both are Theta((1-gamma)^-4) "
+                              "(nu_[61] ~ 4 G^2 r_max^2/(1-gamma)^4, nu ~ (4/3) G^2 r_max^2/(1-gamma)^4), so the tighter "
+                              "nu improves the sample complexity by a constant factor, not by an order of 1/(1-gamma). "
+                              "(The sample complexity of [61] itself is not restated in the paper, so a gain from "
+                              "elsewhere cannot be checked here.)")
+
+
+_register_chain("remark10", REMARK10_LINES, _R10)
+
+
+@registry.check("remark10.limit", f"{_R10}: the factor tends to 4/3 as gamma -> 1")
+def remark10_limit():
+    return outcome(eq_str(sp.Limit(REMARK10_LINES[-1], g, 1), sp.Rational(4, 3)),
+                   prove_limit(REMARK10_LINES[-1], y, 1, sp.Rational(4, 3), _YP, rational=True))
+
+
+@registry.check("remark10.factor_above_1", f"{_R10}: RPG's sample complexity exceeds Q-PGT's for every gamma in (0, 1)")
+def remark10_above_1():
+    return outcome(f"Lt(1, {sp.sstr(REMARK10_LINES[-1].subs(y, sp.sqrt(g)))})",
+                   prove_inequality(1, REMARK10_LINES[-1], _YP, strict=True))
+
+
+@registry.check("remark10.limit_sampled_horizon",
+                f"{_R10} with E[H] = E[H1 + H2 - 1], the state-action pairs Algorithms 4 and 7 visit")
+def remark10_sampled():
+    eh = expected_horizons()
+    ratio = (NU_PRINTED["rpg"] * eh["rpg"]["sampled"]) / (NU_PRINTED["qpgt"].subs(g, y**2) * eh["qpgt"]["sampled"].subs(g, y**2))
+    closed = (1 + y) / (1 + y**2)
+    v_closed = prove_equal(ratio, closed, _YP)
+    v_lim = prove_limit(closed, y, 1, sp.Rational(4, 3), _YP, rational=True)
+    v_above = prove_inequality(1, closed, _YP, strict=True)
+    v = all_hold(v_closed, v_lim)
+    return outcome(eq_str(sp.Limit(sp.Symbol("ratio_sampled"), g, 1), sp.Rational(4, 3), paper=False), v,
+                   if_refuted=f"With the true expected lengths the RPG/Q-PGT ratio is (1+sqrt(gamma))/(1+gamma) "
+                              f"({v_closed.method}), which is > 1 for every gamma in (0, 1) "
+                              f"({'verified' if v_above.holds else 'not verified'}) but tends to 1, not 4/3: "
+                              "Q-PGT keeps its advantage, and the advantage vanishes as gamma -> 1. The 4/3 of "
+                              "Remark 10 rests on (52), (53), which count only the H2 horizon.")

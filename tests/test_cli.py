@@ -1,0 +1,160 @@
+"""The everyday subcommands (exact, moments, sample, proofs) and their handling of bad input.
+
+Every bad input must give exit code 2, exactly one line on stderr naming the problem, no
+traceback, and no file written.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from tabular_mdps import SoftmaxPolicy, policy_gradient, random_mdp, save_mdp
+from upg_theory.cli import main
+
+
+@pytest.fixture(scope="module")
+def mdp_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("mdp") / "m.npz"
+    save_mdp(random_mdp(3, 2, gamma=0.8, rng=1), path)
+    return path
+
+
+def _run(capsys, argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _assert_one_line_error(code, err, *needles):
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_exact_json_reports_the_exact_gradient(capsys, mdp_file):
+    code, out, _ = _run(capsys, ["exact", "--mdp", mdp_file, "--json"])
+    assert code == 0
+    doc = json.loads(out)
+    from tabular_mdps import load_mdp
+
+    mdp = load_mdp(mdp_file)
+    grad = policy_gradient(mdp, SoftmaxPolicy(np.zeros((3, 2))))
+    # the CLI prints floats with repr precision: the round trip is exact up to the last bit
+    assert np.allclose(doc["grad_J"], grad, rtol=0, atol=1e-15)
+    assert doc["J"] <= doc["J_star"] + 1e-9  # J* is an LP optimum, accurate to ~1e-10
+
+
+def test_moments_json_shows_ugpomdp_is_unbiased(capsys, mdp_file):
+    code, out, _ = _run(capsys, ["moments", "--mdp", mdp_file, "--estimator", "ugpomdp", "--json"])
+    assert code == 0
+    doc = json.loads(out)
+    # exact moments come from linear solves with condition ~1/(1-gamma) = 5: rounding only
+    assert doc["bias_norm"] < 1e-12
+    assert doc["second_moment"] >= doc["variance"] >= 0
+
+
+def test_sample_is_reproducible_from_its_seed(capsys, mdp_file):
+    argv = ["sample", "--mdp", mdp_file, "--estimator", "rpg", "--n", "2000", "--seed", "3", "--json"]
+    code1, out1, _ = _run(capsys, argv)
+    code2, out2, _ = _run(capsys, argv)
+    assert code1 == code2 == 0
+    assert out1 == out2
+
+
+def test_theta_file_changes_the_policy(capsys, mdp_file, tmp_path):
+    theta = np.arange(6.0).reshape(3, 2)
+    np.save(tmp_path / "theta.npy", theta)
+    code, out, _ = _run(capsys, ["exact", "--mdp", mdp_file, "--theta", tmp_path / "theta.npy", "--json",
+                                 "--optimal-method", "pi"])
+    assert code == 0
+    from tabular_mdps import load_mdp
+
+    grad = policy_gradient(load_mdp(mdp_file), SoftmaxPolicy(theta))
+    assert np.allclose(json.loads(out)["grad_J"], grad, rtol=0, atol=1e-15)  # repr round trip
+
+
+# ----------------------------------------------------------------------------- bad input
+def _bad_files(tmp_path):
+    """A malformed MDP file of each kind, with a word the error message must contain."""
+    mdp = random_mdp(3, 2, gamma=0.5, rng=0)
+    P, r, rho = np.array(mdp.P), np.array(mdp.r), np.array(mdp.rho)
+    files = {}
+    np.savez(tmp_path / "shape.npz", P=P[:, :, :2], r=r, rho=rho, gamma=0.5)
+    files["bad shape"] = (tmp_path / "shape.npz", "P")
+    Pn = P.copy()
+    Pn[1, 0, 2] = np.nan
+    np.savez(tmp_path / "nan.npz", P=Pn, r=r, rho=rho, gamma=0.5)
+    files["NaN"] = (tmp_path / "nan.npz", "P[1, 0, 2]")
+    Ps = P.copy()
+    Ps[2, 1] *= 0.97
+    np.savez(tmp_path / "rows.npz", P=Ps, r=r, rho=rho, gamma=0.5)
+    files["rows not summing to 1"] = (tmp_path / "rows.npz", "P[2, 1, :] sums to")
+    np.savez(tmp_path / "pickle.npz", P=np.array([{"evil": 1}], dtype=object), r=r, rho=rho, gamma=0.5)
+    files["pickle inside"] = (tmp_path / "pickle.npz", "pickle.npz")
+    good = tmp_path / "good.npz"
+    save_mdp(mdp, good)
+    (tmp_path / "trunc.npz").write_bytes(good.read_bytes()[:100])
+    files["truncated"] = (tmp_path / "trunc.npz", "trunc.npz")
+    (tmp_path / "keys.json").write_text(json.dumps({"P": P.tolist(), "reward": r.tolist(),
+                                                    "rho": rho.tolist(), "gamma": 0.5}))
+    files["wrong JSON keys"] = (tmp_path / "keys.json", "r")
+    (tmp_path / "gamma.json").write_text(json.dumps({"P": P.tolist(), "r": r.tolist(),
+                                                     "rho": rho.tolist(), "gamma": 1.0}))
+    files["gamma >= 1"] = (tmp_path / "gamma.json", "gamma")
+    (tmp_path / "raw.pkl").write_bytes(pickle.dumps({"P": P}))
+    files["not an MDP file"] = (tmp_path / "raw.pkl", "raw.pkl")
+    return files
+
+
+BAD_KINDS = ["bad shape", "NaN", "rows not summing to 1", "pickle inside", "truncated",
+             "wrong JSON keys", "gamma >= 1", "not an MDP file"]
+
+
+@pytest.mark.parametrize("kind", BAD_KINDS)
+@pytest.mark.parametrize("command", ["exact", "moments", "verify"])
+def test_malformed_mdp_file_gives_one_line_and_exit_2(capsys, tmp_path, kind, command):
+    path, needle = _bad_files(tmp_path)[kind]
+    out_dir = tmp_path / "report"
+    if command == "exact":
+        argv = ["exact", "--mdp", path]
+    elif command == "moments":
+        argv = ["moments", "--mdp", path, "--estimator", "ugpomdp"]
+    else:
+        argv = ["verify", "--quick", "--quiet", "--mdp", path, "--out", out_dir]
+    code, out, err = _run(capsys, argv)
+    _assert_one_line_error(code, err, needle)
+    assert not out_dir.exists()  # nothing half-written
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--estimator", "gpomdpp"], "gpomdpp"),
+    (["--estimator", "alpha_ugpomdp", "--alpha", "1.0"], "alpha"),
+    (["--estimator", "alpha_qpgt", "--alpha", "-0.1"], "alpha"),
+    (["--estimator", "gpomdp", "--horizon", "0"], "horizon"),
+])
+def test_bad_estimator_options_give_one_line_and_exit_2(capsys, mdp_file, argv, needle):
+    for cmd in (["moments"], ["sample", "--n", "10"]):
+        code, _, err = _run(capsys, cmd + ["--mdp", mdp_file] + argv)
+        _assert_one_line_error(code, err, needle)
+
+
+def test_unwritable_proofs_output_gives_one_line_and_exit_2(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code, _, err = _run(capsys, ["proofs", "--json", blocker / "sub" / "f.json"])
+    _assert_one_line_error(code, err, "not writable")
+
+
+def test_usage_errors_are_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["moments", "--estimator", "ugpomdp"])  # --mdp missing
+    assert exc.value.code == 2
+    _, err = capsys.readouterr()
+    assert len(err.strip().splitlines()) == 1 and "--mdp" in err
