@@ -156,16 +156,29 @@ def _versions() -> dict:
     return out
 
 
+def _figures_stage(out: Path, mdps: dict, args) -> list[Path]:
+    """Regenerate the paper's heatmaps and the exact-data figures into ``out/figures``."""
+    from figures.runner import run_figures
+
+    first = next(iter(mdps))
+    only = "fig1,fig2,fig6,fig7,bias,tightness" if args.quick else None
+    return run_figures(out=out / "figures", only=only, formats="png" if args.quick else "png,pdf",
+                       grid=60 if args.quick else 200, mdp_path=str(out / "mdps" / f"{first}.npz"),
+                       seed=args.seed)
+
+
 def run_verify(args) -> int:
     """The ``upg-theory verify`` command (see :mod:`upg_theory.cli`). Returns the exit code."""
     from . import report, suite
 
-    out = ensure_writable_dir(args.out)
     if args.jobs < 1:
         raise UserInputError(f"--jobs is {args.jobs}, expected at least 1")
-    # ---- inputs first: every bad-input error happens before any file is written
+    if args.seed < 0:
+        raise UserInputError(f"--seed is {args.seed}, expected a non-negative integer")
+    # ---- inputs first: every bad-input error happens before any file or folder is written
     mdps = suite.build_mdps(seed=args.seed, quick=args.quick, files=args.mdp)
-    cases = suite.build_cases(mdps, quick=args.quick)
+    out = ensure_writable_dir(args.out)
+    cases = suite.build_cases(mdps, quick=args.quick, out_dir=out / "counterexamples")
     payloads = {name: suite.payload(m) for name, m in mdps.items()}
     t0 = time.perf_counter()
     try:
@@ -177,10 +190,12 @@ def run_verify(args) -> int:
               f"{out / 'cases'} (rerun with --resume)", file=sys.stderr)
         return 130
     suite.save_mdps(mdps, out / "mdps")
+    figure_files = _figures_stage(out, mdps, args)
     summary = report.summarise(results, mdps)
     doc = {"meta": {"seed": args.seed, "quick": bool(args.quick), "versions": _versions(),
                     "mdps": {n: suite.describe(m) for n, m in mdps.items()},
-                    "cases": [c.id for c in cases]},
+                    "cases": [c.id for c in cases],
+                    "figures": sorted(p.name for p in figure_files)},
            "summary": summary, "cases": results}
     write_text_atomic(out / "results.json", dumps(doc))
     findings = report.proof_findings(results)

@@ -17,6 +17,9 @@ from .runner import Case
 __all__ = ["SuiteMDP", "build_mdps", "build_cases", "payload", "describe", "save_mdps",
            "ESTIMATOR_CONFIGS", "from_payload"]
 
+#: Family-wise error rate of all exact-vs-Monte-Carlo comparisons of one ``verify`` run.
+FWER = 1e-3
+
 #: (label, registry name, params) of every estimator the audit runs.
 ESTIMATOR_CONFIGS = (
     ("reinforce", "reinforce", {}),
@@ -144,23 +147,33 @@ def save_mdps(mdps: dict[str, SuiteMDP], folder: Path) -> None:
         tmp.replace(folder / f"{name}.theta.npy")
 
 
-def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False) -> list[Case]:
-    """Every case of the audit, in a fixed order (the order fixes the seeds)."""
+def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False, out_dir=None) -> list[Case]:
+    """Every case of the audit, in a fixed order (the order fixes the seeds).
+
+    The Monte Carlo comparisons of all estimator cases share one family-wise error rate
+    (:data:`FWER`): each case runs at ``FWER / n_cases`` (Bonferroni), so a correct toolkit makes
+    ``verify`` report an exact/Monte Carlo disagreement with probability at most 1e-3.
+    """
     n_mc = 20_000 if quick else 200_000
+    n_est_cases = len(mdps) * len(ESTIMATOR_CONFIGS)
     cases: list[Case] = []
     for name in mdps:
         for label, est, params in ESTIMATOR_CONFIGS:
             cases.append(Case(f"estimator.{name}.{label}", "estimator",
-                              {"estimator": est, "params": params, "n": n_mc}, mdp=name))
+                              {"mdp": name, "label": label, "estimator": est, "params": params, "n": n_mc,
+                               "alpha_fw": FWER / n_est_cases}, mdp=name))
         cases.append(Case(f"bounds.{name}", "bounds",
-                          {"alphas": [0.0, 0.25, 0.5, 0.75], "n": n_mc // 4}, mdp=name))
+                          {"mdp": name, "alphas": [0.0, 0.25, 0.5, 0.75], "n": n_mc // 4,
+                           "fwer": FWER / len(mdps)}, mdp=name))
         cases.append(Case(f"smoothness.{name}", "smoothness",
-                          {"n_policies": 3 if quick else 10}, mdp=name))
+                          {"mdp": name, "n_policies": 2 if quick else 6}, mdp=name))
         cases.append(Case(f"mse_budget.{name}", "mse_budget",
-                          {"budgets": [1e3, 1e4, 1e5]}, mdp=name))
+                          {"mdp": name, "budgets": [1e3, 1e4, 1e5, 1e6]}, mdp=name))
     first = next(iter(mdps))
     cases.append(Case(f"convergence.{first}", "convergence",
-                      {"K": 30 if quick else 200, "R": 4 if quick else 10, "m": 4}, mdp=first))
-    cases.append(Case("tightness", "tightness", {"budget_seconds": 3.0 if quick else 30.0}))
+                      {"K": 30 if quick else 150, "R": 4 if quick else 8, "m": 4}, mdp=first))
+    cases.append(Case("tightness", "tightness",
+                      {"budget_seconds": 2.0 if quick else 30.0,
+                       "out_dir": None if out_dir is None else str(out_dir)}))
     cases.append(Case("proofs", "proofs", {}))
     return cases

@@ -1,0 +1,91 @@
+"""``upg-theory verify``: the main job end to end, reproducibility, --jobs, interrupt and resume."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from upg_theory.cli import main
+from upg_theory.verify import INTERRUPT_AFTER_ENV
+from upg_theory.verify.suite import ESTIMATOR_CONFIGS
+
+REPORT_FILES = ("REPORT.md", "results.json", "findings.json", "timings.json")
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("verify") / "report"
+    code = main(["verify", "--quick", "--quiet", "--seed", "7", "--out", str(out)])
+    return code, out
+
+
+def test_verify_quick_exits_0_and_writes_every_listed_file(quick_run):
+    code, out = quick_run
+    assert code == 0
+    for name in REPORT_FILES:
+        assert (out / name).stat().st_size > 0
+    doc = json.loads((out / "results.json").read_text())
+    json.loads((out / "findings.json").read_text())
+    figures = doc["meta"]["figures"]
+    assert figures and all((out / "figures" / f).stat().st_size > 0 for f in figures)
+    for name in doc["meta"]["mdps"]:
+        assert (out / "mdps" / f"{name}.npz").exists()
+    assert set(doc["cases"]) == set(doc["meta"]["cases"])
+    report = (out / "REPORT.md").read_text()
+    assert report.index("## Summary") < report.index("## MDPs of the suite")
+    for f in figures:
+        if f.endswith(".png"):
+            assert f"figures/{f}" in report
+
+
+def test_verify_summary_has_a_verdict_for_every_estimator(quick_run):
+    _, out = quick_run
+    summary = json.loads((out / "results.json").read_text())["summary"]
+    by_id = {row["id"]: row for row in summary}
+    for label, _, _ in ESTIMATOR_CONFIGS:
+        row = by_id[f"unbiased.{label}"]
+        assert row["verdict"] in ("confirmed", "refuted", "partly")
+        assert row["consistent"]
+    # the unbiased estimators are unbiased, the truncated ones are not (Lemmas 1-2 vs eqs. 6-8)
+    for label in ("ugpomdp", "alpha_ugpomdp_0.5", "qpgt", "alpha_qpgt_0.25", "rpg", "gpomdp"):
+        assert by_id[f"unbiased.{label}"]["verdict"] == "confirmed"
+
+
+def test_verify_results_are_identical_for_the_same_seed_and_any_jobs(quick_run, tmp_path):
+    _, out = quick_run
+    out2 = tmp_path / "again"
+    assert main(["verify", "--quick", "--quiet", "--seed", "7", "--jobs", "2", "--out", str(out2)]) == 0
+    assert (out2 / "results.json").read_bytes() == (out / "results.json").read_bytes()
+
+
+def test_verify_interrupt_then_resume_equals_an_uninterrupted_run(quick_run, tmp_path, monkeypatch):
+    _, out = quick_run
+    out3 = tmp_path / "interrupted"
+    monkeypatch.setenv(INTERRUPT_AFTER_ENV, "5")
+    assert main(["verify", "--quick", "--quiet", "--seed", "7", "--out", str(out3)]) == 130
+    assert not (out3 / "results.json").exists()
+    finished = sorted((out3 / "cases").glob("*.json"))
+    assert len(finished) == 5
+    for f in finished:  # every file left behind is complete
+        json.loads(f.read_text())
+    assert not list(out3.rglob("*.tmp"))
+    monkeypatch.delenv(INTERRUPT_AFTER_ENV)
+    assert main(["verify", "--quick", "--quiet", "--seed", "7", "--resume", "--out", str(out3)]) == 0
+    assert (out3 / "results.json").read_bytes() == (out / "results.json").read_bytes()
+
+
+def test_verify_different_seeds_give_different_monte_carlo(quick_run, tmp_path):
+    """A power check of the reproducibility test above: the seed really reaches the samplers."""
+    from upg_theory.verify.runner import run_cases
+    from upg_theory.verify.suite import build_cases, build_mdps, payload
+
+    mdps = build_mdps(seed=7, quick=True)
+    cases = [c for c in build_cases(mdps, quick=True) if c.kind == "estimator"][:1]
+    pay = {n: payload(m) for n, m in mdps.items()}
+    a, _ = run_cases(cases, pay, seed=7, out=tmp_path / "a")
+    b, _ = run_cases(cases, pay, seed=8, out=tmp_path / "b")
+    cid = cases[0].id
+    assert a[cid]["exact"] == b[cid]["exact"]
+    assert not np.array_equal(a[cid]["mc"]["mean"], b[cid]["mc"]["mean"])

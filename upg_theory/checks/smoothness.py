@@ -1,0 +1,147 @@
+r"""Check 3: smoothness of J, :math:`\|\nabla^2 J(\theta)\|_2 \le L` (Lemma 3, Assumption 3).
+
+.. math:: L = \frac{r_{\max}}{(1-\gamma)^2}\,(G^2 + F)
+
+The Hessian is exact (complex-step differentiation of the exact gradient, eq. 5); its spectral
+norm is the largest absolute eigenvalue of the symmetric matrix.  By default ``G^2`` and ``F``
+are the constants of Assumption 5 *at the policy checked* (:func:`tabular_mdps.els_constants`).
+The proof of Lemma 3 only evaluates scores and log-policy Hessians at :math:`\theta` itself, so
+the lemma must hold pointwise with these local constants; ``constants="sup"`` uses the constants
+valid for all tabular softmax parameters instead (:func:`~upg_theory.checks.instances.softmax_sup_constants`).
+
+With local constants the inequality is asymptotically tight: for one state, two actions,
+:math:`\gamma = 0` and rewards :math:`(1, -1)`, :math:`\|\nabla^2 J\|/L = |1 - 2\pi(a_0)|`, which
+tends to 1 as the policy becomes deterministic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tabular_mdps import SoftmaxPolicy, els_constants, policy_hessian
+
+from .. import bounds
+from .instances import Instance, default_instances, softmax_sup_constants
+from .result import HOLDS, VIOLATED, CheckResult, combine_verdicts, describe_mdp
+
+__all__ = ["smoothness_check", "smoothness_suite", "hessian_spectral_norm", "CONSTANTS_CHOICES"]
+
+#: Accepted values of ``constants``.
+CONSTANTS_CHOICES = ("local", "sup")
+
+#: Relative tolerance of the comparison ``||hess J|| <= L``: the complex-step Hessian is exact to a
+#: few ulp per entry and the eigenvalue solver is backward stable, so a genuine violation shows up
+#: far above 1e-9 while rounding stays far below it.
+DEFAULT_RTOL = 1e-9
+
+
+def hessian_spectral_norm(mdp, policy) -> float:
+    """:math:`\\|\\nabla^2 J(\\theta)\\|_2` (largest absolute eigenvalue of the exact Hessian)."""
+    H = policy_hessian(mdp, policy)
+    if H.size == 0:
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvalsh(H))))
+
+
+def _constants(policy, constants):
+    if constants == "local":
+        return els_constants(policy)
+    if constants == "sup":
+        return softmax_sup_constants(policy.n_actions)
+    raise ValueError(f"constants must be one of {', '.join(CONSTANTS_CHOICES)}; got {constants!r}")
+
+
+def smoothness_check(mdp, policy, *, constants: str = "local", bound_scale: float = 1.0,
+                     rtol: float = DEFAULT_RTOL) -> CheckResult:
+    r"""Compare :math:`\|\nabla^2 J(\theta)\|_2` with :math:`L` of Lemma 3 at one policy.
+
+    Parameters
+    ----------
+    mdp : tabular_mdps.FiniteMDP
+    policy : tabular_mdps.SoftmaxPolicy or LogLinearPolicy
+    constants : {"local", "sup"}
+        ``G^2, F`` at this policy, or valid for all tabular softmax parameters.
+    bound_scale : float, default 1
+        Multiplies :math:`L` (values below 1 give a deliberately wrong bound, for power checks).
+    rtol : float
+        Relative tolerance for rounding in ``ratio <= 1``.
+
+    Returns
+    -------
+    CheckResult
+        ``numbers``: ``hessian_norm``, ``L``, ``ratio``, ``G2``, ``F``; verdict ``holds`` or
+        ``violated``.
+    """
+    if not (np.isfinite(bound_scale) and bound_scale > 0):
+        raise ValueError(f"bound_scale must be a positive number; got {bound_scale!r}")
+    G2, F = _constants(policy, constants)
+    L = float(bounds.smoothness_constant(mdp.gamma, G2, F, mdp.r_max)) * bound_scale
+    norm = hessian_spectral_norm(mdp, policy)
+    ratio = norm / L if L > 0 else (0.0 if norm == 0 else np.inf)
+    verdict = HOLDS if ratio <= 1.0 + rtol else VIOLATED
+    detail = (f"||hess J||_2 = {norm:.6g} {'<=' if verdict == HOLDS else '>'} L = {L:.6g} "
+              f"(ratio {ratio:.4g}; constants {constants}"
+              + (f", bound scaled by {bound_scale:g}" if bound_scale != 1.0 else "") + ")")
+    return CheckResult(
+        name="smoothness",
+        inputs={"mdp": describe_mdp(mdp), "constants": constants, "bound_scale": float(bound_scale),
+                "rtol": float(rtol)},
+        numbers={"hessian_norm": norm, "L": L, "ratio": float(ratio), "G2": float(G2), "F": float(F)},
+        verdict=verdict, detail=detail)
+
+
+def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 1.0, 5.0, 10.0),
+                     constants: str = "local", bound_scale: float = 1.0, rng=None,
+                     rtol: float = DEFAULT_RTOL) -> CheckResult:
+    r"""Lemma 3 over many MDPs and policies; reports the worst ratio :math:`\|\nabla^2 J\|_2 / L`.
+
+    Parameters
+    ----------
+    instances : list of Instance or (mdp, policy) pairs, optional
+        Default: :func:`~upg_theory.checks.instances.default_instances` (quick), each with its own
+        policy plus ``n_policies`` more random policies.
+    n_policies : int
+        Extra random policies per MDP (logit scales cycled through ``logit_scales``).
+    logit_scales : sequence of float
+    constants, bound_scale, rtol
+        As in :func:`smoothness_check`.
+    rng : None, int or Generator
+
+    Returns
+    -------
+    CheckResult
+        ``rows``: one per (MDP, policy); ``numbers``: ``worst_ratio``, ``worst_instance``,
+        ``n_checked``.
+    """
+    rng = np.random.default_rng(rng)
+    if instances is None:
+        instances = default_instances(rng=rng)
+    rows, verdicts = [], []
+    for k, inst in enumerate(instances):
+        if isinstance(inst, Instance):
+            name, mdp, pols = inst.name, inst.mdp, [inst.policy]
+        else:
+            mdp, pol = inst
+            name, pols = f"instance{k}", [pol]
+        S, A = mdp.n_states, mdp.n_actions
+        for j in range(int(n_policies)):
+            scale = float(logit_scales[j % len(logit_scales)])
+            pols.append(SoftmaxPolicy(scale * rng.standard_normal((S, A))))
+        for j, pol in enumerate(pols):
+            res = smoothness_check(mdp, pol, constants=constants, bound_scale=bound_scale, rtol=rtol)
+            verdicts.append(res.verdict)
+            rows.append({"instance": name, "policy": j, "gamma": mdp.gamma, "n_states": S,
+                         "n_actions": A, **res.numbers, "verdict": res.verdict})
+    worst = max(rows, key=lambda r: r["ratio"]) if rows else None
+    verdict = combine_verdicts(verdicts)
+    return CheckResult(
+        name="smoothness_suite",
+        inputs={"n_instances": len(instances), "n_policies": int(n_policies), "constants": constants,
+                "bound_scale": float(bound_scale), "rtol": float(rtol)},
+        numbers={"n_checked": len(rows), "worst_ratio": worst["ratio"] if worst else None,
+                 "worst_instance": worst["instance"] if worst else None,
+                 "n_violated": sum(v == VIOLATED for v in verdicts)},
+        verdict=verdict,
+        detail=(f"{len(rows)} policies; worst ||hess J||/L = {worst['ratio']:.4g} on {worst['instance']}"
+                if worst else "no instances"),
+        rows=tuple(rows))

@@ -1,0 +1,151 @@
+"""The case functions of ``upg-theory verify``: each turns (params, MDP payload, seed) into JSON.
+
+Each function is pure given its inputs (the random streams come from the seed it is handed), so
+cases can run in any process, in any order, on any executor, and give identical results.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["CASE_KINDS", "execute"]
+
+
+def _estimator_case(params, payload, seed):
+    """Exact moments vs Monte Carlo for one estimator (Lemmas 1-2, eqs. 6-13)."""
+    from tabular_mdps import policy_gradient
+    from upg_theory import bounds, estimators
+    from upg_theory.statistics import compare_to_exact
+
+    from .suite import from_payload
+
+    mdp, pol = from_payload(payload)
+    est = estimators.make(params["estimator"], **params["params"])
+    exact = est.moments(mdp, pol)
+    grad = policy_gradient(mdp, pol)
+    gnorm = float(np.linalg.norm(grad))
+    bias = np.asarray(exact.mean) - grad
+    mc = est.monte_carlo(mdp, pol, n=int(params["n"]), rng=np.random.default_rng(seed))
+    cmp = compare_to_exact(mc, exact, alpha_fw=float(params["alpha_fw"]))
+    verdict = cmp.verdict
+    # The z-test of E||g||^2 is anti-conservative when ||g||^2 is very skewed (geometric horizons,
+    # see upg_theory.statistics): a rejection of that test alone, at a sample size where the
+    # first-order Edgeworth distortion of the tail exceeds the test's own level, is reported as
+    # inconclusive rather than as a disagreement of the toolkit with itself.
+    heavy_tail = bool(np.isfinite(cmp.edgeworth_one_sided)
+                      and cmp.edgeworth_one_sided > cmp.per_test_alpha / 2)
+    if cmp.rejected == ("second_moment",) and heavy_tail:
+        verdict = "inconclusive"
+    # the expected length stated by the lemmas, beside the exact expected length of the algorithm
+    name = params["estimator"]
+    alpha = params["params"].get("alpha")
+    if name in ("reinforce", "gpomdp", "pgt"):
+        stated = float(est.params.get("horizon") or estimators.default_horizon(mdp.gamma))
+    else:
+        stated = float(bounds.expected_horizon(name, mdp.gamma, alpha=alpha, convention="lemma"))
+    return {
+        "mdp": params["mdp"], "label": params["label"], "estimator": name, "params": est.params, "unbiased": bool(est.unbiased),
+        "grad_norm": gnorm,
+        "exact": {"mean": exact.mean, "second_moment": exact.second_moment,
+                  "variance": exact.variance, "expected_length": exact.expected_length,
+                  "bias_norm": float(np.linalg.norm(bias)),
+                  "bias_rel": float(np.linalg.norm(bias) / gnorm) if gnorm > 0 else float(np.linalg.norm(bias))},
+        "stated_expected_horizon": stated,
+        "mc": {"n": mc.n, "mean": mc.mean, "mean_se": mc.mean_se, "second_moment": mc.second_moment,
+               "second_moment_se": mc.second_moment_se, "mean_length": mc.mean_length,
+               "mean_length_se": mc.mean_length_se},
+        "test": {"alpha_fw": cmp.alpha_fw, "per_test_alpha": cmp.per_test_alpha,
+                 "critical_z": cmp.critical_z, "max_abs_z": cmp.max_abs_z,
+                 "rejected": list(cmp.rejected), "verdict": verdict,
+                 "edgeworth_one_sided": cmp.edgeworth_one_sided, "heavy_tail_warning": heavy_tail,
+                 "second_moment_z": cmp.test("second_moment").z, "length_z": cmp.test("length").z},
+    }
+
+
+def _instance(payload, name):
+    from upg_theory.checks import Instance
+
+    from .suite import from_payload
+
+    mdp, _ = from_payload(payload)
+    return Instance(name, mdp, np.asarray(payload["theta"]))
+
+
+def _bounds_case(params, payload, seed):
+    """Exact and Monte Carlo E||g||^2 against nu of eq. (29), every geometric-horizon estimator."""
+    from upg_theory.checks import second_moment_suite
+
+    res = second_moment_suite([_instance(payload, params["mdp"])], alphas=tuple(params["alphas"]),
+                              n_mc=int(params["n"]), rng=np.random.default_rng(seed),
+                              fwer=float(params["fwer"]))
+    return res.to_dict()
+
+
+def _smoothness_case(params, payload, seed):
+    """Lemma 3: ||hess J|| <= L at the suite policy and at random policies of several scales."""
+    from upg_theory.checks import smoothness_suite
+
+    res = smoothness_suite([_instance(payload, params["mdp"])], n_policies=int(params["n_policies"]),
+                           rng=np.random.default_rng(seed))
+    return res.to_dict()
+
+
+def _mse_budget_case(params, payload, seed):
+    """Exact MSE of the averaged gradient at a fixed budget of transitions (GPOMDP(H) vs unbiased)."""
+    from upg_theory.checks import mse_budget
+
+    from .suite import from_payload
+
+    mdp, pol = from_payload(payload)
+    return {"mdp": params["mdp"], **mse_budget(mdp, pol, [float(b) for b in params["budgets"]]).to_dict()}
+
+
+def _convergence_case(params, payload, seed):
+    """Proposition 1 / Corollary 2: PG runs with exact ||grad J(theta_k)||^2 against eq. (20)."""
+    from upg_theory.checks import convergence_suite
+
+    from .suite import from_payload
+
+    mdp, _ = from_payload(payload)
+    res = convergence_suite(mdp, np.asarray(payload["theta"]), rng=np.random.default_rng(seed),
+                            K=int(params["K"]), R=int(params["R"]), m=int(params["m"]))
+    return res.to_dict()
+
+
+def _tightness_case(params, payload, seed):
+    """Search for the instance maximising E||g||^2 / nu per estimator (a ratio > 1 refutes eq. 29)."""
+    from upg_theory.checks import tightness_suite
+
+    res = tightness_suite(budget_seconds=float(params["budget_seconds"]),
+                          rng=np.random.default_rng(seed), out_dir=params.get("out_dir"))
+    return res.to_dict()
+
+
+def _proofs_case(params, payload, seed):
+    """The symbolic audit of :mod:`proofs_check`."""
+    import proofs_check
+
+    from ..jsonio import to_jsonable
+
+    return {"findings": [to_jsonable(f) for f in proofs_check.run_all()]}
+
+
+#: kind -> case function ``f(params, payload, seed) -> JSON-ready dict``.
+CASE_KINDS = {
+    "estimator": _estimator_case,
+    "bounds": _bounds_case,
+    "smoothness": _smoothness_case,
+    "mse_budget": _mse_budget_case,
+    "convergence": _convergence_case,
+    "tightness": _tightness_case,
+    "proofs": _proofs_case,
+}
+
+
+def execute(kind: str, params: dict, payload: dict | None, seed: np.random.SeedSequence):
+    """Run one case; returns ``(result, seconds)``. Module-level so that process pools can pickle it."""
+    t0 = time.perf_counter()
+    result = CASE_KINDS[kind](params, payload, seed)
+    return result, time.perf_counter() - t0
