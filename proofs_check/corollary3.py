@@ -247,7 +247,7 @@ def _order_check(expr, scale, statement):
 @registry.check("corollary3.eq51.batch_range", f"after eq. (51): m from 1 to O((1-gamma)^-3 eps^-2), {_SRC}")
 def eq51_batch():
     m_max = 2 * NU_PRINTED["ugpomdp"] / eps**2
-    return _order_check(m_max, 1 / ((1 - g) ** 3 * eps**2), f"Eq(2*nu/epsilon**2, O((1 - gamma)**(-3)*epsilon**(-2)))")
+    return _order_check(m_max, 1 / ((1 - g) ** 3 * eps**2), "Eq(2*nu/epsilon**2, O((1 - gamma)**(-3)*epsilon**(-2)))")
 
 
 @registry.check("corollary3.eq51.stepsize_range", f"after eq. (51): eta from O((1-gamma)^5 eps^2) to O((1-gamma)^2), {_SRC}")

@@ -289,7 +289,7 @@ class _TabularScores:
     def __init__(self, model: _Model, policy: SoftmaxPolicy):
         self.model = model
         self.policy = policy
-        S, A = model.S, model.A
+        S = model.S
         pi = model.pi
         # ||e_a - pi||^2 = 1 - 2 pi_a + ||pi||^2
         self.sq_norms = 1.0 - 2.0 * pi + np.sum(pi * pi, axis=1, keepdims=True)

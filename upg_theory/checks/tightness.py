@@ -136,7 +136,7 @@ def reward_quadratic_form(mdp, policy, estimator: str, alpha=None, moments=None)
     n = S * A
 
     def E(rvec):
-        return float(moments(_with_rewards(mdp, rvec.reshape(S, A)), policy).second_moment)
+        return float(moments(mdp.with_rewards(rvec.reshape(S, A)), policy).second_moment)
 
     eye = np.eye(n)
     diag = np.array([E(eye[i]) for i in range(n)])
@@ -314,12 +314,7 @@ def _vertex_polish(mdp, theta, estimator, alpha, form, est, rng, bound_scale=1.0
         return mdp, 0.0
     M = reward_quadratic_form(mdp, pol, estimator, alpha, moments=est)
     r, val = best_reward_vertex(M, rng=rng)
-    return _with_rewards(mdp, r.reshape(mdp.n_states, mdp.n_actions)), val / nu1
-
-
-def _with_rewards(mdp, r):
-    """``mdp`` with reward table ``r`` (dense kernels passed as (S, A, S), sparse as CSR)."""
-    return FiniteMDP(mdp.P_matrix if mdp.is_sparse else mdp.P, r, mdp.rho, mdp.gamma)
+    return mdp.with_rewards(r.reshape(mdp.n_states, mdp.n_actions)), val / nu1
 
 
 class _OutOfTime(Exception):

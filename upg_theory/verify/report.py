@@ -119,17 +119,19 @@ def _bound_rows(results: dict) -> list[dict]:
     for r in t.values():
         for row in r.get("rows", []):
             k = row.get("estimator")
-            if k is not None and row.get("ratio") is not None:
-                if k not in tight or row["ratio"] > tight[k]["ratio"]:
+            if k is not None and row.get("max_ratio") is not None:
+                if k not in tight or row["max_ratio"] > tight[k]["max_ratio"]:
                     tight[k] = row
     rows = []
     for key, cur in per.items():
         ts = tight.get(key)
-        worst_search = ts["ratio"] if ts else None
-        violated = cur["violations"] > 0 or (worst_search is not None and worst_search > 1.0)
+        worst_search = ts["max_ratio"] if ts else None
+        violated = (cur["violations"] > 0
+                    or (ts is not None and ts.get("verdict") == "counterexample"))
         nums = (f"max E||g||^2/nu on the suite = {cur['ratio']:.3g} ({cur['n']} configurations)")
         if ts:
-            nums += f"; tightness search: max ratio {worst_search:.3g}"
+            nums += (f"; tightness search: max ratio {worst_search:.6g} on {ts.get('best_instance')}"
+                     + (f" (alpha = {ts['alpha']:g})" if ts.get("alpha") is not None else ""))
         rows.append(_row(f"theorem8.nu.{key}", f"E||g||^2 <= nu for {key}", "Theorem 6/8, eq. (29)",
                          REFUTED if violated else CONFIRMED, nums))
     consistent = not_cover == 0
@@ -275,7 +277,7 @@ def render_markdown(doc: dict, out: Path) -> str:
                          f"{mc['second_moment']:.5g} ± {mc['second_moment_se']:.2g} | "
                          f"{e['expected_length']:.4g} | {mc['mean_length']:.4g} | {t['max_abs_z']:.2f} | "
                          f"{t['verdict']} |")
-        lines += ["", f"Each comparison is a Bonferroni family of z-tests at the per-case level shown in "
+        lines += ["", "Each comparison is a Bonferroni family of z-tests at the per-case level shown in "
                   "`results.json`; all cases together have family-wise error rate 1e-3.", ""]
     b = _by_kind(doc["cases"], "bounds")
     if b:
