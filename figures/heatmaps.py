@@ -400,9 +400,26 @@ PAPER_FIGURES = {
 }
 
 
+def axis_grid(n: int, low: float, high: float, include_high: bool, name: str) -> np.ndarray:
+    """``n`` equally spaced points on ``[low, high]`` (or ``[low, high)``), validated.
+
+    Raises ``ValueError`` naming ``name`` unless ``0 <= low < high <= 1`` (``high < 1`` for gamma
+    and whenever the end point is included: the formulas are singular at 1).
+    """
+    n = _check_count(n, "n")
+    low, high = float(low), float(high)
+    if not (0.0 <= low < high <= 1.0) or (include_high and high >= 1.0):
+        end = "1)" if include_high else "1]"
+        raise ValueError(f"{name} range ({low:g}, {high:g}) must satisfy 0 <= low < high, within [0, {end}")
+    if include_high:
+        return np.linspace(low, high, n)
+    return np.linspace(low, high, n + 1)[:-1]
+
+
 def generate_paper_figures(out_dir, names: Sequence[str] | None = None, formats=("png", "pdf"),
                            n_alpha: int = DEFAULT_N, n_gamma: int = DEFAULT_N, eh_convention="lemma",
-                           data: bool = True) -> list[Path]:
+                           data: bool = True, alpha_range=(0.0, 1.0),
+                           gamma_range=(0.9, 0.999)) -> list[Path]:
     """Build and write paper figures (image files plus their data as NPZ and CSV).
 
     Files per figure ``<stem>`` (``<name>``, or ``<name>_<eh_convention>`` for figs 2 / 7 with a
@@ -419,6 +436,10 @@ def generate_paper_figures(out_dir, names: Sequence[str] | None = None, formats=
     n_alpha, n_gamma : int, default :data:`DEFAULT_N`
     eh_convention : {"lemma", "corollary3", "sampled"}, default "lemma"
     data : bool, default True
+    alpha_range : (low, high), default (0, 1)
+        The x axis, ``[low, high)`` (1 excluded: alpha < 1).
+    gamma_range : (low, high), default (0.9, 0.999)
+        The y axis, ``[low, high]`` with ``high < 1``.
 
     Returns
     -------
@@ -430,7 +451,8 @@ def generate_paper_figures(out_dir, names: Sequence[str] | None = None, formats=
         if nm not in PAPER_FIGURES:
             raise ValueError(f"unknown figure {nm!r}; choose from {', '.join(PAPER_FIGURES)}")
     _check_convention(eh_convention)
-    alphas, gammas = default_alphas(n_alpha), default_gammas(n_gamma)
+    alphas = axis_grid(n_alpha, *alpha_range, include_high=False, name="alpha")
+    gammas = axis_grid(n_gamma, *gamma_range, include_high=True, name="gamma")
     written: list[Path] = []
     for nm in names:
         spec = PAPER_FIGURES[nm]

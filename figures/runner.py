@@ -124,7 +124,8 @@ def _check_out(out) -> Path:
 
 
 def run_figures(out, only=None, formats="png,pdf", grid: int = 200, mdp_path=None,
-                seed: int = 0) -> list[Path]:
+                seed: int = 0, alpha_range=(0.0, 1.0), gamma_range=(0.9, 0.999),
+                eh_convention: str = "lemma") -> list[Path]:
     """Build the requested figures and write them, with their data, to ``out``.
 
     Parameters
@@ -142,6 +143,13 @@ def run_figures(out, only=None, formats="png,pdf", grid: int = 200, mdp_path=Non
         MDP file (.npz / .json) for the exact-data figures (default: the built-in random MDP).
     seed : int
         Seed of the Monte Carlo figure ``mc_convergence`` (>= 0; default 0).
+    alpha_range, gamma_range : (low, high)
+        Axes of the paper's heat maps: alpha in ``[low, high)`` (default [0, 1)), gamma in
+        ``[low, high]`` (default [0.9, 0.999]).
+    eh_convention : {"lemma", "corollary3", "sampled"}
+        Which E[H] the sample-complexity maps (fig2, fig7) use: Lemma 2's (the paper's), the one
+        stated in the proof of Corollary 3, or the true expected number of state-action pairs the
+        algorithm visits. With a non-default convention the files are named ``fig2_<convention>``.
 
     Returns
     -------
@@ -159,6 +167,15 @@ def run_figures(out, only=None, formats="png,pdf", grid: int = 200, mdp_path=Non
     fmts = _check_formats(formats)
     grid = _check_int(grid, "--grid", MIN_GRID)
     seed = _check_int(seed, "--seed", 0)
+    from .heatmaps import axis_grid
+
+    try:
+        axis_grid(2, *alpha_range, include_high=False, name="--alpha-range")
+        axis_grid(2, *gamma_range, include_high=True, name="--gamma-range")
+    except (TypeError, ValueError) as exc:
+        raise UserInputError(str(exc)) from None
+    if eh_convention not in ("lemma", "corollary3", "sampled"):
+        raise UserInputError(f"--eh-convention is {eh_convention!r}, expected lemma, corollary3 or sampled")
 
     from .exact_figures import EXACT_FIGURES, default_mdp, default_policy
     from .heatmaps import PAPER_FIGURES, generate_paper_figures
@@ -175,7 +192,8 @@ def run_figures(out, only=None, formats="png,pdf", grid: int = 200, mdp_path=Non
     for nm in names:
         if nm in PAPER_FIGURES:
             written += generate_paper_figures(out_dir, names=[nm], formats=fmts, n_alpha=grid,
-                                              n_gamma=grid)
+                                              n_gamma=grid, alpha_range=alpha_range,
+                                              gamma_range=gamma_range, eh_convention=eh_convention)
             continue
         spec = EXACT_FIGURES[nm]
         data, fig = spec.build(mdp=mdp, policy=policy, rng=seed)

@@ -89,3 +89,20 @@ def test_verify_different_seeds_give_different_monte_carlo(quick_run, tmp_path):
     cid = cases[0].id
     assert a[cid]["exact"] == b[cid]["exact"]
     assert not np.array_equal(a[cid]["mc"]["mean"], b[cid]["mc"]["mean"])
+
+
+def test_verify_cases_on_a_dask_cluster_equal_the_serial_results(tmp_path):
+    """The runner's Executor interface carries over to Dask distributed unchanged."""
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is an optional extra")
+    from upg_theory.verify.runner import run_cases
+    from upg_theory.verify.suite import build_cases, build_mdps, payload
+
+    mdps = build_mdps(seed=3, quick=True)
+    cases = [c for c in build_cases(mdps, quick=True) if c.kind in ("estimator", "smoothness")][:4]
+    pay = {n: payload(m) for n, m in mdps.items()}
+    serial, _ = run_cases(cases, pay, seed=3, out=tmp_path / "serial")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote, _ = run_cases(cases, pay, seed=3, out=tmp_path / "dask",
+                              scheduler=cluster.scheduler_address)
+    assert remote == serial

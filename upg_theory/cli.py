@@ -163,10 +163,15 @@ def _check_output_file(path: str) -> None:
 
 
 def _cmd_figures(args) -> int:
-    from figures.runner import run_figures
+    from figures.runner import figure_names, run_figures
+
+    if args.list:
+        print("\n".join(figure_names()))
+        return EXIT_OK
 
     written = run_figures(out=args.out, only=args.only, formats=args.formats, grid=args.grid,
-                          mdp_path=args.mdp, seed=args.seed)
+                          mdp_path=args.mdp, seed=args.seed, alpha_range=tuple(args.alpha_range),
+                          gamma_range=tuple(args.gamma_range), eh_convention=args.eh_convention)
     for p in written:
         print(p)
     return EXIT_OK
@@ -209,12 +214,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_verify)
 
     p = sub.add_parser("figures", help="regenerate the paper's figures and the exact-data figures")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", help="output folder (required unless --list)")
     p.add_argument("--only", help="comma-separated figure names (default: all); see --list")
     p.add_argument("--formats", default="png,pdf", help="comma-separated formats (default png,pdf)")
     p.add_argument("--grid", type=int, default=200, help="heatmap resolution per axis (default 200)")
     p.add_argument("--mdp", help="MDP file for the exact-data figures (default: a built-in random MDP)")
     p.add_argument("--seed", type=int, default=0, help="seed for Monte Carlo figures (default 0)")
+    p.add_argument("--alpha-range", type=float, nargs=2, default=(0.0, 1.0), metavar=("LOW", "HIGH"),
+                   help="alpha axis of the heatmaps, [LOW, HIGH) (default 0 1)")
+    p.add_argument("--gamma-range", type=float, nargs=2, default=(0.9, 0.999), metavar=("LOW", "HIGH"),
+                   help="gamma axis of the heatmaps, [LOW, HIGH] with HIGH < 1 (default 0.9 0.999)")
+    p.add_argument("--eh-convention", default="lemma", choices=["lemma", "corollary3", "sampled"],
+                   help="E[H] of figs 2 and 7: Lemma 2 (paper), Corollary 3's text, or the true "
+                        "expected number of state-action pairs visited")
+    p.add_argument("--list", action="store_true", help="list the figure names and exit")
     p.set_defaults(func=_cmd_figures)
 
     p = sub.add_parser("proofs", help="symbolic audit of the paper's derivations")

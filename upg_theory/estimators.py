@@ -36,6 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from tabular_mdps import SoftmaxPolicy
+from .exact_moments import check_alpha
 
 from .sampling import (BLOCK_SIZE, FixedHorizon, GeometricHorizon, Path, TrajectoryRule,
                        TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation)
@@ -443,18 +444,6 @@ def default_horizon(gamma: float) -> int:
     return max(1, int(round(1.0 / (1.0 - float(gamma)))))
 
 
-def _check_alpha(alpha) -> float:
-    if isinstance(alpha, bool):
-        raise ValueError(f"alpha is {alpha!r}, expected a number with 0 <= alpha < 1")
-    try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise ValueError(f"alpha is {alpha!r}, expected a number with 0 <= alpha < 1") from None
-    if not (0.0 <= a < 1.0):
-        raise ValueError(f"alpha is {alpha!r}, expected 0 <= alpha < 1")
-    return a
-
-
 def _check_horizon(horizon) -> int | None:
     if horizon is None:
         return None
@@ -534,7 +523,7 @@ def _ugpomdp():
 
 
 def _alpha_ugpomdp(alpha=0.5):
-    a = _check_alpha(alpha)
+    a = check_alpha(alpha)
     return _alpha_ugpomdp_estimator("alpha_ugpomdp", a, {"alpha": a})
 
 
@@ -543,12 +532,12 @@ def _qpgt():
 
 
 def _alpha_qpgt(alpha=0.5):
-    a = _check_alpha(alpha)
+    a = check_alpha(alpha)
     return _alpha_qpgt_estimator("alpha_qpgt", a, {"alpha": a})
 
 
 def _rpg(alpha=0.5):
-    if _check_alpha(alpha) != 0.5:
+    if check_alpha(alpha) != 0.5:
         raise ValueError(f"alpha is {alpha!r}, but rpg is alpha_qpgt with alpha = 1/2 fixed")
     return _alpha_qpgt_estimator("rpg", 0.5, {})
 

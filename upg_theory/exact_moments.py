@@ -171,7 +171,8 @@ class GeometricHorizon:
         return 1.0 / self.one_minus_p
 
 
-def _check_alpha(alpha) -> float:
+def check_alpha(alpha) -> float:
+    """``float(alpha)`` if ``0 <= alpha < 1`` (the range of alpha-UPG), else a ValueError naming alpha."""
     if isinstance(alpha, bool):
         raise ValueError(f"alpha is {alpha!r}, expected a number with 0 <= alpha < 1")
     try:
@@ -197,7 +198,7 @@ def geometric_horizon(gamma: float, alpha: float = 0.0) -> GeometricHorizon:
     -------
     GeometricHorizon
     """
-    a = _check_alpha(alpha)
+    a = check_alpha(alpha)
     g = float(gamma)
     if not (0.0 <= g < 1.0):
         raise ValueError(f"gamma is {gamma!r}, expected 0 <= gamma < 1")

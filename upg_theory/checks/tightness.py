@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 from scipy import optimize
 
-from tabular_mdps import FiniteMDP, SoftmaxPolicy, els_constants
+from tabular_mdps import FiniteMDP, SoftmaxPolicy, els_constants, save_mdp, save_theta
 
 from .. import bounds
 from ._exact import moments_function
@@ -403,14 +403,9 @@ def save_instance(record: dict, folder, stem: str) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{stem}.npz"
-    try:
-        from tabular_mdps import save_mdp, save_theta
-    except ImportError:
-        save_mdp = save_theta = None
-    if save_mdp is not None:
-        save_mdp(FiniteMDP(record["P"], record["r"], record["rho"], record["gamma"]), path)
-        save_theta(record["theta"], folder / f"{stem}.theta.npy")
-        return path
+    save_mdp(FiniteMDP(record["P"], record["r"], record["rho"], record["gamma"]), path)
+    save_theta(record["theta"], folder / f"{stem}.theta.npy")
+    return path
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=".tmp.npz")
     os.close(fd)
     try:

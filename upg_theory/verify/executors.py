@@ -31,6 +31,23 @@ class SerialExecutor(cf.Executor):
         return fut
 
 
+class _ClientExecutor(cf.Executor):
+    """The Dask client's ``concurrent.futures`` executor, closing the client on shutdown."""
+
+    def __init__(self, client):
+        self._client = client
+        self._executor = client.get_executor(pure=False)
+
+    def submit(self, fn, /, *args, **kwargs):
+        return self._executor.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait=True, *, cancel_futures=False):
+        try:
+            self._executor.shutdown(wait=wait)
+        finally:
+            self._client.close()
+
+
 def make_executor(jobs: int = 1, scheduler: str | None = None) -> cf.Executor:
     """An Executor for ``jobs`` workers, or one backed by a Dask scheduler at ``scheduler``.
 
@@ -50,7 +67,7 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> cf.Executor:
             client = Client(scheduler, timeout="10s")
         except OSError as exc:
             raise UserInputError(f"cannot reach Dask scheduler {scheduler!r} ({exc})") from None
-        return client.get_executor()
+        return _ClientExecutor(client)
     if jobs == 1:
         return SerialExecutor()
     # spawned (not forked) workers with single-threaded BLAS, so that --jobs N uses N cores

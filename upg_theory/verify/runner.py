@@ -139,8 +139,7 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
     finally:
         if bar is not None:
             bar.close()
-        if isinstance(executor, cf.ProcessPoolExecutor):
-            executor.shutdown(wait=True, cancel_futures=True)
+        executor.shutdown(wait=True, cancel_futures=True)
     return {c.id: results[c.id] for c in cases}, timings
 
 
