@@ -118,7 +118,8 @@ def _tightness_case(params, payload, seed):
     """Search for the instance maximising E||g||^2 / nu per estimator (a ratio > 1 refutes eq. 29)."""
     from upg_theory.checks import tightness_suite
 
-    res = tightness_suite(budget_seconds=float(params["budget_seconds"]),
+    # an effectively unlimited clock: the work is bounded by max_searches (deterministic)
+    res = tightness_suite(budget_seconds=1e9, max_searches=int(params["max_searches"]),
                           rng=np.random.default_rng(seed), out_dir=params.get("out_dir"))
     return res.to_dict()
 

@@ -172,8 +172,10 @@ def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False, out_dir=None) ->
     first = next(iter(mdps))
     cases.append(Case(f"convergence.{first}", "convergence",
                       {"K": 30 if quick else 150, "R": 4 if quick else 8, "m": 4}, mdp=first))
+    # the search is bounded by a number of local optimisations, not by wall-clock time, so that its
+    # result (like every other number of results.json) depends on the seed only
     cases.append(Case("tightness", "tightness",
-                      {"budget_seconds": 2.0 if quick else 30.0,
+                      {"max_searches": 1 if quick else 6,
                        "out_dir": None if out_dir is None else str(out_dir)}))
     cases.append(Case("proofs", "proofs", {}))
     return cases
