@@ -282,12 +282,15 @@ def render_markdown(doc: dict, out: Path) -> str:
     b = _by_kind(doc["cases"], "bounds")
     if b:
         lines += ["## Second moments against the bound ν of eq. (29)", "",
-                  "| MDP | estimator | α | exact E‖g‖² | ν | ratio | verdict |", "|---|---|---|---|---|---|---|"]
+                  "| MDP | estimator | α | exact E‖g‖² | MC E‖g‖² [interval] | ν | ratio | verdict |",
+                  "|---|---|---|---|---|---|---|---|"]
         for cid, r in b.items():
             for row in r["rows"]:
                 a = "" if row["alpha"] is None else f"{row['alpha']:g}"
+                mc = (f"{row['mc_second_moment']:.5g} [{row['ci_low']:.5g}, {row['ci_high']:.5g}]"
+                      if row.get("mc_second_moment") is not None and "ci_low" in row else "—")
                 lines.append(f"| {cid.split('.', 1)[1]} | {row['estimator']} | {a} | "
-                             f"{row.get('exact', float('nan')):.5g} | {row.get('bound', float('nan')):.5g} | "
+                             f"{row['exact_second_moment']:.5g} | {mc} | {row['nu']:.5g} | "
                              f"{row['ratio']:.3g} | {row['verdict']} |")
         lines.append("")
     for kind, title in (("tightness", "Tightness search (largest E‖g‖²/ν found)"),

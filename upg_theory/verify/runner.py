@@ -70,6 +70,7 @@ def mdp_digest(payload: dict) -> str:
 
 
 def _progress(total: int, desc: str, quiet: bool):
+    """A tqdm bar on a terminal (optional extra ``progress``); None when quiet or not a TTY."""
     if quiet or not sys.stderr.isatty():
         return None
     try:
@@ -157,13 +158,25 @@ def _versions() -> dict:
 
 def _figures_stage(out: Path, mdps: dict, args) -> list[Path]:
     """Regenerate the paper's heatmaps and the exact-data figures into ``out/figures``."""
-    from figures.runner import run_figures
+    from figures.runner import figure_names, run_figures
 
     first = next(iter(mdps))
-    only = "fig1,fig2,fig6,fig7,bias,tightness" if args.quick else None
-    return run_figures(out=out / "figures", only=only, formats="png" if args.quick else "png,pdf",
-                       grid=60 if args.quick else 200, mdp_path=str(out / "mdps" / f"{first}.npz"),
-                       seed=args.seed)
+    names = (["fig1", "fig2", "fig6", "fig7", "bias", "tightness"] if args.quick
+             else figure_names())
+    bar = _progress(len(names), "figures", args.quiet)
+    written: list[Path] = []
+    try:
+        for name in names:
+            written += run_figures(out=out / "figures", only=[name],
+                                   formats="png" if args.quick else "png,pdf",
+                                   grid=60 if args.quick else 200,
+                                   mdp_path=str(out / "mdps" / f"{first}.npz"), seed=args.seed)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return written
 
 
 def run_verify(args) -> int:
@@ -183,7 +196,7 @@ def run_verify(args) -> int:
     try:
         results, timings = run_cases(cases, payloads, args.seed, out, jobs=args.jobs,
                                      scheduler=args.scheduler, resume=args.resume,
-                                     quiet=args.quiet, desc="verify")
+                                     quiet=args.quiet, desc="cases")
     except KeyboardInterrupt:
         print("upg-theory: interrupted; finished cases are kept in "
               f"{out / 'cases'} (rerun with --resume)", file=sys.stderr)
