@@ -8,7 +8,6 @@ under the final name.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -40,32 +39,15 @@ def _check_name(name) -> str:
     return name
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def _atomic_write(target: Path, writer: Callable[[object], None]) -> Path:
     """Write ``target`` by calling ``writer(binary_file)`` on a temp file, then ``os.replace``."""
+    from tabular_mdps.io import atomic_write
+
     try:
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+        atomic_write(target, writer)
     except OSError as exc:
         raise OutputDirectoryError(
             f"cannot write to output directory {str(target.parent)!r}: {exc.strerror or exc}") from None
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the usual permissions
-        with os.fdopen(fd, "wb") as fh:
-            writer(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
     return target
 
 
