@@ -46,7 +46,7 @@ def test_verify_summary_has_a_verdict_for_every_estimator(quick_run):
     by_id = {row["id"]: row for row in summary}
     for label, _, _ in ESTIMATOR_CONFIGS:
         row = by_id[f"unbiased.{label}"]
-        assert row["verdict"] in ("confirmed", "refuted", "partly")
+        assert row["verdict"] in ("confirmed", "refuted", "partly", "n/a")
         assert row["consistent"]
     # the unbiased estimators are unbiased, the truncated ones are not (Lemmas 1-2 vs eqs. 6-8)
     for label in ("ugpomdp", "alpha_ugpomdp_0.5", "qpgt", "alpha_qpgt_0.25", "rpg", "gpomdp"):
@@ -106,3 +106,36 @@ def test_verify_cases_on_a_dask_cluster_equal_the_serial_results(tmp_path):
         remote, _ = run_cases(cases, pay, seed=3, out=tmp_path / "dask",
                               scheduler=cluster.scheduler_address)
     assert remote == serial
+
+
+def test_verify_runs_on_degenerate_mdps(tmp_path):
+    """Zero rewards (grad J = 0, L = 0) and a one-state one-action MDP are valid input, not errors."""
+    from tabular_mdps import FiniteMDP, random_mdp, save_mdp
+
+    m = random_mdp(3, 2, gamma=0.9, rng=0)
+    save_mdp(FiniteMDP(m.P, np.zeros((3, 2)), m.rho, 0.9), tmp_path / "zero.npz")
+    save_mdp(FiniteMDP(np.ones((1, 1, 1)), np.ones((1, 1)), np.ones(1), 0.5), tmp_path / "one.npz")
+    out = tmp_path / "report"
+    assert main(["verify", "--quick", "--quiet", "--out", str(out), "--mdp",
+                 str(tmp_path / "zero.npz"), str(tmp_path / "one.npz")]) == 0
+    summary = {r["id"]: r for r in json.loads((out / "results.json").read_text())["summary"]}
+    assert summary["corollary2.eq20"]["verdict"] == "n/a"   # L = 0: eq. (20) is trivial
+    assert summary["unbiased.gpomdp"]["verdict"] == "n/a"   # no gradient, so no bias to see
+    assert summary["unbiased.ugpomdp"]["verdict"] == "confirmed"
+
+
+def test_a_failing_case_is_an_internal_error_with_exit_1(tmp_path, monkeypatch, capsys):
+    """A bug inside a case is not bad input: exit 1, one line, the other cases' files kept."""
+    from upg_theory.verify import cases
+
+    def broken(params, payload, seed):
+        raise ValueError("deliberately broken case")
+
+    monkeypatch.setitem(cases.CASE_KINDS, "smoothness", broken)
+    out = tmp_path / "report"
+    code = main(["verify", "--quick", "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert len(err.strip().splitlines()) == 1 and "smoothness" in err and "Traceback" not in err
+    assert not (out / "results.json").exists()
+    assert list((out / "cases").glob("estimator.*.json"))

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import CaseError
+
 __all__ = ["main", "build_parser"]
 
 EXIT_OK, EXIT_INCONSISTENT, EXIT_BAD_INPUT = 0, 1, 2
@@ -263,6 +265,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("upg-theory: interrupted", file=sys.stderr)
         return 130
+    except CaseError as exc:
+        # checked before ValueError: a failing case is the toolkit's fault, whatever it raised
+        print(f"upg-theory: internal error: {str(exc).splitlines()[0]} (finished cases are kept; "
+              "please report this)", file=sys.stderr)
+        return EXIT_INCONSISTENT
     except (ValueError, OSError) as exc:
         # input problems surface as ValueError subclasses (MDPValidationError, MDPFileError,
         # UserInputError, unknown estimator, alpha out of range) or OSError (unreadable file)

@@ -178,6 +178,15 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
     F = F_sup if F is None else float(F)
     g, r_max = mdp.gamma, mdp.r_max
     L = float(bounds.smoothness_constant(g, G2, F, r_max))
+    if L == 0.0:
+        # r_max = 0 or a single action: J is constant and grad J = 0 at every iterate, so eq. (20)
+        # holds trivially and there is nothing to measure
+        return CheckResult(
+            name="convergence",
+            inputs={"mdp": describe_mdp(mdp), "estimator": estimator,
+                    "alpha": None if alpha is None else float(alpha)},
+            numbers={"L": 0.0}, verdict=NOT_APPLICABLE,
+            detail=f"{estimator}: L = 0 (constant J: zero rewards or a single action); eq. (20) is trivial")
     nu = bound_value(estimator, g, alpha, G2, r_max, form)
     eta_max = float(bounds.admissible_step_range(L, m)[1])
     J0 = float(evaluate(mdp, SoftmaxPolicy(theta0)).J)
@@ -253,6 +262,9 @@ def convergence_suite(mdp, theta0, configs=UNBIASED_CONFIGS, *, rng=None, **kwar
     rows = []
     for (name, a), res in zip(configs, results):
         n = res.numbers
+        if res.verdict == NOT_APPLICABLE and "rhs" not in n:
+            rows.append({"estimator": name, "alpha": a, "verdict": res.verdict, "L": n.get("L")})
+            continue
         row = {"estimator": name, "alpha": a, "rhs": n["rhs"], "estimate": n["mean_grad_norm_sq_theta_U"],
                "ci_low": n["ci_low"], "ci_high": n["ci_high"], "ratio_to_rhs": n["ratio_to_rhs"],
                "final_J_mean": n["final_J_mean"], "J_star": n["J_star"], "eta": n["eta"], "L": n["L"],
@@ -266,7 +278,8 @@ def convergence_suite(mdp, theta0, configs=UNBIASED_CONFIGS, *, rng=None, **kwar
         name="convergence_suite",
         inputs={"mdp": describe_mdp(mdp), "configs": [[n, a] for n, a in configs],
                 **{k: v for k, v in kwargs.items() if isinstance(v, (int, float, str))}},
-        numbers={"worst_ratio_to_rhs": max(r["ratio_to_rhs"] for r in rows) if rows else None},
+        numbers={"worst_ratio_to_rhs": max((r["ratio_to_rhs"] for r in rows if "ratio_to_rhs" in r),
+                                           default=None)},
         verdict=combine_verdicts(r.verdict for r in results),
         detail="; ".join(r.detail for r in results),
         rows=tuple(rows))

@@ -3,7 +3,8 @@
 :func:`summarise` produces one row per claim of the paper: the claim, where the paper makes it,
 the verdict and the numbers behind it. Verdicts: ``confirmed`` (the claim holds on every instance
 checked), ``refuted`` (an instance or a printed step contradicts it; see the numbers),
-``partly`` (holds with a caveat the numbers state), and ``INCONSISTENT`` — the toolkit's own exact
+``partly`` (holds with a caveat the numbers state), ``n/a`` (the instances run cannot test it,
+e.g. every gradient is zero), and ``INCONSISTENT`` — the toolkit's own exact
 and Monte Carlo answers disagree beyond the stated error rate, which makes ``verify`` exit 1.
 """
 
@@ -16,6 +17,8 @@ import numpy as np
 __all__ = ["summarise", "inconsistent", "render_markdown", "render_terminal", "proof_findings"]
 
 CONFIRMED, REFUTED, PARTLY, INCONSISTENT = "confirmed", "refuted", "partly", "INCONSISTENT"
+#: The claim cannot be tested on the instances run (e.g. every gradient is zero).
+NOT_APPLICABLE = "n/a"
 
 #: Relative error below which an exact mean counts as equal to grad J. The exact moments come from
 #: linear solves with condition number ~ 1/(1-gamma) <= 100 on the suite; 1e-8 leaves 6 orders of
@@ -57,7 +60,9 @@ def _estimator_rows(results: dict) -> list[dict]:
             claim = f"{label} is unbiased: E[g] = grad J"
             nums = f"max ||E g - grad J|| / ||grad J|| = {worst_rel:.1e}; {mc_txt}"
         else:
-            verdict = CONFIRMED if worst_rel > UNBIASED_RTOL else REFUTED
+            # "biased in general": one instance with a visible bias confirms it; instances without
+            # one (e.g. grad J = 0, or gamma = 0 where H = 1 is exact) cannot refute it
+            verdict = CONFIRMED if worst_rel > UNBIASED_RTOL else NOT_APPLICABLE
             claim = f"{label} (fixed H = round(1/(1-gamma))) is biased by truncation"
             nums = (f"||E g - grad J|| / ||grad J|| from {min(r['exact']['bias_rel'] for r in rs):.2e} "
                     f"to {worst_rel:.2e}; {mc_txt}")
@@ -165,7 +170,7 @@ def _convergence_rows(results):
             bound = row.get("bound", row.get("rhs"))
             if est_val is not None and bound is not None:
                 per.append(f"{lab}: {float(est_val):.3g} <= {float(bound):.3g}")
-        verdict = CONFIRMED if v == "holds" else (REFUTED if v == "violated" else PARTLY)
+        verdict = {"holds": CONFIRMED, "violated": REFUTED, "not_applicable": NOT_APPLICABLE}.get(v, PARTLY)
         rows.append(_row("corollary2.eq20", "PG with an unbiased estimator: E||grad J(theta_U)||^2 <= rhs of (20)",
                          "Proposition 1, Corollary 2", verdict, "; ".join(per) or r.get("detail", "")))
     return rows

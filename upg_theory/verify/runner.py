@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserInputError
+from ..errors import CaseError, UserInputError
 from ..jsonio import dumps, ensure_writable_dir, write_text_atomic
-from .executors import make_executor
+from .executors import SerialExecutor, make_executor
 
 __all__ = ["Case", "run_cases", "run_verify", "INTERRUPT_AFTER_ENV"]
 
@@ -80,6 +80,33 @@ def _progress(total: int, desc: str, quiet: bool):
     return tqdm(total=total, desc=desc, unit="case", leave=False, file=sys.stderr)
 
 
+def _in_completion_order(executor, todo, payloads):
+    """Yield ``(item, finished future)`` for every case of ``todo``.
+
+    In-process execution runs one case at a time, so that each finished case is written before
+    the next starts (an interrupt then loses at most the running case); pools get every case at
+    once and report them as they complete. Unfinished futures are cancelled on exit.
+    """
+    from .cases import execute
+
+    def submit(item):
+        case, ss = item[0], item[1]
+        return executor.submit(execute, case.kind, case.params,
+                               payloads.get(case.mdp) if case.mdp else None, ss)
+
+    if isinstance(executor, SerialExecutor):
+        for item in todo:
+            yield item, submit(item)
+        return
+    futures = {submit(item): item for item in todo}
+    try:
+        for fut in cf.as_completed(futures):
+            yield futures[fut], fut
+    finally:
+        for fut in futures:
+            fut.cancel()
+
+
 def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: int = 1,
               scheduler: str | None = None, resume: bool = False, quiet: bool = True,
               desc: str = "cases") -> tuple[dict, dict]:
@@ -87,8 +114,6 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
 
     Finished cases are written to ``out/cases/<id>.json`` as they complete.
     """
-    from .cases import execute
-
     case_dir = out / "cases"
     case_dir.mkdir(parents=True, exist_ok=True)
     seeds = np.random.SeedSequence(seed).spawn(len(cases))
@@ -115,14 +140,11 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
     executor = make_executor(jobs, scheduler)
     finished = 0
     try:
-        futures = {}
-        for case, ss, h, path in todo:
-            fut = executor.submit(execute, case.kind, case.params,
-                                  payloads.get(case.mdp) if case.mdp else None, ss)
-            futures[fut] = (case, h, path)
-        for fut in cf.as_completed(futures):
-            case, h, path = futures[fut]
-            result, seconds = fut.result()
+        for (case, ss, h, path), fut in _in_completion_order(executor, todo, payloads):
+            try:
+                result, seconds = fut.result()
+            except Exception as exc:  # a bug in a case, not bad input: keep the others' files
+                raise CaseError(case.id, exc) from exc
             result = json.loads(dumps(result, indent=None))  # canonical JSON-ready form
             write_text_atomic(path, dumps({"spec_hash": h, "id": case.id, "seconds": seconds,
                                            "result": result}))
@@ -133,10 +155,6 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
                 bar.update(1)
             if stop_after and finished >= stop_after:
                 raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        for fut in futures:
-            fut.cancel()
-        raise
     finally:
         if bar is not None:
             bar.close()
