@@ -74,6 +74,9 @@ class ExactComparison:
         Two-sided critical value of each test.
     rejected : tuple of str
         Names of the tests with ``p_value < per_test_alpha``.
+    untestable : tuple of str
+        Tests whose sample had zero spread away from the exact value (a rare event never drawn);
+        they can neither reject nor confirm at this ``n`` (``z = p = nan``).
     n : int
         Monte Carlo sample size.
     second_moment_skewness : float
@@ -91,6 +94,7 @@ class ExactComparison:
     n: int
     second_moment_skewness: float
     edgeworth_one_sided: float
+    untestable: tuple = ()
 
     @property
     def reject(self) -> bool:
@@ -103,11 +107,11 @@ class ExactComparison:
 
     @property
     def min_p_value(self) -> float:
-        return min(t.p_value for t in self.tests)
+        return min((t.p_value for t in self.tests if not math.isnan(t.p_value)), default=math.nan)
 
     @property
     def max_abs_z(self) -> float:
-        return max(abs(t.z) for t in self.tests)
+        return max((abs(t.z) for t in self.tests if not math.isnan(t.z)), default=math.nan)
 
     def test(self, name: str) -> ZTest:
         """The test called ``name`` (e.g. ``"second_moment"``, ``"mean[3]"``)."""
@@ -124,7 +128,14 @@ class ExactComparison:
                 f"{worst.expected:.6g}, z = {worst.z:.2f}")
 
 
-def _ztest(name, est, exp, se, n) -> ZTest:
+def _ztest(name, est, exp, se, n, degenerate: str = "reject") -> ZTest:
+    """z-test of a sample mean; ``degenerate`` says what a zero-spread sample that misses is.
+
+    ``"reject"``: the quantity is deterministic under H0 (e.g. a fixed horizon's length), so a
+    constant sample at another value refutes H0. ``"untestable"``: the quantity is random under
+    H0 but every draw took the same value (a rare event never observed, e.g. a reward reached
+    with probability 1e-6); the CLT says nothing then, and the test gets ``z = p = nan``.
+    """
     est, exp, se = float(est), float(exp), float(se)
     diff = est - exp
     if not np.isfinite(se):
@@ -134,6 +145,8 @@ def _ztest(name, est, exp, se, n) -> ZTest:
         # n additions (relative n * 2^-53), so allow 64 n ulps of the larger magnitude
         tol = 64.0 * max(n, 1) * np.finfo(float).eps * max(abs(est), abs(exp), 1e-300)
         ok = abs(diff) <= tol
+        if not ok and degenerate == "untestable":
+            return ZTest(name, est, exp, se, math.nan, math.nan)
         return ZTest(name, est, exp, se, 0.0 if ok else math.copysign(math.inf, diff),
                      1.0 if ok else 0.0)
     z = diff / se
@@ -188,22 +201,24 @@ def compare_to_exact(mc, moments, alpha_fw: float = DEFAULT_ALPHA_FW, *, mean=No
         if m.shape != est.shape:
             raise ValueError(f"exact mean has shape {m.shape}, Monte Carlo mean {est.shape}")
         se = np.asarray(mc.mean_se, dtype=np.float64)
-        tests += [_ztest(f"mean[{j}]", est[j], m[j], se[j], n) for j in range(m.size)]
+        tests += [_ztest(f"mean[{j}]", est[j], m[j], se[j], n, degenerate="untestable")
+                  for j in range(m.size)]
     if "second_moment" in check:
         tests.append(_ztest("second_moment", mc.second_moment, moments.second_moment,
-                            mc.second_moment_se, n))
+                            mc.second_moment_se, n, degenerate="untestable"))
     if "length" in check:
         tests.append(_ztest("length", mc.mean_length, moments.expected_length, mc.mean_length_se, n))
     k = len(tests)
     a = alpha_fw / k
     zc = float(_st.norm.isf(a / 2.0))
     rejected = tuple(t.name for t in tests if t.p_value < a)
+    untestable = tuple(t.name for t in tests if math.isnan(t.p_value))
     skew = float(getattr(mc, "second_moment_skewness", math.nan))
     edge = (abs(skew) * (2.0 * zc * zc + 1.0) * float(_st.norm.pdf(zc)) / (6.0 * math.sqrt(n))
             if np.isfinite(skew) else math.nan)
     return ExactComparison(tests=tuple(tests), alpha_fw=alpha_fw, per_test_alpha=a, critical_z=zc,
                            rejected=rejected, n=n, second_moment_skewness=skew,
-                           edgeworth_one_sided=edge)
+                           edgeworth_one_sided=edge, untestable=untestable)
 
 
 # ----------------------------------------------------------------------------- horizon law

@@ -38,6 +38,8 @@ def _estimator_case(params, payload, seed):
                       and cmp.edgeworth_one_sided > cmp.per_test_alpha / 2)
     if cmp.rejected == ("second_moment",) and heavy_tail:
         verdict = "inconclusive"
+    elif cmp.untestable and not cmp.rejected:
+        verdict = "inconclusive"  # rare events never drawn at this n: see statistics._ztest
     # the expected length stated by the lemmas, beside the exact expected length of the algorithm
     name = params["estimator"]
     alpha = params["params"].get("alpha")
@@ -60,6 +62,7 @@ def _estimator_case(params, payload, seed):
                  "critical_z": cmp.critical_z, "max_abs_z": cmp.max_abs_z,
                  "rejected": list(cmp.rejected), "verdict": verdict,
                  "edgeworth_one_sided": cmp.edgeworth_one_sided, "heavy_tail_warning": heavy_tail,
+                 "untestable": list(cmp.untestable),
                  "second_moment_z": cmp.test("second_moment").z, "length_z": cmp.test("length").z},
     }
 

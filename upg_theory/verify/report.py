@@ -26,6 +26,11 @@ NOT_APPLICABLE = "n/a"
 UNBIASED_RTOL = 1e-8
 
 
+def _num(x) -> float:
+    """A JSON number back to float (non-finite values are stored as strings)."""
+    return float(x)
+
+
 def _by_kind(results: dict, kind: str) -> dict:
     return {k: v for k, v in results.items() if k.split(".", 1)[0] == kind}
 
@@ -50,8 +55,9 @@ def _estimator_rows(results: dict) -> list[dict]:
         worst_rel = max(r["exact"]["bias_rel"] for r in rs)
         rejected = [r for r in rs if r["test"]["verdict"] == "reject"]
         shaky = [r for r in rs if r["test"]["verdict"] == "inconclusive"]
-        max_z = max(r["test"]["max_abs_z"] for r in rs)
-        crit = min(r["test"]["critical_z"] for r in rs)
+        zs = [_num(r["test"]["max_abs_z"]) for r in rs]
+        max_z = max((z for z in zs if z == z), default=float("nan"))  # z == z drops nan
+        crit = min(_num(r["test"]["critical_z"]) for r in rs)
         consistent = not rejected
         mc_txt = (f"MC vs exact (mean, E||g||^2, length): max |z| = {max_z:.2f} "
                   f"(critical {crit:.2f}) on {len(rs)} MDPs")
@@ -67,8 +73,10 @@ def _estimator_rows(results: dict) -> list[dict]:
             nums = (f"||E g - grad J|| / ||grad J|| from {min(r['exact']['bias_rel'] for r in rs):.2e} "
                     f"to {worst_rel:.2e}; {mc_txt}")
         if shaky:
-            nums += (f"; second-moment test inconclusive on {len(shaky)} MDP(s) (heavy tail: "
-                     "the z-test is not trustworthy at this n)")
+            rare = sum(1 for r in shaky if r["test"].get("untestable"))
+            nums += (f"; Monte Carlo inconclusive on {len(shaky)} MDP(s) ("
+                     + (f"{rare} with rare events never sampled, " if rare else "")
+                     + "heavy tails: the z-test is not trustworthy at this n)")
         if not consistent:
             verdict = INCONSISTENT
             nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
@@ -280,7 +288,7 @@ def render_markdown(doc: dict, out: Path) -> str:
             e, mc, t = r["exact"], r["mc"], r["test"]
             lines.append(f"| {cid.split('.', 1)[1]} | {e['bias_rel']:.2e} | {e['second_moment']:.5g} | "
                          f"{mc['second_moment']:.5g} ± {mc['second_moment_se']:.2g} | "
-                         f"{e['expected_length']:.4g} | {mc['mean_length']:.4g} | {t['max_abs_z']:.2f} | "
+                         f"{e['expected_length']:.4g} | {mc['mean_length']:.4g} | {_num(t['max_abs_z']):.2f} | "
                          f"{t['verdict']} |")
         lines += ["", "Each comparison is a Bonferroni family of z-tests at the per-case level shown in "
                   "`results.json`; all cases together have family-wise error rate 1e-3.", ""]
