@@ -233,6 +233,7 @@ def test_corollary2_rhs_equals_printed_eq20():
 
 def test_admissible_step_ranges_of_corollaries_2_and_3():
     lo, hi = bounds.admissible_step_range(4.0, 5)
+    # 2/(L(1 - 1/m)) is three correctly rounded operations on both sides: rel 1e-15 (~4 ulp)
     assert lo == 0.0 and hi == pytest.approx(2 / (4.0 * (1 - 1 / 5)), rel=1e-15)
     _, hi3 = bounds.admissible_step_range(4.0, 5, which="corollary3")
     assert hi3 == pytest.approx(1 / (4.0 * (1 - 1 / 5)), rel=1e-15)
@@ -253,7 +254,9 @@ def test_corollary3_schedule_achieves_eps_squared_in_eq20():
         m = rng.uniform(1.0, mmax)
         H = 1 / (1 - g)
         s = bounds.corollary3_schedule(eps, m, L, n, J, H)
-        # printed choices (eqs. 46-50) transcribed
+        # printed choices (eqs. 46-50) transcribed; each side is a product/quotient of <= 8
+        # correctly rounded factors (relative error <= 8 ulp ~ 2e-15), so 1e-14 (1e-13 for the
+        # product of eta-, K- and H-based terms, 1e-15 for m_max = 2 nu / eps^2) is rounding-level
         assert math.isclose(s.eta, eps**2 * m / (2 * L * n), rel_tol=1e-14)
         assert math.isclose(s.K, 8 * J * L * n / (m * eps**4), rel_tol=1e-14)
         assert math.isclose(s.total_samples, 8 * L * n * J * H / eps**4, rel_tol=1e-13)
@@ -302,6 +305,7 @@ def test_eqs52_53_do_not_use_the_horizon_stated_in_the_proof_of_corollary3():
     g, args = 0.97, (1.0, 1.0, 0.5, 1.0)
     for est, printed in (("qpgt", bounds.eq52_qpgt_samples), ("rpg", bounds.eq53_rpg_samples)):
         cor3 = bounds.sample_complexity(est, *args, g, 0.1, eh_convention="corollary3")
+        # a ratio of two products of ~10 rounded factors (no cancellation at g = 0.97): 1e-13
         assert math.isclose(cor3 / printed(*args, g, 0.1), 2.0, rel_tol=1e-13)
     cor3_u = bounds.sample_complexity("ugpomdp", *args, g, 0.1, eh_convention="corollary3")
     assert math.isclose(cor3_u, bounds.eq51_ugpomdp_samples(*args, g, 0.1), rel_tol=1e-13)
@@ -344,7 +348,8 @@ def test_alpha_zero_extension_is_the_unrelaxed_ugpomdp_and_qpgt_value():
     assert np.all(bounds.nu("alpha_qpgt", g, alpha=0.0) < bounds.nu("qpgt", g))
 
 
-def test_f1_f2_at_x_equal_gamma():
+def test_f1_f2_at_x_equal_gamma_reduce_to_inverse_powers_of_one_minus_gamma():
+    """x = gamma kills every (x - gamma) term of eqs. (30), (31): f1 = (1-g)^-3, f2 = (1-g)^-2."""
     g = np.linspace(0.0, 0.999, 50)
     np.testing.assert_allclose(bounds.f1(g, g), 1 / (1 - g) ** 3, rtol=RTOL_STABLE)
     np.testing.assert_allclose(bounds.f2(g, g), 1 / (1 - g) ** 2, rtol=RTOL_STABLE)
@@ -357,7 +362,7 @@ def test_alpha_nu_decreases_in_alpha_fig1_fig6_observation():
         assert np.all(np.diff(bounds.nu(est, g, alpha=a), axis=1) < 0)
 
 
-def test_remark9_factor_forms_and_limit():
+def test_remark9_factor_forms_agree_and_tend_to_three():
     g = np.linspace(0.0, 0.9999, 201)
     s = np.sqrt(g)
     chain = [  # the lines of Remark 9, transcribed
@@ -373,7 +378,7 @@ def test_remark9_factor_forms_and_limit():
     assert bounds.REMARK9_LIMIT == 3.0
 
 
-def test_remark10_factor_forms_and_limit():
+def test_remark10_factor_forms_agree_and_tend_to_four_thirds():
     g = np.linspace(0.0, 0.9999, 201)
     s = np.sqrt(g)
     chain = [
@@ -387,8 +392,13 @@ def test_remark10_factor_forms_and_limit():
     with mp.workdps(30):
         G = 1 - mp.mpf(10) ** -12
         ref = 1 + mp.sqrt(G) / (1 + mp.sqrt(G) + G)
+        # d/dG [1 + s/(1 + s + G)] vanishes at G = 1 (s = sqrt G), so the limit is approached
+        # quadratically: |ref - 4/3| ~ 1e-24 at 1 - G = 1e-12; 1e-12 is a loose but safe bound
         assert abs(ref - mp.mpf(4) / 3) < 1e-12
+    # the float evaluation at g = 1 - 1e-12 carries ~1e-12 relative error from 1 - g (1 - sqrt g)
+    # in the printed form, times an O(1) factor: 1e-11
     assert abs(bounds.remark10_factor(1 - 1e-12) - bounds.REMARK10_LIMIT) < 1e-11
+    # the limit is the float nearest 4/3: within half an ulp (1.1e-16 relative)
     assert bounds.REMARK10_LIMIT == pytest.approx(4 / 3, rel=1e-16)
 
 
@@ -463,12 +473,13 @@ def test_sampled_horizon_differs_from_corollary3_text_for_rpg():
     g = 0.99
     sampled = bounds.expected_horizon("rpg", g, convention="sampled")
     cor3 = bounds.expected_horizon("rpg", g, convention="corollary3")
+    # plain floats: 1 - sqrt(0.99) loses ~2 digits (1/(1 - sqrt g) ~ 200), hence 1e-12 and 1e-13
     assert math.isclose(sampled, 1 / (1 - g) + 1 / (1 - math.sqrt(g)) - 1, rel_tol=1e-12)
     assert cor3 > 1.3 * sampled  # 399.0 vs 298.5: far apart at g = 0.99
     assert math.isclose(bounds.expected_horizon("qpgt", g, convention="sampled"), (1 + g) / (1 - g), rel_tol=1e-13)
 
 
-def test_fixed_horizon_estimators_return_the_horizon():
+def test_fixed_horizon_estimators_have_expected_horizon_equal_to_their_horizon():
     for est in bounds.FIXED_HORIZON_ESTIMATORS:
         assert bounds.expected_horizon(est, 0.9, horizon=17, convention="sampled") == 17.0
     out = bounds.expected_horizon("gpomdp", np.array([0.5, 0.9]), horizon=10)
@@ -499,6 +510,7 @@ def test_broadcasting_gives_outer_shape_and_matches_scalar_calls():
                 assert arr[i, j] == scalar(i, j), name  # same operations: bit-identical
     nu_g2 = bounds.nu("alpha_qpgt", 0.9, alpha=0.5, G2=np.array([1.0, 2.0])[:, None], r_max=np.array([1.0, 3.0]))
     assert nu_g2.shape == (2, 2)
+    # nu is linear in G2 r_max^2: the ratios are exact up to two roundings (product, quotient)
     np.testing.assert_allclose(nu_g2 / nu_g2[0, 0], [[1, 9], [2, 18]], rtol=1e-15)
 
 

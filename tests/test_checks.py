@@ -118,7 +118,12 @@ def test_theorem8_monte_carlo_intervals_cover_exact_values():
     assert all(r["mc_covers_exact"] for r in mc_rows)
     assert res.verdict == checks.HOLDS
     assert all(r["mc_verdict"] != checks.VIOLATED for r in mc_rows)
+    # Bonferroni level 1 - fwer / n_intervals; default approx rel 1e-6 is far below the 1e-3/n step
     assert res.numbers["interval_level"] == pytest.approx(1.0 - 1e-3 / len(mc_rows))
+    # Power: the same intervals are narrow enough to reject a second moment wrong by a factor 2
+    # (seeded run; the widest interval observed is [0.59, 1.91] times the exact value)
+    assert all(0.5 * r["exact_second_moment"] < r["ci_low"] and r["ci_high"] < 2.0 * r["exact_second_moment"]
+               for r in mc_rows)
 
 
 @pytest.mark.parametrize("gamma", [0.0, 0.5, 0.9])
@@ -130,7 +135,9 @@ def test_ugpomdp_second_moment_on_single_state_matches_hand_computation(gamma):
     hand = _hand_ugpomdp_single_state(gamma, G2, 0.7)
     # 1e-12: both sides are sums of positive terms of size <= 1e3 (no cancellation)
     assert res.numbers["exact_second_moment"] == pytest.approx(hand, rel=1e-12)
+    # nu = 3 G2 r^2 / (1-gamma)^3 (eq. 29): a few correctly rounded operations, 1e-14
     assert res.numbers["nu"] == pytest.approx(3.0 * G2 * 0.49 / (1 - gamma) ** 3, rel=1e-14)
+    # sum_k (k+1)^2 g^k = (1+g)/(1-g)^3, so the ratio is (1+g)/3 by hand; 1e-12 as for E||g||^2
     assert res.numbers["ratio"] == pytest.approx((1 + gamma) / 3, rel=1e-12)
     assert res.verdict == checks.HOLDS
 
@@ -151,7 +158,7 @@ def test_second_moment_check_reports_bound_over_10_as_violated():
 
 
 def test_second_moment_check_rare_actions_give_inconclusive_not_inconsistent():
-    # action probability ~ 2e-9: 2000 draws almost surely never see the rare action, whose
+    # action probability ~ 2e-9: 2000 draws see the rare action with probability ~4e-6, whose
     # contribution dominates E||g||^2; the check must not blame the sampler
     mdp, pol = single_state_mdp(2, 0.0, r=[[1.0, -1.0]]), SoftmaxPolicy(np.array([[10.0, -10.0]]))
     res = checks.second_moment_check(mdp, pol, "ugpomdp", n_mc=2000, rng=0)
@@ -178,7 +185,9 @@ def test_tightness_search_reaches_hand_computed_single_state_ratio():
                                   sizes=((1, 2), (2, 2)))
     # independent lower bound: one state, constant reward (hand computation above)
     lower = _hand_ugpomdp_single_state(gamma, 0.5, 1.0) / (3.0 * 0.5 / (1 - gamma) ** 3)
+    # series of 20000 positive terms vs the closed form (1+g)/3: summation rounding ~1e-13
     assert lower == pytest.approx((1 + gamma) / 3, rel=1e-12)
+    # the search evaluates the same instance with exact solves (~1e-13 relative): slack 1e-12
     assert res.numbers["max_ratio"] >= lower * (1 - 1e-12)
     assert res.numbers["max_ratio"] <= 1.0
     assert res.verdict == checks.NO_COUNTEREXAMPLE
@@ -190,6 +199,7 @@ def test_tightness_numerical_search_runs_and_respects_bounds():
                                   maxiter=15, max_searches=1)
     assert res.numbers["n_numerical_searches"] == 1
     found = [r for r in res.rows if r["source"].startswith("L-BFGS-B")]
+    # 1e-9: rounding of the exact solves (bound_check.DEFAULT_RTOL), as for the default suite
     assert found and all(0.0 <= r["ratio"] <= 1.0 + 1e-9 for r in found)
     best = res.numbers["best_instance"]
     # rewards clipped to [-1, 1]; kernel rows are softmaxes, summing to 1 up to rounding
@@ -218,6 +228,8 @@ def test_tightness_search_flags_halved_bound_and_saves_instance(tmp_path):
     x = mdp.gamma ** 0.5
     # eq. (44) by hand: nu = G2 r^2 (1+gamma) / ((1-gamma)^3 (1 - gamma x)), halved
     nu_half = 0.5 * G2 * mdp.r_max ** 2 * (1 + mdp.gamma) / ((1 - mdp.gamma) ** 3 * (1 - mdp.gamma * x))
+    # the instance is saved and reloaded (npz, exact float64) and re-solved: only rounding of the
+    # solves (~1e-12 relative, DEFAULT_RTOL 1e-9) separates the two ratios
     assert E / nu_half == pytest.approx(stored, rel=1e-9)
     assert stored > 1.0
 
@@ -275,11 +287,16 @@ def test_constant_reward_ratio_of_alpha_ugpomdp_matches_direct_series(gamma, alp
     nu = float(checks.bound_check.bound_value("alpha_ugpomdp", gamma, a, 1.0, 1.0))
     # 1e-10: truncation at p^k < 1e-18 and float summation of positive terms
     assert checks.constant_reward_ratio("alpha_ugpomdp", gamma, a) == pytest.approx(total / nu, rel=1e-10)
+    # the ratio is a quotient of closed forms accurate to ~1e-14 (test_bounds RTOL_STABLE): 1e-12
     assert checks.constant_reward_ratio("alpha_ugpomdp", gamma, a) <= 1.0 + 1e-12
+    # the proof chain of Part III is an equality chain here: 1 up to ~45 ulp (RTOL_STABLE)
     assert checks.proof_chain_ratio_bound("alpha_ugpomdp", gamma, a) == pytest.approx(1.0, rel=1e-14)
 
 
 def test_ratio_analysis_printed_bounds_closed_forms():
+    # hand closed forms: sum (k+1)^2 g^k = (1+g)/(1-g)^3 against nu = 3/(1-g)^3 (UGPOMDP), and
+    # E[H^2] = (1+g)/(1-g)^2 against 2/(1-g)^2 (Q-PGT, RPG); the code's ratios are quotients of
+    # stable forms (~1e-14), and at g = 0.99 the reference's (1-g) powers cancel exactly: 1e-12
     for g in (0.0, 0.5, 0.99):
         assert checks.constant_reward_ratio("ugpomdp", g) == pytest.approx((1 + g) / 3, rel=1e-12)
         assert checks.proof_chain_ratio_bound("ugpomdp", g) == pytest.approx((1 + 2 * g) / 3, rel=1e-12)
@@ -299,7 +316,9 @@ def test_ratio_analysis_printed_bounds_closed_forms():
 def test_lemma3_holds_on_default_suite():
     res = checks.smoothness_suite(rng=0, n_policies=2)
     assert res.verdict == checks.HOLDS, res.detail
-    assert 0.0 < res.numbers["worst_ratio"] <= 1.0 + 1e-9  # complex-step Hessian, exact to rounding
+    # complex-step Hessian, exact to rounding (~1e-13 relative); 1e-9 tolerates the bound being
+    # attained (ratio -> 1 for near-deterministic two-action bandits, see the next test)
+    assert 0.0 < res.numbers["worst_ratio"] <= 1.0 + 1e-9
 
 
 @pytest.mark.parametrize("z", [0.3, 2.0, 8.0])
@@ -310,6 +329,8 @@ def test_lemma3_two_action_bandit_ratio_is_one_minus_two_pi(z):
     mdp = single_state_mdp(2, 0.0, r=[[1.0, -1.0]])
     res = checks.smoothness_check(mdp, SoftmaxPolicy(np.array([[z, 0.0]])))
     s = 1.0 / (1.0 + np.exp(-z))
+    # complex-step Hessian (no subtractive cancellation) vs the hand formula: ~1e-14 relative
+    # except |1 - 2 s| at z = 0.3 (0.15, losing one digit); 1e-10 and 1e-9 (ratio: L adds G2, F)
     assert res.numbers["hessian_norm"] == pytest.approx(4 * s * (1 - s) * abs(1 - 2 * s), rel=1e-10)
     assert res.numbers["ratio"] == pytest.approx(abs(1 - 2 * s), rel=1e-9)
     assert res.verdict == checks.HOLDS
@@ -345,6 +366,7 @@ def test_pg_loop_follows_eq10(small_mdp):
     for k in range(K + 1):
         pol = SoftmaxPolicy(theta)
         G = policy_gradient(small_mdp, pol)
+        # same solves on the same theta up to the rounding of the parameter updates: 1e-13
         assert run.J[k] == pytest.approx(evaluate(small_mdp, pol).J, rel=1e-13)
         assert run.grad_norm_sq[k] == pytest.approx(G @ G, rel=1e-13)
         if k < K:
@@ -380,6 +402,7 @@ def test_convergence_gpomdp_comparison_uses_same_transition_budget(small_mdp):
     H = gp["horizon"]
     assert H == round(1 / (1 - small_mdp.gamma))
     # Q-PGT visits 1/(1-gamma) + 1/(1-gamma) - 1 pairs on average (Algorithm 4)
+    # closed form 3 at gamma = 0.5, computed with expm1/log in the code: ~1 ulp, 1e-14
     assert res.numbers["expected_length"] == pytest.approx(2 / (1 - 0.5) - 1, rel=1e-14)
     # the batch size is rounded, so the budgets agree to within half a trajectory per iteration
     assert abs(gp["expected_transitions"] - budget) <= 0.5 * H * gp["K"]
@@ -440,6 +463,7 @@ def test_mse_budget_gpomdp_bias_matches_enumeration():
     mean, second = bf.fixed_horizon_reference(mdp, pol, 3, "gpomdp")
     bias = mean - policy_gradient(mdp, pol)
     assert row["bias_sq"] == pytest.approx(float(bias @ bias), rel=1e-9)  # enumeration sums 4^6 paths
+    # E||g||^2 - ||E g||^2 from enumerated sums (~1e-13 each) cancels at most a few digits: 1e-9
     assert row["variance"] == pytest.approx(second - float(mean @ mean), rel=1e-9)
 
 
@@ -497,6 +521,7 @@ def test_tightness_search_finds_no_counterexample(estimator, alpha):
     res = checks.tightness_search(estimator, alpha, budget_seconds=20.0, rng=0)
     assert res.verdict == checks.NO_COUNTEREXAMPLE
     for g, v in res.numbers["max_ratio_per_gamma"].items():
+        # the constant-reward instance is in the search's start set; 1e-9 = rounding of the solves
         assert v >= checks.constant_reward_ratio(estimator, float(g), alpha) * (1 - 1e-9)
 
 

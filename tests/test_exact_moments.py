@@ -80,6 +80,9 @@ ALL_FAMILIES = [
 
 def assert_moments_close(m1: em.Moments, m2: em.Moments, mean_scale: float, second_scale_: float,
                          length_rtol: float = 1e-15):
+    # Means and second moments: EXACT_RTOL of their natural scale (module docstring). The expected
+    # lengths are closed forms of (gamma, alpha) alone (no solve), identical in both computations up
+    # to the last rounding, hence 1e-15 (~4 ulp) by default.
     assert np.linalg.norm(m1.mean - m2.mean) <= EXACT_RTOL * mean_scale
     assert abs(m1.second_moment - m2.second_moment) <= EXACT_RTOL * second_scale_
     assert m1.expected_length == pytest.approx(m2.expected_length, rel=length_rtol)
@@ -141,6 +144,7 @@ def test_unbiasedness_criterion_detects_truncation_bias():
 
 
 def test_moments_carry_the_exact_gradient():
+    """``Moments.gradient`` is tabular_mdps' G (eq. 5) and ``bias`` is ``mean - G``, bit for bit."""
     mdp = random_mdp(4, 3, gamma=0.8, rng=3)
     pol = policy_from(3, 4, 3)
     G = policy_gradient(mdp, pol)
@@ -360,6 +364,7 @@ def test_reinforce_has_the_same_mean_as_gpomdp(mp, H):
 
 
 def test_default_fixed_horizon_is_the_effective_horizon():
+    """Default H = round(1/(1 - gamma)) = 10 at gamma = 0.9 (hand computation)."""
     mdp = random_mdp(3, 2, gamma=0.9, rng=0)
     pol = policy_from(0, 3, 2)
     assert em.gpomdp_moments(mdp, pol).expected_length == 10.0
@@ -390,6 +395,8 @@ def test_gpomdp_and_pgt_estimates_agree_trajectory_by_trajectory(seed):
     traj = bf.enumerate_trajectories(mdp, pol, 5)[-1]
     a = bf.gpomdp_estimate(traj.states, traj.actions, mdp, pol, 0.5)
     b = bf.pgt_estimate(traj.states, traj.actions, mdp, pol, 0.5)
+    # Two orderings of the same <= 25 products of O(1) numbers (|r| <= 1, |psi| <= 2, discount 0.5):
+    # rounding ~1e-15 relative; atol 1e-14 for components that cancel to ~0.
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
 
 
@@ -403,6 +410,8 @@ def test_fixed_horizon_moments_match_full_enumeration(seed, H, features):
                      ("reinforce", em.reinforce_moments)]:
         mean, second = bf.fixed_horizon_reference(mdp, pol, H, name)
         m = fn(mdp, pol, H)
+        # Sums of 4^H <= 4096 non-negative-weight terms of size O(1): ~1e-13 relative rounding at
+        # worst (recursive summation); atol 1e-13 for mean components that cancel to ~0.
         np.testing.assert_allclose(m.mean, mean, rtol=1e-12, atol=1e-13)
         assert m.second_moment == pytest.approx(second, rel=1e-12)
 
@@ -418,6 +427,8 @@ def test_reinforce_joint_moments_match_full_enumeration(seed, features):
     Psi = pol.scores[s, a].sum(axis=1)
     Psi2 = np.einsum("nd,nd->n", Psi, Psi)
     jm = em.reinforce_joint_moments(mdp, pol, H)
+    # 4^5 = 1024 enumerated terms of size O(1) (|R| <= 2, |Psi| <= 10): summation rounding ~1e-13
+    # relative, so 1e-12 (atol 1e-13 for components that cancel) is rounding-level, not modelling.
     for k in range(3):
         assert jm["ER"][k] == pytest.approx(w @ R ** k, rel=1e-12)
         np.testing.assert_allclose(jm["ERPsi"][k], (w * R ** k) @ Psi, rtol=1e-12, atol=1e-13)
@@ -491,6 +502,7 @@ def test_geometric_estimators_match_deep_enumeration(gamma, alpha):
     mdp, pol = tiny(0, gamma)
     trajs = bf.enumerate_trajectories(mdp, pol, depth)
     ref = bf.alpha_ugpomdp_reference(mdp, pol, alpha, depth, trajs)
+    # informative = 2e-2: at depth 11 with p = 0.35 the tail bound P(H > D) D^3 is ~1% of E||g||^2.
     assert_within_enumeration_bounds(em.alpha_ugpomdp_moments(mdp, pol, alpha), ref, 2e-2)
     ref = bf.alpha_qpgt_reference(mdp, pol, alpha, 10, trajs[:10])
     assert_within_enumeration_bounds(em.alpha_qpgt_moments(mdp, pol, alpha), ref, 2e-2)
@@ -542,6 +554,9 @@ def test_batch_second_moment_is_eq32(mp, alpha, m):
         # the means agree with G to 1e-9 of the gradient scale, hence ||mean||^2 to 2e-9 of scale^2
         assert mom.batch_second_moment(m) == pytest.approx(
             expected, rel=1e-12, abs=3 * EXACT_RTOL * gradient_scale(mdp, pol) ** 2)
+        # Same float expression on both sides; they differ only where the property clips a
+        # rounding-negative difference to 0, i.e. when the variance is ~0 (deterministic g, e.g.
+        # A = 1), where the clipped amount is a few ulps of tiny numbers: abs 1e-12.
         assert mom.variance == pytest.approx(mom.second_moment - mom.mean @ mom.mean, abs=1e-12)
 
 
@@ -549,6 +564,8 @@ def test_batch_of_a_biased_estimator_keeps_its_squared_mean():
     mdp = random_mdp(3, 2, gamma=0.9, rng=1)
     pol = policy_from(1, 3, 2)
     mom = em.gpomdp_moments(mdp, pol, 3)
+    # Closed form (eq. 32 with the bias kept) of the same three numbers: a handful of roundings,
+    # so 1e-14 relative (~50 ulp) is rounding-level.
     for m in (1, 2, 10):
         expected = mom.mean @ mom.mean + (mom.second_moment - mom.mean @ mom.mean) / m
         assert mom.batch_second_moment(m) == pytest.approx(expected, rel=1e-14)
@@ -651,6 +668,8 @@ def test_gamma_zero_reduces_to_one_step():
     for alpha in (0.0, 0.5):
         for m in (em.alpha_ugpomdp_moments(mdp, pol, alpha), em.alpha_qpgt_moments(mdp, pol, alpha),
                   em.gpomdp_moments(mdp, pol, 1), em.reinforce_moments(mdp, pol, 1)):
+            # gamma = 0: the solves are with I - 0*P = I, so only the summation over 6 pairs rounds
+            # (~1e-16); 1e-13 relative, atol 1e-15 for mean components that cancel to ~0.
             assert m.second_moment == pytest.approx(expected_second, rel=1e-13)
             np.testing.assert_allclose(m.mean, expected_mean, rtol=1e-13, atol=1e-15)
             assert m.expected_length == 1.0
@@ -663,6 +682,8 @@ def test_negative_rewards_give_the_mirrored_mean_and_same_second_moment():
     pol = policy_from(4, 4, 3)
     for _, fn in ALL_FAMILIES:
         a, b = fn(mdp, pol, 0.4), fn(neg, pol, 0.4)
+        # Negation commutes with IEEE rounding, so the two runs differ by at most reordering in
+        # BLAS (~1e-15 relative); 1e-12 leaves margin; atol 1e-14 for components near 0.
         np.testing.assert_allclose(a.mean, -b.mean, rtol=1e-12, atol=1e-14)
         assert a.second_moment == pytest.approx(b.second_moment, rel=1e-12)
 

@@ -181,7 +181,9 @@ def test_gpomdp_bias_for_short_horizons_equals_trajectory_enumeration(mdp_pol):
     grad = policy_gradient(mdp, pol)
     for k, H in enumerate([1, 2, 3]):
         expected = np.linalg.norm(brute_force_gpomdp_mean(mdp, pol, H) - grad)
-        # enumeration sums 8^H products of probabilities: rounding ~1e-15 relative
+        # enumeration sums 8^H products of probabilities: rounding ~1e-15 relative to ||E g||;
+        # the bias is a difference E g - grad J, so relative to ||bias|| the error grows by
+        # ||grad J|| / ||bias|| (<= ~1e3 at H <= 3 here) and the solve's ~1e-13: 1e-10
         assert data.bias_gpomdp[k] == pytest.approx(expected, rel=1e-10)
 
 
@@ -207,6 +209,7 @@ def test_gamma_power_reference_matches_at_h1_and_has_ratio_gamma(bias):
 
 def test_lemma1_ugpomdp_bias_is_zero_up_to_rounding(bias, mdp_pol):
     mdp, pol = mdp_pol
+    # the same eq. (5) solve on the same inputs; the norm may be taken in another order: 1e-14
     assert bias.grad_norm == pytest.approx(np.linalg.norm(policy_gradient(mdp, pol)), rel=1e-14)
     # the two exact computations (moment recursion vs eq. 5) differ only by rounding of 8x8
     # solves with condition ~1/(1-gamma) = 10: a few hundred eps of ||grad J||
@@ -240,6 +243,8 @@ def test_mc_band_equals_exact_sqrt_variance_over_n(mc, mdp_pol):
         b2 = float(np.sum((m.mean - grad) ** 2)) if name == "gpomdp" else 0.0
         # same exact numbers, different arithmetic order: 1e-12 relative
         assert mc.variance[k] == pytest.approx(var, rel=1e-12)
+        # the band adds b2, where GPOMDP's bias is a difference of O(||G||) numbers (cancellation
+        # of up to ~3 digits); 1e-10 still detects a wrong n or a missing term (>= 1e-4 changes)
         assert mc.band[k] == pytest.approx(np.sqrt(b2 + var / mc.n), rel=1e-10)
         assert bool(mc.unbiased[k]) == (name != "gpomdp")
 
@@ -254,7 +259,9 @@ def test_mc_running_error_stays_within_chebyshev_band(mc):
     k = int(np.flatnonzero(~unb)[0])
     sd_only = np.sqrt(mc.variance[k] / mc.n[-1])
     assert mc.error[k, -1] > 10 * sd_only
-    assert mc.error[k, -1] == pytest.approx(mc.bias_norm[k], rel=0.5)  # plateau at the bias
+    # plateau at the bias: |error - bias| <= ||mean_n - E g||, whose RMS is sd_only (~0.1 bias
+    # here), so rel = 0.5 is ~5 standard deviations (Markov on the square: P <= 1/22; seeded)
+    assert mc.error[k, -1] == pytest.approx(mc.bias_norm[k], rel=0.5)
 
 
 def test_mc_convergence_is_reproducible_from_its_seed(mdp_pol, mc):
@@ -305,6 +312,9 @@ def test_mse_rows_equal_bias_sq_plus_variance_times_length_over_budget(mse, mdp_
         # expected lengths are closed forms (Lemmas 1-2): exact moments reproduce them to 1e-12
         assert mse.expected_length[k] == pytest.approx(length, rel=1e-12)
         expected = b2 + var * length / BUDGETS
+        # same exact moments; b2 is a squared difference of O(||G||) numbers (cancellation of a few
+        # digits, see the bias test), hence 1e-10; abs 1e-28 = (1e-14 ||G||)^2-level floor for
+        # the unbiased rows, whose b2 is pure rounding
         assert mse.mse[k] == pytest.approx(expected, rel=1e-10, abs=1e-28)
         if name != "gpomdp":
             # unbiased (Lemmas 1-2): bias^2 is rounding only, ~(1e3 eps ||G||)^2
@@ -319,6 +329,7 @@ def test_gpomdp_best_horizon_is_the_argmin_of_the_scan(mse, mdp_pol):
         m = direct_moments(mdp, pol, "gpomdp", horizon=int(H))
         scan.append(np.sum((m.mean - grad) ** 2) + (m.second_moment - m.mean @ m.mean) * H / BUDGETS)
     scan = np.array(scan)
+    # as for the MSE rows: bias^2 from a cancelling difference, variance from exact moments: 1e-10
     assert mse.scan_mse == pytest.approx(scan, rel=1e-10)
     best = mse.scan_horizon[np.argmin(scan, axis=0)]
     assert np.array_equal(mse.best_horizon, best)
@@ -371,7 +382,7 @@ def test_every_exact_figure_renders_to_non_empty_png_and_pdf(name, small_data, t
         assert set(z.files) == set(arrays)
 
 
-def test_registry_names_and_build():
+def test_exact_figure_registry_lists_four_figures_and_only_mc_convergence_is_random():
     assert list(ef.EXACT_FIGURES) == ["tightness", "bias", "mc_convergence", "mse_budget"]
     assert [s.random for s in ef.EXACT_FIGURES.values()] == [False, False, True, False]
 

@@ -136,6 +136,7 @@ def test_fig2_argmin_alpha_equals_fine_one_dimensional_search(g):
 def test_fig7_argmin_alpha_is_zero_for_every_gamma(small_grids):
     grid = small_grids["fig7"]
     np.testing.assert_array_equal(grid.argmin_alpha, 0.0)
+    # rtol = atol = 0: at alpha = 0 the stored minimum is the grid value itself, bit for bit
     np.testing.assert_allclose(grid.argmin_value, grid.values[:, 0], rtol=0)
 
 

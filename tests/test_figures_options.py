@@ -33,6 +33,8 @@ def test_sampled_convention_uses_the_true_expected_length(tmp_path):
     expect = f2 / (1 - gam) ** 2 * (1 / (1 - gam) + 1 / (1 - gam ** (1 - al)) - 1)
     # the printed f2 cancels (1-x)^-2 terms: ~1e-12 relative at these moderate (alpha, gamma)
     assert v[i, j] == pytest.approx(expect, rel=1e-9)
+    # the package's stable forms (~3 ulp each, see test_bounds) multiplied: 1e-12 allows for a
+    # different evaluation order inside the figure code
     assert v[i, j] == pytest.approx(float(bounds.nu("alpha_qpgt", gam, alpha=al))
                                     * float(bounds.expected_horizon("alpha_qpgt", gam, alpha=al,
                                                                     convention="sampled")), rel=1e-12)

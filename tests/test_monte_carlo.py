@@ -117,6 +117,8 @@ def test_batch_estimator_moments_follow_eq32():
     base = estimators.make("ugpomdp").moments(mdp, pol)
     # eq. (32) computed here from the one-trajectory moments: ||Eg||^2 + Var(g)/m
     mean_sq = float(base.mean @ base.mean)
+    # closed form of the same exact numbers: a handful of roundings (no cancellation, the variance
+    # is ~0.9 E||g||^2 here), so 1e-12; the length is m E[H], a single exact multiplication by 4
     assert mom.second_moment == pytest.approx(mean_sq + (base.second_moment - mean_sq) / 4,
                                               rel=1e-12)
     assert mom.expected_length == pytest.approx(4 * base.expected_length, rel=1e-15)
@@ -218,7 +220,13 @@ def test_streaming_moments_match_a_direct_two_pass_computation():
     g = s.grads
     x = np.einsum("ij,ij->i", g, g)
     n = g.shape[0]
-    # direct formulas; merging blocks changes only the rounding (a few ulps of the sums)
+    # direct formulas; merging blocks changes only the rounding (a few ulps of the sums over
+    # ~1.2e4 draws, ~1e-13 relative): 1e-12 for means (atol 1e-14 for near-zero coordinates), 1e-14
+    # for the mean length (integer sums, exact up to the final division). Chan's pairwise update of
+    # central sums (M2, M3) vs numpy's two-pass central moments can differ by cancellation of order
+    # eps * mean^2 / var (M2) and more for M3, hence 1e-10 for standard errors and variance and
+    # 1e-9 for the skewness -- still ~6 orders below any formula error (a ddof or n off by one
+    # changes them by >= 1/n ~ 8e-5).
     np.testing.assert_allclose(mc.mean, g.mean(axis=0), rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(mc.mean_se, g.std(axis=0, ddof=1) / math.sqrt(n), rtol=1e-10)
     assert mc.second_moment == pytest.approx(x.mean(), rel=1e-12)
@@ -262,6 +270,7 @@ def test_comparison_reports_structured_results_and_validates_input():
     mom = est.moments(mdp, pol)
     res = compare_to_exact(est.monte_carlo(mdp, pol, 20_000, rng=1), mom, 0.01)
     assert len(res.tests) == mom.mean.size + 2
+    # Bonferroni split of 0.01 over d + 2 tests (one division): default approx rel 1e-6 suffices
     assert res.per_test_alpha == pytest.approx(0.01 / (mom.mean.size + 2))
     # fixed horizon: the length is deterministic (se = 0) and equal, so p = 1
     assert res.test("length").se == 0 and res.test("length").p_value == 1.0

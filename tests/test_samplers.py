@@ -196,8 +196,9 @@ def test_rpg_is_alpha_qpgt_with_alpha_one_half_per_trajectory():
 
 
 # ----------------------------------------------------------------------------- horizon laws
-# FWER: 7 chi-square tests below (one per horizon of Alg. 2/3, 6, 4 (H1, H2), 7 (H1, H2) and the
-# fixed horizon) at level 1e-4 each, so a correct sampler fails this test with probability <= 7e-4.
+# FWER: 6 chi-square tests below (one per horizon of Alg. 2/3, 6, 4 (H1, H2) and 7 (H1, H2); the
+# fixed horizon is checked exactly) at level 1e-4 each, so a correct sampler fails this test with
+# probability <= 6e-4 (Bonferroni); the draws are seeded, so the outcome is deterministic.
 GOF_LEVEL = 1e-4
 
 
@@ -244,6 +245,20 @@ def test_h1_and_h2_are_drawn_independently():
     H = estimators.make("alpha_qpgt", alpha=0.4).simulate(mdp, pol, 20_000, rng=77).horizons
     table = np.histogram2d(H[:, 0] > 1, H[:, 1] > 1, bins=2)[0]
     assert chi2_contingency(table).pvalue > 1e-4
+
+
+def test_independence_test_rejects_dependent_horizons():
+    """Power check of the previous test: the same 2x2 chi-square test at level 1e-4 rejects a pair
+    whose second horizon continues with probability 0.6 after H1 > 1 and 0.5 otherwise (a 0.1
+    shift in P(H2 > 1) between groups of ~16000 and ~4000 draws: z ~ 11, seeded)."""
+    from scipy.stats import chi2_contingency
+
+    rng = np.random.default_rng(78)
+    H1 = rng.geometric(1 - 0.8, 20_000)
+    q = np.where(H1 > 1, 0.6, 0.5)                      # P(H2 > 1 | H1)
+    H2 = 1 + (rng.random(20_000) < q) * rng.geometric(1 - 0.5, 20_000)
+    table = np.histogram2d(H1 > 1, H2 > 1, bins=2)[0]
+    assert chi2_contingency(table).pvalue < 1e-4
 
 
 # ----------------------------------------------------------------------------- hand computation
@@ -312,6 +327,8 @@ def test_gamma_zero_gives_one_step_trajectories():
         for g, p in zip(sim.sample.grads, sim.paths):
             # one pair: every estimator is r(s0, a0) grad log pi(a0|s0) (beta^0 = 1, 1/(1-0) = 1)
             expect = p.rewards[0] * np.asarray(pol.scores)[p.states[0], p.actions[0]]
+            # a single product r psi with |r| <= 1 and |psi| <= 1: at most a few ulps (~1e-16)
+            # apart, whatever the engine's contraction order; 1e-14 absolute
             np.testing.assert_allclose(g, expect, rtol=0, atol=1e-14)
 
 

@@ -34,7 +34,7 @@ def test_default_chain_is_strehl_littman_riverswim():
     assert mdp.gamma == 0.95
 
 
-def test_chain_variants_and_errors():
+def test_chain_options_set_rewards_start_and_storage_and_bad_options_are_rejected():
     osband = chain(10, small_reward=0.005, large_reward=1.0, rho=np.eye(10)[0])
     assert osband.shape == (10, 2) and osband.r[0, 0] == 0.005 and osband.r[9, 1] == 0.3
     two = chain(2)
@@ -95,8 +95,10 @@ def test_sutton_barto_example_4_1_random_policy_values():
     assert all(sympy.Rational(x).q == 1 for x in v_exact)          # exactly integers
     V = evaluate(mdp, pi).V
     bias = (1 - g) * np.array([float(x) for x in t2]) / 2
-    # rounding: cond(I - gamma P_pi) on transient states ~ max E[T] ~ 22; 1e-12 * 22 is generous
-    assert np.all(np.abs(V - published.ravel()) <= bias + 1e-9)
+    # rounding: cond(I - gamma P_pi) on transient states ~ max E[T] ~ 22 (terminal rows have zero
+    # reward, so their 1/(1-gamma) conditioning does not enter), i.e. ~22 * 22 * eps ~ 1e-13;
+    # measured excess over the bias 2e-14. 1e-11 (tightened from 1e-9) keeps ~400x margin
+    assert np.all(np.abs(V - published.ravel()) <= bias + 1e-11)
     assert np.max(bias) < 1e-5                                     # the check is not vacuous
 
 
@@ -106,6 +108,8 @@ def test_gridworld_slip_walls_goal_and_rewards():
     assert mdp.shape == (11, 4) and len(cells) == 11 and (1, 1) not in cells
     idx = {c: k for k, c in enumerate(cells)}
     s = idx[(1, 2)]                                  # up: (0,2), right: (1,3), down: (2,2), left: wall
+    # kernel entries and expected rewards are formed from slip = 0.2 by a few float operations
+    # on both sides (values <= 2): at most a few ulps apart, so 1e-15 absolute
     np.testing.assert_allclose(mdp.P[s, 0, idx[(0, 2)]], 1 - 0.75 * 0.2, rtol=0, atol=1e-15)
     np.testing.assert_allclose(mdp.P[s, 0, idx[(1, 2)]], 0.05, rtol=0, atol=1e-15)  # slip into wall
     goal = idx[(2, 3)]
@@ -127,6 +131,7 @@ def test_gridworld_random_walls_are_seeded_and_spare_start_and_goal():
     assert a.shape != c.shape or not np.array_equal(a.P, c.P)
     assert a.n_states < 64                                 # some walls were drawn
     uni = gridworld(3, start="uniform", goals=[(0, 0)])
+    # 1/8 is exact in binary; normalising 8 equal weights may cost 1 ulp of 0.125 (2.8e-17)
     np.testing.assert_allclose(uni.rho, np.r_[0.0, np.full(8, 1 / 8)], rtol=0, atol=1e-16)
 
 
@@ -185,6 +190,7 @@ def test_from_gymnasium_merges_duplicates_and_makes_terminals_absorbing():
     mdp = from_gymnasium(env, gamma=0.9)
     assert mdp.shape == (4, 4)
     # state 0, action 0 (left): slips down (-> H=2), left (stay 0), up (stay 0)
+    # (merged duplicates: 1/3 + 1/3 in float is within 1 ulp of 2/3; atol 1e-15, 1e-16 for r)
     np.testing.assert_allclose(mdp.P[0, 0], [2 / 3, 0, 1 / 3, 0], rtol=0, atol=1e-15)
     # state 1, action 1 (down): slips right (stay 1), down (-> G=3), left (-> 0): reward 1/3
     np.testing.assert_allclose(mdp.P[1, 1], [1 / 3, 1 / 3, 0, 1 / 3], rtol=0, atol=1e-15)
@@ -199,6 +205,7 @@ def test_from_gymnasium_values_equal_episode_returns():
     # deterministic 2x2 lake: right then down reaches G, reward 1 on the 2nd transition: J* = gamma
     mdp = from_gymnasium(_FakeToyText(slippery=False), gamma=0.9)
     assert abs(optimal_value(mdp, "lp").J_star - 0.9) <= 1e-9        # LP accuracy (HiGHS)
+    # PI: exact solve of a 2-step deterministic chain (V = 0.9 * 1 after two substitutions): 1e-15
     assert abs(optimal_value(mdp, "pi").J_star - 0.9) <= 1e-15
 
 
@@ -231,11 +238,14 @@ def test_from_gymnasium_with_real_frozenlake():
     mdp = from_gymnasium(env, gamma=0.9)
     assert mdp.shape == (16, 4)
     # the shortest safe path on the 4x4 map has 6 moves; reward 1 on the 6th transition (t = 5)
+    # exact PI solve of a 16-state deterministic kernel, cond <= 19: rounding ~1e-14; 1e-12
     assert abs(optimal_value(mdp, "pi").J_star - 0.9 ** 5) <= 1e-12
     slippery = from_gymnasium(gym.make("FrozenLake-v1", is_slippery=True), gamma=0.99)
     # the value-iteration result widely reproduced for the slippery 4x4 map, V*(start) ~ 0.542
+    # (quoted to 3 decimals, i.e. +-5e-4 rounding; 1e-3 also allows for the sources' VI tolerance)
     assert abs(optimal_value(slippery, "pi").J_star - 0.542) <= 1e-3
     # CliffWalking: the optimal path along the cliff edge takes 13 steps of reward -1
     cliff = from_gymnasium(gym.make("CliffWalking-v1" if "CliffWalking-v1" in gym.registry
                                     else "CliffWalking-v0"), gamma=0.99)
+    # exact PI solve with cond <= 2/(1-0.99) = 200 of values ~ 12: ~1e-12 rounding; 1e-10
     assert abs(optimal_value(cliff, "pi").J_star + (1 - 0.99 ** 13) / 0.01) <= 1e-10

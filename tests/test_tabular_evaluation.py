@@ -116,6 +116,7 @@ def test_bellman_identities_hold_for_the_exact_evaluation(pair):
     assert abs(ev.J - mdp.rho @ ev.V) <= tol
     # J = (1-gamma)^{-1} sum_{s,a} d_rho(s) pi(a|s) r(s,a) (the occupancy form of J)
     assert abs(ev.J - np.sum(ev.occupancy * mdp.r) / (1 - g)) <= tol
+    # |V| <= r_max/(1-gamma) exactly; the computed V may exceed it by the solve's relative rounding
     assert np.all(np.abs(ev.V) <= scale * (1 + 1e-12))
 
 
@@ -146,6 +147,8 @@ def test_gamma_zero_reduces_to_one_step_hand_derivation():
     pol = SoftmaxPolicy(np.random.default_rng(4).standard_normal((4, 3)))
     ev = evaluate(mdp, pol)
     r_pi = np.sum(pol.probs * mdp.r, axis=1)
+    # gamma = 0: the solves are with the identity, so only sums of A = 3 products of numbers <= 1
+    # round (a few 1e-17); 1e-15 (1e-16 for d_rho = rho, copied through the identity solve)
     np.testing.assert_allclose(ev.V, r_pi, rtol=0, atol=1e-15)
     np.testing.assert_allclose(ev.state_visitation, mdp.rho, rtol=0, atol=1e-16)
     # d/dtheta[s,b] sum_a pi_a r_a = pi_b (r_b - r_pi(s)), weighted by rho(s)
@@ -192,6 +195,7 @@ def test_eq5_equals_finite_horizon_trajectory_form_3_with_gamma_H_gap(pair):
         bound = mdp.r_max * np.sqrt(G2) * _tail_bound(g, H)
         # rounding slack: each G_H sums H terms of size <= scale (1e-12 relative per term is ample)
         assert gaps[H - 1] <= bound + 1e-12 * _grad_scale(mdp) * (1 + H * (1 - g)), (H, gaps[H - 1], bound)
+    # H_max was chosen so that the bound is <= 1e-10 scale; twice that allows the rounding slack
     assert gaps[-1] <= 2e-10 * _grad_scale(mdp)
 
 
@@ -206,6 +210,8 @@ def test_finite_horizon_gap_is_not_vacuous():
     assert gaps[4] > 1e-3 * np.linalg.norm(G)          # truncation at H = 5 visibly biased
     assert gaps[199] < 1e-6 * np.linalg.norm(G)         # 0.9^200 ~ 7e-10
     # geometric decay: the gap over 50 more steps shrinks by at least gamma^50 times a sqrt factor
+    # (the gap is ~ c gamma^H up to the sqrt(H) of the bound; x10 absorbs the constant's drift
+    # between H = 100 and 150 while still excluding a slower rate such as 0.92^50 / 0.9^50 ~ 3)
     assert gaps[149] <= gaps[99] * 0.9 ** 50 * np.sqrt(151) * 10
     wrong = _finite_horizon_gradients(mdp.with_gamma(0.89), pol, 200)[-1]
     assert np.linalg.norm(wrong - G) > 1e-3 * np.linalg.norm(G)
@@ -270,7 +276,7 @@ def test_lemma3_is_tight_for_a_two_armed_bandit_at_gamma_zero():
         np.testing.assert_allclose(H, hand, rtol=1e-12, atol=0)
 
 
-def test_lemma3_ratio_report(capsys):
+def test_lemma3_ratio_stays_below_one_over_a_random_sweep(capsys):
     """Print the largest ||hess J||_2 / L over a fixed sweep (a check of the paper, not a tuning knob)."""
     rng = np.random.default_rng(2024)
     worst, where = 0.0, None
@@ -286,6 +292,7 @@ def test_lemma3_ratio_report(capsys):
     with capsys.disabled():
         print(f"\n[Lemma 3] max ||hess J||_2 / L over 150 random (MDP, theta): {worst:.4f} "
               f"at (S, A, gamma, logit scale) = {where}")
+    # 1e-12: the Hessian is exact to rounding (see the Lemma 3 property test above)
     assert worst <= 1.0 + 1e-12
     assert worst > 0.05      # the sweep is not degenerate (L is not off by orders of magnitude)
 
@@ -310,6 +317,8 @@ def test_sparse_hessian_equals_dense_hessian():
     mdp = random_mdp(5, 3, gamma=0.9, branching=2, rng=5)
     pol = SoftmaxPolicy(np.random.default_rng(6).standard_normal((5, 3)))
     scale = mdp.r_max / (1 - mdp.gamma) ** 3
+    # LAPACK LU vs SuperLU, both backward stable with cond <= 2/(1-gamma) = 20: ~1e-14 of the
+    # Hessian's scale r_max/(1-gamma)^3; 1e-12 leaves margin
     np.testing.assert_allclose(policy_hessian(mdp.to_sparse(), pol), policy_hessian(mdp, pol),
                                rtol=0, atol=1e-12 * scale)
 
@@ -396,4 +405,5 @@ def test_near_one_discount_is_stable():
     stat /= stat.sum()
     avg = stat @ np.sum(pol.probs * mdp.r, axis=1)
     assert abs((1 - mdp.gamma) * ev.J - avg) <= 1e-6      # O(1-gamma) bias + rounding
-    assert GAMMA_MAX < 1
+    # this test covers discounts beyond the range of the property tests (gamma <= GAMMA_MAX)
+    assert GAMMA_MAX < mdp.gamma < 1

@@ -205,7 +205,7 @@ def test_theta_round_trip_and_flat_shape(tmp_path, suffix):
     np.testing.assert_array_equal(load_theta(tmp_path / "single.npz", 4, 3), theta)
 
 
-def test_theta_errors(tmp_path):
+def test_bad_theta_files_give_one_line_errors_naming_file_and_problem(tmp_path):
     np.save(tmp_path / "wrong.npy", np.zeros((3, 3)))
     _one_line_error(load_theta, tmp_path / "wrong.npy", 4, 3,
                     match=r"wrong\.npy: theta has shape \(3, 3\), expected \(4, 3\) or \(12,\)")

@@ -105,7 +105,7 @@ def test_row_not_summing_to_one_is_reported_with_its_sum():
     _one_line(exc)
 
 
-def test_row_sum_tolerance_boundary():
+def test_row_sums_within_half_row_sum_tol_pass_and_twice_it_fail():
     # ROW_SUM_TOL = 1e-9: a deviation of half of it passes, twice of it fails
     P, r, rho, g = _valid()
     P = P / P.sum(-1, keepdims=True)
@@ -238,6 +238,7 @@ def test_large_garnet_uses_floyd_sampling_and_is_sparse():
     assert mdp.is_sparse
     Pm = mdp.P_matrix
     assert np.all(np.diff(Pm.indptr) == 4)                  # 4 distinct successors per row
+    # four normalised weights per row: a few ulps of 1 (as for the dense generator above)
     np.testing.assert_allclose(np.asarray(Pm.sum(axis=1)).ravel(), 1.0, rtol=0, atol=1e-14)
 
 
@@ -282,7 +283,7 @@ def test_floyd_sampler_draws_uniform_subsets_and_rejects_a_biased_sampler():
     assert p_biased < 1e-3, f"power check failed: biased sampler accepted, p = {p_biased:.3g}"
 
 
-def test_generator_argument_errors():
+def test_random_mdp_rejects_bad_branching_size_and_reward_range():
     with pytest.raises(ValueError, match="branching is 5, expected 1 <= branching <= n_states = 3"):
         random_mdp(3, 2, branching=5)
     with pytest.raises(ValueError, match="need n_states >= 1"):
@@ -319,6 +320,9 @@ def test_one_hot_log_linear_gradient_and_hessian_equal_tabular(pair):
     S, A = mdp.shape
     one_hot = LogLinearPolicy(np.eye(S * A).reshape(S, A, S * A), tab.params)
     scale = mdp.r_max / (1 - mdp.gamma) ** 3     # size of Hessian entries (Lemma 3 scaling)
+    # same solves, scores equal to ~1e-14 (previous test); the solves at gamma = 0.8 have cond
+    # <= 9, so ~1e-14 of the scale; 1e-12 (gradient) and 1e-11 (Hessian: d = S*A columns of
+    # log-Hessian contractions, one more derivative) leave margin
     np.testing.assert_allclose(policy_gradient(mdp, one_hot), policy_gradient(mdp, tab),
                                rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(policy_hessian(mdp, one_hot), policy_hessian(mdp, tab),
@@ -342,6 +346,8 @@ def test_expected_score_keeps_relative_accuracy_near_deterministic():
     pol = SoftmaxPolicy(np.array([[30.0, 0.0]]))
     p0, p1 = pol.probs[0]
     got = pol.expected_score(np.ones(1), np.array([[1.0, -1.0]]))
+    # a cancellation-free product of three rounded numbers: a few ulps, so 1e-14 relative (the
+    # naive form would be off by ~100%)
     np.testing.assert_allclose(got, [2 * p0 * p1, -2 * p0 * p1], rtol=1e-14, atol=0)
 
 
@@ -408,11 +414,12 @@ def test_els_constants_of_uniform_softmax_match_hand_derivation():
     # largest eigenvalue 1/A (eigenvectors orthogonal to 1), so F = 1/A
     for A in (1, 2, 5):
         G2, F = els_constants(SoftmaxPolicy(np.zeros((3, A))))
+        # values <= 1 from A-term sums and an A x A eigvalsh: a few ulps, abs 1e-15
         assert math.isclose(G2, 1 - 1 / A, abs_tol=1e-15)
         assert math.isclose(F, 1 / A if A > 1 else 0.0, abs_tol=1e-15)
 
 
-def test_policy_constructor_errors():
+def test_policy_constructors_reject_bad_shapes_and_non_finite_parameters():
     with pytest.raises(ValueError, match=r"theta must have shape \(S, A\)"):
         SoftmaxPolicy(np.zeros(3))
     with pytest.raises(ValueError, match="theta contains NaN or inf"):

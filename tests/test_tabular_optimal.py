@@ -87,6 +87,7 @@ def test_lp_occupancy_is_feasible_and_attains_J_star(mdp):
     np.testing.assert_allclose(mu.sum(axis=1), (1 - g) * mdp.rho + g * np.einsum("sat,sa->t", mdp.P, mu),
                                rtol=0, atol=1e-7)
     assert abs(mu.sum() - 1) <= 1e-6                     # sum of S equality rows / (1-g)
+    # J* is reported as the LP objective r.mu/(1-g) itself: only summation order differs (1e-12)
     assert abs(res.J_star - np.sum(mdp.r * mu) / (1 - g)) <= 1e-12 * _scale(mdp)
     # the returned deterministic policy attains J* (its exact evaluation)
     pol_J = float(mdp.rho @ optimal_mod.evaluate_deterministic(mdp, res.policy)[0])
@@ -143,7 +144,7 @@ def test_riverswim_optimal_policy_swims_right():
         np.testing.assert_array_equal(res.policy, np.ones(6, dtype=int), err_msg=method)
 
 
-def test_policy_iteration_works_on_large_sparse_mdps():
+def test_policy_iteration_on_large_sparse_mdp_satisfies_bellman_optimality_and_matches_vi():
     """PI on a 2,500-state Garnet kernel (stored CSR; solves by the Krylov back end) reaches a
     policy satisfying the Bellman optimality equation, and matches value iteration (no solves)."""
     mdp = random_mdp(2500, 3, gamma=0.9, branching=3, rng=0)
@@ -165,6 +166,7 @@ def test_lp_falls_back_to_policy_iteration_with_a_message_when_too_big(monkeypat
                                          r"using policy iteration instead"):
         res = optimal_value(mdp, "lp")
     assert res.method == "pi"
+    # PI is exact up to the rounding of its solves, as in the agreement test above
     assert abs(res.J_star - _brute_force_J_star(mdp)) <= 1e-12 * _scale(mdp) / (1 - mdp.gamma)
 
 
@@ -179,9 +181,14 @@ def test_lp_handles_sparse_mdps_and_unreached_states():
     mdp = FiniteMDP(P, r, [1.0, 0.0, 0.0], 0.9).to_sparse()
     lp, pi = optimal_value(mdp, "lp"), optimal_value(mdp, "pi")
     assert abs(lp.J_star - pi.J_star) <= LP_TOL * _scale(mdp)
+    # both V* are exact evaluations (LU, cond <= 19) of the same deterministic policy: |V| <= 20,
+    # so rounding ~1e-14; 1e-12 absolute
     np.testing.assert_allclose(lp.V_star, pi.V_star, rtol=0, atol=1e-12)
+    # the unreached state has zero occupancy up to the LP's feasibility tolerance (1e-7 on rows
+    # scaled by 1 - gamma = 0.1 gives ~1e-8 at worst; HiGHS returns a vertex, here <= 1e-9)
     assert lp.policy[2] == 1 and np.all(lp.occupancy[2] <= 1e-9)
     # hand value: alternate 0 -> 1 -> 0 with rewards 1, 0.5: V(0) = (1 + 0.9*0.5) / (1 - 0.81)
+    # V(0) ~ 7.6 from an LU solve with cond <= 19: ~1e-14 rounding; 1e-12 absolute
     assert abs(pi.V_star[0] - (1 + 0.45) / 0.19) <= 1e-12
 
 
@@ -197,4 +204,5 @@ def test_value_iteration_with_gamma_zero_is_greedy():
     mdp = random_mdp(4, 3, gamma=0.0, rng=2)
     res = value_iteration(mdp)
     np.testing.assert_array_equal(res.policy, np.argmax(mdp.r, axis=1))
+    # gamma = 0: V* = max_a r exactly, J* a 4-term dot product with rho (values <= 1): 1e-15
     assert abs(res.J_star - mdp.rho @ mdp.r.max(axis=1)) <= 1e-15
