@@ -60,6 +60,21 @@ def _print_json(obj) -> None:
     print(dumps(obj))
 
 
+def _emit(args, out: dict, lines) -> int:
+    """Print ``out`` as JSON with ``--json``, else the human-readable ``lines``."""
+    if args.json:
+        _print_json(out)
+    else:
+        print("\n".join(lines))
+    return EXIT_OK
+
+
+def _estimator_inputs(args):
+    """``(mdp, policy, estimator)`` of the moments / sample subcommands."""
+    mdp = _load_mdp(args.mdp)
+    return mdp, _load_policy(mdp, args.theta), _make_estimator(args)
+
+
 def _fmt_vec(v, width: int = 8) -> str:
     v = np.asarray(v)
     if v.size <= width:
@@ -82,26 +97,21 @@ def _cmd_exact(args) -> int:
            "r_max": mdp.r_max, "J": ev.J, "J_star": opt.J_star, "grad_J": grad,
            "grad_norm_sq": float(grad @ grad), "G2": G2, "F": F, "V": ev.V, "Q": ev.Q,
            "d_rho": ev.state_visitation}
-    if args.json:
-        _print_json(out)
-        return EXIT_OK
-    print(f"MDP: S={mdp.n_states} A={mdp.n_actions} gamma={mdp.gamma} r_max={mdp.r_max:.6g}")
-    print(f"J(theta)        = {ev.J:.12g}")
-    print(f"J*              = {opt.J_star:.12g}   (method: {args.optimal_method})")
-    print(f"||grad J||^2    = {out['grad_norm_sq']:.12g}")
-    print(f"G^2, F (Ass. 5) = {G2:.6g}, {F:.6g}")
-    print(f"grad J          = {_fmt_vec(grad)}")
-    print(f"V               = {_fmt_vec(ev.V)}")
-    print(f"d_rho           = {_fmt_vec(ev.state_visitation)}")
-    return EXIT_OK
+    return _emit(args, out, [
+        f"MDP: S={mdp.n_states} A={mdp.n_actions} gamma={mdp.gamma} r_max={mdp.r_max:.6g}",
+        f"J(theta)        = {ev.J:.12g}",
+        f"J*              = {opt.J_star:.12g}   (method: {args.optimal_method})",
+        f"||grad J||^2    = {out['grad_norm_sq']:.12g}",
+        f"G^2, F (Ass. 5) = {G2:.6g}, {F:.6g}",
+        f"grad J          = {_fmt_vec(grad)}",
+        f"V               = {_fmt_vec(ev.V)}",
+        f"d_rho           = {_fmt_vec(ev.state_visitation)}"])
 
 
 def _cmd_moments(args) -> int:
     from tabular_mdps import policy_gradient
 
-    mdp = _load_mdp(args.mdp)
-    pol = _load_policy(mdp, args.theta)
-    est = _make_estimator(args)
+    mdp, pol, est = _estimator_inputs(args)
     m = est.moments(mdp, pol)
     grad = policy_gradient(mdp, pol)
     bias = np.asarray(m.mean) - grad
@@ -109,37 +119,29 @@ def _cmd_moments(args) -> int:
            "second_moment": m.second_moment, "variance": m.variance,
            "expected_length": m.expected_length, "bias_norm": float(np.linalg.norm(bias)),
            "grad_J": grad}
-    if args.json:
-        _print_json(out)
-        return EXIT_OK
-    print(f"estimator        : {est.name} {est.params}")
-    print(f"E||g||^2         = {m.second_moment:.12g}")
-    print(f"E||g - Eg||^2    = {m.variance:.12g}")
-    print(f"E[length]        = {m.expected_length:.12g}")
-    print(f"||E g - grad J|| = {out['bias_norm']:.3e}")
-    print(f"E g              = {_fmt_vec(m.mean)}")
-    return EXIT_OK
+    return _emit(args, out, [
+        f"estimator        : {est.name} {est.params}",
+        f"E||g||^2         = {m.second_moment:.12g}",
+        f"E||g - Eg||^2    = {m.variance:.12g}",
+        f"E[length]        = {m.expected_length:.12g}",
+        f"||E g - grad J|| = {out['bias_norm']:.3e}",
+        f"E g              = {_fmt_vec(m.mean)}"])
 
 
 def _cmd_sample(args) -> int:
-    mdp = _load_mdp(args.mdp)
-    pol = _load_policy(mdp, args.theta)
-    est = _make_estimator(args)
+    mdp, pol, est = _estimator_inputs(args)
     if args.n < 1:
         raise ValueError(f"--n is {args.n}, expected a positive number of trajectories")
     mc = est.monte_carlo(mdp, pol, n=args.n, rng=args.seed)
     out = {"estimator": est.name, "params": est.params, "n": mc.n, "seed": args.seed,
            "mean": mc.mean, "mean_se": mc.mean_se, "second_moment": mc.second_moment,
            "second_moment_se": mc.second_moment_se, "mean_length": mc.mean_length}
-    if args.json:
-        _print_json(out)
-        return EXIT_OK
-    print(f"estimator      : {est.name} {est.params}   n={mc.n} seed={args.seed}")
-    print(f"E||g||^2 (MC)  = {mc.second_moment:.8g} +- {mc.second_moment_se:.2g} (1 s.e.)")
-    print(f"mean length    = {mc.mean_length:.8g}")
-    print(f"mean           = {_fmt_vec(mc.mean)}")
-    print(f"s.e. of mean   = {_fmt_vec(mc.mean_se)}")
-    return EXIT_OK
+    return _emit(args, out, [
+        f"estimator      : {est.name} {est.params}   n={mc.n} seed={args.seed}",
+        f"E||g||^2 (MC)  = {mc.second_moment:.8g} +- {mc.second_moment_se:.2g} (1 s.e.)",
+        f"mean length    = {mc.mean_length:.8g}",
+        f"mean           = {_fmt_vec(mc.mean)}",
+        f"s.e. of mean   = {_fmt_vec(mc.mean_se)}"])
 
 
 def _cmd_proofs(args) -> int:
