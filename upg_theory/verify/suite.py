@@ -1,7 +1,7 @@
 """The built-in verification suite: which MDPs and policies, and which cases run on them.
 
 The default suite: random dense MDPs of several sizes and discount factors, a Garnet MDP, a
-RiverSwim-like chain, a slippery gridworld and, when the optional ``gymnasium`` extra is installed,
+RiverSwim-like chain, a 5x5 gridworld and, when the optional ``gymnasium`` extra is installed,
 FrozenLake. Each MDP comes with a fixed policy (seeded Gaussian logits), so every number of the
 report is reproducible from ``--seed``. ``--quick`` uses a smaller suite and fewer samples.
 """
