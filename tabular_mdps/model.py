@@ -1,8 +1,8 @@
 """The finite MDP model of Section 2.1 and its validation.
 
-A :class:`FiniteMDP` holds the transition kernel ``P`` (S, A, S), the reward table ``r`` (S, A), the
-initial distribution ``rho`` (S,) and the discount factor ``gamma`` in [0, 1). Every field is
-validated on construction; a malformed field raises :class:`MDPValidationError` (a ``ValueError``)
+A :class:`FiniteMDP` holds the transition kernel ``P`` (S, A, S), the rewards -- on state-action
+pairs ``r(s, a)`` (S, A) or on transitions ``R(s, a, s')`` (S, A, S) --, the initial distribution
+``rho`` (S,) and the discount factor ``gamma`` in [0, 1). Every field is validated on construction; a malformed field raises :class:`MDPValidationError` (a ``ValueError``)
 whose one-line message names the field and, where there is one, the offending index.
 
 Large sparse kernels may be given as a ``scipy.sparse`` matrix of shape (S*A, S) (row ``s*A + a``
@@ -94,6 +94,60 @@ def _validate_sparse_P(P, S: int | None) -> sp.csr_matrix:
     return P
 
 
+def _gather_on_pattern(R: sp.csr_matrix, P: sp.csr_matrix) -> np.ndarray:
+    """Values of ``R`` at the nonzeros of ``P`` (canonical CSR), in ``P.data`` order; 0 elsewhere."""
+    R = sp.csr_matrix(R, dtype=np.float64)
+    if R.shape != P.shape:
+        raise MDPValidationError(f"sparse r must have the shape of P {P.shape}, got {R.shape}")
+    R.sum_duplicates()
+    n_cols = P.shape[1]
+    p_rows = np.repeat(np.arange(P.shape[0], dtype=np.int64), np.diff(P.indptr))
+    r_rows = np.repeat(np.arange(R.shape[0], dtype=np.int64), np.diff(R.indptr))
+    p_keys = p_rows * n_cols + P.indices
+    r_keys = r_rows * n_cols + R.indices               # sorted: canonical CSR
+    pos = np.searchsorted(r_keys, p_keys)
+    pos_c = np.minimum(pos, max(r_keys.size - 1, 0))
+    hit = (pos < r_keys.size) & (r_keys[pos_c] == p_keys) if r_keys.size else np.zeros(p_keys.size, bool)
+    out = np.zeros(P.data.size)
+    out[hit] = R.data[pos_c[hit]]
+    return out
+
+
+def _transition_rewards(r, P_mat, S: int, A: int):
+    """Validate rewards on transitions; returns ``R`` aligned with ``P_mat`` (see FiniteMDP.R)."""
+    if sp.issparse(r):
+        if not sp.issparse(P_mat):
+            R = _as_float_array("r", r.toarray(), 2).reshape(S, A, S)
+            return np.where(P_mat.reshape(S, A, S) > 0, R, 0.0)
+        data = _gather_on_pattern(r, P_mat)
+        if not np.all(np.isfinite(data)):
+            raise MDPValidationError("sparse r has a non-finite value on a transition of P")
+        return sp.csr_matrix((data, P_mat.indices.copy(), P_mat.indptr.copy()), shape=P_mat.shape)
+    R = _as_float_array("r", r, 3)
+    if R.shape != (S, A, S):
+        raise MDPValidationError(f"r must have shape (S, A) or (S, A, S) = ({S}, {A}, {S}), "
+                                 f"got {R.shape}")
+    if sp.issparse(P_mat):
+        return sp.csr_matrix((_gather_on_pattern(sp.csr_matrix(R.reshape(S * A, S)), P_mat),
+                              P_mat.indices.copy(), P_mat.indptr.copy()), shape=P_mat.shape)
+    return np.where(P_mat.reshape(S, A, S) > 0, R, 0.0)
+
+
+def _reward_moments(R, P_mat, S: int, A: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(r_bar, r2_bar, r_max)``: E[R | s, a], E[R^2 | s, a] and max |R| over P's support."""
+    if sp.issparse(R):
+        w1 = sp.csr_matrix((P_mat.data * R.data, R.indices, R.indptr), shape=R.shape)
+        w2 = sp.csr_matrix((P_mat.data * R.data ** 2, R.indices, R.indptr), shape=R.shape)
+        r_bar = np.asarray(w1.sum(axis=1)).reshape(S, A)
+        r2_bar = np.asarray(w2.sum(axis=1)).reshape(S, A)
+        r_max = float(np.max(np.abs(R.data))) if R.data.size else 0.0
+        return r_bar, r2_bar, r_max
+    P3 = P_mat.reshape(S, A, S)
+    r_bar = np.einsum("sat,sat->sa", P3, R)
+    r2_bar = np.einsum("sat,sat->sa", P3, R * R)
+    return r_bar, r2_bar, float(np.max(np.abs(R)))
+
+
 @dataclass(frozen=True, eq=False)
 class FiniteMDP:
     """A finite discounted MDP ``{S, A, P, r, gamma, rho}`` (Section 2.1).
@@ -103,8 +157,10 @@ class FiniteMDP:
     P : array_like, shape (S, A, S), or scipy.sparse matrix, shape (S*A, S)
         Transition kernel, ``P[s, a, s'] = P(s' | s, a)``; every row non-negative and summing to 1
         within :data:`ROW_SUM_TOL`.
-    r : array_like, shape (S, A)
-        Deterministic rewards ``r(s, a)``; ``r_max = max |r|``.
+    r : array_like, shape (S, A) or (S, A, S), or scipy.sparse matrix, shape (S*A, S)
+        Rewards on state-action pairs ``r(s, a)`` (S, A), or on transitions ``R(s, a, s')``
+        (S, A, S; for a sparse ``P`` also a sparse (S*A, S) matrix read on ``P``'s nonzeros).
+        A reward on a transition of probability zero is never observed and is stored as 0.
     rho : array_like, shape (S,)
         Initial state distribution.
     gamma : float
@@ -115,12 +171,20 @@ class FiniteMDP:
     Instances are immutable: the stored arrays are read-only copies. ``P_matrix`` is the (S*A, S)
     view used by the solvers (dense ndarray or CSR matrix); ``P`` is the dense (S, A, S) array and is
     only available for dense MDPs (a sparse kernel with millions of states would not fit in memory).
+
+    ``r`` is always the (S, A) table of expected rewards ``r(s, a) = sum_s' P(s'|s,a) R(s,a,s')``,
+    which is all that V, Q, J and the policy gradient depend on. With rewards on transitions, ``R``
+    holds them (dense (S, A, S), or CSR (S*A, S) with exactly ``P_matrix``'s pattern, ``R.data``
+    aligned with ``P_matrix.data``), and ``r2`` holds ``E[R^2 | s, a]``, which second moments of the
+    estimators need; with rewards on pairs ``R`` is None and ``r2 = r**2``.
     """
 
     P_matrix: np.ndarray | sp.csr_matrix
     r: np.ndarray
     rho: np.ndarray
     gamma: float
+    R: np.ndarray | sp.csr_matrix | None = field(init=False)
+    r2: np.ndarray = field(init=False)
     n_states: int = field(init=False)
     n_actions: int = field(init=False)
 
@@ -144,9 +208,20 @@ class FiniteMDP:
             _check_distribution_rows("P", P_arr, (S, A))
             P_mat = P_arr.reshape(S * A, S)
             P_mat.setflags(write=False)
-        r_arr = _as_float_array("r", r, 2)
-        if r_arr.shape != (S, A):
-            raise MDPValidationError(f"r must have shape (S, A) = ({S}, {A}), got {r_arr.shape}")
+        R = None
+        if sp.issparse(r) or np.ndim(r) == 3:
+            R = _transition_rewards(r, P_mat, S, A)
+            r_arr, r2_arr, r_max = _reward_moments(R, P_mat, S, A)
+            if sp.issparse(R):
+                R.data.setflags(write=False)
+            else:
+                R.setflags(write=False)
+        else:
+            r_arr = _as_float_array("r", r, 2)
+            if r_arr.shape != (S, A):
+                raise MDPValidationError(
+                    f"r must have shape (S, A) = ({S}, {A}) or (S, A, S), got {r_arr.shape}")
+            r2_arr, r_max = r_arr * r_arr, float(np.max(np.abs(r_arr)))
         _check_distribution_rows("rho", rho_arr, ())
         try:
             g = float(gamma)
@@ -154,10 +229,13 @@ class FiniteMDP:
             raise MDPValidationError(f"gamma is {gamma!r}, expected a number in [0, 1)") from None
         if not (0.0 <= g < 1.0):
             raise MDPValidationError(f"gamma is {g}, expected 0 <= gamma < 1")
-        for arr in (r_arr, rho_arr):
+        for arr in (r_arr, r2_arr, rho_arr):
             arr.setflags(write=False)
         object.__setattr__(self, "P_matrix", P_mat)
         object.__setattr__(self, "r", r_arr)
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "r2", r2_arr)
+        object.__setattr__(self, "_r_max", r_max)
         object.__setattr__(self, "rho", rho_arr)
         object.__setattr__(self, "gamma", g)
         object.__setattr__(self, "n_states", S)
@@ -178,9 +256,14 @@ class FiniteMDP:
         return self.P_matrix.reshape(self.n_states, self.n_actions, self.n_states)
 
     @property
+    def has_transition_rewards(self) -> bool:
+        """Whether rewards were given on transitions ``R(s, a, s')`` (then ``R`` is not None)."""
+        return self.R is not None
+
+    @property
     def r_max(self) -> float:
-        """``max_{s,a} |r(s, a)|`` (the r_max of Section 2.1)."""
-        return float(np.max(np.abs(self.r)))
+        """``max |r(s, a)|``, or ``max |R(s, a, s')|`` over the transitions of P (Section 2.1)."""
+        return self._r_max
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -192,28 +275,36 @@ class FiniteMDP:
         """The kernel in a form the constructor accepts: CSR (S*A, S) or dense (S, A, S)."""
         return self.P_matrix if self.is_sparse else self.P
 
+    @property
+    def _r_any(self):
+        """The rewards in a form the constructor accepts (R when on transitions, else r)."""
+        return self.r if self.R is None else self.R
+
     def to_dense(self) -> "FiniteMDP":
         """This MDP with a dense kernel (a no-op for dense MDPs)."""
         if not self.is_sparse:
             return self
-        P = self.P_matrix.toarray().reshape(self.n_states, self.n_actions, self.n_states)
-        return FiniteMDP(P, self.r, self.rho, self.gamma)
+        shape3 = (self.n_states, self.n_actions, self.n_states)
+        P = self.P_matrix.toarray().reshape(shape3)
+        r = self.r if self.R is None else self.R.toarray().reshape(shape3)
+        return FiniteMDP(P, r, self.rho, self.gamma)
 
     def to_sparse(self) -> "FiniteMDP":
         """This MDP with a CSR kernel of shape (S*A, S)."""
         if self.is_sparse:
             return self
-        return FiniteMDP(sp.csr_matrix(self.P_matrix), self.r, self.rho, self.gamma)
+        return FiniteMDP(sp.csr_matrix(self.P_matrix), self._r_any, self.rho, self.gamma)
 
     def with_gamma(self, gamma: float) -> "FiniteMDP":
         """The same MDP with another discount factor."""
-        return FiniteMDP(self._P_any, self.r, self.rho, gamma)
+        return FiniteMDP(self._P_any, self._r_any, self.rho, gamma)
 
     def with_rewards(self, r) -> "FiniteMDP":
-        """The same MDP with another reward table."""
+        """The same MDP with other rewards, (S, A) or (S, A, S)."""
         return FiniteMDP(self._P_any, r, self.rho, self.gamma)
 
     def __repr__(self) -> str:
         kind = "sparse" if self.is_sparse else "dense"
         return (f"FiniteMDP(S={self.n_states}, A={self.n_actions}, gamma={self.gamma}, "
-                f"{kind}, r_max={self.r_max:.4g})")
+                f"{kind}, r_max={self.r_max:.4g}"
+                f"{', rewards on transitions' if self.R is not None else ''})")

@@ -60,7 +60,7 @@ def test_valid_mdp_is_accepted_and_immutable():
      r"P has 3 states but rho has 4"),
     (lambda P, r, rho, g: (P[:, :0, :], r[:, :0], rho, g), r"P has no actions, expected A >= 1"),
     (lambda P, r, rho, g: ("abc", r, rho, g), r"P is not a numeric array"),
-    (lambda P, r, rho, g: (P, r[:, :1], rho, g), r"r must have shape \(S, A\) = \(4, 2\), got \(4, 1\)"),
+    (lambda P, r, rho, g: (P, r[:, :1], rho, g), r"r must have shape \(S, A\) = \(4, 2\) or \(S, A, S\), got \(4, 1\)"),
     (lambda P, r, rho, g: (P, r[0], rho, g), r"r must have 2 dimensions, got shape \(2,\)"),
     (lambda P, r, rho, g: (P, r, rho[None, :], g), r"rho must have 1 dimensions, got shape \(1, 4\)"),
     (lambda P, r, rho, g: (P, r, np.zeros(0), g), r"rho is empty"),
@@ -435,3 +435,48 @@ def test_softmax_is_stable_for_huge_logits():
     pol = SoftmaxPolicy(np.array([[1e4, 0.0, -1e4]]))
     np.testing.assert_array_equal(pol.probs, [[1.0, 0.0, 0.0]])
     assert np.all(np.isfinite(pol.scores))
+
+
+# ---------------------------------------------------------------- rewards on transitions
+def _transition_reward_mdp(seed=0):
+    from tabular_mdps import random_mdp
+    m = random_mdp(4, 3, gamma=0.9, branching=2, rng=seed)
+    R = np.random.default_rng(seed + 1).uniform(-1.0, 1.0, (4, 3, 4))
+    return m, R
+
+
+def test_transition_rewards_give_the_expected_reward_table_and_its_second_moment():
+    m, R = _transition_reward_mdp()
+    mdp = FiniteMDP(m.P, R, m.rho, m.gamma)
+    assert mdp.has_transition_rewards
+    # exact sums of at most 4 products: agreement to a few ulps of values of size <= 1
+    np.testing.assert_allclose(mdp.r, (m.P * R).sum(axis=2), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(mdp.r2, (m.P * R ** 2).sum(axis=2), rtol=0, atol=1e-15)
+    assert mdp.r_max == np.abs(R[m.P > 0]).max()
+
+
+def test_transition_rewards_survive_dense_sparse_round_trips_and_rewrites():
+    m, R = _transition_reward_mdp(3)
+    dense = FiniteMDP(m.P, R, m.rho, m.gamma)
+    sparse = dense.to_sparse()
+    assert sparse.R.nnz == sp.csr_matrix(m.P_matrix).nnz
+    np.testing.assert_array_equal(sparse.to_dense().R, dense.R)
+    np.testing.assert_array_equal(sparse.r, dense.r)
+    direct = FiniteMDP(sp.csr_matrix(m.P_matrix), sp.csr_matrix(R.reshape(12, 4)), m.rho, m.gamma)
+    np.testing.assert_array_equal(direct.R.data, sparse.R.data)
+    assert dense.with_gamma(0.5).has_transition_rewards
+
+
+def test_rewards_on_impossible_transitions_are_ignored():
+    m, R = _transition_reward_mdp(5)
+    R2 = R.copy()
+    R2[m.P == 0] = 1e6                       # never observed: must not change r, r2 or r_max
+    a, b = FiniteMDP(m.P, R, m.rho, m.gamma), FiniteMDP(m.P, R2, m.rho, m.gamma)
+    np.testing.assert_array_equal(a.R, b.R)
+    assert a.r_max == b.r_max
+
+
+def test_transition_rewards_of_the_wrong_shape_are_named():
+    m, R = _transition_reward_mdp()
+    with pytest.raises(MDPValidationError, match=r"r must have shape \(S, A\) or \(S, A, S\)"):
+        FiniteMDP(m.P, R[:, :, :3], m.rho, m.gamma)

@@ -230,6 +230,9 @@ class _Model:
         check_compatible(mdp, policy)
         if np.iscomplexobj(policy.probs):
             raise ValueError("policy has complex parameters; exact moments need real parameters")
+        if mdp.has_transition_rewards:
+            raise NotImplementedError("exact moments with rewards on transitions R(s, a, s') "
+                                      "are not implemented yet")
         self.S, self.A = mdp.n_states, mdp.n_actions
         self.gamma = mdp.gamma
         self.pi = np.asarray(policy.probs, dtype=np.float64)

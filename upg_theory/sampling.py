@@ -468,6 +468,9 @@ class TrajectorySampler:
         check_compatible(mdp, policy)
         if method not in ("auto", "joint", "two_stage"):
             raise ValueError(f"method is {method!r}, expected 'auto', 'joint' or 'two_stage'")
+        if mdp.has_transition_rewards:
+            raise NotImplementedError("sampling with rewards on transitions R(s, a, s') "
+                                      "is not implemented yet")
         pi = _real_probs(policy)
         S, A = mdp.n_states, mdp.n_actions
         self.n_states, self.n_actions, self.n_pairs = S, A, S * A
