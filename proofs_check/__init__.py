@@ -9,12 +9,17 @@ Remarks 9-10, and the statements about Figs. 1, 2, 6, 7 is checked, and the floa
     findings = run_all()
     print(summary(findings))
 
-Statuses: ``verified``, ``refuted``, ``verified_after_correction`` (fails as printed, holds after
-the correction given in ``detail``) and ``not_checkable``.
+Statuses (:mod:`proofs_check.verdicts`, legend in ``LEGEND``): ``holds``, ``holds_loosely``,
+``misprint``, ``inconsistent``, ``refuted``, ``not_checkable``.  A claim with two natural readings
+carries both (:class:`Reading`); its status is the kinder one.  The ``bounds.*`` checks compare the
+toolkit with the audit (``scope == "toolkit"``) and are reported apart from the paper's tally.
+:func:`proofs_check.mutants.run_mutants` shows that every check of a paper claim can fail.
 """
 
 from .audit import run_all
-from .findings import STATUSES, Finding
-from .report import format_table, from_json, summary, to_json, to_markdown
+from .findings import STATUSES, Finding, Reading
+from .report import format_table, from_json, summary, to_json, to_markdown, toolkit_summary
+from .verdicts import LEGEND, VERDICTS, legend_markdown, legend_text
 
-__all__ = ["run_all", "Finding", "STATUSES", "to_json", "from_json", "to_markdown", "format_table", "summary"]
+__all__ = ["run_all", "Finding", "Reading", "STATUSES", "VERDICTS", "LEGEND", "legend_text", "legend_markdown",
+           "to_json", "from_json", "to_markdown", "format_table", "summary", "toolkit_summary"]

@@ -13,11 +13,13 @@ import importlib
 from .findings import NOT_CHECKABLE, Finding
 from .registry import DEFAULT_TIME_LIMIT, Check, run_check
 
-__all__ = ["MODULES", "all_checks", "run_all", "run_checks"]
+__all__ = ["MODULES", "TOOLKIT_MODULES", "all_checks", "run_all", "run_checks"]
 
 #: Check modules in report order.
 MODULES = ("lemma7", "lemmas12", "theorem8", "f1f2", "corollary3", "remarks", "figures_claims",
            "bounds_agreement")
+#: Modules whose checks compare the toolkit with the audit (not claims of the paper).
+TOOLKIT_MODULES = ("bounds_agreement",)
 
 
 def all_checks() -> tuple[list[Check], list[Finding]]:
@@ -39,7 +41,8 @@ def all_checks() -> tuple[list[Check], list[Finding]]:
         except Exception as exc:  # one broken module never stops the audit
             failures.append(Finding(f"audit.import.{name}", f"proofs_check.{name}",
                                     "(module not imported)", "import", NOT_CHECKABLE,
-                                    f"{type(exc).__name__}: {exc}"))
+                                    f"{type(exc).__name__}: {exc}",
+                                    scope="toolkit" if name in TOOLKIT_MODULES else "paper"))
             continue
         checks.extend(mod.registry.checks)
     seen = set()

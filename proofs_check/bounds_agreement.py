@@ -25,7 +25,7 @@ from .registry import Registry, not_checkable, outcome
 
 __all__ = ["registry", "REL_TOL", "sample_points"]
 
-registry = Registry()
+registry = Registry(scope="toolkit")
 
 #: Relative tolerance of the float64 implementation against the 50-digit reference.  A stable
 #: evaluation of these closed forms (about ten operations, each with relative error <= 2.2e-16,

@@ -1,8 +1,12 @@
-"""The audit record: one :class:`Finding` per checked claim of the paper.
+"""The audit record: one :class:`Finding` per printed claim of the paper.
 
 A finding names the claim (``id``, ``source``, ``statement``), says how it was decided
-(``method``) and what was decided (``status``), with the particulars in ``detail`` -- for a step
-that fails as printed, the corrected expression and whether the final result still stands.
+(``method``) and what was decided (``status``, one word of :data:`~proofs_check.verdicts.VERDICTS`),
+with the particulars in ``detail`` -- for a step that fails as printed, the corrected expression
+and whether the final result still stands.  A claim with several natural readings (e.g. two
+horizons) carries one :class:`Reading` each; its ``status`` is then the kindest reading's.
+``scope`` separates claims of the paper (``"paper"``, counted in its tally) from checks of the
+toolkit against itself (``"toolkit"``).
 """
 
 from __future__ import annotations
@@ -10,23 +14,77 @@ from __future__ import annotations
 import re
 from dataclasses import asdict, dataclass
 
-__all__ = ["STATUSES", "VERIFIED", "REFUTED", "VERIFIED_AFTER_CORRECTION", "NOT_CHECKABLE",
-           "Finding"]
+from .verdicts import (HOLDS, HOLDS_LOOSELY, INCONSISTENT, MISPRINT, NOT_CHECKABLE, REFUTED, VERDICTS,
+                       kindest)
 
-VERIFIED = "verified"
-REFUTED = "refuted"
-VERIFIED_AFTER_CORRECTION = "verified_after_correction"
-NOT_CHECKABLE = "not_checkable"
+__all__ = ["STATUSES", "HOLDS", "HOLDS_LOOSELY", "MISPRINT", "INCONSISTENT", "REFUTED", "NOT_CHECKABLE",
+           "SCOPES", "LEGACY_STATUS", "Reading", "Finding"]
 
-#: The allowed values of :attr:`Finding.status`, in report order.
-STATUSES = (VERIFIED, REFUTED, VERIFIED_AFTER_CORRECTION, NOT_CHECKABLE)
+#: The allowed values of :attr:`Finding.status`, kindest first (report order).
+STATUSES = VERDICTS
+#: ``scope`` values: a claim of the paper, or the toolkit checked against the audit.
+SCOPES = ("paper", "toolkit")
+#: Status words of earlier ``findings.json`` files and their meaning today.
+LEGACY_STATUS = {"verified": HOLDS, "verified_after_correction": MISPRINT}
 
 _ID_PATTERN = re.compile(r"^[a-z0-9_]+(\.[a-z0-9_]+)*$")
+_FIELDS = ("id", "source", "statement", "method", "status", "detail", "readings", "factor", "instances",
+           "scope")
+
+
+def _check_status(owner: str, status) -> None:
+    if status not in STATUSES:
+        raise ValueError(f"{owner}.status must be one of {', '.join(STATUSES)}; got {status!r}")
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One natural reading of a printed claim and its verdict.
+
+    Attributes
+    ----------
+    label : str
+        The reading, e.g. ``"E[H] as stated in the proof, 2/(1-gamma)"``.
+    status : str
+        One of :data:`STATUSES`.
+    detail : str
+        The numbers that decide it.
+    factor : str
+        For ``holds_loosely``: the factor / slack by which the printed value is relaxed.
+    """
+
+    label: str
+    status: str
+    detail: str = ""
+    factor: str = ""
+
+    def __post_init__(self):
+        for name in ("label", "status", "detail", "factor"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"Reading.{name} must be a str")
+        _check_status("Reading", self.status)
+
+    @classmethod
+    def from_dict(cls, data) -> "Reading":
+        """Build a reading from :func:`dataclasses.asdict` output.
+
+        Raises
+        ------
+        ValueError
+            If a field is missing or invalid.
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"a reading must be an object; got {type(data).__name__}")
+        try:
+            return cls(data["label"], LEGACY_STATUS.get(data["status"], data["status"]),
+                       data.get("detail", ""), data.get("factor", ""))
+        except KeyError as exc:
+            raise ValueError(f"reading record lacks the field {exc.args[0]!r}") from None
 
 
 @dataclass(frozen=True)
 class Finding:
-    """The outcome of checking one claim or one displayed step of the paper.
+    """The outcome of checking one printed claim or displayed step of the paper.
 
     Attributes
     ----------
@@ -37,18 +95,25 @@ class Finding:
     statement : str
         The claim as a sympy-printable string (``Eq(...)``, ``Le(...)``, ...).
     method : str
-        What decided the status, e.g. ``"cancel(together(lhs - rhs)) == 0"`` or
-        ``"mpmath dense grid (50 digits, 1600 points)"``.
+        What decided the status.
     status : str
-        One of :data:`STATUSES`.
+        One of :data:`STATUSES`; with readings, the kindest of theirs.
     detail : str
         Particulars: counterexample, corrected expression, whether the final result stands.
+    readings : tuple of Reading
+        The natural readings of the claim, each with its verdict (empty: one reading).
+    factor : str
+        For ``holds_loosely``: the factor / slack of the relaxation.
+    instances : int
+        Number of instances the verdict rests on when it was decided on instances (a grid, a
+        symbolic instance of fixed size) rather than proved; 0 for a proof.
+    scope : str
+        ``"paper"`` (a claim of the paper) or ``"toolkit"`` (the toolkit against the audit).
 
     Raises
     ------
     ValueError
-        If ``status`` is not in :data:`STATUSES`, ``id`` is not a dotted lower-case name or a
-        text field is not a string.
+        If a field is invalid, or the status is not the kindest reading's.
     """
 
     id: str
@@ -57,31 +122,64 @@ class Finding:
     method: str
     status: str
     detail: str = ""
+    readings: tuple = ()
+    factor: str = ""
+    instances: int = 0
+    scope: str = "paper"
 
     def __post_init__(self):
-        for name in ("id", "source", "statement", "method", "status", "detail"):
+        for name in ("id", "source", "statement", "method", "status", "detail", "factor", "scope"):
             if not isinstance(getattr(self, name), str):
                 raise ValueError(f"Finding.{name} must be a str; got {type(getattr(self, name)).__name__}")
-        if self.status not in STATUSES:
-            raise ValueError(f"Finding.status must be one of {', '.join(STATUSES)}; got {self.status!r}")
+        _check_status("Finding", self.status)
         if not _ID_PATTERN.match(self.id):
             raise ValueError(f"Finding.id must be dotted lower-case words; got {self.id!r}")
+        if self.scope not in SCOPES:
+            raise ValueError(f"Finding.scope must be one of {', '.join(SCOPES)}; got {self.scope!r}")
+        if not isinstance(self.instances, int) or isinstance(self.instances, bool) or self.instances < 0:
+            raise ValueError(f"Finding.instances must be a non-negative int; got {self.instances!r}")
+        readings = tuple(self.readings)
+        if not all(isinstance(r, Reading) for r in readings):
+            raise ValueError("Finding.readings must be Reading records")
+        object.__setattr__(self, "readings", readings)
+        if readings and self.status != kindest(r.status for r in readings):
+            raise ValueError(f"Finding {self.id}: status {self.status!r} is not the kindest reading's "
+                             f"({kindest(r.status for r in readings)!r})")
+
+    @property
+    def headline(self) -> str:
+        """The status with its qualifier: ``"holds (on 8 instances)"``, ``"holds_loosely (x2/(1+gamma))"``."""
+        if self.status == HOLDS and self.instances:
+            return f"{HOLDS} (on {self.instances} instances)"
+        if self.status == HOLDS_LOOSELY and self.factor:
+            return f"{HOLDS_LOOSELY} (factor {self.factor})"
+        return self.status
 
     def to_dict(self) -> dict:
-        """Return the finding as a plain ``dict`` of its six fields."""
-        return asdict(self)
+        """Return the finding as a plain ``dict`` (readings as a list of dicts)."""
+        d = asdict(self)
+        d["readings"] = [asdict(r) for r in self.readings]
+        return d
 
     @classmethod
     def from_dict(cls, data: dict) -> "Finding":
-        """Build a finding from :meth:`to_dict` output.
+        """Build a finding from :meth:`to_dict` output (older records without readings too).
 
         Raises
         ------
         ValueError
             If a field is missing or invalid.
         """
+        if not isinstance(data, dict):
+            raise ValueError(f"a finding must be an object; got {type(data).__name__}")
         try:
-            return cls(**{name: data[name] for name in
-                          ("id", "source", "statement", "method", "status", "detail")})
+            core = {name: data[name] for name in ("id", "source", "statement", "method", "status")}
         except KeyError as exc:
             raise ValueError(f"finding record lacks the field {exc.args[0]!r}") from None
+        core["status"] = LEGACY_STATUS.get(core["status"], core["status"])
+        readings = data.get("readings", [])
+        if not isinstance(readings, list):
+            raise ValueError("finding field 'readings' must be a list")
+        return cls(**core, detail=data.get("detail", ""), readings=tuple(Reading.from_dict(r) for r in readings),
+                   factor=data.get("factor", ""), instances=data.get("instances", 0),
+                   scope=data.get("scope", "paper"))

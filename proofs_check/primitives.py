@@ -70,6 +70,8 @@ class Verdict:
     holds: bool | None
     method: str
     detail: str = ""
+    #: Number of instances (grid points) the verdict rests on when it is numeric; 0 for a proof.
+    instances: int = 0
 
 
 @dataclass(frozen=True)
@@ -183,7 +185,7 @@ def all_hold(*verdicts: Verdict, method: str | None = None) -> Verdict:
     meth = method or "; ".join(v.method for v in verdicts)
     detail = "; ".join(v.detail for v in verdicts if v.detail and (holds is not True or v.holds is not True)) \
         if holds is not True else "; ".join(v.detail for v in verdicts if v.detail)
-    return Verdict(holds, meth, detail)
+    return Verdict(holds, meth, detail, max((v.instances for v in verdicts), default=0))
 
 
 # ----------------------------------------------------------------------------------------
@@ -299,7 +301,7 @@ def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify:
     if count == 0:
         return Verdict(None, "no canonical form reached 0 and no grid point could be evaluated")
     return Verdict(True, f"mpmath agreement at {count} points ({MP_DIGITS} digits, relative difference "
-                         f"< 1e-30); symbolic canonical forms inconclusive")
+                         f"< 1e-30); symbolic canonical forms inconclusive", instances=count)
 
 
 # ----------------------------------------------------------------------------------------
@@ -385,7 +387,8 @@ def prove_inequality(lesser, greater, domain: Domain, *, strict: bool = False, n
                            f"{_fmt_point(pt)}lesser = {mp.nstr(lv, 12)}, greater = {mp.nstr(gv, 12)}")
     if count == 0:
         return Verdict(None, "no grid point could be evaluated")
-    return Verdict(True, f"mpmath dense grid ({MP_DIGITS} digits, {count} points, clustered at the endpoints)")
+    return Verdict(True, f"mpmath dense grid ({MP_DIGITS} digits, {count} points, clustered at the endpoints)",
+                   instances=count)
 
 
 def prove_implication(premise, conclusion, domain: Domain, *, n: int = 12) -> Verdict:
@@ -403,7 +406,7 @@ def prove_implication(premise, conclusion, domain: Domain, *, n: int = 12) -> Ve
                            f"{_fmt_point(pt)}premise {premise} holds, conclusion {conclusion} fails")
     if count == 0:
         return Verdict(None, "no grid point could be evaluated")
-    return Verdict(True, f"no counterexample on a grid of {count} points ({MP_DIGITS} digits)")
+    return Verdict(True, f"no counterexample on a grid of {count} points ({MP_DIGITS} digits)", instances=count)
 
 
 # ----------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Registration and execution of checks; turning verdicts into statuses.
+"""Registration and execution of checks; turning primitive verdicts into graded statuses.
 
 A *check* is a function of no arguments returning an :class:`Outcome`; it is registered under
 a stable finding id and the paper location it audits.  :func:`run_check` runs one check and never
@@ -14,11 +14,12 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from .findings import (NOT_CHECKABLE, REFUTED, VERIFIED, VERIFIED_AFTER_CORRECTION, Finding)
+from .findings import Finding, Reading
 from .primitives import Verdict
+from .verdicts import HOLDS, HOLDS_LOOSELY, MISPRINT, NOT_CHECKABLE, REFUTED, kindest
 
-__all__ = ["Outcome", "Check", "Registry", "outcome", "outcome_with_correction", "not_checkable",
-           "run_check", "CheckTimeout", "DEFAULT_TIME_LIMIT"]
+__all__ = ["Outcome", "Check", "Registry", "outcome", "outcome_with_correction", "outcome_loosely",
+           "outcome_readings", "reading", "not_checkable", "run_check", "CheckTimeout", "DEFAULT_TIME_LIMIT"]
 
 #: Seconds one check may take before it is stopped and reported ``not_checkable``.
 DEFAULT_TIME_LIMIT = 60.0
@@ -32,6 +33,9 @@ class Outcome:
     method: str
     status: str
     detail: str = ""
+    readings: tuple = ()
+    factor: str = ""
+    instances: int = 0
 
 
 def _join(*parts: str) -> str:
@@ -47,7 +51,7 @@ def _join(*parts: str) -> str:
 
 def outcome(statement: str, verdict: Verdict, *, note: str = "", if_refuted: str = "",
             if_verified: str = "") -> Outcome:
-    """Outcome of a claim decided by one verdict: verified / refuted / not_checkable.
+    """Outcome of a claim decided by one verdict: holds / refuted / not_checkable.
 
     Parameters
     ----------
@@ -61,7 +65,8 @@ def outcome(statement: str, verdict: Verdict, *, note: str = "", if_refuted: str
         result stands).
     """
     if verdict.holds is True:
-        return Outcome(statement, verdict.method, VERIFIED, _join(verdict.detail, if_verified, note))
+        return Outcome(statement, verdict.method, HOLDS, _join(verdict.detail, if_verified, note),
+                       instances=verdict.instances)
     if verdict.holds is False:
         return Outcome(statement, verdict.method, REFUTED, _join(verdict.detail, if_refuted, note))
     return Outcome(statement, verdict.method, NOT_CHECKABLE, _join(verdict.detail, note))
@@ -71,23 +76,83 @@ def outcome_with_correction(statement: str, printed: Verdict, corrected: Verdict
                             correction: str, consequence: str, note: str = "") -> Outcome:
     """Outcome of a displayed step that may fail as printed but hold after a correction.
 
-    ``printed`` holds: verified.  ``printed`` fails and ``corrected`` holds:
-    verified_after_correction, with ``correction`` (the corrected expression) and
+    ``printed`` holds: holds.  ``printed`` fails and ``corrected`` holds:
+    misprint, with ``correction`` (the corrected expression) and
     ``consequence`` (whether the final result stands) in the detail.  Both fail: refuted.
     Anything undecided: not_checkable.
     """
     method = f"as printed: {printed.method}; corrected: {corrected.method}"
     if printed.holds is True:
-        return Outcome(statement, printed.method, VERIFIED, _join(printed.detail, note))
+        return Outcome(statement, printed.method, HOLDS, _join(printed.detail, note), instances=printed.instances)
     if printed.holds is None or corrected.holds is None:
         return Outcome(statement, method, NOT_CHECKABLE, _join(printed.detail, corrected.detail, note))
     if corrected.holds is True:
-        return Outcome(statement, method, VERIFIED_AFTER_CORRECTION,
+        return Outcome(statement, method, MISPRINT,
                        _join(f"Fails as printed ({printed.detail})." if printed.detail else
                              "Fails as printed.", f"Correction: {correction}.", consequence, note))
     return Outcome(statement, method, REFUTED,
                    _join(f"Fails as printed ({printed.detail}); the proposed correction "
                          f"({correction}) fails too ({corrected.detail}).", note))
+
+
+def outcome_loosely(statement: str, as_printed: Verdict, as_bound: Verdict, *, factor: str, slack: str,
+                    note: str = "") -> Outcome:
+    """Outcome of a printed "=" (or constant) that may really be a valid "<=" relaxed by ``factor``.
+
+    ``as_printed`` holds: holds.  It fails and ``as_bound`` (the printed value as an upper bound of
+    the exact one) holds: holds_loosely, reporting ``factor`` (printed / exact) and ``slack`` (what
+    the relaxation drops).  Both fail: refuted.  Anything undecided: not_checkable.
+    """
+    method = f"as printed: {as_printed.method}; as a bound: {as_bound.method}"
+    if as_printed.holds is True:
+        return Outcome(statement, as_printed.method, HOLDS, _join(as_printed.detail, note),
+                       instances=as_printed.instances)
+    if as_printed.holds is None or as_bound.holds is None:
+        return Outcome(statement, method, NOT_CHECKABLE, _join(as_printed.detail, as_bound.detail, note))
+    if as_bound.holds is True:
+        return Outcome(statement, method, HOLDS_LOOSELY,
+                       _join(f"Not an equality ({as_printed.detail})." if as_printed.detail else
+                             "Not an equality.", f"A valid upper bound, larger by the factor {factor}", slack, note),
+                       factor=factor, instances=as_bound.instances)
+    return Outcome(statement, method, REFUTED,
+                   _join(f"Neither equal ({as_printed.detail}) nor an upper bound ({as_bound.detail}).", note))
+
+
+def reading(label: str, verdict: Verdict, *, if_holds: str = "", if_fails: str = "",
+            fail_status: str = REFUTED, factor: str = "") -> Reading:
+    """One reading of a claim decided by ``verdict``: holds / ``fail_status`` / not_checkable.
+
+    Parameters
+    ----------
+    label : str
+        The reading.
+    verdict : Verdict
+    if_holds, if_fails : str
+        Appended to the reading's detail in that case.
+    fail_status : str
+        The verdict when ``verdict`` fails (``refuted``, ``inconsistent``, ``holds_loosely``, ...).
+    factor : str
+        Reported with ``holds_loosely``.
+    """
+    if verdict.holds is True:
+        return Reading(label, HOLDS, _join(verdict.detail, if_holds))
+    if verdict.holds is False:
+        return Reading(label, fail_status, _join(verdict.detail, if_fails),
+                       factor if fail_status == HOLDS_LOOSELY else "")
+    return Reading(label, NOT_CHECKABLE, _join(verdict.detail))
+
+
+def outcome_readings(statement: str, method: str, readings, *, note: str = "") -> Outcome:
+    """Outcome of a claim with several natural readings: the headline is the kindest reading's.
+
+    The detail lists every reading with its verdict; ``factor`` is the headline reading's.
+    """
+    readings = tuple(readings)
+    head = kindest(r.status for r in readings)
+    factor = next((r.factor for r in readings if r.status == head and r.factor), "")
+    parts = [f"Reading '{r.label}': {r.status}" + (f" (factor {r.factor})" if r.factor else "")
+             + (f" -- {r.detail}" if r.detail else "") for r in readings]
+    return Outcome(statement, method, head, _join(*parts, note), readings=readings, factor=factor)
 
 
 def not_checkable(statement: str, reason: str, method: str = "not decidable here") -> Outcome:
@@ -102,12 +167,20 @@ class Check:
     id: str
     source: str
     run: Callable[[], Outcome]
+    scope: str = "paper"
 
 
 class Registry:
-    """An ordered collection of checks of one module."""
+    """An ordered collection of checks of one module.
 
-    def __init__(self):
+    Parameters
+    ----------
+    scope : {"paper", "toolkit"}
+        Whether the checks audit claims of the paper or the toolkit against the audit.
+    """
+
+    def __init__(self, scope: str = "paper"):
+        self.scope = scope
         self.checks: list[Check] = []
 
     def check(self, id: str, source: str):
@@ -127,7 +200,7 @@ class Registry:
         """
         if any(c.id == id for c in self.checks):
             raise ValueError(f"check id {id!r} registered twice")
-        self.checks.append(Check(id, source, fn))
+        self.checks.append(Check(id, source, fn, self.scope))
 
 
 class CheckTimeout(BaseException):
@@ -167,11 +240,13 @@ def run_check(check: Check, time_limit: float | None = DEFAULT_TIME_LIMIT) -> Fi
         out = check.run()
         if not isinstance(out, Outcome):
             raise TypeError(f"check returned {type(out).__name__}, not Outcome")
-        return Finding(check.id, check.source, out.statement, out.method, out.status, out.detail)
+        return Finding(check.id, check.source, out.statement, out.method, out.status, out.detail,
+                       readings=out.readings, factor=out.factor, instances=out.instances, scope=check.scope)
     except (Exception, CheckTimeout) as exc:  # one failing check never stops the audit
         return Finding(check.id, check.source, statement="(the check raised before stating its claim)",
                        method="exception while checking", status=NOT_CHECKABLE,
-                       detail=f"{type(exc).__name__}: {exc} (after {time.perf_counter() - start:.1f} s)")
+                       detail=f"{type(exc).__name__}: {exc} (after {time.perf_counter() - start:.1f} s)",
+                       scope=check.scope)
     finally:
         if use_alarm:
             signal.setitimer(signal.ITIMER_REAL, 0)

@@ -1,30 +1,56 @@
-"""Renderers of the findings: JSON (machine-readable), Markdown (a table), plain text (a terminal)."""
+"""Renderers of the findings: JSON (machine-readable), Markdown (a table), plain text (a terminal).
+
+Every human-readable rendering prints the legend of the verdicts once, the findings on the
+paper's claims with their tally by verdict, and then, separately and outside that tally, the
+toolkit-consistency checks (the float64 implementation against the audited expressions).
+"""
 
 from __future__ import annotations
 
 import json
 import textwrap
 
-from .findings import STATUSES, Finding
+from .findings import Finding
+from .verdicts import HOLDS, legend_markdown, legend_text, tally
 
-__all__ = ["SCHEMA", "summary", "to_json", "from_json", "to_markdown", "format_table"]
+__all__ = ["SCHEMA", "summary", "toolkit_summary", "paper_findings", "toolkit_findings", "tally_line",
+           "to_json", "from_json", "to_markdown", "format_table"]
 
 #: Identifier of the JSON layout written by :func:`to_json`.
-SCHEMA = "upg-theory/proofs-findings/1"
+SCHEMA = "upg-theory/proofs-findings/2"
+
+
+def paper_findings(findings) -> list:
+    """The findings on claims of the paper (``scope == "paper"``)."""
+    return [f for f in findings if f.scope == "paper"]
+
+
+def toolkit_findings(findings) -> list:
+    """The toolkit-consistency findings (``scope == "toolkit"``), not claims of the paper."""
+    return [f for f in findings if f.scope == "toolkit"]
 
 
 def summary(findings) -> dict:
-    """Counts of findings by status, with every status of :data:`STATUSES` present (in that order)."""
-    counts = {s: 0 for s in STATUSES}
-    for f in findings:
-        counts[f.status] += 1
-    return counts
+    """Tally of the paper's claims by verdict (every verdict present, kindest first)."""
+    return tally(f.status for f in paper_findings(findings))
+
+
+def toolkit_summary(findings) -> dict:
+    """Tally of the toolkit-consistency checks by verdict."""
+    return tally(f.status for f in toolkit_findings(findings))
+
+
+def tally_line(findings, what: str = "claims of the paper") -> str:
+    """``"N claims of the paper: a holds, b holds_loosely, ..."`` (counts of :func:`summary`)."""
+    counts = tally(f.status for f in findings)
+    return f"{sum(counts.values())} {what}: " + ", ".join(f"{n} {s}" for s, n in counts.items())
 
 
 def to_json(findings) -> str:
-    """JSON document ``{"schema", "summary", "findings": [ {id, source, statement, method, status, detail} ]}``."""
+    """JSON ``{"schema", "summary", "toolkit_summary", "findings": [Finding.to_dict(), ...]}``."""
     findings = list(findings)
-    doc = {"schema": SCHEMA, "summary": summary(findings), "findings": [f.to_dict() for f in findings]}
+    doc = {"schema": SCHEMA, "summary": summary(findings), "toolkit_summary": toolkit_summary(findings),
+           "findings": [f.to_dict() for f in findings]}
     return json.dumps(doc, indent=2, ensure_ascii=False)
 
 
@@ -46,33 +72,51 @@ def from_json(text: str) -> list:
     return [Finding.from_dict(r) for r in records]
 
 
-def _summary_line(findings) -> str:
-    counts = summary(findings)
-    return f"{len(findings)} findings: " + ", ".join(f"{n} {s}" for s, n in counts.items())
-
-
 def _md_cell(text: str) -> str:
     return text.replace("\\", "\\\\").replace("|", "\\|").replace("\r", "").replace("\n", "<br>")
 
 
-def to_markdown(findings) -> str:
-    """A Markdown table, one row per finding, preceded by a one-line summary."""
-    findings = list(findings)
-    lines = [f"**{_summary_line(findings)}**", "",
-             "| id | source | status | statement | method | detail |",
-             "| --- | --- | --- | --- | --- | --- |"]
+def _md_rows(findings) -> list:
+    lines = ["| id | source | verdict | statement | method | detail |", "| --- | --- | --- | --- | --- | --- |"]
     for f in findings:
-        cells = [f"`{f.id}`", _md_cell(f.source), f"**{f.status}**" if f.status != "verified" else f.status,
+        cells = [f"`{f.id}`", _md_cell(f.source), f.headline if f.status == HOLDS else f"**{f.headline}**",
                  f"`{_md_cell(f.statement)}`" if f.statement else "", _md_cell(f.method), _md_cell(f.detail)]
         lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def to_markdown(findings) -> str:
+    """The legend, the tally, a table of the paper's claims, and the toolkit-consistency table."""
+    findings = list(findings)
+    paper, toolkit = paper_findings(findings), toolkit_findings(findings)
+    lines = [legend_markdown(), "", f"**{tally_line(paper)}**", ""] + _md_rows(paper)
+    if toolkit:
+        lines += ["", "**Toolkit consistency** (the float64 implementation against the audited expressions; "
+                      f"not claims of the paper, not in the tally): {tally_line(toolkit, 'checks')}", ""]
+        lines += _md_rows(toolkit)
     return "\n".join(lines) + "\n"
 
 
-def format_table(findings, width: int = 120) -> str:
-    """Plain-text table for a terminal.
+def _table_lines(findings, width: int) -> list:
+    w_status = max(len("verdict"), *(len(f.headline) for f in findings))
+    w_id = max(len("id"), *(len(f.id) for f in findings))
+    w_src = max(16, width - w_status - w_id - 4)
+    out = [f"{'verdict':<{w_status}}  {'id':<{w_id}}  source", "-" * width]
+    for f in findings:
+        src = f.source if len(f.source) <= w_src else f.source[: w_src - 3] + "..."
+        out.append(f"{f.headline:<{w_status}}  {f.id:<{w_id}}  {src}")
+        if f.detail and (f.status != HOLDS or "\n" in f.detail):  # failures, and tables
+            for para in f.detail.splitlines():
+                out.extend(textwrap.wrap(para, width=width - 4, initial_indent="    ", subsequent_indent="    "))
+    return out
 
-    One line per finding (status, id, source); under every finding that is not ``verified`` (and
-    under tabulated results) its detail, wrapped; a summary line at the end.
+
+def format_table(findings, width: int = 120) -> str:
+    """Plain-text report for a terminal.
+
+    The legend once; one line per claim of the paper (verdict, id, source) with the detail of
+    every claim that does not simply hold; the tally by verdict; then the toolkit-consistency
+    checks in their own section with their own count.
 
     Parameters
     ----------
@@ -88,19 +132,13 @@ def format_table(findings, width: int = 120) -> str:
     if not isinstance(width, int) or width < 60:
         raise ValueError(f"width must be an integer >= 60; got {width!r}")
     findings = list(findings)
-    if not findings:
-        return _summary_line(findings) + "\n"
-    w_status = max(len("status"), *(len(f.status) for f in findings))
-    w_id = max(len("id"), *(len(f.id) for f in findings))
-    w_src = max(16, width - w_status - w_id - 4)
-    rule = "-" * width
-    out = [f"{'status':<{w_status}}  {'id':<{w_id}}  source", rule]
-    for f in findings:
-        src = f.source if len(f.source) <= w_src else f.source[: w_src - 3] + "..."
-        out.append(f"{f.status:<{w_status}}  {f.id:<{w_id}}  {src}")
-        if f.detail and (f.status != "verified" or "\n" in f.detail):  # failures, and tables
-            for para in f.detail.splitlines():
-                out.extend(textwrap.wrap(para, width=width - 4, initial_indent="    ", subsequent_indent="    "))
-    out.append(rule)
-    out.append(_summary_line(findings))
+    paper, toolkit = paper_findings(findings), toolkit_findings(findings)
+    out = [legend_text(), ""]
+    if paper:
+        out += _table_lines(paper, width) + ["-" * width]
+    out.append(tally_line(paper))
+    if toolkit:
+        out += ["", "Toolkit consistency (upg_theory.bounds against the audited expressions; not claims of "
+                    "the paper, not in the tally above)"]
+        out += _table_lines(toolkit, width) + ["-" * width, tally_line(toolkit, "toolkit checks")]
     return "\n".join(out) + "\n"
