@@ -150,7 +150,7 @@ class Finding:
     def headline(self) -> str:
         """The status with its qualifier: ``"holds (on 8 instances)"``, ``"holds_loosely (x2/(1+gamma))"``."""
         if self.status == HOLDS and self.instances:
-            return f"{HOLDS} (on {self.instances} instances)"
+            return f"{HOLDS} (on {self.instances} instance{'s' if self.instances != 1 else ''})"
         if self.status == HOLDS_LOOSELY and self.factor:
             return f"{HOLDS_LOOSELY} (factor {self.factor})"
         return self.status

@@ -21,6 +21,7 @@ from .notation import (GAMMA, LAMBDA_GAMMA, LAMBDA_XP, XP, alpha, b_, eq_str, ga
 from .primitives import (Domain, Verdict, all_hold, power_series_sum, prove_equal, prove_inequality, prove_limit,
                          prove_series, strip_convergence_conditions)
 from .registry import Registry, outcome
+from .sites import declare
 
 __all__ = ["registry", "P_DOMAIN"]
 
@@ -73,7 +74,8 @@ def lemma1_exchange():
     a_t = sp.Function("a")(t)
     st = eq_str(sp.Sum(g**k * sp.Sum(a_t, (t, 0, k)), (k, 0, K)), sp.Sum(a_t * sp.Sum(g**k, (k, t, K)), (t, 0, K)))
     v = _exchange_verdict(g, sp.Integer(1))
-    return outcome(st, v, note=f"Decided for K = {_EXCHANGE_K} with symbolic a_0..a_{_EXCHANGE_K}. {_FUBINI}")
+    return outcome(st, v, note=f"Decided for K = {_EXCHANGE_K} with symbolic a_0..a_{_EXCHANGE_K}. {_FUBINI}",
+                   instances=1)
 
 
 @registry.check("lemma1.tail_weight", "proof of Lemma 1, sixth line: (1 - gamma) sum_(k>=t) gamma^k = gamma^t")
@@ -96,15 +98,69 @@ def lemma1_unbiased():
                         "that is a combination of modes.")
 
 
+# A 2-state, 2-action MDP where action a moves to state a (s_(t+1) = a_t), started in state 0, with a
+# tabular softmax policy pi(0|s) = q_s and fixed rational rewards: small enough for exact symbolic
+# linear algebra, rich enough that every policy parameter matters.
+_Q = sp.symbols("q0:2", positive=True)
+_R_TABLE = ((sp.Integer(1), sp.Rational(-1, 2)), (sp.Rational(1, 3), sp.Integer(2)))
+_PAIRS = tuple((s_, a) for s_ in range(2) for a in range(2))
+
+
+def _pi(s_, a, q=_Q):
+    return q[s_] if a == 0 else 1 - q[s_]
+
+
+def _state_matrix(q=_Q):
+    """P_pi (2 x 2): from s, action a leads to state a."""
+    return sp.Matrix(2, 2, lambda s_, s2: _pi(s_, s2, q))
+
+
+def _q_values(gam, q=_Q):
+    """Q(s, a) = r(s, a) + gamma V(a), V = (I - gamma P_pi)^-1 r_pi (Bellman equation, solved)."""
+    r_pi = sp.Matrix([sum(_pi(s_, a, q) * _R_TABLE[s_][a] for a in range(2)) for s_ in range(2)])
+    V = (sp.eye(2) - gam * _state_matrix(q)).LUsolve(r_pi)
+    return {(s_, a): _R_TABLE[s_][a] + gam * V[a] for s_, a in _PAIRS}
+
+
+def _softmax_score(s_, a, q=_Q):
+    """grad_theta log pi(a|s) for logits theta_(s', b), flattened (s', b)."""
+    return [(1 if s2 == s_ else 0) * ((1 if b == a else 0) - _pi(s_, b, q)) for s2 in range(2) for b in range(2)]
+
+
+def _gradient_by_differentiation(gam):
+    """dJ/dtheta_(s,b) by sympy differentiation of J(q) = V(0): dq_s/dtheta_(s,0) = q_s(1-q_s) = -dq_s/dtheta_(s,1)."""
+    r_pi = sp.Matrix([sum(_pi(s_, a) * _R_TABLE[s_][a] for a in range(2)) for s_ in range(2)])
+    J = (sp.eye(2) - gam * _state_matrix()).LUsolve(r_pi)[0]
+    grad = []
+    for s_ in range(2):
+        dJ = sp.diff(J, _Q[s_]) * _Q[s_] * (1 - _Q[s_])
+        grad += [dJ, -dJ]
+    return grad
+
+
+_MDP_DOMAIN = Domain("0 < gamma < 1, 0 < pi(0|s) < 1", box={g: (0, 1), _Q[0]: (0, 1), _Q[1]: (0, 1)})
+
+
 @registry.check("lemma1.qpgt_unbiased", "Appendix D.1, unbiasedness of Q-PGT (Algorithm 4): s_(H1-1) ~ d_rho")
 def lemma1_qpgt_unbiased():
-    lhs, _ = power_series_sum((1 - g) * g**k * lam**k, k)
-    rhs, _ = power_series_sum(g**k * lam**k, k)
-    st = eq_str(sp.Sum((1 - g) * g**k * lam**k, (k, 0, oo)) / (1 - g), sp.Sum(g**k * lam**k, (k, 0, oo)))
-    return outcome(st, prove_equal(lhs / (1 - g), rhs, LAMBDA_GAMMA),
-                   note="Pr(H1 - 1 = k) = (1-gamma) gamma^k gives E[Q(s_(H1-1),.) score]/(1-gamma) = "
-                        "sum_k gamma^k E[Q(s_k,a_k) score_k], the second-to-last line of the proof of (5); "
-                        "with E[Q score at step k] = lambda^k. The tower-property steps are probabilistic.")
+    # Algorithm 4 as printed: Pr(H1 - 1 = k) = (1-gamma) gamma^k, gradient Q(s, a) grad log pi(a|s)/(1-gamma)
+    # at (s, a) = (s_(H1-1), a_(H1-1)); the law of s_(H1-1) is sum_k Pr(H1-1 = k) rho^T P_pi^k.
+    first = declare(1 - g, "Pr(H1 - 1 = 0) = 1 - gamma")
+    cont = declare(g, "continuation probability gamma of H1")
+    scale = declare(1 / (1 - g), "the factor 1/(1 - gamma) of Algorithm 4")
+    law = first * (sp.eye(2) - cont * _state_matrix()).T.LUsolve(sp.Matrix([1, 0]))
+    Q = _q_values(g)
+    mean = [scale * sum(law[s_] * _pi(s_, a) * Q[(s_, a)] * _softmax_score(s_, a)[i] for s_, a in _PAIRS)
+            for i in range(4)]
+    grad = _gradient_by_differentiation(g)
+    v = all_hold(*[prove_equal(m_, d_, _MDP_DOMAIN) for m_, d_ in zip(mean, grad)])
+    return outcome(eq_str(sp.Symbol("E[G_QPGT]"), sp.Symbol("grad J"), paper=False),
+                   Verdict(v.holds, "exact expectation of Algorithm 4 (law of s_(H1-1) by a linear solve, Q by the "
+                                    "Bellman equation) against dJ/dtheta by sympy differentiation of J; "
+                                    f"{v.method.split(';')[0]}", v.detail), instances=1,
+                   note="Instance: 2-state, 2-action MDP, s_(t+1) = a_t, s_0 = 0, rewards (1, -1/2; 1/3, 2), "
+                        "softmax policy with symbolic pi(0|s) and symbolic gamma. Q is exact here; that the "
+                        "Q-hat of Algorithm 4 is unbiased for Q is lemma2.qhat_unbiased at alpha = 0.")
 
 
 # ----------------------------------------------------------------------------------------
@@ -158,7 +214,7 @@ def lemma2_exchange():
     st = eq_str(sp.Sum(p**k * sp.Sum(x**t * a_t, (t, 0, k)), (k, 0, K)),
                 sp.Sum(x**t * a_t * sp.Sum(p**k, (k, t, K)), (t, 0, K)))
     return outcome(st, _exchange_verdict(p, x),
-                   note=f"Decided for K = {_EXCHANGE_K} with symbolic a_0..a_{_EXCHANGE_K}. {_FUBINI}")
+                   note=f"Decided for K = {_EXCHANGE_K} with symbolic a_0..a_{_EXCHANGE_K}. {_FUBINI}", instances=1)
 
 
 def _alpha_chain_verdict():
@@ -179,12 +235,35 @@ def lemma2_ugpomdp_unbiased():
     return outcome(st, _alpha_chain_verdict(), note="E[r(s_t,a_t) v_t] = lambda^t. " + _MODE_NOTE)
 
 
+_PAIR_PI = (sp.Rational(1, 3), sp.Rational(3, 4))  # pi(0|s) of the Q-hat instance
+_R_PAIR = sp.symbols("r0:4", real=True)             # r(s, a) on the pairs (0,0), (0,1), (1,0), (1,1)
+
+
+def _pair_matrix():
+    """M[(s,a), (s',a')] = P(s'|s,a) pi(a'|s') with s' = a (the MDP of lemma1.qpgt_unbiased)."""
+    return sp.Matrix(4, 4, lambda i, j: (1 if _PAIRS[j][0] == _PAIRS[i][1] else 0) * _pi(*_PAIRS[j], q=_PAIR_PI))
+
+
 @registry.check("lemma2.qhat_unbiased",
                 "proof of Lemma 2, E[Q-hat(s_(H1-1), a_(H1-1)) | s, a] = Q(s, a) (chain after eq. 24), Appendix E.2")
 def lemma2_qhat_unbiased():
-    st = eq_str((1 - p) * sp.Sum(p**k * sp.Sum(x**t * lam**t, (t, 0, k)), (k, 0, oo)),
-                sp.Sum((x * p) ** t * lam**t, (t, 0, oo)))
-    return outcome(st, _alpha_chain_verdict(),
-                   note="E[r(s_t,a_t) | s_0, a_0] = lambda^t, so the right side is Q(s_0, a_0) = "
-                        "sum_t gamma^t E[r_t | s_0, a_0]. The first equality (Markov property) is "
-                        "probabilistic. " + _MODE_NOTE)
+    # Q-hat of Algorithm 7 as printed (eq. 42): sum_(t=0)^(H2-1) gamma^(alpha t) r(s_t, a_t), H2 - 1 ~
+    # Geom(1 - gamma^(1-alpha)). E over H2 = k + 1 of the finite sum sum_(t<=k) (xM)^t r =
+    # (I - (xM)^(k+1)) (I - xM)^-1 r, then the geometric series in k -- no exchange of sums.
+    first = declare(1 - p, "Pr(H2 - 1 = 0) = 1 - gamma^(1-alpha)")
+    cont = declare(p, "continuation probability gamma^(1-alpha) of H2")
+    disc = declare(x, "reward discount gamma^alpha of Q-hat")
+    M, I4, r = _pair_matrix(), sp.eye(4), sp.Matrix(_R_PAIR)
+    tail = first * disc * M * (I4 - cont * disc * M).inv()        # sum_k Pr(H2-1=k) (xM)^(k+1)
+    mean_qhat = (I4 - tail) * (I4 - disc * M).LUsolve(r)
+    q_bellman = (I4 - x * p * M).LUsolve(r)                       # Q = r + gamma M Q, gamma = x p
+    dom = Domain(XP.description + ", rewards real", box={**XP.box, **{ri: (-1, 1) for ri in _R_PAIR}},
+                 dependent=XP.dependent)
+    v = all_hold(*[prove_equal(a_, b_, dom) for a_, b_ in zip(mean_qhat, q_bellman)])
+    st = eq_str(sp.Symbol("E[Q_hat(s, a)]"), sp.Symbol("Q(s, a)"), paper=False)
+    return outcome(st, Verdict(v.holds, "exact expectation of Q-hat over H2 (finite geometric sums, then the series "
+                                        "in k) against Q solved from the Bellman equation; "
+                                        f"{v.method.split(';')[0]}", v.detail), instances=1,
+                   note="Instance: the 2-state, 2-action MDP of lemma1.qpgt_unbiased with pi(0|s) = (1/3, 3/4), "
+                        "symbolic rewards r(s, a) (the identity is linear in r) and symbolic x = gamma^alpha, "
+                        "p = gamma^(1-alpha). At alpha = 0 this is the Q-hat of Algorithm 4.")

@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import mpmath as mp
 import sympy as sp
 
+from .sites import active_plan, mutable
+
 __all__ = [
     "MP_DIGITS",
     "Verdict",
@@ -255,6 +257,21 @@ def canonical_zero(expr, extra=()) -> str | None:
     return None
 
 
+def _equal_counterexample(lhs, rhs, domain, n, limit=None):
+    """``(Verdict(False, ...) or None, points evaluated)``: the first grid point where lhs != rhs."""
+    count = 0
+    for pt, (lv, rv) in _evaluate([lhs, rhs], domain, n):
+        count += 1
+        scale = max(abs(lv), abs(rv), mp.mpf("1e-40"))
+        if abs(lv - rv) / scale > _ZERO_REL:
+            return Verdict(False, f"mpmath counterexample ({MP_DIGITS} digits)",
+                           f"{_fmt_point(pt)}lhs = {mp.nstr(lv, 12)}, rhs = {mp.nstr(rv, 12)}"), count
+        if limit is not None and count >= limit:
+            break
+    return None, count
+
+
+@mutable("rhs", "lhs")
 def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify: bool = True) -> Verdict:
     """Decide ``lhs == rhs`` on ``domain``.
 
@@ -279,16 +296,18 @@ def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify:
     """
     lhs, rhs = domain.prepare(lhs), domain.prepare(rhs)
     diff = lhs - rhs
+    if active_plan() is not None:
+        # a mutation run: most mutants are false, and a counterexample at the first grid points is
+        # found long before cancel() finishes on a large non-zero rational function (same verdict)
+        refuted = _equal_counterexample(lhs, rhs, domain, n, limit=3)[0]
+        if refuted is not None:
+            return refuted
     label = canonical_zero(diff, _STRATEGIES[:1])
     if label:
         return Verdict(True, f"{label} of lhs - rhs == 0")
-    count = 0
-    for pt, (lv, rv) in _evaluate([lhs, rhs], domain, n):
-        count += 1
-        scale = max(abs(lv), abs(rv), mp.mpf("1e-40"))
-        if abs(lv - rv) / scale > _ZERO_REL:
-            return Verdict(False, f"mpmath counterexample ({MP_DIGITS} digits)",
-                           f"{_fmt_point(pt)}lhs = {mp.nstr(lv, 12)}, rhs = {mp.nstr(rv, 12)}")
+    refuted, count = _equal_counterexample(lhs, rhs, domain, n)
+    if refuted is not None:
+        return refuted
     label = canonical_zero(diff, tuple(_STRATEGIES[1:]) + tuple(extra))
     if label:
         return Verdict(True, f"{label} of lhs - rhs == 0")
@@ -349,6 +368,7 @@ def _positivity(diff, domain: Domain):
     return sn * sd, subs
 
 
+@mutable("greater", "lesser")
 def prove_inequality(lesser, greater, domain: Domain, *, strict: bool = False, n: int = 40) -> Verdict:
     """Decide ``lesser <= greater`` (``<`` if ``strict``) everywhere on ``domain``.
 
@@ -391,6 +411,7 @@ def prove_inequality(lesser, greater, domain: Domain, *, strict: bool = False, n
                    instances=count)
 
 
+@mutable("conclusion", "premise")
 def prove_implication(premise, conclusion, domain: Domain, *, n: int = 12) -> Verdict:
     """Search the grid for a point where the relational ``premise`` holds and ``conclusion`` fails.
 
@@ -490,6 +511,7 @@ def power_series_sum(summand, var, lower=0):
     return total, bases
 
 
+@mutable("closed", "summand", "upper", "lower")
 def prove_series(summand, var, closed, domain: Domain, *, lower=0, upper=sp.oo,
                  engine: str = "sympy", extra=()) -> Verdict:
     r"""Decide :math:`\sum_{var=lower}^{upper} \mathrm{summand} = \mathrm{closed}` on ``domain``.
@@ -532,6 +554,7 @@ def prove_series(summand, var, closed, domain: Domain, *, lower=0, upper=sp.oo,
     return Verdict(v.holds, f"{label}; {v.method}", v.detail)
 
 
+@mutable("expected", "expr")
 def prove_limit(expr, var, point, expected, domain: Domain, *, direction: str = "-",
                 substitution=None, rational: bool = False) -> Verdict:
     """Decide ``limit(expr, var -> point) == expected`` with :func:`sympy.limit`.
@@ -586,6 +609,7 @@ def prove_limit(expr, var, point, expected, domain: Domain, *, direction: str = 
     return Verdict(v.holds, f"sympy limit; {v.method}", v.detail if v.holds else f"limit is {value}; {v.detail}")
 
 
+@mutable("scale", "expr")
 def prove_order(expr, scale, free_of, *, nonzero: bool = True) -> Verdict:
     """Decide ``expr = Theta(scale)`` in the variables ``free_of``: the ratio is free of them.
 

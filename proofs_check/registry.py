@@ -50,7 +50,7 @@ def _join(*parts: str) -> str:
 
 
 def outcome(statement: str, verdict: Verdict, *, note: str = "", if_refuted: str = "",
-            if_verified: str = "") -> Outcome:
+            if_verified: str = "", instances: int = 0) -> Outcome:
     """Outcome of a claim decided by one verdict: holds / refuted / not_checkable.
 
     Parameters
@@ -63,10 +63,13 @@ def outcome(statement: str, verdict: Verdict, *, note: str = "", if_refuted: str
     if_refuted, if_verified : str
         Appended to the detail only in that case (e.g. the corrected value, whether the final
         result stands).
+    instances : int
+        Number of symbolic instances (of fixed size) the check decides, when it is not a proof for
+        every size; reported as "holds on N instances".
     """
     if verdict.holds is True:
         return Outcome(statement, verdict.method, HOLDS, _join(verdict.detail, if_verified, note),
-                       instances=verdict.instances)
+                       instances=max(verdict.instances, instances))
     if verdict.holds is False:
         return Outcome(statement, verdict.method, REFUTED, _join(verdict.detail, if_refuted, note))
     return Outcome(statement, verdict.method, NOT_CHECKABLE, _join(verdict.detail, note))
@@ -112,7 +115,7 @@ def outcome_loosely(statement: str, as_printed: Verdict, as_bound: Verdict, *, f
     if as_bound.holds is True:
         return Outcome(statement, method, HOLDS_LOOSELY,
                        _join(f"Not an equality ({as_printed.detail})." if as_printed.detail else
-                             "Not an equality.", f"A valid upper bound, larger by the factor {factor}", slack, note),
+                             "Not an equality.", f"A valid upper bound, larger by the factor {factor}.", slack, note),
                        factor=factor, instances=as_bound.instances)
     return Outcome(statement, method, REFUTED,
                    _join(f"Neither equal ({as_printed.detail}) nor an upper bound ({as_bound.detail}).", note))

@@ -27,7 +27,7 @@ from .notation import (GAMMA, XP, Y, alpha, eq_str, f1_closed, f1_printed, f2_cl
                        le_str, p, r_max, t, x, y)
 from .primitives import (Domain, Verdict, all_hold, power_series_sum, prove_equal, prove_inequality,
                          prove_series, strip_convergence_conditions)
-from .registry import Registry, outcome, outcome_with_correction
+from .registry import Registry, outcome, outcome_loosely, outcome_with_correction
 
 __all__ = ["registry", "STAR_LINE3", "UPPER_BOUND_DISPLAY"]
 
@@ -37,6 +37,10 @@ oo = sp.oo
 G2 = sp.Symbol("G2", positive=True)
 _G1 = "Theorem 8, Appendix G.1"
 _XPK = Domain(XP.description + ", k = 0, 1, ...", box=XP.box, integers={k: (0, 8)}, dependent=XP.dependent)
+#: 0 < gamma < 1 with the constants G^2, r_max > 0 on the grid too (so that a wrong constant is caught).
+_GAMMA_GR = Domain(GAMMA.description + ", G^2, r_max > 0",
+                   box={**GAMMA.box, G2: (sp.Rational(1, 2), sp.Integer(3)), r_max: (sp.Rational(1, 2), sp.Integer(3))},
+                   to_positive=GAMMA.to_positive, positive_parameters=(G2, r_max))
 
 # ----------------------------------------------------------------------------------------
 # printed pieces of Part III
@@ -154,7 +158,7 @@ def eq32():
                 (1 - 1 / mm) * sp.Symbol("||G||**2") + sp.Function("E")(sp.Symbol("||g||**2")) / mm, paper=False)
     return outcome(st, Verdict(v.holds, "exact enumeration of m i.i.d. draws of a two-point distribution "
                                         f"in R^2 (symbolic values and probability), m = 2, 3; {verdicts[0].method}",
-                               v.detail))
+                               v.detail), instances=2)
 
 
 # ----------------------------------------------------------------------------------------
@@ -204,7 +208,7 @@ def lemma6():
 def part1_cauchy_schwarz():
     st = le_str(sp.Symbol("||Sum(r_t*v_t, (t, 0, k))||**2"),
                 sp.Sum(sp.Symbol("r_t") ** 2, (t, 0, k)) * sp.Sum(sp.Symbol("||v_t||**2"), (t, 0, k)), paper=False)
-    return outcome(st, _cauchy_schwarz_verdict([1] * _N_TERMS))
+    return outcome(st, _cauchy_schwarz_verdict([1] * _N_TERMS), instances=1)
 
 
 @registry.check("theorem8.part1.r_max", f"eq. (33), fifth line (|r| <= r_max), Part I of {_G1}")
@@ -212,7 +216,7 @@ def part1_r_max():
     n = 4
     lhs = sum(r**2 for r in _R[:n])
     st = le_str(sp.Sum(sp.Symbol("r_t") ** 2, (t, 0, k)), (k + 1) * r_max**2, paper=False)
-    return outcome(st, prove_inequality(lhs, n * r_max**2, _r_bound_domain(n)), note=_RMAX_NOTE.format(n=n))
+    return outcome(st, prove_inequality(lhs, n * r_max**2, _r_bound_domain(n)), note=_RMAX_NOTE.format(n=n), instances=1)
 
 
 @registry.check("theorem8.part1.assumption5", f"eq. (33), seventh line (eq. 18 / Lemma 5), Part I of {_G1}")
@@ -225,7 +229,7 @@ def part1_assumption5():
                 G2 * sp.Sum(t + 1, (t, 0, k)), paper=False)
     return outcome(st, prove_inequality(e_terms, G2 * sum(tt + 1 for tt in range(n)), dom),
                    note=f"Instance k = {n - 1}; e_t = E||grad log pi(a_t|s_t)||^2 <= G^2 parametrised as "
-                        "e_t = G^2/(1 + c_t).")
+                        "e_t = G^2/(1 + c_t).", instances=1)
 
 
 @registry.check("theorem8.part1.inner_sum", f"eq. (33), eighth line: sum_(t=0)^k (t+1) = (k+1)(k+2)/2, Part I of {_G1}")
@@ -260,7 +264,7 @@ def part2_eq35():
     return outcome(st, prove_equal(lhs, rhs, dom),
                    note="||c v||^2 = c^2 ||v||^2 (instance v in R^3, c = Q_hat/(1-gamma)). The remaining lines "
                         "of (35), (41) condition on (s_(H1-1), a_(H1-1)) (tower property) and (36), (42) restart "
-                        "the chain (Markov property): probabilistic steps without algebraic content.")
+                        "the chain (Markov property): probabilistic steps without algebraic content.", instances=1)
 
 
 @registry.check("theorem8.part2.r_max", f"eq. (37), fourth line (|r| <= r_max), Part II of {_G1}")
@@ -268,7 +272,7 @@ def part2_r_max():
     n = 3
     lhs = sum(_R[:n]) ** 2
     st = le_str(sp.Sum(sp.Symbol("r_t"), (t, 0, k)) ** 2, (k + 1) ** 2 * r_max**2, paper=False)
-    return outcome(st, prove_inequality(lhs, n**2 * r_max**2, _r_bound_domain(n)), note=_RMAX_NOTE.format(n=n))
+    return outcome(st, prove_inequality(lhs, n**2 * r_max**2, _r_bound_domain(n)), note=_RMAX_NOTE.format(n=n), instances=1)
 
 
 @registry.check("theorem8.part2.final", f"eq. (37), last line via (59), Part II of {_G1}")
@@ -285,7 +289,7 @@ def part2_eq38():
     lhs = G2 / (1 - g) ** 2 * (2 * r_max**2 / (1 - g) ** 2)
     rhs = 2 * G2 * r_max**2 / (1 - g) ** 4
     st = eq_str(sp.Mul(G2 / (1 - g) ** 2, 2 * r_max**2 / (1 - g) ** 2, evaluate=False), rhs, paper=False)
-    return outcome(st, prove_equal(lhs, rhs, GAMMA))
+    return outcome(st, prove_equal(lhs, rhs, _GAMMA_GR))
 
 
 # ----------------------------------------------------------------------------------------
@@ -317,7 +321,7 @@ def part3_cauchy_schwarz():
                 sp.Sum(g ** (alpha * t) * sp.Symbol("r_t") ** 2, (t, 0, k))
                 * sp.Sum(g ** (alpha * t) * sp.Symbol("||v_t||**2"), (t, 0, k)), paper=False)
     return outcome(st, _cauchy_schwarz_verdict([x**i for i in range(_N_TERMS)]),
-                   note="Weights w_t = gamma^(alpha t) = x^t > 0.")
+                   note="Weights w_t = gamma^(alpha t) = x^t > 0.", instances=1)
 
 
 @registry.check("theorem8.part3.eq39.r_max", f"eq. (39), second inequality (|r| <= r_max), {_PART3}")
@@ -326,7 +330,7 @@ def part3_r_max():
     lhs = sum(x**i * _R[i] ** 2 for i in range(n))
     rhs = r_max**2 * sum(x**i for i in range(n))
     st = le_str(sp.Sum(x**t * sp.Symbol("r_t") ** 2, (t, 0, k)), r_max**2 * sp.Sum(x**t, (t, 0, k)))
-    return outcome(st, prove_inequality(lhs, rhs, _r_bound_domain(n, with_x=True)), note=_RMAX_NOTE.format(n=n))
+    return outcome(st, prove_inequality(lhs, rhs, _r_bound_domain(n, with_x=True)), note=_RMAX_NOTE.format(n=n), instances=1)
 
 
 @registry.check("theorem8.part3.eq39.geometric", f"eq. (39), seventh line: sum_(t=0)^k gamma^(alpha t), {_PART3}")
@@ -335,23 +339,50 @@ def part3_geometric():
                    prove_series(x**t, t, (1 - x ** (k + 1)) / (1 - x), _XPK, upper=k))
 
 
+def _line67_by_enumeration():
+    """Lines 6 and 7 of (39) on the 2-state MDP of :func:`_lemma6_terms`, by exact enumeration.
+
+    Returns ``(line6, printed7, corrected7, domain)``: sum_t x^t E||sum_(t'<=t) score_t'||^2 (line 6),
+    sum_t x^t E||score_t||^2 (line 7 as printed, t' read as t) and sum_t x^t sum_(t'<=t)
+    E||score_t'||^2 (line 7 with the inner sum), for t = 0, 1, 2.
+    """
+    q = sp.symbols("q0:2", positive=True)
+    pi = {(s_, 0): q[s_] for s_ in range(2)}
+    pi.update({(s_, 1): 1 - q[s_] for s_ in range(2)})
+
+    def score(s_, a):
+        return [(1 if s2 == s_ else 0) * ((1 if b == a else 0) - pi[(s_, b)]) for s2 in range(2) for b in range(2)]
+
+    horizon = 3
+    line6 = printed = corrected = 0
+    for actions in itertools.product(range(2), repeat=horizon):
+        states = [0] + list(actions[:-1])  # s_0 = 0, s_(t+1) = a_t
+        prob = sp.Mul(*[pi[(s_, a)] for s_, a in zip(states, actions)])
+        sq = [sum(c**2 for c in score(s_, a)) for s_, a in zip(states, actions)]
+        for tt in range(horizon):
+            partial = [sum(score(s_, a)[i] for s_, a in zip(states[:tt + 1], actions[:tt + 1])) for i in range(4)]
+            line6 += prob * x**tt * sum(c**2 for c in partial)
+            printed += prob * x**tt * sq[tt]
+            corrected += prob * x**tt * sum(sq[: tt + 1])
+    dom = Domain("0 < pi(0|s) < 1, 0 < x < 1", box={q[0]: (0, 1), q[1]: (0, 1), x: (0, 1)})
+    return line6, printed, corrected, dom
+
+
 @registry.check("theorem8.part3.eq39.line7", f"eq. (39), seventh line (Lemma 6 applied), {_PART3}")
 def part3_line7():
-    n = 3
-    dom = Domain("0 < x < 1, e_t > 0", box={x: (0, 1), **{e: (0, 1) for e in _E[:n]}},
-                 to_positive={x: 1 / (1 + sp.Symbol("a", positive=True)), **{e: c for e, c in zip(_E[:n], _C)}})
-    line6 = sum(x**tt * sum(_E[tp] for tp in range(tt + 1)) for tt in range(n))   # by Lemma 6 (corrected)
-    printed = sum(x**tt * _E[tt] for tt in range(n))
+    line6, printed, corrected, dom = _line67_by_enumeration()
     st = le_str(sp.Sum(x**t * sp.Symbol("E||Sum(grad log pi(a_tp|s_tp), (tp, 0, t))||**2"), (t, 0, k)),
                 sp.Sum(x**t * sp.Symbol("E||grad log pi(a_tp|s_tp)||**2"), (t, 0, k)))
     return outcome_with_correction(
-        st, prove_inequality(line6, printed, dom), prove_equal(line6, line6, dom),
+        st, prove_inequality(line6, printed, dom), prove_equal(line6, corrected, dom),
         correction="the inner sum over t' is missing: sum_t gamma^(alpha t) sum_(t'=0)^t "
                    "E||grad log pi(a_t'|s_t')||^2 (Lemma 6); as printed the t' index is unbound and, read "
                    "as t, the line drops t non-negative terms from each inner sum",
         consequence="The next line, G^2 sum_t gamma^(alpha t)(t+1), is the bound of the corrected line "
                     "(checked in theorem8.part3.eq39.line8), so the result stands.",
-        note=f"Instance k = {n - 1}, e_t = E||grad log pi(a_t|s_t)||^2 > 0.")
+        note="Both readings decided against line 6 computed independently: exact enumeration of the "
+             "trajectories of a 2-state, 2-action MDP with s_(t+1) = a_t, s_0 = 0, softmax policy (symbolic "
+             "pi(0|s)), t = 0, 1, 2, symbolic x = gamma^alpha.")
 
 
 @registry.check("theorem8.part3.eq39.line8", f"eq. (39), eighth line (eq. 18 / Lemma 5), {_PART3}")
@@ -365,7 +396,7 @@ def part3_line8():
     rhs = G2 * sum(x**tt * (tt + 1) for tt in range(n))
     st = le_str(sp.Sum(x**t * sp.Sum(sp.Symbol("e_tp"), (sp.Symbol("tp"), 0, t)), (t, 0, k)),
                 G2 * sp.Sum(x**t * (t + 1), (t, 0, k)))
-    return outcome(st, prove_inequality(lhs, rhs, dom), note=f"Instance k = {n - 1}; e_t <= G^2.")
+    return outcome(st, prove_inequality(lhs, rhs, dom), note=f"Instance k = {n - 1}; e_t <= G^2.", instances=1)
 
 
 @registry.check("theorem8.part3.eq39.eq57", f"eq. (39), last line: sum_t gamma^(alpha t)(t+1) by (57), {_PART3}")
@@ -500,7 +531,7 @@ def part4_r_max():
     lhs = sum(x**i * _R[i] for i in range(n)) ** 2
     rhs = r_max**2 * sum(x**i for i in range(n)) ** 2
     st = le_str(sp.Sum(x**t * sp.Symbol("r_t"), (t, 0, k)) ** 2, r_max**2 * sp.Sum(x**t, (t, 0, k)) ** 2)
-    return outcome(st, prove_inequality(lhs, rhs, _r_bound_domain(n, with_x=True)), note=_RMAX_NOTE.format(n=n))
+    return outcome(st, prove_inequality(lhs, rhs, _r_bound_domain(n, with_x=True)), note=_RMAX_NOTE.format(n=n), instances=1)
 
 
 @registry.check("theorem8.part4.eq43.line5", f"eq. (43), fifth line: (sum gamma^(alpha t))^2, {_PART4}")
@@ -551,11 +582,27 @@ def part4_final_value():
 
 @registry.check("theorem8.part4.eq44", f"eq. (44), {_PART4}")
 def part4_eq44():
-    f2s = sp.Function("f2")(g**alpha)
-    lhs = G2 / (1 - g) ** 2 * r_max**2 * f2s
-    rhs = G2 * r_max**2 * f2s / (1 - g) ** 2
-    dom = Domain("0 < gamma < 1", box={g: (0, 1), alpha: (0, 1)})
-    return outcome(eq_str(lhs, rhs, paper=False), prove_equal(lhs, rhs, dom, use_simplify=False))
+    # (41): E||g||^2 = E[A B]/(1-gamma)^2 with A = ||grad log pi(a|s)||^2 >= 0 and B = E[Q_hat^2 | s, a];
+    # (18): E[A] <= G^2; (43): B <= r_max^2 f2(gamma^alpha) =: R for every (s, a). Instance: (s, a) takes two
+    # values with probabilities w, 1 - w; A = G^2 t s/w, G^2 t (1-s)/(1-w) (so E[A] = G^2 t <= G^2) and
+    # B = R u_1, R u_2 with 0 < t, s, u_i <= 1.
+    R = sp.Symbol("R", positive=True)
+    w, sh, tt, u1, u2 = sp.symbols("w s_A t_A u1 u2", positive=True)
+    cs = sp.symbols("c_w c_s c_t c_1 c_2", positive=True)
+    a1, a2 = G2 * tt * sh / w, G2 * tt * (1 - sh) / (1 - w)
+    lhs = (w * a1 * R * u1 + (1 - w) * a2 * R * u2) / (1 - g) ** 2
+    printed = G2 * R / (1 - g) ** 2
+    dom = Domain("0 < w, s, t, u_i < 1, 0 < gamma < 1, G^2, R > 0",
+                 box={w: (0, 1), sh: (0, 1), tt: (0, 1), u1: (0, 1), u2: (0, 1), g: (0, 1),
+                      G2: (sp.Rational(1, 2), 3), R: (sp.Rational(1, 2), 3)},
+                 to_positive={w: 1 / (1 + cs[0]), sh: 1 / (1 + cs[1]), tt: 1 / (1 + cs[2]), u1: 1 / (1 + cs[3]),
+                              u2: 1 / (1 + cs[4]), g: 1 / (1 + sp.Symbol("a", positive=True))},
+                 positive_parameters=(G2, R))
+    st = le_str(sp.Symbol("E||g||**2"), G2 * r_max**2 * sp.Function("f2")(g**alpha) / (1 - g) ** 2, paper=False)
+    return outcome(st, prove_inequality(lhs, printed, dom), instances=1,
+                   note="R = r_max^2 f2(gamma^alpha) (43). Decided on an instance where (s_(H1-1), a_(H1-1)) takes "
+                        "two values: E[A B] <= (sup B) E[A] needs B bounded pointwise, as (43) gives; (18) bounds "
+                        "only the mean of A.")
 
 
 # ----------------------------------------------------------------------------------------
@@ -590,17 +637,20 @@ for _i in range(1, len(_PART5_LINES)):
                  _part5_step(_i))
 
 
-@registry.check("theorem8.part5.nu", f"Part V: 'in this case we have nu = 2G^2 r_max^2/((1-gamma)^3(1-gamma sqrt(gamma)))', {_PART5}")
+@registry.check("theorem8.part5.nu",
+                f"Part V: 'in this case we have nu = 2G^2 r_max^2/((1-gamma)^3(1-gamma sqrt(gamma)))', and the RPG row "
+                f"of eq. (29) against the alpha-QPGT row at alpha = 1/2, {_PART5}")
 def part5_nu():
     exact = G2 * r_max**2 * _PART5_LINES[-1] / (1 - y**2) ** 2
     printed = 2 * G2 * r_max**2 / ((1 - y**2) ** 3 * (1 - y**3))
-    dom = Domain(Y.description, box=Y.box, to_positive=Y.to_positive, dependent=Y.dependent,
-                 positive_parameters=(G2, r_max))
+    dom = Domain(Y.description, box={**Y.box, G2: (sp.Rational(1, 2), 3), r_max: (sp.Rational(1, 2), 3)},
+                 to_positive=Y.to_positive, dependent=Y.dependent, positive_parameters=(G2, r_max))
     st = eq_str(G2 * r_max**2 * sp.Function("f2")(sp.sqrt(g)) / (1 - g) ** 2,
                 2 * G2 * r_max**2 / ((1 - g) ** 3 * (1 - g * sp.sqrt(g))), paper=False)
-    return outcome_with_correction(
+    return outcome_loosely(
         st, prove_equal(exact, printed, dom), prove_inequality(exact, printed, dom),
-        correction="G^2 r_max^2 f2(sqrt(gamma))/(1-gamma)^2 = (1+gamma) G^2 r_max^2/((1-gamma)^3(1-gamma sqrt(gamma))) "
-                   "<= 2 G^2 r_max^2/((1-gamma)^3(1-gamma sqrt(gamma))): the '=' is a '<=' using 1 + gamma <= 2",
-        consequence="The printed nu is a valid (slightly looser, by 2/(1+gamma) -> 1) bound, so Theorem 6 for "
-                    "RPG stands.")
+        factor="2/(1+gamma)",
+        slack="G^2 r_max^2 f2(sqrt(gamma))/(1-gamma)^2 = (1+gamma) G^2 r_max^2/((1-gamma)^3(1-gamma sqrt(gamma))); "
+              "Part V and the RPG row of (29) replace 1 + gamma by 2, so the table (29) is not single-valued at "
+              "alpha = 1/2 (the alpha-QPGT row is the tighter value). The factor tends to 1 as gamma -> 1 and "
+              "Theorem 6 for RPG stands with either value")

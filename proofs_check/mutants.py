@@ -1,0 +1,313 @@
+r"""Mutation testing of the audit: every check of a paper claim must be able to fail.
+
+A check's printed statement is what it hands to a decision primitive (the printed side of an
+identity, the bound of an inequality, the closed form and bounds of a series, the value of a limit,
+the scale of an order; :mod:`proofs_check.sites`) or routes through :func:`~proofs_check.sites.declare`
+(a number read off the paper).  :func:`mutants_of` perturbs such a statement the way a misprint
+would:
+
+* ``coefficient``: a numeric constant :math:`c \to c+1` (:math:`c-1` when negative);
+* ``exponent``: a numeric exponent :math:`e \to e+1`;
+* ``drop factor``: one factor of a product removed;
+* ``swap sign``: one term of a sum negated;
+* ``off by one``: a finite summation bound :math:`K \to K+1`;
+* ``relation``: "=" read as "<=" or ">=", "<=" as ">=" (the printed relation), and :math:`<`,
+  :math:`>` exchanged in a printed comparison;
+* for a printed number :math:`v`: :math:`1-v` for :math:`0<v<1`, else :math:`v+1`.
+
+:func:`run_mutants` re-runs each check once per mutant.  A mutant is *killed* when the verdict
+differs from the unmutated one and is a decided verdict (a mutant that makes the check raise or
+time out is not counted as killed: it shows no ability to fail).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import sympy as sp
+
+from .registry import Check, run_check
+from .sites import RELATION, Plan, use_plan
+from .verdicts import NOT_CHECKABLE
+
+__all__ = ["Mutant", "CheckScore", "mutants_of", "mutate_check", "run_mutants", "score_line",
+           "MAX_MUTANTS_PER_CHECK", "MUTANT_TIME_LIMIT"]
+
+#: Mutants tried per check (spread round-robin over its sites); enough to reach every site of
+#: the checks with the most sites (Theorem 8, Part III: six) at least once.
+MAX_MUTANTS_PER_CHECK = 8
+#: Seconds a mutated check may take; an undecided mutant is not a kill.
+MUTANT_TIME_LIMIT = 20.0
+_PER_OPERATOR = 3
+
+
+@dataclass(frozen=True)
+class Mutant:
+    """One perturbation of one site of a check."""
+
+    site: int
+    primitive: str
+    slot: str
+    operator: str
+    description: str
+    value: object
+
+
+@dataclass(frozen=True)
+class CheckScore:
+    """Mutation result of one check."""
+
+    id: str
+    status: str
+    sites: int
+    tried: int
+    killed: int
+    killers: tuple  # descriptions of the killing mutants
+    survivors: tuple
+    seconds: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict."""
+        return asdict(self) | {"killers": list(self.killers), "survivors": list(self.survivors)}
+
+
+# ----------------------------------------------------------------------------------------
+# mutation operators
+# ----------------------------------------------------------------------------------------
+def _walk(expr, path=()):
+    yield path, expr
+    if isinstance(expr, sp.Basic) and not expr.is_Atom:
+        for i, a in enumerate(expr.args):
+            yield from _walk(a, path + (i,))
+
+
+def _replace(expr, path, new):
+    if not path:
+        return new
+    args = list(expr.args)
+    args[path[0]] = _replace(args[path[0]], path[1:], new)
+    return expr.func(*args)
+
+
+def _is_exponent(expr, path):
+    """Whether the node at ``path`` is the exponent of a Pow (mutated by ``exponent``)."""
+    if not path:
+        return False
+    node = expr
+    for i in path[:-1]:
+        node = node.args[i]
+    return node.is_Pow and path[-1] == 1
+
+
+def _expr_mutants(expr):
+    out = {"coefficient": [], "exponent": [], "drop factor": [], "swap sign": []}
+    for path, node in _walk(expr):
+        if node.is_Number and node.is_finite and not _is_exponent(expr, path):
+            for new in ((node + 1, node - 1) if node > 1 else (node + 1,) if node >= 0 else (node - 1, node + 1)):
+                out["coefficient"].append((f"{node} -> {new}", _replace(expr, path, new)))
+        elif node.is_Pow and node.exp.is_Number:
+            out["exponent"].append((f"exponent of {sp.sstr(node)} -> {node.exp + 1}",
+                                    _replace(expr, path, node.base ** (node.exp + 1))))
+        elif node.is_Mul:
+            parts = [a for a in node.args if not a.is_Number]
+            if len(node.args) >= 2 and parts:
+                for j, a in enumerate(node.args):
+                    if not a.is_Number:
+                        rest = node.args[:j] + node.args[j + 1:]
+                        out["drop factor"].append((f"drop {sp.sstr(a)} from {sp.sstr(node)}",
+                                                   _replace(expr, path, sp.Mul(*rest))))
+                        break
+        elif node.is_Add:
+            for j, a in enumerate(node.args[:_PER_OPERATOR]):
+                terms = list(node.args)
+                terms[j] = -a
+                out["swap sign"].append((f"negate {sp.sstr(a)} in {sp.sstr(node)}",
+                                         _replace(expr, path, sp.Add(*terms))))
+    if not any(out.values()) and isinstance(expr, sp.Symbol):
+        out["coefficient"].append((f"{expr} -> 2*{expr}", 2 * expr))
+    return [(op, d, v) for op, items in out.items() for d, v in items[:_PER_OPERATOR]]
+
+
+def _number_mutants(value):
+    import mpmath as mp
+    v = mp.mpf(value) if not isinstance(value, (int, float)) else value
+    if 0 < v < 1:
+        return [("value", f"{value} -> 1 - {value}", type(value)(1 - v) if isinstance(value, float) else 1 - v)]
+    return [("value", f"{value} -> {value} + 1", value + 1)]
+
+
+_FLIP = {sp.StrictLessThan: sp.StrictGreaterThan, sp.StrictGreaterThan: sp.StrictLessThan,
+         sp.LessThan: sp.GreaterThan, sp.GreaterThan: sp.LessThan}
+
+
+def mutants_of(value, slot: str = "value"):
+    """The mutants of one printed argument: a list of ``(operator, description, new value)``.
+
+    Parameters
+    ----------
+    value : sympy expression, relational, number, str or tuple
+        A string is a printed number (``"0.95"``); a tuple is mutated element-wise.
+    slot : str
+        ``"upper"`` / ``"lower"`` (summation bounds) get the off-by-one mutant only.
+    """
+    if slot in ("upper", "lower"):
+        if value in (sp.oo, -sp.oo):
+            return []
+        return [("off by one", f"{slot} bound {value} -> {value} + 1", sp.sympify(value) + 1)]
+    if isinstance(value, tuple):
+        out = []
+        for i, v in enumerate(value):
+            for op, d, new in mutants_of(v)[:1]:
+                out.append((op, f"item {i}: {d}", value[:i] + (new,) + value[i + 1:]))
+        return out
+    if isinstance(value, str):
+        return [(op, d, str(new)) for op, d, new in _number_mutants(sp.Rational(value))][:1] \
+            if value.replace(".", "", 1).isdigit() else []
+    if isinstance(value, sp.Rel):
+        out = []
+        if type(value) in _FLIP:
+            out.append(("relation", f"{type(value).__name__} -> {_FLIP[type(value)].__name__}",
+                        _FLIP[type(value)](value.lhs, value.rhs)))
+        out += [(op, f"right side: {d}", value.func(value.lhs, new)) for op, d, new in _expr_mutants(value.rhs)]
+        return out
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return _number_mutants(value)
+    try:
+        import mpmath as mp
+        if isinstance(value, mp.mpf):
+            return _number_mutants(value)
+    except ImportError:  # pragma: no cover - mpmath is a sympy dependency
+        pass
+    expr = sp.sympify(value)
+    if expr.is_Number:
+        new = expr + 1 if expr >= 0 else expr - 1
+        return [("coefficient", f"{expr} -> {new}", new)]
+    return _expr_mutants(expr)
+
+
+# ----------------------------------------------------------------------------------------
+# running
+# ----------------------------------------------------------------------------------------
+def _record(check: Check):
+    plan = Plan()
+    with use_plan(plan):
+        finding = run_check(check)
+    return finding, plan.sites
+
+
+def _relation_mutants(site):
+    """"=" read as "<=" or ">=" (prove_equal); "<=" read as ">=" (prove_inequality)."""
+    from . import primitives as pr
+
+    def as_le(lhs, rhs, domain, **kw):
+        return pr.prove_inequality.__wrapped__(lhs, rhs, domain)
+
+    def as_ge(lhs, rhs, domain, **kw):
+        return pr.prove_inequality.__wrapped__(rhs, lhs, domain)
+
+    def reversed_(lesser, greater, domain, strict=False, **kw):
+        return pr.prove_inequality.__wrapped__(greater, lesser, domain, strict=strict)
+
+    if site.primitive == "prove_equal":
+        return [Mutant(site.index, site.primitive, RELATION, "relation", "'=' printed for '<='", as_le),
+                Mutant(site.index, site.primitive, RELATION, "relation", "'=' printed for '>='", as_ge)]
+    if site.primitive == "prove_inequality":
+        return [Mutant(site.index, site.primitive, RELATION, "relation", "'<=' printed for '>='", reversed_)]
+    return []
+
+
+def _round_robin(groups):
+    out, rank = [], 0
+    while any(rank < len(g) for g in groups):
+        out += [g[rank] for g in groups if rank < len(g)]
+        rank += 1
+    return out
+
+
+def _candidates(sites):
+    """Mutants of every site, interleaved so that a short budget still covers every site and operator.
+
+    Within a site the mutants are grouped by (argument, operator), the printed argument and the
+    relation mutants first, and taken round-robin over the groups; the sites are then taken
+    round-robin too.
+    """
+    per_site = []
+    for site in sites:
+        groups: dict = {}
+        for slot, value in site.slots:
+            try:
+                found = mutants_of(value, slot)
+            except (TypeError, ValueError, sp.SympifyError):
+                found = []
+            for op, d, v in found:
+                groups.setdefault((slot, op), []).append(Mutant(site.index, site.primitive, slot, op, d, v))
+            if slot == site.slots[0][0]:
+                for m in _relation_mutants(site):
+                    groups.setdefault((RELATION, m.description), []).append(m)
+        per_site.append(_round_robin(list(groups.values())))
+    return _round_robin(per_site)
+
+
+def mutate_check(check: Check, mutant: Mutant, time_limit: float = MUTANT_TIME_LIMIT):
+    """Run ``check`` with ``mutant`` applied; return its finding."""
+    plan = Plan(target=mutant.site, slot=mutant.slot, value=mutant.value)
+    with use_plan(plan):
+        return run_check(check, time_limit)
+
+
+def score_check(check: Check, *, max_mutants: int = MAX_MUTANTS_PER_CHECK, stop_at_first_kill: bool = False,
+                time_limit: float = MUTANT_TIME_LIMIT) -> CheckScore:
+    """Mutation score of one check (see :func:`run_mutants`)."""
+    start = time.perf_counter()
+    original, sites = _record(check)
+    killers, survivors = [], []
+    for mutant in _candidates(sites)[:max_mutants]:
+        f = mutate_check(check, mutant, time_limit)
+        label = f"site {mutant.site} ({mutant.primitive}, {mutant.slot}): {mutant.operator}: {mutant.description}"
+        if f.status != original.status and f.status != NOT_CHECKABLE:
+            killers.append(f"{label} => {f.status}")
+            if stop_at_first_kill:
+                break
+        else:
+            survivors.append(label)
+    return CheckScore(check.id, original.status, len(sites), len(killers) + len(survivors), len(killers),
+                      tuple(killers), tuple(survivors), time.perf_counter() - start)
+
+
+def run_mutants(prefix: str | None = None, *, max_mutants: int = MAX_MUTANTS_PER_CHECK,
+                stop_at_first_kill: bool = False, time_limit: float = MUTANT_TIME_LIMIT) -> list:
+    """Mutation score of every check of a paper claim.
+
+    Parameters
+    ----------
+    prefix : str, optional
+        Only checks whose id starts with this.
+    max_mutants : int
+        Mutants tried per check (round-robin over its sites).
+    stop_at_first_kill : bool
+        Stop a check's mutants at the first kill (enough to show that it can fail).
+    time_limit : float
+        Seconds per mutated run.
+
+    Returns
+    -------
+    list of CheckScore
+        One per paper-claim check (toolkit-consistency checks are not claims and are skipped).
+    """
+    from .audit import all_checks
+
+    checks, _ = all_checks()
+    checks = [c for c in checks if c.scope == "paper" and (not prefix or c.id.startswith(prefix))]
+    return [score_check(c, max_mutants=max_mutants, stop_at_first_kill=stop_at_first_kill, time_limit=time_limit)
+            for c in checks]
+
+
+def score_line(scores) -> str:
+    """``"mutation score: K/T mutants killed; C/N checks killed by >= 1 mutant"``."""
+    scores = list(scores)
+    killed = sum(s.killed for s in scores)
+    tried = sum(s.tried for s in scores)
+    n_killed = sum(1 for s in scores if s.killed)
+    return (f"mutation score: {killed}/{tried} mutants killed; {n_killed}/{len(scores)} paper-claim checks "
+            f"killed by at least one mutant")
