@@ -16,11 +16,14 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .notation import (GAMMA, Y, F, G2, J_gap, Kit, L, eps, eq_str, eta, gamma, k, le_str, lt_str, m, nu,
+from .notation import (GAMMA, Y, F, G2, J_gap, Kit, L, alpha, eps, eq_str, eta, gamma, k, le_str, lt_str, m, nu,
                        r_max, y)
 from .primitives import (Domain, Verdict, all_hold, power_series_sum, prove_equal, prove_implication,
                          prove_inequality, prove_limit, prove_order)
-from .registry import Registry, outcome, outcome_with_correction
+from .findings import Reading
+from .registry import Registry, outcome, outcome_readings, outcome_with_correction, reading
+from .sites import declare
+from .verdicts import HOLDS, HOLDS_LOOSELY, INCONSISTENT, REFUTED
 
 __all__ = ["registry", "smoothness_L", "NU_PRINTED", "EQ51", "EQ52", "EQ53", "expected_horizons"]
 
@@ -159,11 +162,19 @@ def stepsize_choice():
 
 @registry.check("corollary3.eq50", f"eq. (50), {_SRC}")
 def eq50():
+    # K is not taken from (49) but derived: the smallest K for which the step size eta of (47),
+    # eta >= 4 (J* - J0)/(eps^2 K), is admissible in (46), eta <= eps^2 m/(2 L nu)
     H = sp.Symbol("E_H", positive=True)
-    K_choice = 8 * J_gap * L * nu / (m * eps**4)
+    K_min = sp.solve(sp.Eq(4 * J_gap / (eps**2 * Kit), eps**2 * m / (2 * L * nu)), Kit)
     dom = Domain("all constants > 0", positive_parameters=(L, nu, m, eps, J_gap, H))
-    rhs = 8 * L * nu * J_gap * H / eps**4
-    return outcome(eq_str(K_choice * m * H, rhs, paper=False), prove_equal(K_choice * m * H, rhs, dom))
+    printed = declare(8 * L * nu * J_gap * H / eps**4, "right side of (50)")
+    if len(K_min) != 1:
+        return outcome(eq_str(Kit * m * H, printed, paper=False),
+                       Verdict(None, "sympy solve", f"expected one solution for K, got {K_min}"))
+    v = prove_equal(K_min[0] * m * H, printed, dom)
+    return outcome(eq_str(Kit * m * H, printed, paper=False),
+                   Verdict(v.holds, f"K solved by sympy from eta of (47) = eta of (46) (K = {sp.sstr(K_min[0])}); "
+                                    f"{v.method}", v.detail))
 
 
 # ----------------------------------------------------------------------------------------
@@ -176,60 +187,101 @@ _READINGS = {
 }
 
 
-def _constant_check(estimator, reading, printed, domain, label, on_refuted):
-    horizon = expected_horizons()[estimator][reading]
+def _constant_reading(estimator, reading_name, printed, domain, fail_status, if_fails):
+    horizon = expected_horizons()[estimator][reading_name]
     recomputed = _eq50(estimator, horizon)
     ratio = sp.factor(sp.cancel(recomputed / printed))
     v = prove_equal(ratio, 1, domain)
-    v = Verdict(v.holds, f"recomputed/printed reduced by cancel; {v.method}",
-                "" if v.holds else f"Recomputed/printed = {sp.sstr(ratio)} exactly.")
-    st = eq_str(sp.Symbol("8*L*nu*J_gap*E_H/epsilon**4"), printed, paper=False)
-    shown = _HORIZON_LABELS[estimator][reading]
-    return outcome(st, v, note=f"E[H] = {shown} ({_READINGS[reading]}); L of Lemma 3, nu of (29).",
-                   if_refuted=on_refuted)
+    shown = _HORIZON_LABELS[estimator][reading_name]
+    return reading(f"E[H] = {shown}: {_READINGS[reading_name]}", v, fail_status=fail_status,
+                   if_holds="Recomputed (50) equals the printed constant.",
+                   if_fails=f"Recomputed/printed = {sp.sstr(ratio)} exactly. {if_fails}")
 
 
-def _register_constants():
-    cases = [
-        ("ugpomdp", "eq51", EQ51, _GAMMA_P, ["lemma", "text"], ""),
-        ("qpgt", "eq52", EQ52, _GAMMA_P, ["lemma", "text", "sampled"],
-         "The printed 16 corresponds to E[H] = 1/(1-gamma) (one horizon); with the stated E[H] = 2/(1-gamma) "
-         "the constant is 32, with E[H1+H2-1] = (1+gamma)/(1-gamma) it is 16(1+gamma). The order "
-         "(1-gamma)^-7 eps^-4 stands."),
-        ("rpg", "eq53", EQ53, _Y_P, ["lemma", "text", "sampled"],
-         "The printed 16 corresponds to E[H] = 1/(1-sqrt(gamma)) (the H2 horizon only); with the stated "
-         "E[H] = 2/(1-sqrt(gamma)) the constant is 32; with E[H1+H2-1] = 1/(1-gamma) + sqrt(gamma)/(1-sqrt(gamma)) "
-         "it is 16 (sqrt(gamma) + 1/(1+sqrt(gamma))), -> 24 as gamma -> 1. The order stands."),
-    ]
-    for est, eq, printed, dom, readings, on_ref in cases:
-        for reading in readings:
-            def check(est=est, reading=reading, printed=printed, dom=dom, on_ref=on_ref):
-                return _constant_check(est, reading, printed, dom, eq, on_ref)
-            registry.add(f"corollary3.{eq}.{reading}_horizon", f"eq. ({eq[2:]}), {_SRC}", check)
+@registry.check("corollary3.eq51", f"eq. (51), {_SRC}")
+def eq51_constant():
+    printed = declare(EQ51, "eq. (51)")
+    horizon = expected_horizons()["ugpomdp"]["lemma"]
+    v = prove_equal(_eq50("ugpomdp", horizon), printed, _GAMMA_P)
+    return outcome(eq_str(sp.Symbol("8*L*nu*J_gap*E_H/epsilon**4"), EQ51, paper=False), v,
+                   note="E[H] = 1/(1 - gamma): Lemma 1, the text of the proof and the pairs Algorithm 2 visits "
+                        "agree for UGPOMDP (one horizon); L of Lemma 3, nu of (29).")
 
 
-_register_constants()
+def _constant_with_readings(estimator, eq, printed, domain, text_note, sampled_note):
+    printed = declare(printed, f"eq. ({eq[2:]})")
+    readings = (
+        _constant_reading(estimator, "lemma", printed, domain, REFUTED, ""),
+        _constant_reading(estimator, "text", printed, domain, INCONSISTENT, text_note),
+        _constant_reading(estimator, "sampled", printed, domain, REFUTED, sampled_note),
+    )
+    return outcome_readings(eq_str(sp.Symbol("8*L*nu*J_gap*E_H/epsilon**4"), printed, paper=False),
+                            "(50) recomputed with L of Lemma 3, nu of (29) and each reading of E[H]; "
+                            "recomputed - printed reduced by cancel", readings,
+                            note="The order in gamma and eps stands in every reading.")
+
+
+@registry.check("corollary3.eq52", f"eq. (52), {_SRC}")
+def eq52_constant():
+    return _constant_with_readings(
+        "qpgt", "eq52", EQ52, _GAMMA_P,
+        "The proof states E[H] = 2/(1-gamma) for Q-PGT, which gives 32, not the printed 16; the text after "
+        "Corollary 3 uses E[H] = 1/(1-gamma) (Lemma 1), which gives 16: the two statements disagree.",
+        "Counting the H1 + H2 - 1 state-action pairs Algorithm 4 visits, E = (1+gamma)/(1-gamma) and the "
+        "constant is 16 (1 + gamma): the printed 16 understates it by the factor 1 + gamma < 2.")
+
+
+@registry.check("corollary3.eq53", f"eq. (53), {_SRC}")
+def eq53_constant():
+    return _constant_with_readings(
+        "rpg", "eq53", EQ53, _Y_P,
+        "The proof states E[H] = 2/(1-sqrt(gamma)) for RPG, which gives 32; the printed 16 is the H2 horizon "
+        "1/(1-sqrt(gamma)) alone (as the text after Corollary 3 uses).",
+        "Counting the pairs Algorithm 7 visits, E[H1 + H2 - 1] = 1/(1-gamma) + sqrt(gamma)/(1-sqrt(gamma)) and "
+        "the constant is 16 (sqrt(gamma) + 1/(1+sqrt(gamma))) -> 24 as gamma -> 1: the printed 16 understates it.")
 
 
 @registry.check("corollary3.horizon_text.qpgt",
                 f"{_SRC}: 'for Q-PGT in Algorithm 4, E[H] = 2/(1-gamma), as H = H1 + H2'")
 def horizon_text_qpgt():
-    true = expected_horizons()["qpgt"]["sampled"]
-    return outcome(eq_str(sp.Symbol("E[H_Algorithm4]"), 2 / (1 - g), paper=False), prove_equal(true, 2 / (1 - g), GAMMA),
-                   if_refuted="Algorithm 4 visits s_0, ..., s_(H1+H2-2): H1 + H2 - 1 state-action pairs (s_(H1-1) "
-                              "starts the Q-estimation loop, it is not sampled twice), so E = 2/(1-gamma) - 1 = "
-                              "(1+gamma)/(1-gamma). 2/(1-gamma) is an upper bound; O(1/(1-gamma)) is unaffected.")
+    printed = declare(2 / (1 - g), "E[H] = 2/(1 - gamma)")
+    sum_h = _mean_horizon(g) + _mean_horizon(g)               # E[H1 + H2], H1, H2 - 1 ~ Geom(1 - gamma)
+    pairs = expected_horizons()["qpgt"]["sampled"]           # E[H1 + H2 - 1]
+    readings = (
+        reading("H = H1 + H2, as the sentence defines it", prove_equal(sum_h, printed, GAMMA),
+                if_holds="E[H1] = E[H2] = 1/(1-gamma) (generating-function sums), so E[H1 + H2] = 2/(1-gamma)."),
+        reading("H = the number of state-action pairs Algorithm 4 visits, H1 + H2 - 1", prove_equal(pairs, printed, GAMMA),
+                fail_status=HOLDS_LOOSELY, factor="2/(1+gamma)",
+                if_fails="s_(H1-1) starts the Q-estimation loop and is not sampled twice, so the count is "
+                         "H1 + H2 - 1 with mean (1+gamma)/(1-gamma): 2/(1-gamma) is off by one and conservative "
+                         "(larger by 2/(1+gamma) -> 1); O(1/(1-gamma)) is unaffected."),
+    )
+    if readings[1].status == HOLDS_LOOSELY and prove_inequality(pairs, printed, GAMMA).holds is not True:
+        readings = (readings[0], Reading(readings[1].label, REFUTED, "2/(1-gamma) is not an upper bound of the count."))
+    return outcome_readings(eq_str(sp.Symbol("E[H_Algorithm4]"), printed, paper=False),
+                            "E[H1], E[H2] by the generating-function sum of the geometric law; each reading "
+                            "compared with the printed 2/(1-gamma)", readings)
 
 
 @registry.check("corollary3.horizon_text.rpg",
                 f"{_SRC}: 'for alpha-QPGT with alpha = 1/2 in Algorithm 7, E[H1] = E[H2] = 1/(1-sqrt(gamma))'")
 def horizon_text_rpg():
+    printed = declare(1 / (1 - y), "E[H1] = 1/(1 - sqrt(gamma))")
     eh1 = _mean_horizon(y**2)  # H1 - 1 ~ Geom(1 - gamma) (Algorithm 7, Remark 7)
-    return outcome(eq_str(sp.Symbol("E[H1]"), 1 / (1 - sp.sqrt(g)), paper=False), prove_equal(eh1, 1 / (1 - y), Y),
-                   if_refuted="In Algorithm 7 (and Remark 7) H1 - 1 ~ Geom(1 - gamma), so E[H1] = 1/(1-gamma) = "
-                              "1/((1-sqrt(gamma))(1+sqrt(gamma))) < 1/(1-sqrt(gamma)); only E[H2] = 1/(1-sqrt(gamma)). "
-                              "E[H1 + H2 - 1] = 1/(1-gamma) + sqrt(gamma)/(1-sqrt(gamma)) <= 2/(1-sqrt(gamma)), so "
-                              "O(1/(1-sqrt(gamma))) stands.")
+    readings = (
+        reading("E[H1] = 1/(1-sqrt(gamma)) for the H1 of Algorithm 7 (H1 - 1 ~ Geom(1 - gamma))",
+                prove_equal(eh1, printed, Y), fail_status=INCONSISTENT,
+                if_fails="Algorithm 7 and Remark 7 draw H1 - 1 ~ Geom(1 - gamma), so E[H1] = 1/(1-gamma); "
+                         "the sentence disagrees with the algorithm. Only E[H2] = 1/(1-sqrt(gamma))."),
+        reading("1/(1-sqrt(gamma)) as a bound of E[H1] (what the sample complexity needs)",
+                prove_inequality(eh1, printed, Y), if_holds="1/(1-gamma) = 1/((1-sqrt(gamma))(1+sqrt(gamma))) "
+                "<= 1/(1-sqrt(gamma)): larger by the factor 1 + sqrt(gamma) <= 2; O(1/(1-sqrt(gamma))) stands."),
+    )
+    if readings[1].status == HOLDS and readings[0].status != HOLDS:
+        readings = (readings[0], Reading(readings[1].label, HOLDS_LOOSELY, readings[1].detail, "1+sqrt(gamma)"))
+    return outcome_readings(eq_str(sp.Symbol("E[H1]"), printed, paper=False),
+                            "E[H1] by the generating-function sum of Geom(1 - gamma); each reading compared with "
+                            "the printed 1/(1-sqrt(gamma))", readings)
 
 
 @registry.check("corollary3.horizon_order.rpg", f"eq. (50): E[H] = O(1/(1-sqrt(gamma))) for RPG, {_SRC}")
@@ -276,15 +328,47 @@ def eq52_stepsize():
                    "Eq(epsilon**2*m/(2*L*nu), O((1 - gamma)**2)) for m = 2*nu/epsilon**2", v)
 
 
+def _alpha_ugpomdp_profile():
+    """lim_(gamma->1) (1-gamma)^6 K m E[H] / C of alpha-UGPOMDP (C = 8 r_max^3 G^2 (G^2+F) (J*-J0)/eps^4).
+
+    (50) with nu = G^2 r_max^2 f1(gamma^alpha) (29), E[H] = 1/(1-gamma^(1-alpha)) (Lemma 2), L of Lemma 3;
+    the limit is psi(alpha) = (3+alpha)/((1+alpha)^2 (1-alpha)), by sympy (gamma = exp(-s), s -> 0+).
+    """
+    from .figures_claims import psi_limit_profile
+    return psi_limit_profile()
+
+
 @registry.check("corollary3.ugpomdp_best_near_1",
-                "Corollary 3 (Section 4.2): 'When gamma is close to 1, UGPOMDP achieves the best sample complexity'")
+                "Section 1 and Corollary 3 (Section 4.2): 'UGPOMDP achieves the best sample complexity "
+                "O(1/((1-gamma)^6 eps^4)) among the others when gamma is close to 1'")
 def ugpomdp_best():
-    e51 = EQ51.subs(g, y**2)
+    e51 = declare(EQ51, "eq. (51)").subs(g, y**2)
     e52 = EQ52.subs(g, y**2)
-    v = all_hold(prove_limit(e51 / e52, y, 1, 0, _Y_P, rational=True),
-                 prove_limit(e51 / EQ53, y, 1, 0, _Y_P, rational=True))
-    return outcome("Eq(Limit((51)/(52), gamma, 1), 0) & Eq(Limit((51)/(53), gamma, 1), 0)", v,
-                   note="(51)/(52) = 3(1-gamma)/2 and (51)/(53) -> 0 like (1-gamma); among UGPOMDP, Q-PGT and RPG.")
+    orders = all_hold(prove_limit(e51 / e52, y, 1, 0, _Y_P, rational=True),
+                      prove_limit(e51 / EQ53, y, 1, 0, _Y_P, rational=True))
+    psi, v_psi = _alpha_ugpomdp_profile()
+    a_star = sp.sqrt(5) - 2
+    ratio_at_star = sp.nsimplify(psi.subs(alpha, a_star) / psi.subs(alpha, 0))
+    better = prove_inequality(psi.subs(alpha, a_star), psi.subs(alpha, 0), Domain("constants", box={}), strict=True)
+    same_order = Verdict(v_psi.holds, f"(1-gamma)^6 times alpha-UGPOMDP's (50) tends to 8 psi(alpha) C, finite and "
+                                      f"non-zero on [0, 1): the same order as (51); {v_psi.method}", v_psi.detail)
+    readings = (
+        reading("best order in 1/(1-gamma): no estimator of the paper has a smaller order than (1-gamma)^-6",
+                all_hold(orders, same_order),
+                if_holds="(51)/(52) = 3(1-gamma)/2 -> 0 and (51)/(53) -> 0 like (1-gamma); alpha-UGPOMDP shares the "
+                         "order (1-gamma)^-6, alpha-QPGT has (1-gamma)^-7."),
+        reading("best bound, alpha-UGPOMDP (0 < alpha < 1) among the others", Verdict(
+            None if better.holds is None else not better.holds, "the gamma -> 1 profile psi(alpha) of (50) for "
+            "alpha-UGPOMDP against psi(0) = 3, i.e. (51)'s 24 = 8 psi(0)", better.detail),
+                if_fails=f"At alpha = sqrt(5) - 2 ~ 0.236 the bound is smaller than UGPOMDP's (51) by the factor "
+                         f"psi(sqrt(5)-2)/psi(0) = {sp.N(ratio_at_star, 6)} as gamma -> 1 (every alpha with "
+                         "psi(alpha) < 3, about 0 < alpha < 0.47, does better): UGPOMDP is not the best among the "
+                         "others once alpha-UGPOMDP is one of them."),
+    )
+    return outcome_readings("Eq(Limit((51)/(52), gamma, 1), 0) & Eq(Limit((51)/(53), gamma, 1), 0) & "
+                            "Le(S(UGPOMDP), S(alpha-UGPOMDP)) as gamma -> 1",
+                            "sympy limits of the ratios of (51), (52), (53); the gamma -> 1 profile of (50) for "
+                            "alpha-UGPOMDP", readings)
 
 
 @registry.check("corollary3.qpgt_below_rpg",

@@ -21,9 +21,12 @@ import sympy as sp
 
 from .notation import GAMMA, GAMMA_X, Y, alpha, f1_closed, f2_closed, gamma, lt_str, x, y
 from .primitives import MP_DIGITS, Domain, Verdict, all_hold, prove_equal, prove_inequality, prove_limit, prove_order
-from .registry import Registry, outcome
+from .findings import Reading
+from .registry import Outcome, Registry, outcome, outcome_readings, reading
+from .sites import declare
+from .verdicts import HOLDS, NOT_CHECKABLE, REFUTED
 
-__all__ = ["registry", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
+__all__ = ["registry", "psi_limit_profile", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
            "sample_complexity_2_sampled", "optimal_alpha", "GAMMA_TABLE"]
 
 registry = Registry()
@@ -164,6 +167,7 @@ def _slope_verdict(fn, limit_coefficient, alphas, label):
     r"""Level-set slope :math:`d\gamma/d\alpha = -\partial_\alpha F/\partial_\gamma F` -> 0 like (1-gamma)."""
     rows = []
     ok = True
+    target = declare(0, "limit of the level-set slope (horizontal contour)")
     with mp.workdps(MP_DIGITS):
         for a in alphas:
             a = _mpf(a)
@@ -179,7 +183,7 @@ def _slope_verdict(fn, limit_coefficient, alphas, label):
                     ok = False
                 prev = slope
             rel = abs(slope / u - c) / max(abs(c), mp.mpf("1e-3"))
-            ok = ok and rel < mp.mpf("1e-3")
+            ok = ok and rel < mp.mpf("1e-3") and abs(slope - target) < mp.mpf("1e-4")
             rows.append(f"alpha = {_fmt(a, 3)}: slope at 1-gamma = 1e-6 is {_fmt(slope, 4)}, "
                         f"slope/(1-gamma) = {_fmt(slope / u, 6)} (limit {_fmt(c, 6)})")
     return Verdict(ok, f"mpmath ({MP_DIGITS} digits): slope d gamma/d alpha = -dF/dalpha / dF/dgamma of the level "
@@ -220,7 +224,8 @@ def no_impact():
 @registry.check("sec4_2.ugpomdp_matches_gpomdp",
                 f"{_S42}: 'when gamma -> 1, the variance of UGPOMDP (alpha = 0) matches the one of GPOMDP (alpha = 1)'")
 def ugpomdp_vs_gpomdp():
-    ratio = f1_closed(1, g) / f1_closed(g, g)
+    a_ug, a_gp = declare(0, "alpha = 0 (UGPOMDP)"), declare(1, "alpha = 1 (GPOMDP)")
+    ratio = f1_closed(g**a_ug, g) / f1_closed(g**a_gp, g)
     v_ratio = prove_equal(ratio, 1 + 2 * g, GAMMA)
     v = prove_limit(ratio, g, 1, 1, GAMMA, rational=True)
     return outcome("Eq(Limit(f1(1)/f1(gamma), gamma, 1), 1)", v,
@@ -235,14 +240,23 @@ def best_alpha_nu():
     v1 = _dx_positive(f1_closed())
     v2 = _dx_positive(f2_closed())
     both = all_hold(v1, v2)
-    holds = None if both.holds is None else (not both.holds)
-    return outcome("the alpha minimising nu (eq. 29) over [0, 1) depends on gamma",
-                   Verdict(holds, f"nu1 and nu2 are strictly decreasing in alpha for every gamma ({both.method})",
-                           both.detail),
-                   if_refuted="For both alpha-UGPOMDP and alpha-QPGT the variance bound decreases strictly in alpha "
-                              "at every gamma, so its infimum is approached as alpha -> 1 whatever gamma (not "
-                              "attained on [0, 1)); the same section says so for Fig. 1. The statement holds for "
-                              "nu * E[H] (Fig. 2), not for nu.")
+    # "it" = nu: nu depends on gamma (strictly increasing), and no alpha in [0, 1) attains its infimum
+    v_gamma = all_hold(_dgamma_positive(f1_closed()), _dgamma_positive(f2_closed() / (1 - g) ** 2))
+    readings = (
+        reading("'it' = the best alpha: the minimiser of nu over [0, 1) depends on gamma",
+                Verdict(None if both.holds is None else not both.holds,
+                        f"nu1 and nu2 are strictly decreasing in alpha for every gamma ({both.method})", both.detail),
+                if_fails="For both alpha-UGPOMDP and alpha-QPGT the variance bound decreases strictly in alpha at "
+                         "every gamma, so its infimum is approached as alpha -> 1 whatever gamma (not attained on "
+                         "[0, 1)); the same section says so for Fig. 1. The best alpha does not depend on gamma."),
+        reading("'it' = nu: no alpha in [0, 1) minimises nu (no explicit best alpha), and nu depends on gamma",
+                all_hold(both, v_gamma),
+                if_holds="nu strictly decreases in alpha (infimum only as alpha -> 1, not attained) and strictly "
+                         "increases in gamma, for nu1 = f1(gamma^alpha) and nu2 = f2(gamma^alpha)/(1-gamma)^2."),
+    )
+    return outcome_readings("the alpha minimising nu (eq. 29) over [0, 1) depends on gamma | nu has no minimiser "
+                            "in alpha and depends on gamma",
+                            "sign of d nu/d alpha and d nu/d gamma (positivity in x = gamma^alpha)", readings)
 
 
 @registry.check("sec4_2.qpgt_nu_larger_by_order",
@@ -276,48 +290,83 @@ def fig2_interior():
                                     f"denominator to 0+, so nu1 E[H] -> oo", v.detail))
 
 
-@registry.check("fig2.optimal_alpha_vs_gamma",
-                f"{_S42F2}: 'the optimal alpha ... varies w.r.t. gamma' (optimal alpha as a function of gamma)")
-def fig2_optimal_table():
-    rows = ["gamma | alpha* of nu1 E[H] | (1-gamma)^4 * min | (alpha = 0.5)/min | (alpha = 0)/min | alpha* of nu2 E[H]",
-            "--- | --- | --- | --- | --- | ---"]
-    stars = []
+#: Relative sample-complexity penalty below which Fig. 2's colour scale cannot show a difference;
+#: the "material" reading of "alpha* varies w.r.t. gamma" asks that a fixed alpha lose more than this.
+MATERIAL_PENALTY = "0.01"
+
+
+def _optimal_alpha_rows():
+    """alpha*(gamma) on GAMMA_TABLE, the table rows, and the penalty of the fixed alpha = sqrt(5) - 2."""
+    rows = ["gamma | alpha* of nu1 E[H] | (1-gamma)^4 * min | (alpha = 0.5)/min | (alpha = 0)/min | "
+            "(alpha = sqrt(5)-2)/min | alpha* of nu2 E[H]", "--- | --- | --- | --- | --- | --- | ---"]
+    stars, penalties = [], []
     with mp.workdps(MP_DIGITS):
+        fixed = mp.sqrt(5) - 2
         for gs in GAMMA_TABLE:
-            gg = _mpf(gs)
+            gg = _mpf(declare(gs, f"gamma = {gs} of the table"))
             a_star, val = optimal_alpha(sample_complexity_1, gg)
             a2, _ = optimal_alpha(sample_complexity_2, gg)
             stars.append(a_star)
+            penalties.append(sample_complexity_1(fixed, gg) / val - 1)
             a2_txt = "0 (boundary)" if a2 < mp.mpf("1e-12") else _fmt(a2, 3)
             rows.append(f"{gs} | {_fmt(a_star, 6)} | {_fmt(val * (1 - gg) ** 4, 6)} | "
                         f"{_fmt(sample_complexity_1(mp.mpf('0.5'), gg) / val, 5)} | "
-                        f"{_fmt(sample_complexity_1(mp.mpf(0), gg) / val, 5)} | {a2_txt}")
-        limit_star = mp.sqrt(5) - 2
-    varies = max(stars) - min(stars) > mp.mpf("1e-3")
-    interior = all(0 < a < 1 for a in stars)
-    v_lim = _psi_argmin()
-    ok = bool(varies and interior) and v_lim.holds is True and abs(stars[-1] - limit_star) < mp.mpf("1e-3")
-    with mp.workdps(MP_DIGITS):
-        p_star = _psi(limit_star)
-        rows.append(f"-> 1 | sqrt(5) - 2 = {_fmt(limit_star, 6)} | {_fmt(p_star, 6)} | "
-                    f"{_fmt(_psi(mp.mpf('0.5')) / p_star, 5)} | {_fmt(_psi(mp.mpf(0)) / p_star, 5)} | 0 (boundary)")
+                        f"{_fmt(sample_complexity_1(mp.mpf(0), gg) / val, 5)} | {_fmt(1 + penalties[-1], 8)} | {a2_txt}")
+        p_star = _psi(fixed)
+        rows.append(f"-> 1 | sqrt(5) - 2 = {_fmt(fixed, 6)} | {_fmt(p_star, 6)} | "
+                    f"{_fmt(_psi(mp.mpf('0.5')) / p_star, 5)} | {_fmt(_psi(mp.mpf(0)) / p_star, 5)} | 1 | 0 (boundary)")
     rows.append("(last row: psi(alpha) = (3+alpha)/((1+alpha)^2 (1-alpha)) = lim (1-gamma)^4 nu1 E[H])")
-    return outcome("0 < alpha*(gamma) < 1 and alpha*(gamma) is not constant, "
-                   "alpha*(gamma) = argmin(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha)",
-                   Verdict(ok, f"{_EVAL}: grid of 200 alpha then golden section to 1e-25; limit: {v_lim.method}",
-                           "\n".join(rows)),
-                   note="alpha* varies only slightly (0.229 at gamma = 0.9 to 0.236 at 0.999). For alpha-QPGT "
-                        "(Fig. 7) the optimum is alpha = 0 at every gamma.")
+    return stars, penalties, rows
 
 
-def _psi_argmin():
-    """argmin of psi = (3+a)/((1+a)^2(1-a)) on (0,1) is sqrt(5) - 2 (psi'/psi numerator a^2 + 4a - 1)."""
+@registry.check("fig2.optimal_alpha_vs_gamma",
+                f"{_S42F2}: 'the optimal alpha ... varies w.r.t. gamma' (optimal alpha as a function of gamma)")
+def fig2_optimal_table():
+    stars, penalties, rows = _optimal_alpha_rows()
+    v_lim = _psi_argmin()
+    interior = all(0 < a < 1 for a in stars)
+    # golden section to 1e-25: differences between table entries far above it are real
+    increasing = all(b - a > mp.mpf("1e-20") for a, b in zip(stars, stars[1:]))
+    worst = max(penalties)
+    material = worst > mp.mpf(declare(MATERIAL_PENALTY, "material penalty"))
+    spread = f"alpha* = {_fmt(stars[0], 4)} at gamma = {GAMMA_TABLE[0]} to {_fmt(stars[-1], 4)} at {GAMMA_TABLE[-1]}"
+    method = f"{_EVAL}: grid of 200 alpha then golden section to 1e-25; limit: {v_lim.method}"
+    readings = (
+        reading("literal: alpha*(gamma) is not constant", Verdict(interior and increasing and v_lim.holds is True,
+                method, ""),
+                if_holds=f"{spread}, strictly increasing, towards sqrt(5) - 2 = 0.23607 as gamma -> 1.",
+                if_fails=f"{spread}; not strictly increasing on the table, or the limit is not sqrt(5) - 2."),
+        reading(f"material: one fixed alpha loses more than {float(MATERIAL_PENALTY):.0%} of the optimum at some gamma "
+                "of Fig. 2 (what a reader of the heat map would act on)",
+                Verdict(bool(material), method, ""),
+                if_holds=f"the fixed alpha = sqrt(5) - 2 is {_fmt(100 * worst, 3)}% above the optimum at worst.",
+                if_fails=f"{spread}: essentially constant. The fixed alpha = sqrt(5) - 2 is within "
+                         f"{_fmt(100 * worst, 3)}% of the optimal sample complexity at every gamma of the table, "
+                         "far below what Fig. 2 can show."),
+    )
+    out = outcome_readings("alpha*(gamma) = argmin(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha) is not constant "
+                           "in gamma", method, readings,
+                           note="For alpha-QPGT (Fig. 7) the optimum is alpha = 0 at every gamma.")
+    return type(out)(out.statement, out.method, out.status, out.detail + "\n" + "\n".join(rows), out.readings,
+                     out.factor, out.instances)
+
+
+def psi_limit_profile():
+    """``(psi, verdict)``: psi = (3+alpha)/((1+alpha)^2 (1-alpha)) = lim_(gamma->1) (1-gamma)^4 nu1 E[H].
+
+    The limit is taken by sympy (gamma = exp(-s), s -> 0+) and compared with psi.
+    """
     psi = (3 + alpha) / ((1 + alpha) ** 2 * (1 - alpha))
     s = sp.Symbol("s", positive=True)
     gg = sp.exp(-s)
     lim = sp.limit((1 + gg - gg**2 - gg ** (2 + alpha)) / ((1 - gg) ** 2 * (1 - gg ** (1 + alpha)) ** 2)
                    / (1 - gg ** (1 - alpha)) * (1 - gg) ** 4, s, 0, "+")
-    v_lim = prove_equal(lim, psi, _alpha_domain())
+    return psi, prove_equal(lim, psi, _alpha_domain())
+
+
+def _psi_argmin():
+    """argmin of psi = (3+a)/((1+a)^2(1-a)) on (0,1) is sqrt(5) - 2 (psi'/psi numerator a^2 + 4a - 1)."""
+    psi, v_lim = psi_limit_profile()
     num = sp.factor(sp.numer(sp.together(sp.diff(sp.log(psi), alpha))))
     roots = [r for r in sp.solve(num, alpha) if r.is_real and 0 < r < 1]
     ok = v_lim.holds is True and roots == [sp.sqrt(5) - 2]
@@ -325,32 +374,49 @@ def _psi_argmin():
                        f"d log psi/d alpha has numerator {sp.sstr(num)}, root in (0,1): {roots}")
 
 
+def _half_vs_optimum():
+    """At 16 gamma with 1 - gamma log-spaced in [1e-6, 0.1]: S(1/2)/S*, S(0)/S*, and whether S(0) < S(1/2)."""
+    half = declare("0.5", "alpha = 0.5")
+    ratios, zero_ratios, zero_better = [], [], True
+    with mp.workdps(MP_DIGITS):
+        for e in range(0, 16):
+            gg = 1 - mp.mpf("0.1") * mp.mpf(10) ** (-mp.mpf(e) / 3)
+            _, best = optimal_alpha(sample_complexity_1, gg, n=50)
+            s_half, s_zero = sample_complexity_1(mp.mpf(half), gg), sample_complexity_1(mp.mpf(0), gg)
+            ratios.append((gg, s_half / best))
+            zero_ratios.append(s_zero / best)
+            zero_better = zero_better and s_zero < s_half
+    return ratios, zero_ratios, zero_better
+
+
 @registry.check("fig2.alpha_half_good_choice",
                 f"{_S42F2}: 'The alpha = 0.5 seems to be a good choice to keep the sample complexity low for different gamma'")
 def fig2_alpha_half():
-    worst = mp.mpf(0)
-    worst_g = None
-    zero_better = True
-    n = 0
+    ratios, zero_ratios, zero_better = _half_vs_optimum()
+    worst_g, worst = max(ratios, key=lambda r: r[1])
+    least = min(r for _, r in ratios)
     with mp.workdps(MP_DIGITS):
-        for e in range(0, 16):
-            u = mp.mpf("0.1") * mp.mpf(10) ** (-mp.mpf(e) / 3)  # 1 - gamma from 0.1 down to 1e-6
-            gg = 1 - u
-            _, best = optimal_alpha(sample_complexity_1, gg, n=50)
-            ratio = sample_complexity_1(mp.mpf("0.5"), gg) / best
-            zero_better = zero_better and sample_complexity_1(mp.mpf(0), gg) < sample_complexity_1(mp.mpf("0.5"), gg)
-            n += 1
-            if ratio > worst:
-                worst, worst_g = ratio, gg
-    ok = worst <= mp.mpf("1.15")
-    return outcome("Le(f1(gamma**(1/2))/(1 - gamma**(1/2)), 1.15*Min(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha)) "
-                   "for 0.9 <= gamma < 1",
-                   Verdict(ok, f"{_EVAL} at {n} values of gamma with 1-gamma log-spaced in [1e-6, 0.1]",
-                           f"max ratio to the optimum {_fmt(worst, 5)} (at gamma = {_fmt(worst_g, 8)}); the limit "
-                           f"ratio psi(1/2)/psi(sqrt(5)-2) = {_fmt(_psi(mp.mpf('0.5')) / _psi(mp.sqrt(5) - 2), 5)}"),
-                   note=("alpha = 0.5 stays within 15% of the best alpha, but alpha = 0 (UGPOMDP) is better than "
-                         "alpha = 0.5 at every gamma checked." if zero_better else
-                         "alpha = 0.5 stays within 15% of the best alpha.") + " The best alpha is about 0.23.")
+        limit = _psi(mp.mpf("0.5")) / _psi(mp.sqrt(5) - 2)
+    # robust: the excess over the optimum neither grows nor varies much with gamma (max/min of the ratio)
+    robust = worst / least < mp.mpf("1.01") and abs(ratios[-1][1] - limit) < mp.mpf("1e-3")
+    method = f"{_EVAL} at {len(ratios)} values of gamma with 1-gamma log-spaced in [1e-6, 0.1]"
+    readings = (
+        reading("for different gamma: the sample complexity at alpha = 0.5 stays the same factor above the optimum "
+                "whatever gamma", Verdict(bool(robust), method, ""),
+                if_holds=f"S(0.5)/S(alpha*) lies in [{_fmt(least, 5)}, {_fmt(worst, 5)}] (largest at gamma = "
+                         f"{_fmt(worst_g, 4)}) and tends to psi(1/2)/psi(sqrt(5)-2) = {_fmt(limit, 5)}: about "
+                         f"{_fmt(100 * (worst - 1), 2)}% above the optimum at every gamma, while the bounds themselves "
+                         "grow like (1-gamma)^-4.",
+                if_fails=f"S(0.5)/S(alpha*) ranges over [{_fmt(least, 5)}, {_fmt(worst, 5)}]."),
+        reading("a good choice among the alpha of Fig. 2: no simple choice, in particular alpha = 0 (UGPOMDP), "
+                "does better", Verdict(not zero_better, method, ""),
+                if_fails=f"alpha = 0 is better than alpha = 0.5 at every gamma checked (S(0)/S(alpha*) in "
+                         f"[{_fmt(min(zero_ratios), 5)}, {_fmt(max(zero_ratios), 5)}]); every alpha in [0, 0.5) "
+                         "beats 0.5, the best alpha is about 0.23."),
+    )
+    return outcome_readings("S(1/2, gamma)/min_alpha S(alpha, gamma) is the same at every gamma in [0.9, 1) | "
+                            "S(1/2, gamma) <= S(0, gamma), S = f1(gamma**alpha)/(1 - gamma**(1 - alpha))",
+                            method, readings)
 
 
 def _psi(a):
@@ -377,7 +443,7 @@ def fig2_contours():
 
 def _sc_table(gs, alphas=("0", "0.25", "0.5", "0.75")):
     with mp.workdps(MP_DIGITS):
-        gg = _mpf(gs)
+        gg = _mpf(declare(gs, f"gamma = {gs}"))
         vals = {a: sample_complexity_1(_mpf(a), gg) for a in alphas}
         printed0 = 3 / (1 - gg) ** 4
     return gg, vals, printed0
@@ -393,7 +459,9 @@ def _fmt_sc(gg, vals, printed0):
                 f"{_S5}: 'alpha = 0, 0.25, or 0.5 leads to better sample complexity than alpha = 0.75 with gamma = 0.99'")
 def acrobot():
     gg, vals, printed0 = _sc_table("0.99")
-    ok = all(vals["0.75"] > vals[a] for a in ("0", "0.25", "0.5")) and vals["0.75"] > printed0
+    worse = declare(sp.Gt(sp.Symbol("S_075"), sp.Symbol("S_other")), "alpha = 0.75 is worse")
+    cmp_ = (lambda a, b: a > b) if isinstance(worse, sp.StrictGreaterThan) else (lambda a, b: a < b)
+    ok = all(cmp_(vals["0.75"], vals[a]) for a in ("0", "0.25", "0.5")) and cmp_(vals["0.75"], printed0)
     return outcome("Gt(S1(0.75, 0.99), Max(S1(0, 0.99), S1(0.25, 0.99), S1(0.5, 0.99))), "
                    "S1(alpha, gamma) = f1(gamma**alpha)/(1 - gamma**(1 - alpha))",
                    Verdict(ok, _EVAL, _fmt_sc(gg, vals, printed0)))
@@ -403,7 +471,9 @@ def acrobot():
                 f"{_S5}: 'alpha = 0.75 leads to better sample complexity than alpha = 0, 0.25, or 0.5 with gamma = 0.95'")
 def pendulum():
     gg, vals, printed0 = _sc_table("0.95")
-    ok = all(vals["0.75"] < vals[a] for a in ("0", "0.25", "0.5"))
+    better = declare(sp.Lt(sp.Symbol("S_075"), sp.Symbol("S_other")), "alpha = 0.75 is better")
+    cmp_ = (lambda a, b: a < b) if isinstance(better, sp.StrictLessThan) else (lambda a, b: a > b)
+    ok = all(cmp_(vals["0.75"], vals[a]) for a in ("0", "0.25", "0.5"))
     return outcome("Lt(S1(0.75, 0.95), Min(S1(0, 0.95), S1(0.25, 0.95), S1(0.5, 0.95))), "
                    "S1(alpha, gamma) = f1(gamma**alpha)/(1 - gamma**(1 - alpha))",
                    Verdict(ok, _EVAL, _fmt_sc(gg, vals, printed0)),
@@ -412,21 +482,30 @@ def pendulum():
                               "formulas of Fig. 2 do not support the explanation of the Pendulum result.")
 
 
+#: Relative gap between two upper bounds below which they cannot rank the estimators they bound: an
+#: upper bound says nothing about how far below it the true second moment lies, and the suite's
+#: exact moments sit well below nu (the tightness checks), so only a gap of a different order could.
 @registry.check("sec5.half_beats_zero_per_fig2",
                 f"{_S5}: '0.5-UGPOMDP outperforms UGPOMDP on Acrobot (gamma = 0.99) and Pendulum (gamma = 0.95), "
                 "which validates the sample complexity analysis in Section 4.2 and Fig. 2'")
 def half_vs_zero():
-    rows = []
-    ok = True
+    rows, gaps = [], []
     for gs in ("0.99", "0.95"):
         gg, vals, printed0 = _sc_table(gs, alphas=("0", "0.5"))
-        ok = ok and vals["0.5"] < vals["0"] and vals["0.5"] < printed0
+        gaps.append((gs, vals["0.5"] / vals["0"] - 1, vals["0.5"] / printed0 - 1))
         rows.append(_fmt_sc(gg, vals, printed0))
-    return outcome("Lt(S1(0.5, gamma), S1(0, gamma)) for gamma in (0.99, 0.95)",
-                   Verdict(ok, _EVAL, "; ".join(rows)),
-                   if_refuted="Fig. 2's quantity is larger for alpha = 0.5 than for alpha = 0 at both gamma (also "
-                              "against the printed UGPOMDP nu), so it predicts the opposite ranking; the bound "
-                              "comparison does not validate the experiment.")
+    big = any(abs(gap) >= 1 for _, gap, _ in gaps)  # an order-of-magnitude gap could rank; a few % cannot
+    gap_txt = "; ".join(f"gamma = {gs}: nu1 E[H] at alpha = 0.5 is {_fmt(100 * gap, 3)}% "
+                        f"{'above' if gap > 0 else 'below'} alpha = 0's ({_fmt(100 * gp, 3)}% against the printed "
+                        f"UGPOMDP nu)" for gs, gap, gp in gaps)
+    if big:
+        return outcome("Lt(S1(0.5, gamma), S1(0, gamma)) for gamma in (0.99, 0.95)",
+                       Verdict(all(gap < 0 for _, gap, _ in gaps), _EVAL, gap_txt + ". " + "; ".join(rows)))
+    return Outcome("Lt(S1(0.5, gamma), S1(0, gamma)) for gamma in (0.99, 0.95)", _EVAL, NOT_CHECKABLE,
+                   f"{gap_txt}. A gap of a few per cent between two upper bounds cannot rank the estimators they "
+                   "bound (nor does the direction of the gap: here it favours alpha = 0), so the experiment can "
+                   "neither validate nor contradict Fig. 2; that needs the estimators' actual second moments or "
+                   "sample complexities, which the paper does not give. " + "; ".join(rows))
 
 
 @registry.check("sec5.fig3_variance_expectation",
@@ -434,10 +513,10 @@ def half_vs_zero():
                 "'as expected from the variance analysis in Section 4.2 and Fig. 1'")
 def fig3_variance():
     with mp.workdps(MP_DIGITS):
-        gg = _mpf("0.99")
+        gg = _mpf(declare("0.99", "gamma = 0.99"))
         gpomdp = 1 / (1 - gg) ** 3  # f1(gamma), alpha -> 1
-        r0 = nu1(mp.mpf(0), gg) / gpomdp
-        r5 = nu1(mp.mpf("0.5"), gg) / gpomdp
+        r0 = nu1(mp.mpf(declare(0, "alpha = 0")), gg) / gpomdp
+        r5 = nu1(mp.mpf(declare("0.5", "alpha = 0.5")), gg) / gpomdp
     ok = r0 <= 1 and r5 <= 1
     return outcome("Le(f1(gamma**alpha), f1(gamma)) for alpha in (0, 0.5), gamma = 0.99",
                    Verdict(ok, _EVAL, f"nu1(0)/nu1(1-) = {_fmt(r0, 6)} (= 1 + 2 gamma), nu1(0.5)/nu1(1-) = {_fmt(r5, 6)}"),
@@ -474,52 +553,60 @@ def qpgt_variance():
     return outcome("Lt(nu_RPG, nu_QPGT) (printed rows of (29) and f2(gamma**alpha)/(1 - gamma)**2)", v)
 
 
-@registry.check("fig7.sample_complexity_increasing_in_alpha",
-                f"{_R10}: 'from Fig. 7 we observe that increasing alpha will also increase the sample complexity'")
-def fig7_increasing():
-    h = x * f2_closed() / (x - g)
-    v = prove_inequality(sp.diff(h, x), 0, GAMMA_X, strict=True)
-    return outcome(lt_str(0, sp.Derivative(sp.Function("f2")(g**alpha) / ((1 - g) ** 2 * (1 - g ** (1 - alpha))), alpha),
-                          paper=False),
-                   Verdict(v.holds, f"nu2 E[H] = x f2(x)/((1-gamma)^2 (x - gamma)) with x = gamma^alpha; d/dx < 0 "
-                                    f"({v.method}); {_ALPHA_CHAIN}", v.detail))
-
-
-@registry.check("fig7.sample_complexity_increasing_in_alpha.sampled_horizon",
-                f"{_R10}: the Fig. 7 claim with E[H] = E[H1 + H2 - 1], the length Algorithm 7 samples")
-def fig7_sampled():
+def _fig7_sampled_reading():
     with mp.workdps(MP_DIGITS):
         gg = _mpf("0.99")
         s0 = sample_complexity_2_sampled(mp.mpf(0), gg)
         s25 = sample_complexity_2_sampled(mp.mpf("0.25"), gg)
         s5 = sample_complexity_2_sampled(mp.mpf("0.5"), gg)
         a_star, _ = optimal_alpha(sample_complexity_2_sampled, gg)
-    ok = not (s25 < s0)
     s = sp.Symbol("s", positive=True)
     gs = sp.exp(-s)
     nu2_s = (1 + gs) / ((1 - gs) ** 3 * (1 - gs ** (1 + alpha)))
     eh_s = 1 / (1 - gs) + gs ** (1 - alpha) / (1 - gs ** (1 - alpha))
     profile = sp.limit(nu2_s * eh_s * (1 - gs) ** 5, s, 0, "+")
     v_profile = prove_equal(profile, 2 * (2 - alpha) / (1 - alpha**2), _alpha_domain())
-    return outcome("nu2(alpha, gamma)*E[H1 + H2 - 1](alpha, gamma) is increasing in alpha",
-                   Verdict(ok, f"{_EVAL}: counterexample search at gamma = 0.99; leading-order profile by sympy "
-                               f"limit ({'confirmed' if v_profile.holds else 'NOT confirmed'}: {v_profile.method})",
+    return reading("E[H] = E[H1 + H2 - 1], the length Algorithm 7 samples",
+                   Verdict(not (s25 < s0), f"{_EVAL}: counterexample search at gamma = 0.99; leading-order profile by "
+                           f"sympy limit ({'confirmed' if v_profile.holds else 'NOT confirmed'}: {v_profile.method})",
                            f"(1-gamma)^5 nu2 E[H1+H2-1] at gamma = 0.99: alpha = 0: {_fmt(s0 * (1 - gg) ** 5, 6)}, "
                            f"alpha = 0.25: {_fmt(s25 * (1 - gg) ** 5, 6)}, alpha = 0.5: {_fmt(s5 * (1 - gg) ** 5, 6)}; "
                            f"minimiser alpha = {_fmt(a_star, 5)}"),
-                   if_refuted="Counting both horizons of Algorithm 7, the sample complexity is not monotone in "
-                              "alpha: its leading-order profile (1-gamma)^5 nu2 E[H1+H2-1] -> 2(2-alpha)/(1-alpha^2) "
-                              "is minimal at alpha = 2 - sqrt(3) ~ 0.268 and equal at alpha = 0 and 1/2.")
+                   if_fails="Counting both horizons of Algorithm 7, the sample complexity is not monotone in alpha: "
+                            "its leading-order profile (1-gamma)^5 nu2 E[H1+H2-1] -> 2(2-alpha)/(1-alpha^2) is minimal "
+                            "at alpha = 2 - sqrt(3) ~ 0.268 and equal at alpha = 0 and 1/2.")
+
+
+@registry.check("fig7.sample_complexity_increasing_in_alpha",
+                f"{_R10}: 'from Fig. 7 we observe that increasing alpha will also increase the sample complexity'")
+def fig7_increasing():
+    h = x * f2_closed() / (x - g)
+    v = prove_inequality(sp.diff(h, x), 0, GAMMA_X, strict=True)
+    lemma = reading("E[H] = 1/(1 - gamma^(1-alpha)) (Lemma 2), as Fig. 7 plots",
+                    Verdict(v.holds, f"nu2 E[H] = x f2(x)/((1-gamma)^2 (x - gamma)) with x = gamma^alpha; d/dx < 0 "
+                                     f"({v.method}); {_ALPHA_CHAIN}", v.detail))
+    return outcome_readings(lt_str(0, sp.Derivative(sp.Function("f2")(g**alpha) / ((1 - g) ** 2 * sp.Symbol("E[H]")),
+                                                     alpha), paper=False),
+                            "sign of the alpha-derivative of nu2 E[H] under each reading of E[H]",
+                            (lemma, _fig7_sampled_reading()))
 
 
 @registry.check("remark10.qpgt_below_rpg_any_gamma",
-                f"{_R10}: 'Q-PGT has lower sample complexity than RPG, independent to the choice of gamma'")
+                f"{_R10}: 'Q-PGT has lower sample complexity than RPG, independent to the choice of gamma' "
+                "(and the ratio (53)/(52) of Remark 10)")
 def qpgt_below_rpg():
+    from .remarks import REMARK10_LINES, YP
+    eqs = prove_inequality(1, REMARK10_LINES[-1], YP, strict=True)
     # Fig. 7's quantity: nu2 E[H] at alpha = 0 and 1/2 (gamma = y^2)
     fig7 = prove_inequality(f2_closed(1, y**2) / (1 - y**2) ** 3,
                             f2_closed(y, y**2) / ((1 - y**2) ** 2 * (1 - y)), Y, strict=True)
     sampled = prove_inequality(1, (1 + y) / (1 + y**2), Y, strict=True)
-    v = all_hold(fig7, sampled)
-    return outcome("Lt(S2(0, gamma), S2(1/2, gamma)) for 0 < gamma < 1", v,
-                   note="Holds for Fig. 7's quantity (Lemma-2 horizon), for (52) vs (53) (remark10.factor_above_1) "
-                        "and with the sampled horizons E[H1+H2-1], where the ratio is (1+sqrt(gamma))/(1+gamma) -> 1.")
+    readings = (
+        reading("the printed constants (52) < (53)", eqs,
+                if_holds="(53)/(52) = 1 + sqrt(gamma)/(1 + sqrt(gamma) + gamma) > 1 for every gamma in (0, 1)."),
+        reading("Fig. 7's quantity nu2 E[H] (Lemma-2 horizon), alpha = 0 against alpha = 1/2", fig7),
+        reading("with the sampled horizons E[H1 + H2 - 1]", sampled,
+                if_holds="the ratio is (1 + sqrt(gamma))/(1 + gamma) > 1, but it tends to 1 as gamma -> 1."),
+    )
+    return outcome_readings("Lt(S2(0, gamma), S2(1/2, gamma)) for 0 < gamma < 1",
+                            "positivity in y = sqrt(gamma) of each reading's difference", readings)

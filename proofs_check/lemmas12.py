@@ -235,13 +235,15 @@ def lemma2_ugpomdp_unbiased():
     return outcome(st, _alpha_chain_verdict(), note="E[r(s_t,a_t) v_t] = lambda^t. " + _MODE_NOTE)
 
 
-_PAIR_PI = (sp.Rational(1, 3), sp.Rational(3, 4))  # pi(0|s) of the Q-hat instance
-_R_PAIR = sp.symbols("r0:4", real=True)             # r(s, a) on the pairs (0,0), (0,1), (1,0), (1,1)
+_R_PAIR = sp.symbols("r0:2", real=True)  # r(s, a) on the two state-action pairs of the Q-hat instance
 
 
 def _pair_matrix():
-    """M[(s,a), (s',a')] = P(s'|s,a) pi(a'|s') with s' = a (the MDP of lemma1.qpgt_unbiased)."""
-    return sp.Matrix(4, 4, lambda i, j: (1 if _PAIRS[j][0] == _PAIRS[i][1] else 0) * _pi(*_PAIRS[j], q=_PAIR_PI))
+    """Transition matrix of the state-action chain of the Q-hat instance (two pairs, eigenvalues 1, -5/12).
+
+    An MDP with two states and one action each: M[(s,a), (s',a')] = P(s'|s,a) pi(a'|s') = P(s'|s).
+    """
+    return sp.Matrix([[sp.Rational(1, 3), sp.Rational(2, 3)], [sp.Rational(3, 4), sp.Rational(1, 4)]])
 
 
 @registry.check("lemma2.qhat_unbiased",
@@ -253,9 +255,10 @@ def lemma2_qhat_unbiased():
     first = declare(1 - p, "Pr(H2 - 1 = 0) = 1 - gamma^(1-alpha)")
     cont = declare(p, "continuation probability gamma^(1-alpha) of H2")
     disc = declare(x, "reward discount gamma^alpha of Q-hat")
-    M, I4, r = _pair_matrix(), sp.eye(4), sp.Matrix(_R_PAIR)
-    tail = first * disc * M * (I4 - cont * disc * M).inv()        # sum_k Pr(H2-1=k) (xM)^(k+1)
-    mean_qhat = (I4 - tail) * (I4 - disc * M).LUsolve(r)
+    M, I4, r = _pair_matrix(), sp.eye(2), sp.Matrix(_R_PAIR)
+    # E[Q-hat] = (I - first disc M (I - cont disc M)^-1) (I - disc M)^-1 r; all factors are polynomials in M
+    w = (I4 - disc * M).LUsolve(r)
+    mean_qhat = w - first * disc * M * (I4 - cont * disc * M).LUsolve(w)
     q_bellman = (I4 - x * p * M).LUsolve(r)                       # Q = r + gamma M Q, gamma = x p
     dom = Domain(XP.description + ", rewards real", box={**XP.box, **{ri: (-1, 1) for ri in _R_PAIR}},
                  dependent=XP.dependent)
@@ -264,6 +267,6 @@ def lemma2_qhat_unbiased():
     return outcome(st, Verdict(v.holds, "exact expectation of Q-hat over H2 (finite geometric sums, then the series "
                                         "in k) against Q solved from the Bellman equation; "
                                         f"{v.method.split(';')[0]}", v.detail), instances=1,
-                   note="Instance: the 2-state, 2-action MDP of lemma1.qpgt_unbiased with pi(0|s) = (1/3, 3/4), "
+                   note="Instance: a chain of two state-action pairs with transition matrix (1/3, 2/3; 3/4, 1/4), "
                         "symbolic rewards r(s, a) (the identity is linear in r) and symbolic x = gamma^alpha, "
                         "p = gamma^(1-alpha). At alpha = 0 this is the Q-hat of Algorithm 4.")

@@ -16,13 +16,14 @@ import sympy as sp
 from .corollary3 import EQ52, EQ53, NU_PRINTED, expected_horizons
 from .notation import G2, Y, eq_str, f2_closed, gamma, r_max, y
 from .primitives import Domain, all_hold, prove_equal, prove_inequality, prove_limit
-from .registry import Registry, outcome
+from .registry import Registry, outcome, outcome_readings, reading
+from .sites import declare
 
-__all__ = ["registry", "REMARK9_LINES", "REMARK10_LINES", "NU_ZHANG"]
+__all__ = ["registry", "REMARK9_LINES", "REMARK10_LINES", "NU_ZHANG", "YP"]
 
 registry = Registry()
 g = gamma
-_YP = Domain(Y.description, box=Y.box, to_positive=Y.to_positive, dependent=Y.dependent,
+YP = _YP = Domain(Y.description, box=Y.box, to_positive=Y.to_positive, dependent=Y.dependent,
              positive_parameters=(G2, r_max))
 
 #: nu of [61, Theorem 3.4] as quoted in Remark 9.
@@ -62,27 +63,28 @@ _register_chain("remark9", REMARK9_LINES, _R9)
 
 @registry.check("remark9.limit", f"{_R9}: the factor tends to 3 as gamma -> 1 (also Section 4.2, 'three times tighter')")
 def remark9_limit():
-    return outcome(eq_str(sp.Limit(REMARK9_LINES[-1], g, 1), 3),
-                   prove_limit(REMARK9_LINES[-1], y, 1, 3, _YP, rational=True))
-
-
-@registry.check("remark9.factor_with_unrelaxed_nu",
-                f"{_R9} with nu = G^2 r_max^2 f2(sqrt(gamma))/(1-gamma)^2 (Part V before 1+gamma <= 2)")
-def remark9_unrelaxed():
+    target = declare(3, "limit 3")
     nu_exact = G2 * r_max**2 * f2_closed(y, y**2) / (1 - y**2) ** 2
-    factor = NU_ZHANG / nu_exact
     closed = (1 + y) * (1 + y + y**2) / (1 + y**2)
-    v = all_hold(prove_equal(factor, closed, _YP), prove_limit(closed, y, 1, 3, _YP, rational=True))
-    return outcome(eq_str(factor, closed), v,
-                   note="The improvement over [61] is (1+sqrt(gamma))(1+sqrt(gamma)+gamma)/(1+gamma), larger than "
-                        "printed for gamma < 1, with the same limit 3.")
+    readings = (
+        reading("with the nu of Part V as printed (1 + gamma relaxed to 2)",
+                prove_limit(REMARK9_LINES[-1], y, 1, target, _YP, rational=True)),
+        reading("with nu = G^2 r_max^2 f2(sqrt(gamma))/(1-gamma)^2 before the relaxation",
+                all_hold(prove_equal(NU_ZHANG / nu_exact, closed, _YP),
+                         prove_limit(closed, y, 1, target, _YP, rational=True)),
+                if_holds="The factor is then (1+sqrt(gamma))(1+sqrt(gamma)+gamma)/(1+gamma), larger than printed "
+                         "for gamma < 1, with the same limit 3."),
+    )
+    return outcome_readings(eq_str(sp.Limit(REMARK9_LINES[-1], g, 1), 3), "sympy limits (rational in y = sqrt(gamma))",
+                            readings)
 
 
 @registry.check("remark9.order_improvement_over_61",
                 "Section 4.2 (end): 'our RPG sample complexity result is better in terms of the order of "
                 "1/(1-gamma) thanks to the tighter bound of nu' (compared to [61])")
 def remark9_order():
-    v = prove_limit(REMARK9_LINES[-1], y, 1, sp.oo, _YP)
+    nu_61 = declare(NU_ZHANG, "nu of [61, Theorem 3.4]")
+    v = prove_limit(nu_61 / NU_PRINTED["rpg"], y, 1, sp.oo, _YP)
     return outcome(eq_str(sp.Limit(sp.Symbol("nu_61") / sp.Symbol("nu_RPG"), g, 1), sp.oo, paper=False), v,
                    if_refuted="The ratio of the two nu tends to 3 (Remark 9): both are Theta((1-gamma)^-4) "
                               "(nu_[61] ~ 4 G^2 r_max^2/(1-gamma)^4, nu ~ (4/3) G^2 r_max^2/(1-gamma)^4), so the tighter "
@@ -96,29 +98,19 @@ _register_chain("remark10", REMARK10_LINES, _R10)
 
 @registry.check("remark10.limit", f"{_R10}: the factor tends to 4/3 as gamma -> 1")
 def remark10_limit():
-    return outcome(eq_str(sp.Limit(REMARK10_LINES[-1], g, 1), sp.Rational(4, 3)),
-                   prove_limit(REMARK10_LINES[-1], y, 1, sp.Rational(4, 3), _YP, rational=True))
-
-
-@registry.check("remark10.factor_above_1", f"{_R10}: RPG's sample complexity exceeds Q-PGT's for every gamma in (0, 1)")
-def remark10_above_1():
-    return outcome(f"Lt(1, {sp.sstr(REMARK10_LINES[-1].subs(y, sp.sqrt(g)))})",
-                   prove_inequality(1, REMARK10_LINES[-1], _YP, strict=True))
-
-
-@registry.check("remark10.limit_sampled_horizon",
-                f"{_R10} with E[H] = E[H1 + H2 - 1], the state-action pairs Algorithms 4 and 7 visit")
-def remark10_sampled():
+    target = declare(sp.Rational(4, 3), "limit 4/3")
     eh = expected_horizons()
     ratio = (NU_PRINTED["rpg"] * eh["rpg"]["sampled"]) / (NU_PRINTED["qpgt"].subs(g, y**2) * eh["qpgt"]["sampled"].subs(g, y**2))
     closed = (1 + y) / (1 + y**2)
     v_closed = prove_equal(ratio, closed, _YP)
-    v_lim = prove_limit(closed, y, 1, sp.Rational(4, 3), _YP, rational=True)
-    v_above = prove_inequality(1, closed, _YP, strict=True)
-    v = all_hold(v_closed, v_lim)
-    return outcome(eq_str(sp.Limit(sp.Symbol("ratio_sampled"), g, 1), sp.Rational(4, 3), paper=False), v,
-                   if_refuted=f"With the true expected lengths the RPG/Q-PGT ratio is (1+sqrt(gamma))/(1+gamma) "
-                              f"({v_closed.method}), which is > 1 for every gamma in (0, 1) "
-                              f"({'verified' if v_above.holds else 'not verified'}) but tends to 1, not 4/3: "
-                              "Q-PGT keeps its advantage, and the advantage vanishes as gamma -> 1. The 4/3 of "
-                              "Remark 10 rests on (52), (53), which count only the H2 horizon.")
+    readings = (
+        reading("the ratio (53)/(52) as printed (E[H] of the H2 horizon)",
+                prove_limit(REMARK10_LINES[-1], y, 1, target, _YP, rational=True)),
+        reading("with E[H] = E[H1 + H2 - 1], the state-action pairs Algorithms 4 and 7 visit",
+                all_hold(v_closed, prove_limit(closed, y, 1, target, _YP, rational=True)),
+                if_fails=f"With the true expected lengths the RPG/Q-PGT ratio is (1+sqrt(gamma))/(1+gamma) "
+                         f"({v_closed.method}), > 1 for every gamma in (0, 1) but tending to 1, not 4/3: Q-PGT keeps "
+                         "its advantage, and the advantage vanishes as gamma -> 1."),
+    )
+    return outcome_readings(eq_str(sp.Limit(REMARK10_LINES[-1], g, 1), sp.Rational(4, 3)),
+                            "sympy limits (rational in y = sqrt(gamma))", readings)
