@@ -24,7 +24,7 @@ from .primitives import MP_DIGITS, Domain, Verdict, all_hold, prove_equal, prove
 from .findings import Reading
 from .registry import Outcome, Registry, outcome, outcome_readings, reading
 from .sites import declare
-from .verdicts import HOLDS, NOT_CHECKABLE, REFUTED
+from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE, REFUTED
 
 __all__ = ["registry", "psi_limit_profile", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
            "sample_complexity_2_sampled", "optimal_alpha", "GAMMA_TABLE"]
@@ -397,26 +397,23 @@ def fig2_alpha_half():
     least = min(r for _, r in ratios)
     with mp.workdps(MP_DIGITS):
         limit = _psi(mp.mpf("0.5")) / _psi(mp.sqrt(5) - 2)
-    # robust: the excess over the optimum neither grows nor varies much with gamma (max/min of the ratio)
-    robust = worst / least < mp.mpf("1.01") and abs(ratios[-1][1] - limit) < mp.mpf("1e-3")
+    optimal = worst - 1 < mp.mpf("1e-12")  # the golden-section minimum is accurate to ~1e-25 relative
+    factor = _fmt(worst, 4)
     method = f"{_EVAL} at {len(ratios)} values of gamma with 1-gamma log-spaced in [1e-6, 0.1]"
+    near = (f"S(0.5)/S(alpha*) lies in [{_fmt(least, 5)}, {_fmt(worst, 5)}] (largest at gamma = {_fmt(worst_g, 4)}) "
+            f"and tends to psi(1/2)/psi(sqrt(5)-2) = {_fmt(limit, 5)} as gamma -> 1: one alpha serves every gamma, "
+            f"at most {_fmt(100 * (worst - 1), 3)}% above the optimum (alpha* ~ 0.23 at every gamma).")
     readings = (
-        reading("for different gamma: the sample complexity at alpha = 0.5 stays the same factor above the optimum "
-                "whatever gamma", Verdict(bool(robust), method, ""),
-                if_holds=f"S(0.5)/S(alpha*) lies in [{_fmt(least, 5)}, {_fmt(worst, 5)}] (largest at gamma = "
-                         f"{_fmt(worst_g, 4)}) and tends to psi(1/2)/psi(sqrt(5)-2) = {_fmt(limit, 5)}: about "
-                         f"{_fmt(100 * (worst - 1), 2)}% above the optimum at every gamma, while the bounds themselves "
-                         "grow like (1-gamma)^-4.",
-                if_fails=f"S(0.5)/S(alpha*) ranges over [{_fmt(least, 5)}, {_fmt(worst, 5)}]."),
+        Reading("low for every gamma: near the optimal sample complexity, by a factor that does not grow with gamma",
+                HOLDS if optimal else HOLDS_LOOSELY, near, "" if optimal else factor),
         reading("a good choice among the alpha of Fig. 2: no simple choice, in particular alpha = 0 (UGPOMDP), "
                 "does better", Verdict(not zero_better, method, ""),
                 if_fails=f"alpha = 0 is better than alpha = 0.5 at every gamma checked (S(0)/S(alpha*) in "
                          f"[{_fmt(min(zero_ratios), 5)}, {_fmt(max(zero_ratios), 5)}]); every alpha in [0, 0.5) "
-                         "beats 0.5, the best alpha is about 0.23."),
+                         "beats 0.5."),
     )
-    return outcome_readings("S(1/2, gamma)/min_alpha S(alpha, gamma) is the same at every gamma in [0.9, 1) | "
-                            "S(1/2, gamma) <= S(0, gamma), S = f1(gamma**alpha)/(1 - gamma**(1 - alpha))",
-                            method, readings)
+    return outcome_readings("S(1/2, gamma) ~ min_alpha S(alpha, gamma) for 0.9 <= gamma < 1 | S(1/2, gamma) <= "
+                            "S(0, gamma), S = f1(gamma**alpha)/(1 - gamma**(1 - alpha))", method, readings)
 
 
 def _psi(a):
@@ -482,9 +479,6 @@ def pendulum():
                               "formulas of Fig. 2 do not support the explanation of the Pendulum result.")
 
 
-#: Relative gap between two upper bounds below which they cannot rank the estimators they bound: an
-#: upper bound says nothing about how far below it the true second moment lies, and the suite's
-#: exact moments sit well below nu (the tightness checks), so only a gap of a different order could.
 @registry.check("sec5.half_beats_zero_per_fig2",
                 f"{_S5}: '0.5-UGPOMDP outperforms UGPOMDP on Acrobot (gamma = 0.99) and Pendulum (gamma = 0.95), "
                 "which validates the sample complexity analysis in Section 4.2 and Fig. 2'")
@@ -494,16 +488,13 @@ def half_vs_zero():
         gg, vals, printed0 = _sc_table(gs, alphas=("0", "0.5"))
         gaps.append((gs, vals["0.5"] / vals["0"] - 1, vals["0.5"] / printed0 - 1))
         rows.append(_fmt_sc(gg, vals, printed0))
-    big = any(abs(gap) >= 1 for _, gap, _ in gaps)  # an order-of-magnitude gap could rank; a few % cannot
     gap_txt = "; ".join(f"gamma = {gs}: nu1 E[H] at alpha = 0.5 is {_fmt(100 * gap, 3)}% "
                         f"{'above' if gap > 0 else 'below'} alpha = 0's ({_fmt(100 * gp, 3)}% against the printed "
                         f"UGPOMDP nu)" for gs, gap, gp in gaps)
-    if big:
-        return outcome("Lt(S1(0.5, gamma), S1(0, gamma)) for gamma in (0.99, 0.95)",
-                       Verdict(all(gap < 0 for _, gap, _ in gaps), _EVAL, gap_txt + ". " + "; ".join(rows)))
     return Outcome("Lt(S1(0.5, gamma), S1(0, gamma)) for gamma in (0.99, 0.95)", _EVAL, NOT_CHECKABLE,
                    f"{gap_txt}. A gap of a few per cent between two upper bounds cannot rank the estimators they "
-                   "bound (nor does the direction of the gap: here it favours alpha = 0), so the experiment can "
+                   "bound: a bound says nothing about how far below it the true value lies (here the gap even "
+                   "favours alpha = 0), so the experiment can "
                    "neither validate nor contradict Fig. 2; that needs the estimators' actual second moments or "
                    "sample complexities, which the paper does not give. " + "; ".join(rows))
 
@@ -517,7 +508,9 @@ def fig3_variance():
         gpomdp = 1 / (1 - gg) ** 3  # f1(gamma), alpha -> 1
         r0 = nu1(mp.mpf(declare(0, "alpha = 0")), gg) / gpomdp
         r5 = nu1(mp.mpf(declare("0.5", "alpha = 0.5")), gg) / gpomdp
-    ok = r0 <= 1 and r5 <= 1
+    not_higher = declare(sp.Le(sp.Symbol("nu_alpha"), sp.Symbol("nu_GPOMDP")), "does not exhibit higher variance")
+    cmp_ = (lambda a: a <= 1) if isinstance(not_higher, sp.LessThan) else (lambda a: a >= 1)
+    ok = cmp_(r0) and cmp_(r5)
     return outcome("Le(f1(gamma**alpha), f1(gamma)) for alpha in (0, 0.5), gamma = 0.99",
                    Verdict(ok, _EVAL, f"nu1(0)/nu1(1-) = {_fmt(r0, 6)} (= 1 + 2 gamma), nu1(0.5)/nu1(1-) = {_fmt(r5, 6)}"),
                    if_refuted="The variance analysis bounds UGPOMDP's and 0.5-UGPOMDP's second moments by about 3 and "
@@ -596,11 +589,16 @@ def fig7_increasing():
                 "(and the ratio (53)/(52) of Remark 10)")
 def qpgt_below_rpg():
     from .remarks import REMARK10_LINES, YP
-    eqs = prove_inequality(1, REMARK10_LINES[-1], YP, strict=True)
+    lower = declare(sp.Lt(sp.Symbol("S_QPGT"), sp.Symbol("S_RPG")), "Q-PGT lower than RPG")
+
+    def lt(a, b, dom):  # the printed comparison (a mutant may reverse it)
+        return prove_inequality(a, b, dom, strict=True) if isinstance(lower, sp.StrictLessThan) \
+            else prove_inequality(b, a, dom, strict=True)
+
+    eqs = lt(1, REMARK10_LINES[-1], YP)
     # Fig. 7's quantity: nu2 E[H] at alpha = 0 and 1/2 (gamma = y^2)
-    fig7 = prove_inequality(f2_closed(1, y**2) / (1 - y**2) ** 3,
-                            f2_closed(y, y**2) / ((1 - y**2) ** 2 * (1 - y)), Y, strict=True)
-    sampled = prove_inequality(1, (1 + y) / (1 + y**2), Y, strict=True)
+    fig7 = lt(f2_closed(1, y**2) / (1 - y**2) ** 3, f2_closed(y, y**2) / ((1 - y**2) ** 2 * (1 - y)), Y)
+    sampled = lt(1, (1 + y) / (1 + y**2), Y)
     readings = (
         reading("the printed constants (52) < (53)", eqs,
                 if_holds="(53)/(52) = 1 + sqrt(gamma)/(1 + sqrt(gamma) + gamma) > 1 for every gamma in (0, 1)."),

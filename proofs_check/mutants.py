@@ -13,7 +13,7 @@ would:
 * ``off by one``: a finite summation bound :math:`K \to K+1`;
 * ``relation``: "=" read as "<=" or ">=", "<=" as ">=" (the printed relation), and :math:`<`,
   :math:`>` exchanged in a printed comparison;
-* for a printed number :math:`v`: :math:`1-v` for :math:`0<v<1`, else :math:`v+1`.
+* for a printed number :math:`v`: :math:`1-v` and :math:`v/2` for :math:`0<v<1`, else :math:`v\pm1`.
 
 :func:`run_mutants` re-runs each check once per mutant.  A mutant is *killed* when the verdict
 differs from the unmutated one and is a decided verdict (a mutant that makes the check raise or
@@ -31,8 +31,9 @@ from .registry import Check, run_check
 from .sites import RELATION, Plan, use_plan
 from .verdicts import NOT_CHECKABLE
 
-__all__ = ["Mutant", "CheckScore", "mutants_of", "mutate_check", "run_mutants", "score_line",
-           "MAX_MUTANTS_PER_CHECK", "MUTANT_TIME_LIMIT"]
+__all__ = ["Mutant", "CheckScore", "mutants_of", "mutate_check", "score_check", "run_mutants", "score_line",
+           "mutants_summary", "mutants_to_json", "format_mutants", "MAX_MUTANTS_PER_CHECK", "MUTANT_TIME_LIMIT",
+           "MUTANTS_SCHEMA"]
 
 #: Mutants tried per check (spread round-robin over its sites); enough to reach every site of
 #: the checks with the most sites (Theorem 8, Part III: six) at least once.
@@ -107,8 +108,8 @@ def _expr_mutants(expr):
             for new in ((node + 1, node - 1) if node > 1 else (node + 1,) if node >= 0 else (node - 1, node + 1)):
                 out["coefficient"].append((f"{node} -> {new}", _replace(expr, path, new)))
         elif node.is_Pow and node.exp.is_Number:
-            out["exponent"].append((f"exponent of {sp.sstr(node)} -> {node.exp + 1}",
-                                    _replace(expr, path, node.base ** (node.exp + 1))))
+            for e in (node.exp + 1, node.exp - 1):
+                out["exponent"].append((f"exponent of {sp.sstr(node)} -> {e}", _replace(expr, path, node.base ** e)))
         elif node.is_Mul:
             parts = [a for a in node.args if not a.is_Number]
             if len(node.args) >= 2 and parts:
@@ -130,11 +131,12 @@ def _expr_mutants(expr):
 
 
 def _number_mutants(value):
-    import mpmath as mp
-    v = mp.mpf(value) if not isinstance(value, (int, float)) else value
+    """``1 - v`` and ``v/2`` for a printed number in (0, 1) (``v/2`` alone at 1/2), else ``v + 1`` (and ``v - 1``)."""
+    v = sp.nsimplify(value) if isinstance(value, float) else sp.sympify(value)
     if 0 < v < 1:
-        return [("value", f"{value} -> 1 - {value}", type(value)(1 - v) if isinstance(value, float) else 1 - v)]
-    return [("value", f"{value} -> {value} + 1", value + 1)]
+        news = [v / 2] if v == sp.Rational(1, 2) else [1 - v, v / 2]
+        return [("value", f"{v} -> {n}", n) for n in news]
+    return [("value", f"{v} -> {n}", n) for n in ((v + 1, v - 1) if v >= 1 else (v + 1,))]
 
 
 _FLIP = {sp.StrictLessThan: sp.StrictGreaterThan, sp.StrictGreaterThan: sp.StrictLessThan,
@@ -162,8 +164,10 @@ def mutants_of(value, slot: str = "value"):
                 out.append((op, f"item {i}: {d}", value[:i] + (new,) + value[i + 1:]))
         return out
     if isinstance(value, str):
-        return [(op, d, str(new)) for op, d, new in _number_mutants(sp.Rational(value))][:1] \
-            if value.replace(".", "", 1).isdigit() else []
+        if not value.replace(".", "", 1).isdigit():
+            return []
+        return [(op, d, str(sp.Float(new, 30)) if not new.is_Integer else str(new))
+                for op, d, new in _number_mutants(sp.Rational(value))]
     if isinstance(value, sp.Rel):
         out = []
         if type(value) in _FLIP:
@@ -234,7 +238,7 @@ def _candidates(sites):
     """
     per_site = []
     for site in sites:
-        groups: dict = {}
+        groups: dict = {(RELATION, m.description): [m] for m in _relation_mutants(site)}
         for slot, value in site.slots:
             try:
                 found = mutants_of(value, slot)
@@ -242,10 +246,10 @@ def _candidates(sites):
                 found = []
             for op, d, v in found:
                 groups.setdefault((slot, op), []).append(Mutant(site.index, site.primitive, slot, op, d, v))
-            if slot == site.slots[0][0]:
-                for m in _relation_mutants(site):
-                    groups.setdefault((RELATION, m.description), []).append(m)
-        per_site.append(_round_robin(list(groups.values())))
+        printed = site.slots[0][0]
+        order = sorted(groups, key=lambda key: 0 if key[0] == printed and key[1] in ("coefficient", "value")
+                       else 1 if key[0] == RELATION else 2 if key[0] == printed else 3)
+        per_site.append(_round_robin([groups[key] for key in order]))
     return _round_robin(per_site)
 
 
@@ -294,6 +298,8 @@ def run_mutants(prefix: str | None = None, *, max_mutants: int = MAX_MUTANTS_PER
     -------
     list of CheckScore
         One per paper-claim check (toolkit-consistency checks are not claims and are skipped).
+        A check whose verdict is ``not_checkable`` decides nothing; it is scored like the others
+        but :func:`mutants_summary` lists it apart (``undecided``), not among the unkilled.
     """
     from .audit import all_checks
 
@@ -308,6 +314,44 @@ def score_line(scores) -> str:
     scores = list(scores)
     killed = sum(s.killed for s in scores)
     tried = sum(s.tried for s in scores)
-    n_killed = sum(1 for s in scores if s.killed)
-    return (f"mutation score: {killed}/{tried} mutants killed; {n_killed}/{len(scores)} paper-claim checks "
-            f"killed by at least one mutant")
+    decided = [s for s in scores if s.status != NOT_CHECKABLE]
+    n_killed = sum(1 for s in decided if s.killed)
+    return (f"mutation score: {killed}/{tried} mutants killed; {n_killed}/{len(decided)} decided paper-claim "
+            f"checks killed by at least one mutant ({len(scores) - len(decided)} not_checkable, nothing to kill)")
+
+
+#: Identifier of the JSON layout written by :func:`mutants_to_json`.
+MUTANTS_SCHEMA = "upg-theory/proofs-mutants/1"
+
+
+def mutants_summary(scores) -> dict:
+    """Totals: mutants killed / tried, checks killed / scored, and the ids no mutant kills."""
+    scores = list(scores)
+    return {"mutants_killed": sum(s.killed for s in scores), "mutants_total": sum(s.tried for s in scores),
+            "checks_killed": sum(1 for s in scores if s.killed), "checks_total": len(scores),
+            "unkilled": [s.id for s in scores if not s.killed and s.status != NOT_CHECKABLE],
+            "undecided": [s.id for s in scores if s.status == NOT_CHECKABLE]}
+
+
+def mutants_to_json(scores) -> str:
+    """JSON ``{"schema", "summary", "checks": [CheckScore.to_dict(), ...]}``."""
+    import json
+
+    scores = list(scores)
+    return json.dumps({"schema": MUTANTS_SCHEMA, "summary": mutants_summary(scores),
+                       "checks": [s.to_dict() for s in scores]}, indent=2, ensure_ascii=False)
+
+
+def format_mutants(scores) -> str:
+    """Plain-text report: the mutation score and the checks no mutant kills (with what was tried)."""
+    scores = list(scores)
+    out = [score_line(scores)]
+    unkilled = [s for s in scores if not s.killed and s.status != NOT_CHECKABLE]
+    if unkilled:
+        out.append("checks no mutant kills (they cannot be shown to fail):")
+        for s in unkilled:
+            out.append(f"  {s.id} ({s.status}; {s.sites} sites, {s.tried} mutants)")
+            out.extend(f"      survived: {d}" for d in s.survivors[:4])
+    else:
+        out.append("every decided paper-claim check is killed by at least one mutant")
+    return "\n".join(out) + "\n"

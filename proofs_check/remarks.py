@@ -15,7 +15,7 @@ import sympy as sp
 
 from .corollary3 import EQ52, EQ53, NU_PRINTED, expected_horizons
 from .notation import G2, Y, eq_str, f2_closed, gamma, r_max, y
-from .primitives import Domain, all_hold, prove_equal, prove_inequality, prove_limit
+from .primitives import Domain, Verdict, all_hold, prove_equal, prove_inequality, prove_limit
 from .registry import Registry, outcome, outcome_readings, reading
 from .sites import declare
 
@@ -83,8 +83,13 @@ def remark9_limit():
                 "Section 4.2 (end): 'our RPG sample complexity result is better in terms of the order of "
                 "1/(1-gamma) thanks to the tighter bound of nu' (compared to [61])")
 def remark9_order():
-    nu_61 = declare(NU_ZHANG, "nu of [61, Theorem 3.4]")
-    v = prove_limit(nu_61 / NU_PRINTED["rpg"], y, 1, sp.oo, _YP)
+    # "better in terms of the order of 1/(1-gamma)": nu_61/nu_RPG grows like (1-gamma)^-gain with gain >= 1,
+    # i.e. (1-gamma)^gain nu_61/nu_RPG has a finite non-zero limit; 1 - gamma ~ 2(1 - sqrt(gamma)) as gamma -> 1
+    gain = declare(1, "gain in the order of 1/(1-gamma)")
+    ratio = NU_ZHANG / NU_PRINTED["rpg"]
+    scaled = sp.limit(sp.cancel(ratio * (1 - y) ** gain), y, 1, "-")
+    v = Verdict(bool(scaled.is_finite and scaled.is_positive), "sympy limit of (1-sqrt(gamma))^gain nu_61/nu_RPG "
+                f"(gain = {gain}) as gamma -> 1-", f"(1-sqrt(gamma))^{gain} nu_61/nu_RPG -> {scaled}")
     return outcome(eq_str(sp.Limit(sp.Symbol("nu_61") / sp.Symbol("nu_RPG"), g, 1), sp.oo, paper=False), v,
                    if_refuted="The ratio of the two nu tends to 3 (Remark 9): both are Theta((1-gamma)^-4) "
                               "(nu_[61] ~ 4 G^2 r_max^2/(1-gamma)^4, nu ~ (4/3) G^2 r_max^2/(1-gamma)^4), so the tighter "

@@ -145,13 +145,27 @@ def _cmd_sample(args) -> int:
 
 
 def _cmd_proofs(args) -> int:
+    from .errors import UserInputError
     from .jsonio import write_text_atomic
     import proofs_check
 
+    if args.mutants and args.markdown:
+        raise UserInputError("--markdown writes the findings table; it cannot be combined with --mutants")
     for opt in (args.json, args.markdown):
         if opt is not None:
+            if Path(opt).is_dir():
+                raise UserInputError(f"output file {opt!r} is a folder")
             _check_output_file(opt)
-    findings = proofs_check.run_all()
+    if args.mutants:
+        from proofs_check.mutants import format_mutants, mutants_summary, mutants_to_json, run_mutants
+
+        scores = run_mutants(prefix=args.prefix)
+        print(format_mutants(scores), end="")
+        if args.json:
+            write_text_atomic(args.json, mutants_to_json(scores))
+        # a paper-claim check that no mutant kills cannot be shown to fail: the audit is not sound there
+        return EXIT_OK if not mutants_summary(scores)["unkilled"] else EXIT_INCONSISTENT
+    findings = proofs_check.run_all(prefix=args.prefix)
     print(proofs_check.format_table(findings))
     if args.json:
         write_text_atomic(args.json, proofs_check.to_json(findings))
@@ -235,8 +249,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_figures)
 
     p = sub.add_parser("proofs", help="symbolic audit of the paper's derivations")
-    p.add_argument("--json", metavar="FILE", help="write the findings as JSON")
+    p.add_argument("--json", metavar="FILE", help="write the findings (with --mutants: the mutation scores) as JSON")
     p.add_argument("--markdown", metavar="FILE", help="write the findings as a Markdown table")
+    p.add_argument("--mutants", action="store_true",
+                   help="mutation testing of the audit: perturb each printed statement and count the checks "
+                        "whose verdict flips (slow; exit 1 if a paper-claim check is killed by no mutant)")
+    p.add_argument("--prefix", metavar="ID", help="only the checks whose finding id starts with ID")
     p.set_defaults(func=_cmd_proofs)
 
     p = sub.add_parser("exact", help="exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy")
