@@ -35,69 +35,71 @@ from proofs_check.registry import Check, outcome, outcome_with_correction, run_c
 # Expected statuses, established independently of the code
 # ------------------------------------------------------------------------------------------
 # Steps that fail as printed but hold after a local correction, with the final result intact.
-CORRECTED = {
+MISPRINT = {
     # (56) prints ||log pi||^2 on the right; the identity needs ||grad log pi||^2 (cross terms vanish
     # because E_a[grad log pi] = 0). By hand on a 1-step example: E(log pi)^2 != E||grad log pi||^2.
-    "lemma6.eq56": "verified_after_correction",
+    "lemma6.eq56": "misprint",
     # (39), 4th line: gamma^(alpha t) r_t gamma^(alpha t/2) v_t = gamma^(3 alpha t/2) r_t v_t, not
     # gamma^(alpha t) r_t v_t; the split must be gamma^(alpha t/2) r_t * gamma^(alpha t/2) v_t.
-    "theorem8.part3.eq39.line4": "verified_after_correction",
+    "theorem8.part3.eq39.line4": "misprint",
     # (39), 7th line: the inner sum over t' (from Lemma 6) is dropped; without it the line is smaller
     # than the line before, e.g. k = 1: x e_0 + (e_0 + e_1) x vs e_0 + x e_1.
-    "theorem8.part3.eq39.line7": "verified_after_correction",
+    "theorem8.part3.eq39.line7": "misprint",
     # (39), last line: by (57), sum_t x^t (t+1) = A_k/(1-x) with A_k the printed bracket, so the
     # product is (1-x^(k+1)) A_k/(1-x)^2; the printed line lacks 1/(1-x)^2 (it is smaller than the
     # line before by (1-x)^2 < 1). The next display carries exactly that factor.
-    "theorem8.part3.eq39.line9": "verified_after_correction",
+    "theorem8.part3.eq39.line9": "misprint",
     # (*), 2nd line: (p^k - gamma^(k+alpha))(1 - x^(k+1))/(1-x) contributes -gamma^(k+alpha)/(1-x)
     # twice (p^k x^(k+1) = gamma^(k+alpha)); printed coefficient -1, correct -2 (3rd line uses -2).
-    "theorem8.part3.star.line2": "verified_after_correction",
-    # Part V: f2(sqrt g)/(1-g)^2 = (1+g)/((1-g)^3 (1 - g sqrt g)); 'nu = 2/(...)' is '<=' (1+g <= 2).
-    "theorem8.part5.nu": "verified_after_correction",
+    "theorem8.part3.star.line2": "misprint",
     # Corollary 3: eps^2 m/(2 L nu) <= m/(L(m-1)) <=> m <= 1 + 2 nu/eps^2, so m <= 2 nu/eps^2 is
     # sufficient, not implied (m = 2 nu/eps^2 + 1/2 satisfies the premise).
-    "corollary3.batch_condition": "verified_after_correction",
+    "corollary3.batch_condition": "misprint",
 }
 
-# Printed claims that are false as stated (the detail of each finding says what still stands).
+# A printed "=" that is a valid "<=" (or a constant relaxed by a factor): the factor printed/exact.
+LOOSELY = {
+    # Part V and the RPG row of (29): f2(sqrt g)/(1-g)^2 = (1+g)/((1-g)^3 (1 - g sqrt g)) vs 2/(...).
+    "theorem8.part5.nu": "holds_loosely",
+    # UGPOMDP row 3/(1-g)^3 vs lim_(alpha->0) f1(g^alpha) = (1+2g)/(1-g)^3.
+    "f1f2.eq29.ugpomdp_row_vs_alpha0_limit": "holds_loosely",
+    # Q-PGT row 2/(1-g)^4 vs lim_(alpha->0) f2(g^alpha)/(1-g)^2 = (1+g)/(1-g)^4.
+    "f1f2.eq29.qpgt_row_vs_alpha0_limit": "holds_loosely",
+}
+
+# Printed claims that are false in their natural reading (the detail says what still stands).
 REFUTED = {
-    # lim_(alpha->0) f1(gamma^alpha) = f1(1) = (1+2g)/(1-g)^3 != 3/(1-g)^3 (the UGPOMDP row of (29)).
-    "f1f2.eq29.continuous_at_alpha0.ugpomdp": "refuted",
-    # f2(1)/(1-g)^2 = (1+g)/(1-g)^4 != 2/(1-g)^4 (the Q-PGT row).
-    "f1f2.eq29.continuous_at_alpha0.qpgt": "refuted",
-    # f2(sqrt g)/(1-g)^2 = (1+g)/(...) != 2/(...) (the RPG row).
-    "f1f2.eq29.consistent_at_alpha_half.rpg": "refuted",
-    # 8 L nu E[H] with nu = 2/(1-g)^4, L = 1/(1-g)^2 and the stated E[H] = 2/(1-g) gives 32, not 16.
-    "corollary3.eq52.text_horizon": "refuted",
-    # ... and with E[H1 + H2 - 1] = (1+g)/(1-g) it gives 16 (1+g).
-    "corollary3.eq52.sampled_horizon": "refuted",
-    # RPG: with the stated E[H] = 2/(1 - sqrt g) the constant is 32, not 16.
-    "corollary3.eq53.text_horizon": "refuted",
-    # ... with E[H1 + H2 - 1] = 1/(1-g) + sqrt g/(1 - sqrt g) it is 16 (1+y+y^2)/(1+y), y = sqrt g.
-    "corollary3.eq53.sampled_horizon": "refuted",
-    # Algorithm 4 visits H1 + H2 - 1 state-action pairs: E = 2/(1-g) - 1, not 2/(1-g).
-    "corollary3.horizon_text.qpgt": "refuted",
-    # Algorithm 7 draws H1 - 1 ~ Geom(1 - g): E[H1] = 1/(1-g), not 1/(1 - sqrt g).
-    "corollary3.horizon_text.rpg": "refuted",
     # nu_[61]/nu_RPG -> 3 (Remark 9): a constant factor, not an order of 1/(1-g).
     "remark9.order_improvement_over_61": "refuted",
-    # With E[H1+H2-1] the RPG/Q-PGT ratio is (1+y)/(1+y^2) -> 1, not 4/3.
-    "remark10.limit_sampled_horizon": "refuted",
     # (1-g)^3 f1(g^alpha) -> (3+alpha)/(1+alpha)^2, which depends on alpha (3 at 0, 1 at 1).
     "sec4_2.alpha_no_impact_as_gamma_to_1": "refuted",
     # f1(1)/f1(g) = (1+2g)(1-g)^3/((1-g)^3) = 1 + 2g -> 3, not 1.
     "sec4_2.ugpomdp_matches_gpomdp": "refuted",
-    # d f1/dx > 0 and d f2/dx > 0 for every g: the variance is minimised as alpha -> 1 for all gamma.
-    "sec4_2.best_alpha_for_nu_depends_on_gamma": "refuted",
     # (1-g)^4 nu1 E[H] at g = 0.95: 2.90, 2.69, 3.02, 4.77 for alpha = 0, .25, .5, .75 (computed by
     # hand from (1+g-g^2-g^(2+a))/((1-g)^2 (1-g^(1+a))^2 (1-g^(1-a)))): alpha = 0.75 is the worst.
     "sec5.pendulum_alpha075_better": "refuted",
-    # same formula: alpha = 0.5 gives 3.09 (g = .99) and 3.02 (g = .95) > alpha = 0 (2.98, 2.90).
-    "sec5.half_beats_zero_per_fig2": "refuted",
     # f1(1)/f1(g) = 1 + 2g = 2.98 at g = 0.99: the bound for UGPOMDP exceeds GPOMDP's.
     "sec5.fig3_variance_expectation": "refuted",
-    # (1-g)^5 nu2 E[H1+H2-1] -> 2(2-a)/(1-a^2): 4 at a = 0, 3.73 at a = 0.25, 4 at a = 0.5.
-    "fig7.sample_complexity_increasing_in_alpha.sampled_horizon": "refuted",
+}
+
+# Claims that need what the paper does not give: 0.5-UGPOMDP vs UGPOMDP upper bounds 4 % apart.
+NOT_CHECKABLE = {"sec5.half_beats_zero_per_fig2": "not_checkable"}
+
+# Claims with several natural readings: headline (the kindest) and the verdict of each reading,
+# in the order the finding lists them (each derived in tests/test_proofs_regrades.py).
+READINGS = {
+    "corollary3.eq52": ("holds", ("holds", "inconsistent", "refuted")),
+    "corollary3.eq53": ("holds", ("holds", "inconsistent", "refuted")),
+    "corollary3.horizon_text.qpgt": ("holds", ("holds", "holds_loosely")),
+    "corollary3.horizon_text.rpg": ("holds_loosely", ("inconsistent", "holds_loosely")),
+    "corollary3.ugpomdp_best_near_1": ("holds", ("holds", "refuted")),
+    "remark9.limit": ("holds", ("holds", "holds")),
+    "remark10.limit": ("holds", ("holds", "refuted")),
+    "sec4_2.best_alpha_for_nu_depends_on_gamma": ("holds", ("refuted", "holds")),
+    "fig2.optimal_alpha_vs_gamma": ("holds", ("holds", "refuted")),
+    "fig2.alpha_half_good_choice": ("holds_loosely", ("holds_loosely", "refuted")),
+    "fig7.sample_complexity_increasing_in_alpha": ("holds", ("holds", "refuted")),
+    "remark10.qpgt_below_rpg_any_gamma": ("holds", ("holds", "holds", "holds")),
 }
 
 VERIFIED = [
@@ -180,26 +182,18 @@ VERIFIED = [
     "f1f2.f2.limit_x_to_gamma",
     "f1f2.f1.positive",
     "f1f2.f2.positive",
-    "f1f2.f1.at_1_is_eq33_before_relaxation",
-    "f1f2.f2.at_1_is_eq37_before_relaxation",
-    "f1f2.eq29.ugpomdp_bounds_alpha0_limit",
-    "f1f2.eq29.qpgt_bounds_alpha0_limit",
     "corollary3.eq20_relaxation",
     "corollary3.eq46",
     "corollary3.eq47",
     "corollary3.eq49",
     "corollary3.stepsize_choice",
     "corollary3.eq50",
-    "corollary3.eq51.lemma_horizon",
-    "corollary3.eq51.text_horizon",
-    "corollary3.eq52.lemma_horizon",
-    "corollary3.eq53.lemma_horizon",
+    "corollary3.eq51",
     "corollary3.horizon_order.rpg",
     "corollary3.eq51.batch_range",
     "corollary3.eq51.stepsize_range",
     "corollary3.eq52.batch_range",
     "corollary3.eq52.stepsize_range",
-    "corollary3.ugpomdp_best_near_1",
     "corollary3.qpgt_below_rpg",
     "remark9.line1",
     "remark9.line2",
@@ -208,31 +202,23 @@ VERIFIED = [
     "remark9.line5",
     "remark9.line6",
     "remark9.line7",
-    "remark9.limit",
-    "remark9.factor_with_unrelaxed_nu",
     "remark10.line1",
     "remark10.line2",
     "remark10.line3",
     "remark10.line4",
     "remark10.line5",
-    "remark10.limit",
-    "remark10.factor_above_1",
     "fig1.nu1_decreasing_in_alpha",
     "fig1.nu1_extremes",
     "fig1.nu1_increasing_in_gamma",
     "fig1.horizontal_contours",
     "sec4_2.qpgt_nu_larger_by_order",
     "fig2.optimal_alpha_interior",
-    "fig2.optimal_alpha_vs_gamma",
-    "fig2.alpha_half_good_choice",
     "fig2.worst_as_alpha_to_1",
     "fig2.horizontal_contours",
     "sec5.acrobot_alpha075_worse",
     "fig6.nu2_decreasing_in_alpha",
     "fig6.nu2_increasing_in_gamma",
     "remark10.qpgt_larger_variance_than_rpg",
-    "fig7.sample_complexity_increasing_in_alpha",
-    "remark10.qpgt_below_rpg_any_gamma",
     "bounds.f1",
     "bounds.f1.extension_at_1",
     "bounds.f2",
@@ -260,7 +246,9 @@ VERIFIED = [
     "bounds.remark10_factor",
 ]
 
-EXPECTED = {**{fid: "verified" for fid in VERIFIED}, **CORRECTED, **REFUTED}
+HOLDS = VERIFIED  # the remaining claims hold as printed
+EXPECTED = {**{fid: "holds" for fid in VERIFIED}, **MISPRINT, **LOOSELY, **REFUTED, **NOT_CHECKABLE,
+            **{fid: head for fid, (head, _) in READINGS.items()}}
 
 
 # ------------------------------------------------------------------------------------------
@@ -281,9 +269,9 @@ def by_id(findings):
 
 
 def test_expected_table_lists_each_id_once():
+    tables = [set(VERIFIED), set(MISPRINT), set(LOOSELY), set(REFUTED), set(NOT_CHECKABLE), set(READINGS)]
     assert len(VERIFIED) == len(set(VERIFIED))
-    assert not (set(VERIFIED) & set(CORRECTED)) and not (set(VERIFIED) & set(REFUTED))
-    assert not (set(CORRECTED) & set(REFUTED))
+    assert sum(map(len, tables)) == len(set().union(*tables))
 
 
 def test_audit_reports_exactly_the_expected_findings(by_id):
@@ -294,6 +282,22 @@ def test_audit_reports_exactly_the_expected_findings(by_id):
 def test_finding_has_established_status(by_id, finding_id):
     f = by_id[finding_id]
     assert f.status == EXPECTED[finding_id], f"{finding_id}: {f.status} ({f.method}; {f.detail})"
+    if finding_id in READINGS:
+        assert tuple(r.status for r in f.readings) == READINGS[finding_id][1], (finding_id, f.readings)
+    else:
+        assert not f.readings, finding_id
+
+
+def test_holds_loosely_reports_its_factor(findings):
+    for f in findings:
+        if f.status == "holds_loosely":
+            assert f.factor and f.factor in f.headline, f.id
+
+
+def test_toolkit_consistency_is_not_counted_as_a_claim_of_the_paper(findings):
+    toolkit = {f.id for f in findings if f.scope == "toolkit"}
+    assert toolkit == {f.id for f in findings if f.id.startswith("bounds.")}
+    assert sum(summary(findings).values()) == len(findings) - len(toolkit)
 
 
 # ------------------------------------------------------------------------------------------
@@ -319,9 +323,9 @@ def test_every_finding_names_source_statement_and_method(findings):
 
 def test_every_failing_step_explains_itself(findings):
     for f in findings:
-        if f.status in ("refuted", "verified_after_correction"):
+        if f.status not in ("holds",):
             assert len(f.detail) > 40, f.id
-        if f.status == "verified_after_correction":
+        if f.status == "misprint":
             assert "Correction:" in f.detail, f.id
 
 
@@ -337,23 +341,33 @@ def test_to_markdown_has_a_row_per_finding(findings):
     md = to_markdown(findings)
     rows = [line for line in md.splitlines() if line.startswith("| `")]
     assert len(rows) == len(findings)
-    for f, row in zip(findings, rows):
+    assert md.count("**Verdicts.**") == 1  # the legend, once
+    ordered = [f for f in findings if f.scope == "paper"] + [f for f in findings if f.scope == "toolkit"]
+    for f, row in zip(ordered, rows):
         assert row.startswith(f"| `{f.id}` |")
         assert row.count(" | ") == 5  # six cells: '|' inside cells is escaped
 
 
-def test_format_table_lists_every_finding_and_the_summary(findings):
+def test_format_table_prints_the_legend_once_and_tallies_the_papers_claims(findings):
     text = format_table(findings)
     for f in findings:
         assert f.id in text
-    assert text.rstrip().splitlines()[-1].startswith(f"{len(findings)} findings:")
+    assert text.count("Verdicts:") == 1 and text.index("Verdicts:") < text.index(findings[0].id)
+    paper = [f for f in findings if f.scope == "paper"]
+    counts = {v: sum(f.status == v for f in paper) for v in STATUSES}
+    tally = f"{len(paper)} claims of the paper: " + ", ".join(f"{n} {v}" for v, n in counts.items())
+    assert tally in text.splitlines()
+    # the toolkit section comes after the paper's tally, with its own count
+    assert text.index(tally) < text.index("Toolkit consistency") < text.index("toolkit checks:")
 
 
 def test_summary_counts_every_finding_once(findings):
     counts = summary(findings)
     assert list(counts) == list(STATUSES)
-    assert sum(counts.values()) == len(findings)
-    assert counts["refuted"] == len(REFUTED) and counts["verified_after_correction"] == len(CORRECTED)
+    paper = [f for f in findings if f.scope == "paper"]
+    assert sum(counts.values()) == len(paper)
+    expected = {v: sum(1 for f in paper if EXPECTED[f.id] == v) for v in STATUSES}
+    assert counts == expected
 
 
 def test_run_all_rejects_a_non_string_prefix():
@@ -410,8 +424,8 @@ def test_negative_control_wrong_limit_and_order_are_refuted():
 def test_correction_outcome_distinguishes_typo_from_error():
     yes = prove_equal(gamma**2, gamma * gamma, GAMMA)
     no = prove_equal(gamma**2, gamma, GAMMA)
-    assert outcome_with_correction("s", yes, no, correction="c", consequence="q").status == "verified"
-    assert outcome_with_correction("s", no, yes, correction="c", consequence="q").status == "verified_after_correction"
+    assert outcome_with_correction("s", yes, no, correction="c", consequence="q").status == "holds"
+    assert outcome_with_correction("s", no, yes, correction="c", consequence="q").status == "misprint"
     assert outcome_with_correction("s", no, no, correction="c", consequence="q").status == "refuted"
 
 
@@ -508,7 +522,7 @@ def test_bounds_agreement_accepts_a_correct_independent_implementation(monkeypat
     result = {f.id: f.status for f in run_all(prefix="bounds.")}
     for name in ("f1", "f1.extension_at_1", "f2", "f2.extension_at_1", "nu.ugpomdp", "nu.qpgt",
                  "nu.alpha_ugpomdp", "nu.alpha_qpgt", "nu.rpg"):
-        assert result[f"bounds.{name}"] == "verified", name
+        assert result[f"bounds.{name}"] == "holds", name
     assert result["bounds.expected_horizon.qpgt.lemma"] == "not_checkable"  # the fake has no such function
 
 
