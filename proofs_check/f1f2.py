@@ -91,7 +91,7 @@ def _row_vs_limit(limit, printed, factor, slack):
                 "eq. (29): the UGPOMDP row against the alpha-UGPOMDP row as alpha -> 0 (eqs. (33), (60))")
 def ugpomdp_row_vs_limit():
     return _row_vs_limit(
-        F1_AT_1, 3 / (1 - g) ** 3, "3/(1+2 gamma)",
+        F1_AT_1, 3 / (1 - g) ** 3, "3/(1+2*gamma)",
         "lim_(alpha->0) f1(gamma^alpha) = f1(1) = (1+2 gamma)/(1-gamma)^3, the value of Part I's series before "
         "(60) drops -2/(1-gamma)^2; the UGPOMDP row prints 3/(1-gamma)^3 (slack 2/(1-gamma)^2, times G^2 r_max^2). "
         "Both rows are valid bounds, the alpha-row's limit is the tighter one; the factor tends to 1 as "

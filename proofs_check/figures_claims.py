@@ -398,7 +398,7 @@ def fig2_alpha_half():
     with mp.workdps(MP_DIGITS):
         limit = _psi(mp.mpf("0.5")) / _psi(mp.sqrt(5) - 2)
     optimal = worst - 1 < mp.mpf("1e-12")  # the golden-section minimum is accurate to ~1e-25 relative
-    factor = _fmt(worst, 4)
+    factor = _fmt(worst, 5)
     method = f"{_EVAL} at {len(ratios)} values of gamma with 1-gamma log-spaced in [1e-6, 0.1]"
     near = (f"S(0.5)/S(alpha*) lies in [{_fmt(least, 5)}, {_fmt(worst, 5)}] (largest at gamma = {_fmt(worst_g, 4)}) "
             f"and tends to psi(1/2)/psi(sqrt(5)-2) = {_fmt(limit, 5)} as gamma -> 1: one alpha serves every gamma, "

@@ -103,7 +103,8 @@ class Finding:
     readings : tuple of Reading
         The natural readings of the claim, each with its verdict (empty: one reading).
     factor : str
-        For ``holds_loosely``: the factor / slack of the relaxation.
+        For ``holds_loosely``: the factor (printed / exact) of the relaxation, a sympy-readable
+        expression in ``gamma`` (or a number).
     instances : int
         Number of instances the verdict rests on when it was decided on instances (a grid, a
         symbolic instance of fixed size) rather than proved; 0 for a proof.
