@@ -25,7 +25,7 @@ STATUSES = VERDICTS
 #: ``scope`` values: a claim of the paper, or the toolkit checked against the audit.
 SCOPES = ("paper", "toolkit")
 #: Status words of earlier ``findings.json`` files and their meaning today.
-LEGACY_STATUS = {"verified": HOLDS, "verified_after_correction": MISPRINT}
+LEGACY_STATUS = {"verified": HOLDS, "verified_after_correction": MISPRINT}  # (a subset of verdicts.LEGACY)
 
 _ID_PATTERN = re.compile(r"^[a-z0-9_]+(\.[a-z0-9_]+)*$")
 _FIELDS = ("id", "source", "statement", "method", "status", "detail", "readings", "factor", "instances",

@@ -105,7 +105,8 @@ def _table_lines(findings, width: int) -> list:
     for f in findings:
         src = f.source if len(f.source) <= w_src else f.source[: w_src - 3] + "..."
         out.append(f"{f.headline:<{w_status}}  {f.id:<{w_id}}  {src}")
-        if f.detail and (f.status != HOLDS or "\n" in f.detail):  # failures, and tables
+        mixed = any(r.status != f.status for r in f.readings)
+        if f.detail and (f.status != HOLDS or mixed or "\n" in f.detail):  # failures, readings, tables
             for para in f.detail.splitlines():
                 out.extend(textwrap.wrap(para, width=width - 4, initial_indent="    ", subsequent_indent="    "))
     return out

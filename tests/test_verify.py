@@ -9,6 +9,7 @@ import pytest
 
 from upg_theory.cli import main
 from upg_theory.verify import INTERRUPT_AFTER_ENV
+from upg_theory.verdicts import VERDICTS
 from upg_theory.verify.suite import ESTIMATOR_CONFIGS
 
 REPORT_FILES = ("REPORT.md", "results.json", "findings.json", "timings.json")
@@ -46,11 +47,11 @@ def test_verify_summary_has_a_verdict_for_every_estimator(quick_run):
     by_id = {row["id"]: row for row in summary}
     for label, _, _ in ESTIMATOR_CONFIGS:
         row = by_id[f"unbiased.{label}"]
-        assert row["verdict"] in ("confirmed", "refuted", "partly", "n/a")
+        assert row["verdict"] in VERDICTS  # the graded vocabulary of upg_theory.verdicts
         assert row["consistent"]
     # the unbiased estimators are unbiased, the truncated ones are not (Lemmas 1-2 vs eqs. 6-8)
     for label in ("ugpomdp", "alpha_ugpomdp_0.5", "qpgt", "alpha_qpgt_0.25", "rpg", "gpomdp"):
-        assert by_id[f"unbiased.{label}"]["verdict"] == "confirmed"
+        assert by_id[f"unbiased.{label}"]["verdict"] == "holds"
 
 
 def test_verify_results_are_identical_for_the_same_seed_and_any_jobs(quick_run, tmp_path):
@@ -119,9 +120,9 @@ def test_verify_runs_on_degenerate_mdps(tmp_path):
     assert main(["verify", "--quick", "--quiet", "--out", str(out), "--mdp",
                  str(tmp_path / "zero.npz"), str(tmp_path / "one.npz")]) == 0
     summary = {r["id"]: r for r in json.loads((out / "results.json").read_text())["summary"]}
-    assert summary["corollary2.eq20"]["verdict"] == "n/a"   # L = 0: eq. (20) is trivial
-    assert summary["unbiased.gpomdp"]["verdict"] == "n/a"   # no gradient, so no bias to see
-    assert summary["unbiased.ugpomdp"]["verdict"] == "confirmed"
+    assert summary["corollary2.eq20"]["verdict"] == "not_checkable"   # L = 0: eq. (20) is trivial
+    assert summary["unbiased.gpomdp"]["verdict"] == "not_checkable"   # no gradient, so no bias to see
+    assert summary["unbiased.ugpomdp"]["verdict"] == "holds"
 
 
 def test_a_failing_case_is_an_internal_error_with_exit_1(tmp_path, monkeypatch, capsys):

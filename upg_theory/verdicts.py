@@ -25,7 +25,7 @@ all import it.
 from __future__ import annotations
 
 __all__ = ["HOLDS", "HOLDS_LOOSELY", "MISPRINT", "INCONSISTENT", "REFUTED", "NOT_CHECKABLE",
-           "TOOLKIT_ERROR", "VERDICTS", "LEGEND", "TOOLKIT_LEGEND", "kindest", "legend_text",
+           "TOOLKIT_ERROR", "VERDICTS", "LEGACY", "LEGEND", "TOOLKIT_LEGEND", "kindest", "legend_text",
            "legend_markdown", "tally", "tally_text"]
 
 HOLDS = "holds"
@@ -39,6 +39,10 @@ TOOLKIT_ERROR = "toolkit_error"
 
 #: The verdicts on the paper's claims, kindest first (the order of every tally).
 VERDICTS = (HOLDS, HOLDS_LOOSELY, MISPRINT, INCONSISTENT, REFUTED, NOT_CHECKABLE)
+
+#: Words of earlier findings files and their meaning in this vocabulary.
+LEGACY = {"verified": HOLDS, "verified_after_correction": MISPRINT, "confirmed": HOLDS, "partly": HOLDS_LOOSELY,
+          "n/a": NOT_CHECKABLE, "corrected": MISPRINT}
 
 #: One line per verdict: what it means.
 LEGEND = {

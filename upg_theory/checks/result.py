@@ -1,7 +1,10 @@
 """The common result type of every check: inputs, numbers, verdict (and optional table rows).
 
 A check compares an exact quantity (linear solves), optionally a Monte Carlo estimate, and a
-bound or claim of the paper.  Its outcome is a :class:`CheckResult`, a frozen dataclass whose
+bound or claim of the paper.  Its verdict is a *measurement* word (:data:`VERDICTS`: holds,
+violated, inconclusive, ...); :func:`claim_verdict` translates it into the graded vocabulary of
+findings about the paper (:mod:`upg_theory.verdicts`: holds, holds_loosely, misprint,
+inconsistent, refuted, not_checkable), which the report and the README print with its legend.  Its outcome is a :class:`CheckResult`, a frozen dataclass whose
 :meth:`CheckResult.to_dict` is JSON-ready (numpy arrays and scalars converted, non-finite floats
 as strings), so results can be written to reports without further processing.
 """
@@ -10,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .. import verdicts as _claims
 from ..jsonio import to_jsonable
 
 __all__ = [
@@ -22,6 +26,8 @@ __all__ = [
     "NOT_APPLICABLE",
     "VERDICTS",
     "PASSING_VERDICTS",
+    "CLAIM_VERDICT",
+    "claim_verdict",
     "CheckResult",
     "combine_verdicts",
     "interval_verdict",
@@ -47,6 +53,32 @@ VERDICTS = (HOLDS, VIOLATED, INCONCLUSIVE, INCONSISTENT, COUNTEREXAMPLE, NO_COUN
             NOT_APPLICABLE)
 #: Verdicts under which the paper's claim survives the check.
 PASSING_VERDICTS = (HOLDS, NO_COUNTEREXAMPLE, NOT_APPLICABLE)
+
+#: Each measurement verdict as a verdict on the paper's claim (``inconsistent`` here means the
+#: toolkit's exact and Monte Carlo answers disagree: a toolkit error, not a statement of the paper).
+CLAIM_VERDICT = {
+    HOLDS: _claims.HOLDS,
+    NO_COUNTEREXAMPLE: _claims.HOLDS,
+    VIOLATED: _claims.REFUTED,
+    COUNTEREXAMPLE: _claims.REFUTED,
+    INCONCLUSIVE: _claims.NOT_CHECKABLE,
+    NOT_APPLICABLE: _claims.NOT_CHECKABLE,
+    INCONSISTENT: _claims.TOOLKIT_ERROR,
+}
+
+
+def claim_verdict(verdict: str) -> str:
+    """The graded verdict on the paper's claim (:data:`CLAIM_VERDICT`) of a measurement verdict.
+
+    Raises
+    ------
+    ValueError
+        If ``verdict`` is not in :data:`VERDICTS`.
+    """
+    if verdict not in CLAIM_VERDICT:
+        raise ValueError(f"verdict must be one of {', '.join(VERDICTS)}; got {verdict!r}")
+    return CLAIM_VERDICT[verdict]
+
 
 # severity order used by combine_verdicts (worst first)
 _SEVERITY = (COUNTEREXAMPLE, VIOLATED, INCONSISTENT, INCONCLUSIVE, HOLDS, NO_COUNTEREXAMPLE,

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ..jsonio import write_text_atomic
+from ..verdicts import LEGACY, legend_markdown
 
 __all__ = ["findings_table", "update_readme", "START", "END"]
 
@@ -27,13 +28,15 @@ def _cell(text: str, limit: int) -> str:
 
 
 def findings_table(doc: dict, limit: int = 220) -> str:
-    """A Markdown table of the summary rows of a ``results.json`` document."""
+    """The legend of the verdicts, then a Markdown table of the summary rows of a ``results.json``."""
     meta = doc["meta"]
     lines = [f"From `upg-theory verify --seed {meta['seed']}{' --quick' if meta['quick'] else ''}` "
              f"(upg-theory {meta['versions'].get('upg-theory')}); the full tables are in the report.", "",
+             legend_markdown(toolkit=True), "",
              "| claim | source | verdict | numbers |", "|---|---|---|---|"]
     for r in doc["summary"]:
-        lines.append(f"| {_cell(r['claim'], 120)} | {_cell(r['source'], 60)} | **{r['verdict']}** | "
+        verdict = LEGACY.get(r["verdict"], r["verdict"])  # results.json of earlier versions
+        lines.append(f"| {_cell(r['claim'], 120)} | {_cell(r['source'], 60)} | **{verdict}** | "
                      f"{_cell(r['numbers'], limit)} |")
     return "\n".join(lines)
 

@@ -1,11 +1,11 @@
 """Turn the case results of ``verify`` into claim verdicts, ``REPORT.md`` and a terminal table.
 
 :func:`summarise` produces one row per claim of the paper: the claim, where the paper makes it,
-the verdict and the numbers behind it. Verdicts: ``confirmed`` (the claim holds on every instance
-checked), ``refuted`` (an instance or a printed step contradicts it; see the numbers),
-``partly`` (holds with a caveat the numbers state), ``n/a`` (the instances run cannot test it,
-e.g. every gradient is zero), and ``INCONSISTENT`` — the toolkit's own exact
-and Monte Carlo answers disagree beyond the stated error rate, which makes ``verify`` exit 1.
+the verdict and the numbers behind it, in the graded vocabulary of :mod:`upg_theory.verdicts`
+(``holds`` on every instance checked, ``holds_loosely`` with the caveat the numbers state,
+``misprint``, ``inconsistent``, ``refuted``, ``not_checkable`` when the instances run cannot test
+it, e.g. every gradient is zero), plus ``toolkit_error`` -- the toolkit's own exact and Monte Carlo
+answers disagree beyond the stated error rate, which makes ``verify`` exit 1.
 """
 
 from __future__ import annotations
@@ -14,11 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import verdicts as _v
+from ..checks.result import claim_verdict
+
 __all__ = ["summarise", "inconsistent", "render_markdown", "render_terminal", "proof_findings"]
 
-CONFIRMED, REFUTED, PARTLY, INCONSISTENT = "confirmed", "refuted", "partly", "INCONSISTENT"
+# claim verdicts in the graded vocabulary of upg_theory.verdicts (legend printed once in REPORT.md)
+CONFIRMED, REFUTED, PARTLY, INCONSISTENT = _v.HOLDS, _v.REFUTED, _v.HOLDS_LOOSELY, _v.TOOLKIT_ERROR
 #: The claim cannot be tested on the instances run (e.g. every gradient is zero).
-NOT_APPLICABLE = "n/a"
+NOT_APPLICABLE = _v.NOT_CHECKABLE
 
 #: Relative error below which an exact mean counts as equal to grad J. The exact moments come from
 #: linear solves with condition number ~ 1/(1-gamma) <= 100 on the suite; 1e-8 leaves 6 orders of
@@ -178,7 +182,7 @@ def _convergence_rows(results):
             bound = row.get("bound", row.get("rhs"))
             if est_val is not None and bound is not None:
                 per.append(f"{lab}: {float(est_val):.3g} <= {float(bound):.3g}")
-        verdict = {"holds": CONFIRMED, "violated": REFUTED, "not_applicable": NOT_APPLICABLE}.get(v, PARTLY)
+        verdict = claim_verdict(v)
         rows.append(_row("corollary2.eq20", "PG with an unbiased estimator: E||grad J(theta_U)||^2 <= rhs of (20)",
                          "Proposition 1, Corollary 2", verdict, "; ".join(per) or r.get("detail", "")))
     return rows
@@ -225,17 +229,17 @@ def _proof_rows(results):
     f = proof_findings(results)
     if not f:
         return []
-    counts: dict[str, int] = {}
-    for x in f:
-        counts[x["status"]] = counts.get(x["status"], 0) + 1
-    bad = [x for x in f if x["status"] in ("refuted", "verified_after_correction")]
-    rows = [_row("proofs.audit", "Every displayed step of the derivations holds as printed",
+    paper = [x for x in f if x.get("scope", "paper") == "paper"]
+    status = [_v.LEGACY.get(x["status"], x["status"]) for x in paper]
+    bad = [(x, s) for x, s in zip(paper, status) if s != _v.HOLDS]
+    decided = [s for s in status if s != _v.NOT_CHECKABLE]
+    rows = [_row("proofs.audit", "The paper's derivations and statements, audited symbolically: the worst verdict "
+                 "(each claim that does not simply hold has its own row)",
                  "Lemmas 1-2, 7; Theorem 8; Cor. 3; Remarks 9-10; Sec. 4.2/5",
-                 CONFIRMED if not bad else PARTLY,
-                 ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))]
-    for x in bad:
+                 max(decided, key=_v.VERDICTS.index) if decided else NOT_APPLICABLE, _v.tally_text(status))]
+    for x, s in bad:
         rows.append(_row(f"proofs.{x['id']}", _first_sentence(x["source"]), f"proofs_check {x['id']}",
-                         REFUTED if x["status"] == "refuted" else "corrected", _first_sentence(x["detail"], 300)))
+                         s, _first_sentence(x["detail"], 300)))
     return rows
 
 
@@ -267,7 +271,7 @@ def render_markdown(doc: dict, out: Path) -> str:
              f"Seed {meta['seed']}{' (quick suite)' if meta['quick'] else ''}; "
              f"upg-theory {meta['versions'].get('upg-theory')}, numpy {meta['versions'].get('numpy')}, "
              f"python {meta['versions'].get('python')}.", "",
-             "## Summary: one line per claim of the paper", "",
+             "## Summary: one line per claim of the paper", "", _v.legend_markdown(toolkit=True), "",
              "| claim | source | verdict | numbers |", "|---|---|---|---|"]
     for r in summary:
         lines.append(f"| {_md_escape(r['claim'])} | {_md_escape(r['source'])} | **{r['verdict']}** | "
@@ -328,9 +332,11 @@ def render_markdown(doc: dict, out: Path) -> str:
     f = proof_findings(doc["cases"])
     if f:
         lines += ["## Symbolic audit of the derivations (proofs_check)", "",
-                  "| id | source | status | method | detail |", "|---|---|---|---|---|"]
+                  "Verdicts as in the legend above; the `bounds.*` rows check the toolkit against the audit "
+                  "(toolkit consistency, not claims of the paper).", "",
+                  "| id | source | verdict | method | detail |", "|---|---|---|---|---|"]
         for x in f:
-            lines.append(f"| {x['id']} | {_md_escape(x['source'])} | {x['status']} | "
+            lines.append(f"| {x['id']} | {_md_escape(x['source'])} | {_v.LEGACY.get(x['status'], x['status'])} | "
                          f"{_md_escape(x['method'])} | {_md_escape(x['detail'])[:300]} |")
         lines.append("")
     figs = sorted((out / "figures").glob("*.png")) if (out / "figures").exists() else []

@@ -1,0 +1,103 @@
+"""One verdict vocabulary with one legend: the audit, REPORT.md, the README findings table.
+
+* the legend names every verdict once, and ``kindest`` picks a finding's headline;
+* the measurement verdicts of the checks map into the vocabulary (``inconsistent`` of a check is a
+  toolkit error, not a statement of the paper);
+* REPORT.md and the README table print the legend once and only words of the vocabulary;
+* findings files written before the vocabulary (``verified`` ...) still load, with today's words.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from proofs_check import Finding, Reading, from_json
+from upg_theory.checks.result import VERDICTS as MEASUREMENTS
+from upg_theory.checks.result import claim_verdict
+from upg_theory.verdicts import (LEGEND, TOOLKIT_ERROR, VERDICTS, kindest, legend_markdown, legend_text,
+                                 tally)
+from upg_theory.verify.readme import findings_table
+from upg_theory.verify.report import render_markdown, summarise
+
+
+def test_legend_has_one_line_per_verdict_in_report_order():
+    assert list(LEGEND) == list(VERDICTS)
+    text = legend_text()
+    assert [line.split()[0] for line in text.splitlines()[1:]] == list(VERDICTS)
+    assert legend_markdown().count("- **") == len(VERDICTS)
+    assert TOOLKIT_ERROR in legend_markdown(toolkit=True) and TOOLKIT_ERROR not in legend_markdown()
+
+
+def test_headline_is_the_kindest_decided_reading():
+    assert kindest(["refuted", "holds_loosely", "inconsistent"]) == "holds_loosely"
+    assert kindest(["not_checkable", "refuted"]) == "refuted"
+    assert kindest(["not_checkable"]) == "not_checkable"
+    with pytest.raises(ValueError, match="verdict"):
+        kindest(["verified"])
+    with pytest.raises(ValueError, match="kindest"):
+        Finding("a.b", "s", "st", "m", "refuted", readings=(Reading("r1", "holds"), Reading("r2", "refuted")))
+
+
+def test_tally_counts_every_verdict_in_order():
+    assert tally(["holds", "refuted", "holds"]) == {"holds": 2, "holds_loosely": 0, "misprint": 0,
+                                                     "inconsistent": 0, "refuted": 1, "not_checkable": 0}
+
+
+def test_measurement_verdicts_map_into_the_vocabulary():
+    mapped = {v: claim_verdict(v) for v in MEASUREMENTS}
+    assert set(mapped.values()) <= set(VERDICTS) | {TOOLKIT_ERROR}
+    assert mapped["violated"] == mapped["counterexample"] == "refuted"
+    assert mapped["holds"] == mapped["no_counterexample"] == "holds"
+    assert mapped["inconclusive"] == mapped["not_applicable"] == "not_checkable"
+    assert mapped["inconsistent"] == TOOLKIT_ERROR   # exact vs MC disagree: the toolkit's fault
+    with pytest.raises(ValueError, match="verdict"):
+        claim_verdict("partly")
+
+
+def _doc(summary_rows, findings):
+    return {"summary": summary_rows,
+            "meta": {"seed": 0, "quick": True, "versions": {"upg-theory": "0.1.0", "numpy": "x", "python": "y"},
+                     "mdps": {}},
+            "cases": {"proofs": {"findings": findings}}}
+
+
+_FINDINGS = [
+    {"id": "a.ok", "source": "eq. (1)", "statement": "s", "method": "m", "status": "holds", "detail": ""},
+    {"id": "a.loose", "source": "eq. (2)", "statement": "s", "method": "m", "status": "holds_loosely",
+     "detail": "larger by 2/(1+gamma)", "factor": "2/(1+gamma)"},
+    {"id": "a.typo", "source": "eq. (3)", "statement": "s", "method": "m", "status": "verified_after_correction",
+     "detail": "Correction: ..."},
+    {"id": "bounds.x", "source": "toolkit", "statement": "s", "method": "m", "status": "holds", "detail": "",
+     "scope": "toolkit"},
+]
+
+
+def test_report_prints_the_legend_once_and_only_vocabulary_words(tmp_path):
+    rows = summarise({"proofs": {"findings": _FINDINGS}})
+    assert {r["verdict"] for r in rows} <= set(VERDICTS)
+    audit = next(r for r in rows if r["id"] == "proofs.audit")
+    assert audit["verdict"] == "misprint"                       # the worst of holds, holds_loosely, misprint
+    assert "3 claims" in audit["numbers"]                       # the toolkit row is not a claim
+    assert {r["id"] for r in rows} == {"proofs.audit", "proofs.a.loose", "proofs.a.typo"}
+    md = render_markdown(_doc(rows, _FINDINGS), tmp_path)
+    assert md.count("**Verdicts.**") == 1
+    assert "verified" not in md and "confirmed" not in md
+
+
+def test_readme_table_prints_the_legend_once_and_maps_earlier_words():
+    rows = [{"claim": "c", "source": "s", "verdict": "confirmed", "numbers": "1"},
+            {"claim": "d", "source": "s", "verdict": "refuted", "numbers": "2"}]
+    table = findings_table(_doc(rows, []))
+    assert table.count("**Verdicts.**") == 1
+    verdicts = [line.split(" | ")[2].strip("* ") for line in table.splitlines()
+                if line.startswith("| c |") or line.startswith("| d |")]
+    assert verdicts == ["holds", "refuted"]
+
+
+def test_findings_files_of_earlier_versions_load_with_todays_words():
+    old = [{"id": "x.y", "source": "s", "statement": "st", "method": "m", "status": "verified_after_correction",
+            "detail": "Correction: c"},
+           {"id": "x.z", "source": "s", "statement": "st", "method": "m", "status": "verified", "detail": ""}]
+    assert [f.status for f in from_json(json.dumps(old))] == ["misprint", "holds"]
