@@ -16,6 +16,8 @@ particular :math:`\gamma` and the optimal :math:`\alpha` by 50-digit mpmath eval
 
 from __future__ import annotations
 
+import dataclasses
+
 import mpmath as mp
 import sympy as sp
 
@@ -347,8 +349,7 @@ def fig2_optimal_table():
     out = outcome_readings("alpha*(gamma) = argmin(f1(gamma**alpha)/(1 - gamma**(1 - alpha)), alpha) is not constant "
                            "in gamma", method, readings,
                            note="For alpha-QPGT (Fig. 7) the optimum is alpha = 0 at every gamma.")
-    return type(out)(out.statement, out.method, out.status, out.detail + "\n" + "\n".join(rows), out.readings,
-                     out.factor, out.instances)
+    return dataclasses.replace(out, detail=out.detail + "\n" + "\n".join(rows))
 
 
 def psi_limit_profile():

@@ -536,3 +536,16 @@ def test_bounds_agreement_rejects_the_cancellation_prone_printed_f1(monkeypatch)
     monkeypatch.setitem(sys.modules, "upg_theory.bounds", _fake_bounds(f1=printed))
     result = {f.id: f.status for f in run_all(prefix="bounds.f1")}
     assert result["bounds.f1"] == "refuted"
+
+
+# checks decided on a symbolic instance of fixed size (not for every size): "holds on N instances"
+INSTANCE_BASED = ("lemma1.exchange", "lemma2.exchange", "lemma1.qpgt_unbiased", "lemma2.qhat_unbiased",
+                  "theorem8.eq32", "theorem8.part1.cauchy_schwarz", "theorem8.part3.eq39.r_max",
+                  "theorem8.part4.eq44")
+
+
+@pytest.mark.parametrize("finding_id", INSTANCE_BASED)
+def test_instance_based_checks_say_on_how_many_instances_they_hold(by_id, finding_id):
+    f = by_id[finding_id]
+    assert f.status == "holds" and f.instances >= 1
+    assert f.headline == f"holds (on {f.instances} instance{'s' if f.instances > 1 else ''})"
