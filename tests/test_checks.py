@@ -344,6 +344,54 @@ def test_smoothness_check_flags_L_over_100():
     assert suite.verdict == checks.VIOLATED and suite.numbers["n_violated"] >= 1
 
 
+def _distinct_policy_probs(rows_probs):
+    """Pairs (i, j) of policies whose action probabilities agree everywhere (to 1e-12)."""
+    return [(i, j) for i, j in itertools.combinations(range(len(rows_probs)), 2)
+            if np.allclose(rows_probs[i], rows_probs[j], rtol=0.0, atol=1e-12)]
+
+
+def _suite_policies(n_policies, own_theta, seed=0):
+    """Re-draw the policies smoothness_suite checks (same rng stream) and return their probs."""
+    from upg_theory.checks.instances import Instance
+    from upg_theory.checks.smoothness import policy_scales
+
+    mdp = random_mdp(3, 2, gamma=0.7, rng=11)
+    inst = Instance("m", mdp, own_theta)
+    res = checks.smoothness_suite([inst], n_policies=n_policies, rng=seed)
+    rng = np.random.default_rng(seed)
+    uniform_own = np.allclose(SoftmaxPolicy(own_theta).probs, 0.5, rtol=0.0, atol=1e-15)
+    probs = [SoftmaxPolicy(own_theta).probs]
+    for scale in policy_scales(n_policies, include_uniform=not uniform_own):
+        probs.append(SoftmaxPolicy(scale * rng.standard_normal((3, 2))).probs)
+    return res, probs
+
+
+@pytest.mark.parametrize("n_policies", [2, 6, 9])
+def test_lemma3_suite_checks_distinct_policies_uniform_at_most_once(n_policies):
+    # the default scales (0, 1, 5, 10) used to be cycled, so n_policies > 4 re-tested scale 0,
+    # which is the uniform policy whatever the draw
+    theta = np.random.default_rng(5).standard_normal((3, 2))
+    res, probs = _suite_policies(n_policies, theta)
+    assert res.numbers["n_checked"] == n_policies + 1 == len(probs)
+    assert _distinct_policy_probs(probs) == []
+    scales = [r["logit_scale"] for r in res.rows]
+    assert scales[0] is None and scales.count(0.0) == 1
+    # the rows are those policies: the Hessian norm of a re-drawn policy matches its row
+    row = res.rows[-1]
+    mdp = random_mdp(3, 2, gamma=0.7, rng=11)
+    # log(softmax) shifts the logits by a constant per state: the same policy, so the Hessian
+    # agrees to the rounding of the complex-step derivative (~1e-13 relative); 1e-9 leaves margin
+    assert row["hessian_norm"] == pytest.approx(
+        checks.hessian_spectral_norm(mdp, SoftmaxPolicy(np.log(probs[-1]))), rel=1e-9)
+
+
+def test_lemma3_suite_skips_the_uniform_extra_policy_when_the_own_policy_is_uniform():
+    res, probs = _suite_policies(4, np.zeros((3, 2)))
+    assert res.numbers["n_checked"] == 5
+    assert _distinct_policy_probs(probs) == []
+    assert 0.0 not in [r["logit_scale"] for r in res.rows]
+
+
 # ------------------------------------------------------------------ check 4: Corollary 2
 
 
@@ -476,6 +524,27 @@ def test_mse_crossover_budget_separates_the_winner():
     res = checks.mse_budget(mdp, pol, [0.9 * B_star, 1.1 * B_star])
     lo, hi = res.numbers["per_budget"]
     assert not lo["unbiased_beats_reference_gpomdp"] and hi["unbiased_beats_reference_gpomdp"]
+
+
+def test_mse_summary_names_the_winner_at_each_budget_and_merges_runs():
+    mdp = random_mdp(3, 2, gamma=0.8, rng=0)
+    pol = SoftmaxPolicy(np.random.default_rng(1).standard_normal((3, 2)))
+    budgets = [1e2, 1e3, 1e4, 1e5, 1e6]
+    res = checks.mse_budget(mdp, pol, budgets)
+    # the winner recomputed from the rows, independently of per_budget
+    winners = [min((r for r in res.rows if r["budget"] == b), key=lambda r: r["mse"])["label"]
+               for b in budgets]
+    from upg_theory.checks.mse_budget import winner_summary, winners_by_budget
+
+    runs = winners_by_budget(res.numbers["per_budget"])
+    assert [lab for lab, bs in runs for _ in bs] == winners
+    assert all(runs[k][0] != runs[k + 1][0] for k in range(len(runs) - 1))  # merged
+    text = winner_summary(res.numbers)
+    for label, bs in runs:
+        assert f"{label} at B = {bs[0]:.0e}" in text
+    assert text in res.detail
+    # the crossover sentence agrees with the crossover number
+    assert f"B > {res.numbers['crossover_budget_all_horizons']:.2g}" in text
 
 
 def test_mse_budget_rejects_non_positive_budget():

@@ -24,7 +24,8 @@ from tabular_mdps import policy_gradient
 from ._exact import exact_moments
 from .result import HOLDS, NOT_APPLICABLE, VIOLATED, CheckResult, describe_mdp
 
-__all__ = ["DEFAULT_ALPHAS", "UNBIASED", "default_horizons", "estimator_statistics", "mse", "mse_budget"]
+__all__ = ["DEFAULT_ALPHAS", "UNBIASED", "default_horizons", "estimator_statistics", "mse", "mse_budget",
+           "winners_by_budget", "winner_summary"]
 
 #: Alpha grid of the alpha_* estimators.
 DEFAULT_ALPHAS = (0.1, 0.25, 0.5, 0.75, 0.9)
@@ -102,6 +103,69 @@ def _crossovers(stats, H_ref, grid) -> dict:
     return {"best_unbiased_config": _label(name_u, params_u), "best_unbiased_variance_times_length": cost_u,
             "crossover_budget_reference_horizon": threshold(gp[H_ref]),
             "crossover_budget_all_horizons": max(threshold(gp[h]) for h in grid)}
+
+
+def winners_by_budget(per_budget) -> list[tuple[str, list[float]]]:
+    """The configuration of least MSE at each budget, consecutive budgets with one winner merged.
+
+    Parameters
+    ----------
+    per_budget : sequence of dict
+        ``numbers["per_budget"]`` of :func:`mse_budget` (``budget``, ``best_overall``), in
+        increasing order of budget.
+
+    Returns
+    -------
+    list of (label, budgets)
+        E.g. ``[("gpomdp(H=4)", [1e3]), ("alpha_ugpomdp(0.25)", [1e4, 1e5])]``.
+    """
+    runs: list[tuple[str, list[float]]] = []
+    for e in sorted(per_budget, key=lambda e: float(e["budget"])):
+        label = str(e["best_overall"])
+        if runs and runs[-1][0] == label:
+            runs[-1][1].append(float(e["budget"]))
+        else:
+            runs.append((label, [float(e["budget"])]))
+    return runs
+
+
+def _budget_text(budgets) -> str:
+    if len(budgets) == 1:
+        return f"B = {budgets[0]:.0e}"
+    return f"B = {budgets[0]:.0e} to {budgets[-1]:.0e}"
+
+
+def winner_summary(numbers: dict) -> str:
+    """One sentence: which configuration has the least exact MSE at which budget, and the crossover.
+
+    Parameters
+    ----------
+    numbers : dict
+        ``numbers`` of :func:`mse_budget` (or its JSON form).
+
+    Returns
+    -------
+    str
+        E.g. ``"least MSE: gpomdp(H=4) at B = 1e+03; alpha_ugpomdp(0.25) at B = 1e+04 to 1e+06;
+        the best UGPOMDP-family configuration beats GPOMDP at every horizon of the grid for
+        B > 3.5e+04"``.
+    """
+    runs = winners_by_budget(numbers.get("per_budget") or [])
+    if not runs:
+        return "no budgets"
+    text = "least MSE: " + "; ".join(f"{label} at {_budget_text(b)}" for label, b in runs)
+    cross = numbers.get("crossover_budget_all_horizons")
+    best_u = numbers.get("best_unbiased_config")
+    if cross is not None and best_u is not None:
+        cross = float(cross)
+        if cross == 0.0:
+            text += f"; {best_u} beats GPOMDP at every horizon of the grid at every budget"
+        elif np.isfinite(cross):
+            text += f"; {best_u} beats GPOMDP at every horizon of the grid for B > {cross:.2g}"
+        else:
+            text += (f"; at no budget does {best_u} beat GPOMDP at every horizon of the grid (some horizon "
+                     "has no bias and a smaller variance x length)")
+    return text
 
 
 def mse_budget(mdp, policy, budgets, *, horizons=None, alphas=DEFAULT_ALPHAS, unbiased=UNBIASED,
@@ -200,6 +264,5 @@ def mse_budget(mdp, policy, budgets, *, horizons=None, alphas=DEFAULT_ALPHAS, un
         verdict=verdict,
         detail=("claim: at every budget the best of UGPOMDP / alpha-UGPOMDP has MSE <= GPOMDP with "
                 f"H = {H_ref} (the paper's truncation 1/(1-gamma)); "
-                + ", ".join(f"B={e['budget']:g}: best {e['best_overall']}, GPOMDP best H={e['gpomdp_best_horizon']}"
-                            for e in per_budget)),
+                + winner_summary({"per_budget": per_budget, **numbers_extra})),
         rows=tuple(rows))

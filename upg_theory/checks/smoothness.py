@@ -24,7 +24,7 @@ from .. import bounds
 from .instances import Instance, default_instances, softmax_sup_constants
 from .result import HOLDS, VIOLATED, CheckResult, combine_verdicts, describe_mdp
 
-__all__ = ["smoothness_check", "smoothness_suite", "hessian_spectral_norm", "CONSTANTS_CHOICES"]
+__all__ = ["smoothness_check", "smoothness_suite", "policy_scales", "hessian_spectral_norm", "CONSTANTS_CHOICES"]
 
 #: Accepted values of ``constants``.
 CONSTANTS_CHOICES = ("local", "sup")
@@ -90,6 +90,58 @@ def smoothness_check(mdp, policy, *, constants: str = "local", bound_scale: floa
         verdict=verdict, detail=detail)
 
 
+def _is_uniform(policy) -> bool:
+    """Whether every state's action distribution is uniform (to rounding)."""
+    probs = np.asarray(policy.probs)
+    return bool(np.allclose(probs, 1.0 / probs.shape[-1], rtol=0.0, atol=1e-15))
+
+
+def policy_scales(n_policies: int, logit_scales=(0.0, 1.0, 5.0, 10.0), *, include_uniform: bool = True):
+    """Logit scales of the extra random policies of :func:`smoothness_suite`, uniform at most once.
+
+    The scale 0 gives the uniform policy whatever the random draw, so it is used once (and not at
+    all when ``include_uniform`` is false, e.g. because the instance's own policy is uniform);
+    the other scales are cycled through.
+
+    Parameters
+    ----------
+    n_policies : int
+        Number of extra policies.
+    logit_scales : sequence of float
+        Non-negative scales of the Gaussian logits.
+    include_uniform : bool, default True
+
+    Returns
+    -------
+    list of float
+        ``n_policies`` scales; fewer only if every scale is 0 (then at most one uniform policy).
+    """
+    scales = [float(s) for s in logit_scales]
+    if any(not np.isfinite(s) or s < 0 for s in scales):
+        raise ValueError(f"logit_scales must be non-negative numbers; got {logit_scales!r}")
+    n = int(n_policies)
+    if n < 0:
+        raise ValueError(f"n_policies must be a non-negative integer; got {n_policies!r}")
+    nonzero = [s for s in scales if s > 0]
+    out: list[float] = []
+    uniform_pending = include_uniform and 0.0 in scales
+    k = 0
+    for s in scales:  # keep the order of logit_scales for the first pass
+        if len(out) == n:
+            break
+        if s == 0.0:
+            if uniform_pending:
+                out.append(0.0)
+                uniform_pending = False
+        else:
+            out.append(s)
+            k += 1
+    while len(out) < n and nonzero:
+        out.append(nonzero[k % len(nonzero)])
+        k += 1
+    return out
+
+
 def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 1.0, 5.0, 10.0),
                      constants: str = "local", bound_scale: float = 1.0, rng=None,
                      rtol: float = DEFAULT_RTOL) -> CheckResult:
@@ -101,7 +153,8 @@ def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 
         Default: :func:`~upg_theory.checks.instances.default_instances` (quick), each with its own
         policy plus ``n_policies`` more random policies.
     n_policies : int
-        Extra random policies per MDP (logit scales cycled through ``logit_scales``).
+        Extra random policies per MDP, with logit scales from :func:`policy_scales`: the uniform
+        policy (scale 0) at most once per MDP, and not when the MDP's own policy is uniform.
     logit_scales : sequence of float
     constants, bound_scale, rtol
         As in :func:`smoothness_check`.
@@ -110,8 +163,8 @@ def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 
     Returns
     -------
     CheckResult
-        ``rows``: one per (MDP, policy); ``numbers``: ``worst_ratio``, ``worst_instance``,
-        ``n_checked``.
+        ``rows``: one per (MDP, policy), with ``logit_scale`` (None for the instance's own
+        policy); ``numbers``: ``worst_ratio``, ``worst_instance``, ``n_checked``.
     """
     rng = np.random.default_rng(rng)
     if instances is None:
@@ -124,19 +177,20 @@ def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 
             mdp, pol = inst
             name, pols = f"instance{k}", [pol]
         S, A = mdp.n_states, mdp.n_actions
-        for j in range(int(n_policies)):
-            scale = float(logit_scales[j % len(logit_scales)])
+        scales = [None] + policy_scales(n_policies, logit_scales, include_uniform=not _is_uniform(pols[0]))
+        for scale in scales[1:]:
             pols.append(SoftmaxPolicy(scale * rng.standard_normal((S, A))))
-        for j, pol in enumerate(pols):
+        for j, (pol, scale) in enumerate(zip(pols, scales)):
             res = smoothness_check(mdp, pol, constants=constants, bound_scale=bound_scale, rtol=rtol)
             verdicts.append(res.verdict)
-            rows.append({"instance": name, "policy": j, "gamma": mdp.gamma, "n_states": S,
-                         "n_actions": A, **res.numbers, "verdict": res.verdict})
+            rows.append({"instance": name, "policy": j, "logit_scale": scale, "gamma": mdp.gamma,
+                         "n_states": S, "n_actions": A, **res.numbers, "verdict": res.verdict})
     worst = max(rows, key=lambda r: r["ratio"]) if rows else None
     verdict = combine_verdicts(verdicts)
     return CheckResult(
         name="smoothness_suite",
         inputs={"n_instances": len(instances), "n_policies": int(n_policies), "constants": constants,
+                "logit_scales": [float(s) for s in logit_scales],
                 "bound_scale": float(bound_scale), "rtol": float(rtol)},
         numbers={"n_checked": len(rows), "worst_ratio": worst["ratio"] if worst else None,
                  "worst_instance": worst["instance"] if worst else None,
