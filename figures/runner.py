@@ -9,7 +9,9 @@ Files per figure ``NAME`` (all written to a temporary file and renamed):
 
 * ``NAME.<fmt>`` for each requested format (e.g. ``png``, ``pdf``);
 * ``NAME.npz`` with the plotted axis arrays and values (load with ``allow_pickle=False``);
-* for the paper's heat maps also ``NAME.csv`` (long format: gamma, alpha, value).
+* for the paper's heat maps also ``NAME.csv`` (long format: gamma, alpha, value);
+* the ``.npz`` of an exact-data figure also holds ``mdp_source`` (the ``--mdp`` path, or
+  ``default_mdp()``) and ``policy_source`` (how the policy was chosen).
 
 ``grid`` is the number of points per axis of the paper's heat maps (``fig1``, ``fig2``,
 ``fig6``, ``fig7``). The exact-data figures (``tightness``, ``bias``, ``mc_convergence``,
@@ -35,6 +37,8 @@ from upg_theory.errors import UserInputError
 
 __all__ = ["run_figures", "figure_names", "supported_formats", "MIN_GRID"]
 
+#: How the exact figures choose their policy (:func:`figures.exact_figures.default_policy`).
+DEFAULT_POLICY_TEXT = "fixed N(0, 1) logits, seed 7 (figures.exact_figures.default_policy)"
 #: The smallest heat-map resolution that can be drawn (pcolormesh and contours need 2 x 2).
 MIN_GRID = 2
 
@@ -187,6 +191,9 @@ def run_figures(out, only=None, formats="png,pdf", grid: int = 200, mdp_path=Non
         mdp = default_mdp()
     policy = default_policy(mdp) if mdp is not None else None
     out_dir = _check_out(out)
+    # recorded in each exact figure's .npz, so a report can say what the figure was drawn from
+    provenance = {"mdp_source": os.fspath(mdp_path) if mdp_path is not None else "default_mdp()",
+                  "policy_source": DEFAULT_POLICY_TEXT}
 
     written: list[Path] = []
     for nm in names:
@@ -198,5 +205,5 @@ def run_figures(out, only=None, formats="png,pdf", grid: int = 200, mdp_path=Non
         spec = EXACT_FIGURES[nm]
         data, fig = spec.build(mdp=mdp, policy=policy, rng=seed)
         written += write_figure(fig, out_dir, nm, formats=fmts)
-        written += write_data(out_dir, nm, **data.arrays())
+        written += write_data(out_dir, nm, **data.arrays(), **provenance)
     return written

@@ -4,17 +4,20 @@
 the verdict and the numbers behind it. Verdicts: ``confirmed`` (the claim holds on every instance
 checked), ``refuted`` (an instance or a printed step contradicts it; see the numbers),
 ``partly`` (holds with a caveat the numbers state), ``n/a`` (the instances run cannot test it,
-e.g. every gradient is zero), and ``INCONSISTENT`` — the toolkit's own exact
+e.g. every gradient is zero), and ``INCONSISTENT``: the toolkit's own exact
 and Monte Carlo answers disagree beyond the stated error rate, which makes ``verify`` exit 1.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-__all__ = ["summarise", "inconsistent", "render_markdown", "render_terminal", "proof_findings"]
+__all__ = ["summarise", "inconsistent", "render_markdown", "render_terminal", "proof_findings",
+           "VERDICT_LEGEND", "MAX_TABLE_ROWS"]
 
 CONFIRMED, REFUTED, PARTLY, INCONSISTENT = "confirmed", "refuted", "partly", "INCONSISTENT"
 #: The claim cannot be tested on the instances run (e.g. every gradient is zero).
@@ -188,32 +191,16 @@ def _mse_rows(results):
     m = _by_kind(results, "mse_budget")
     if not m:
         return []
+    from ..checks.mse_budget import winner_summary
+
     parts, verdicts = [], []
     for r in m.values():
         verdicts.append(r["verdict"])
-        parts.append(f"{r['mdp']}: {_mse_brief(r)}")
+        parts.append(f"{r['mdp']}: {winner_summary(r.get('numbers') or {})}")
     v = CONFIRMED if all(x == "holds" for x in verdicts) else PARTLY
     return [_row("mse_budget", "Unbiased estimators beat truncated GPOMDP at a fixed budget of transitions "
                  "(exact MSE = bias^2 + Var E[len]/B)", "Sections 1, 5 (motivation; Fig. 9)", v,
                  " | ".join(parts))]
-
-
-def _mse_brief(r) -> str:
-    rows = r.get("rows") or []
-    budgets = sorted({row["budget"] for row in rows if "budget" in row})
-    if not budgets:
-        return r.get("detail", "")
-    out = []
-    for B in budgets:
-        at = [row for row in rows if row.get("budget") == B]
-        best = min(at, key=lambda row: row["mse"])
-        gp = [row for row in at if str(row.get("estimator", "")).startswith("gpomdp")]
-        bestg = min(gp, key=lambda row: row["mse"]) if gp else None
-        txt = f"B={B:.0e}: best {best.get('label', best.get('estimator'))}"
-        if bestg is not None:
-            txt += f" (best GPOMDP {bestg.get('label', bestg.get('estimator'))})"
-        out.append(txt)
-    return "; ".join(out)
 
 
 def proof_findings(results: dict) -> list[dict]:
@@ -259,92 +246,513 @@ def _md_escape(s: str) -> str:
     return str(s).replace("|", "\\|").replace("\n", " ")
 
 
-def render_markdown(doc: dict, out: Path) -> str:
-    """``REPORT.md``: summary table first, then sections per check, with the figures embedded."""
-    summary = doc["summary"]
-    meta = doc["meta"]
-    lines = ["# upg-theory verification report", "",
-             f"Seed {meta['seed']}{' (quick suite)' if meta['quick'] else ''}; "
-             f"upg-theory {meta['versions'].get('upg-theory')}, numpy {meta['versions'].get('numpy')}, "
-             f"python {meta['versions'].get('python')}.", "",
-             "## Summary: one line per claim of the paper", "",
-             "| claim | source | verdict | numbers |", "|---|---|---|---|"]
-    for r in summary:
-        lines.append(f"| {_md_escape(r['claim'])} | {_md_escape(r['source'])} | **{r['verdict']}** | "
-                     f"{_md_escape(r['numbers'])} |")
-    lines += ["", "## MDPs of the suite", "", "| name | description | S | A | gamma | r_max |",
-              "|---|---|---|---|---|---|"]
-    for n, d in meta["mdps"].items():
-        lines.append(f"| {n} | {_md_escape(d['description'])} | {d['n_states']} | {d['n_actions']} | "
-                     f"{d['gamma']} | {d['r_max']:.3g} |")
-    lines += ["", "Each MDP is saved in `mdps/NAME.npz` with its policy logits in `mdps/NAME.theta.npy`.", ""]
-    # estimator table
-    est = _by_kind(doc["cases"], "estimator")
-    if est:
-        lines += ["## Exact vs Monte Carlo, per estimator and MDP", "",
-                  "| case | ‖E g − ∇J‖/‖∇J‖ | exact E‖g‖² | MC E‖g‖² ± s.e. | exact E[len] | MC mean len | max abs z | verdict |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for cid, r in est.items():
-            e, mc, t = r["exact"], r["mc"], r["test"]
-            lines.append(f"| {cid.split('.', 1)[1]} | {e['bias_rel']:.2e} | {e['second_moment']:.5g} | "
-                         f"{mc['second_moment']:.5g} ± {mc['second_moment_se']:.2g} | "
-                         f"{e['expected_length']:.4g} | {mc['mean_length']:.4g} | {_num(t['max_abs_z']):.2f} | "
-                         f"{t['verdict']} |")
-        lines += ["", "Each comparison is a Bonferroni family of z-tests at the per-case level shown in "
-                  "`results.json`; all cases together have family-wise error rate 1e-3.", ""]
-    b = _by_kind(doc["cases"], "bounds")
-    if b:
-        lines += ["## Second moments against the bound ν of eq. (29)", "",
-                  "| MDP | estimator | α | exact E‖g‖² | MC E‖g‖² [interval] | ν | ratio | verdict |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for cid, r in b.items():
-            for row in r["rows"]:
-                a = "" if row["alpha"] is None else f"{row['alpha']:g}"
-                mc = (f"{row['mc_second_moment']:.5g} [{row['ci_low']:.5g}, {row['ci_high']:.5g}]"
-                      if row.get("mc_second_moment") is not None and "ci_low" in row else "—")
-                lines.append(f"| {cid.split('.', 1)[1]} | {row['estimator']} | {a} | "
-                             f"{row['exact_second_moment']:.5g} | {mc} | {row['nu']:.5g} | "
-                             f"{row['ratio']:.3g} | {row['verdict']} |")
-        lines.append("")
-    for kind, title in (("tightness", "Tightness search (largest E‖g‖²/ν found)"),
-                        ("smoothness", "Smoothness (Lemma 3)"),
-                        ("convergence", "Convergence of PG (Corollary 2, eq. 20)"),
-                        ("mse_budget", "Mean squared error at a fixed budget of transitions")):
-        sec = _by_kind(doc["cases"], kind)
-        if not sec:
-            continue
-        lines += [f"## {title}", ""]
-        for cid, r in sec.items():
-            lines += [f"**{cid}** — verdict `{r['verdict']}`. {_md_escape(r.get('detail', ''))}", ""]
-            rows = r.get("rows") or []
-            if rows:
-                keys = [k for k in rows[0] if not isinstance(rows[0][k], (list, dict))][:9]
-                lines += ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-                for row in rows[:40]:
-                    lines.append("| " + " | ".join(_fmt_cell(row.get(k)) for k in keys) + " |")
-                if len(rows) > 40:
-                    lines.append(f"\n({len(rows) - 40} more rows in results.json)")
-                lines.append("")
-    f = proof_findings(doc["cases"])
-    if f:
-        lines += ["## Symbolic audit of the derivations (proofs_check)", "",
-                  "| id | source | status | method | detail |", "|---|---|---|---|---|"]
-        for x in f:
-            lines.append(f"| {x['id']} | {_md_escape(x['source'])} | {x['status']} | "
-                         f"{_md_escape(x['method'])} | {_md_escape(x['detail'])[:300]} |")
-        lines.append("")
-    figs = sorted((out / "figures").glob("*.png")) if (out / "figures").exists() else []
-    if figs:
-        lines += ["## Figures", ""]
-        for p in figs:
-            lines += [f"### {p.stem}", "", f"![{p.stem}](figures/{p.name})", ""]
-    return "\n".join(lines) + "\n"
+# ----------------------------------------------------------------------------- tables
+#: Rows above which a table of the report is summarised (the full table stays in results.json).
+MAX_TABLE_ROWS = 40
+#: What stands in a cell that has no value; every table that shows it says why below the table.
+DASH = "—"
+
+
+@dataclass(frozen=True)
+class _Dash:
+    """A cell without a value, with the reason shown under the table."""
+
+    reason: str
+
+
+@dataclass(frozen=True)
+class _Col:
+    """One column of a report table: header, cell function and why a cell can be empty."""
+
+    header: str
+    cell: Callable[[dict], object]
+    dash: str = "not recorded for this row"
+
+
+def _cell(col: _Col, row: dict):
+    """(text, reason or None): the formatted cell and, for a dash, why it has no value."""
+    try:
+        v = col.cell(row)
+    except (KeyError, TypeError, ValueError):
+        v = None
+    if isinstance(v, _Dash):
+        return DASH, v.reason
+    if v is None or (isinstance(v, str) and not v.strip()):
+        return DASH, col.dash
+    return _md_escape(v), None
+
+
+def _table(rows, cols) -> list[str]:
+    """A markdown table, followed by one line per column explaining each "—" it shows."""
+    out = ["| " + " | ".join(c.header for c in cols) + " |", "|" + "---|" * len(cols)]
+    reasons: dict[str, list[str]] = {}
+    for row in rows:
+        cells = []
+        for c in cols:
+            text, why = _cell(c, row)
+            cells.append(text)
+            if why is not None and why not in reasons.setdefault(c.header, []):
+                reasons[c.header].append(why)
+        out.append("| " + " | ".join(cells) + " |")
+    notes = [f"A “{DASH}” in *{h}*: {'; '.join(w)}." for h, w in reasons.items() if w]
+    if notes:
+        out += [""] + [f"- {n}" for n in notes]
+    return out + [""]
+
+
+def _g(fmt: str, key: str):
+    """Cell function: ``row[key]`` formatted with ``fmt`` (None stays None)."""
+    def cell(row):
+        v = row.get(key)
+        if v is None:
+            return None
+        try:
+            return format(float(v), fmt)
+        except (TypeError, ValueError):
+            return str(v)
+    return cell
 
 
 def _fmt_cell(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
-    return _md_escape("" if v is None else v)
+    return _md_escape(DASH if v is None else v)
+
+
+def _capital(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _case_name(cid: str) -> str:
+    return cid.split(".", 1)[1] if "." in cid else cid
+
+
+# ----------------------------------------------------------------------------- header sections
+#: Verdict words of the report and what each means (the legend of REPORT.md).
+VERDICT_LEGEND = (
+    ("Summary (one verdict per claim of the paper)", (
+        (CONFIRMED, "the claim holds on every instance checked"),
+        (REFUTED, "an instance or a printed step contradicts the claim; the numbers say where"),
+        (PARTLY, "the claim holds with a caveat that the numbers state"),
+        ("corrected", "a printed step is wrong as printed and holds after the correction shown"),
+        (NOT_APPLICABLE, "the instances run cannot test the claim (e.g. every gradient is zero)"),
+        (INCONSISTENT, "the toolkit's own exact and Monte Carlo answers disagree beyond the stated "
+                       "error rate; `verify` then exits with code 1"),
+    )),
+    ("Sections (one verdict per check)", (
+        ("holds", "the inequality or claim holds (exactly, or at the stated confidence)"),
+        ("violated", "the inequality or claim fails (exactly, or at the stated confidence)"),
+        ("inconclusive", "the confidence interval straddles the bound, or the Monte Carlo test is "
+                         "not trustworthy at this sample size (heavy tails, rare events never drawn)"),
+        ("inconsistent", "a Monte Carlo interval misses the exact value"),
+        ("counterexample", "the search found an instance on which a bound of the paper fails"),
+        ("no_counterexample", "the search found no instance on which the bound fails"),
+        ("not_applicable", "the claim does not apply to this configuration"),
+        ("consistent", "Monte Carlo agrees with the exact mean, E||g||^2 and length (z-tests)"),
+        ("reject", "a z-test of Monte Carlo against the exact value rejects"),
+    )),
+    ("Symbolic audit (status of a finding)", (
+        ("verified", "the displayed step holds as printed"),
+        ("verified_after_correction", "the step fails as printed and holds after the stated correction"),
+        ("refuted", "the step or statement fails, with the numbers that show it"),
+        ("not_checkable", "the statement cannot be checked symbolically"),
+    )),
+)
+
+
+def _legend_section(doc: dict | None = None) -> list[str]:
+    """The legend of every verdict word used in the report (markdown lines)."""
+    lines = ["## How to read the verdicts", ""]
+    for title, words in VERDICT_LEGEND:
+        lines += [f"**{title}**", ""]
+        lines += [f"- `{w}`: {meaning}." for w, meaning in words]
+        lines.append("")
+    return lines
+
+
+def _mc_sizes(cases: dict) -> dict:
+    """Monte Carlo trajectories per case, by kind (sorted distinct values)."""
+    est = sorted({int(r["mc"]["n"]) for r in _by_kind(cases, "estimator").values() if r.get("mc")})
+    bnd = sorted({int(r["inputs"]["n_mc"]) for r in _by_kind(cases, "bounds").values()
+                  if (r.get("inputs") or {}).get("n_mc") is not None})
+    conv = sorted({(int(r["inputs"]["R"]), int(r["inputs"]["K"]), int(r["inputs"]["m"]))
+                   for r in _by_kind(cases, "convergence").values()
+                   if all(k in (r.get("inputs") or {}) for k in ("R", "K", "m"))})
+    return {"estimator": est, "bounds": bnd, "convergence": conv}
+
+
+def _counts(values) -> str:
+    return " or ".join(f"{v:,}".replace(",", " ") for v in values)
+
+
+def _sample_size_section(doc: dict) -> list[str]:
+    """How many Monte Carlo trajectories each kind of case draws; which parts are exact."""
+    sizes = _mc_sizes(doc["cases"])
+    lines = ["## Monte Carlo sample sizes", ""]
+    if sizes["estimator"]:
+        lines.append(f"- Exact vs Monte Carlo: {_counts(sizes['estimator'])} trajectories per "
+                     "(MDP, estimator) case.")
+    if sizes["bounds"]:
+        lines.append(f"- Second moments against ν: {_counts(sizes['bounds'])} trajectories per "
+                     "(MDP, estimator, α) configuration that is sampled (see the table for those that are not).")
+    for R, K, m in sizes["convergence"]:
+        lines.append(f"- Convergence of PG: {R} runs × {K} iterations × {m} trajectories per iteration "
+                     f"= {R * K * m:,} trajectories per estimator (GPOMDP gets the same number of "
+                     "transitions)".replace(",", " ") + ".")
+    lines.append("- Tightness search, smoothness, MSE at a budget: exact (linear solves), no sampling. "
+                 "Symbolic audit: sympy, no sampling.")
+    return lines + [""]
+
+
+# ----------------------------------------------------------------------------- check sections
+def _estimator_section(cases: dict) -> list[str]:
+    est = _by_kind(cases, "estimator")
+    if not est:
+        return []
+    rows = list(est.values())
+    cols = [
+        _Col("MDP", lambda r: r["mdp"]),
+        _Col("estimator", lambda r: r["label"]),
+        _Col("MC trajectories", lambda r: f"{int(r['mc']['n']):,}".replace(",", " ")),
+        _Col("‖E g − ∇J‖/‖∇J‖ (exact)", lambda r: f"{r['exact']['bias_rel']:.2e}"),
+        _Col("exact E‖g‖²", lambda r: f"{r['exact']['second_moment']:.5g}"),
+        _Col("MC E‖g‖² ± s.e.", lambda r: f"{r['mc']['second_moment']:.5g} ± {r['mc']['second_moment_se']:.2g}"),
+        _Col("exact E[len]", lambda r: f"{r['exact']['expected_length']:.4g}"),
+        _Col("MC mean len", lambda r: f"{r['mc']['mean_length']:.4g}"),
+        _Col("max \\|z\\| (critical)", lambda r: _z_text(r["test"]),
+             dash="no z-statistic is defined (every tested quantity is deterministic)"),
+        _Col("verdict", lambda r: r["test"]["verdict"]),
+    ]
+    return (["## Exact vs Monte Carlo, per estimator and MDP", ""] + _table(rows, cols)
+            + ["Each comparison is a Bonferroni family of z-tests (mean, E‖g‖², length) at the "
+               "per-case level shown in `results.json`; all cases together have family-wise error "
+               "rate 1e-3.", ""])
+
+
+def _z_text(test: dict):
+    z = _num(test["max_abs_z"])
+    if z != z:  # nan
+        return None
+    return f"{z:.2f} ({_num(test['critical_z']):.2f})"
+
+
+def _mc_missing_reason(row: dict, inputs: dict) -> _Dash:
+    from ..checks.bound_check import RARE_COUNT
+
+    n = inputs.get("n_mc") or 0
+    max_len = inputs.get("mc_max_length")
+    if not n:
+        return _Dash("no Monte Carlo run was requested")
+    if max_len is not None and row.get("expected_length", 0) > max_len:
+        return _Dash(f"not sampled: the expected trajectory length exceeds {max_len:g} (cost control)")
+    p = row.get("min_action_probability")
+    if p is not None and n * p < RARE_COUNT:
+        return _Dash(f"not sampled: the rarest action would be drawn fewer than {RARE_COUNT:g} "
+                     f"times in {n} trajectories")
+    return _Dash("not sampled")
+
+
+def _bounds_section(cases: dict) -> list[str]:
+    b = _by_kind(cases, "bounds")
+    if not b:
+        return []
+    rows = [dict(row, _inputs=r.get("inputs") or {}) for r in b.values() for row in r["rows"]]
+
+    def mc(row):
+        if row.get("mc_second_moment") is None or "ci_low" not in row:
+            return _mc_missing_reason(row, row["_inputs"])
+        return f"{row['mc_second_moment']:.5g} [{row['ci_low']:.5g}, {row['ci_high']:.5g}]"
+
+    cols = [
+        _Col("MDP", lambda r: r["instance"]),
+        _Col("estimator", lambda r: r["estimator"]),
+        _Col("α", _g("g", "alpha"), dash="the estimator has no α parameter"),
+        _Col("MC trajectories", lambda r: None if r.get("mc_n") is None else str(int(r["mc_n"])),
+             dash="not sampled (see the MC column)"),
+        _Col("exact E‖g‖²", _g(".5g", "exact_second_moment")),
+        _Col("MC E‖g‖² [interval]", mc),
+        _Col("ν (eq. 29)", _g(".5g", "nu")),
+        _Col("exact E‖g‖²/ν", _g(".3g", "ratio")),
+        _Col("verdict", lambda r: r["verdict"]),
+    ]
+    return (["## Second moments against the bound ν of eq. (29)", ""] + _table(rows, cols))
+
+
+def _tightness_section(cases: dict) -> list[str]:
+    t = _by_kind(cases, "tightness")
+    if not t:
+        return []
+    lines = ["## Tightness search (largest E‖g‖²/ν found)", ""]
+    for r in t.values():
+        lines += [f"Verdict `{r['verdict']}`. The search maximises the exact E‖g‖²/ν over MDPs and "
+                  "policies; a ratio above 1 would refute eq. (29).", ""]
+        cols = [
+            _Col("estimator", lambda x: x.get("estimator")),
+            _Col("α", _g("g", "alpha"), dash="the estimator has no α parameter"),
+            _Col("largest E‖g‖²/ν", _g(".6g", "max_ratio")),
+            _Col("at γ", _g("g", "best_gamma")),
+            _Col("on instance", lambda x: x.get("best_instance")),
+            _Col("verdict", lambda x: x.get("verdict")),
+            _Col("counterexample file", lambda x: x.get("saved_to"),
+                 dash="none written (a file is saved only for a counterexample)"),
+        ]
+        lines += _table(r.get("rows") or [], cols)
+    return lines
+
+
+def _policy_text(row: dict) -> str:
+    s = row.get("logit_scale")
+    if row.get("policy") == 0 and s is None:
+        return "0: the suite's policy"
+    if s is None:
+        return str(row.get("policy"))
+    if s == 0:
+        return f"{row.get('policy')}: uniform"
+    return f"{row.get('policy')}: N(0, 1) logits × {s:g}"
+
+
+def _smoothness_section(cases: dict) -> list[str]:
+    sec = _by_kind(cases, "smoothness")
+    if not sec:
+        return []
+    rows = [row for r in sec.values() for row in (r.get("rows") or [])]
+    lines = ["## Smoothness (Lemma 3)", "",
+             "Lemma 3: ‖∇²J(θ)‖₂ ≤ L = r_max (G² + F)/(1 − γ)², with G², F of Assumption 5 at the "
+             "policy checked; the ratio ‖∇²J‖₂/L must not exceed 1.", ""]
+    shown = rows
+    if len(rows) > MAX_TABLE_ROWS:
+        shown = [max((x for x in rows if x["instance"] == name), key=lambda x: x["ratio"])
+                 for name in dict.fromkeys(x["instance"] for x in rows)]
+        lines += [f"{len(rows)} policies checked; the policy with the largest ratio on each MDP is "
+                  "shown (every row is in `results.json`).", ""]
+    cols = [
+        _Col("MDP", lambda x: x["instance"]),
+        _Col("policy", _policy_text),
+        _Col("γ", _g("g", "gamma")),
+        _Col("G²", _g(".4g", "G2")),
+        _Col("F", _g(".4g", "F")),
+        _Col("L", _g(".4g", "L")),
+        _Col("‖∇²J‖₂", _g(".4g", "hessian_norm")),
+        _Col("ratio ‖∇²J‖₂/L", _g(".4g", "ratio")),
+        _Col("verdict", lambda x: x["verdict"]),
+    ]
+    return lines + _table(shown, cols)
+
+
+def _convergence_section(cases: dict) -> list[str]:
+    sec = _by_kind(cases, "convergence")
+    if not sec:
+        return []
+    lines = ["## Convergence of PG (Corollary 2, eq. 20)", ""]
+    for cid, r in sec.items():
+        inp = r.get("inputs") or {}
+        R, K, m = inp.get("R"), inp.get("K"), inp.get("m")
+        lines += [f"MDP `{_case_name(cid)}`, verdict `{r['verdict']}`: {R} runs of K = {K} PG "
+                  f"iterations with m = {m} trajectories each; E‖∇J(θ_U)‖² (θ_U drawn uniformly "
+                  "from the iterates, gradient exact) against the right-hand side of (20).", ""]
+        cols = [
+            _Col("estimator", lambda x: x.get("estimator")),
+            _Col("α", _g("g", "alpha"), dash="the estimator has no α parameter"),
+            _Col("step η", _g(".4g", "eta"), dash="not run (the corollary does not apply)"),
+            _Col("E‖∇J(θ_U)‖² [99% interval]",
+                 lambda x: (None if x.get("estimate") is None else
+                            f"{x['estimate']:.4g} [{x['ci_low']:.4g}, {x['ci_high']:.4g}]"),
+                 dash="not run (the corollary does not apply)"),
+            _Col("rhs of (20)", _g(".4g", "rhs"), dash="not run (the corollary does not apply)"),
+            _Col("ratio", _g(".3g", "ratio_to_rhs"), dash="not run (the corollary does not apply)"),
+            _Col("GPOMDP, same transitions", _g(".4g", "gpomdp_estimate"),
+                 dash="no GPOMDP comparison was run"),
+            _Col("verdict", lambda x: x.get("verdict")),
+        ]
+        lines += _table(r.get("rows") or [], cols)
+    return lines
+
+
+def _mse_section(cases: dict) -> list[str]:
+    sec = _by_kind(cases, "mse_budget")
+    if not sec:
+        return []
+    from ..checks.mse_budget import winner_summary
+
+    lines = ["## Mean squared error at a fixed budget of transitions", "",
+             "Exact MSE of the gradient averaged over a budget of B transitions, ‖b‖² + Var·E[len]/B, "
+             "for GPOMDP over a grid of horizons H and for the unbiased estimators over a grid of α. "
+             "One row per budget; the full table (every horizon and α at every budget) is in "
+             "`results.json` under `cases.\"mse_budget.<MDP>\".rows`.", ""]
+    for cid, r in sec.items():
+        nums = r.get("numbers") or {}
+        per = nums.get("per_budget") or []
+        href = (r.get("inputs") or {}).get("reference_horizon")
+        lines += [f"**MDP `{_case_name(cid)}`**, verdict `{r['verdict']}` (claim: the best of UGPOMDP / "
+                  f"α-UGPOMDP has MSE ≤ GPOMDP at H = {href}, the paper's 1/(1−γ)). "
+                  f"{_md_escape(_capital(winner_summary(nums)))}. "
+                  f"{len(r.get('rows') or [])} rows in `results.json`.", ""]
+        cols = [
+            _Col("budget B", _g(".0e", "budget")),
+            _Col("least MSE: configuration", lambda e: e.get("best_overall")),
+            _Col("its MSE", _g(".4g", "best_overall_mse")),
+            _Col("best GPOMDP H", lambda e: e.get("gpomdp_best_horizon")),
+            _Col("its MSE", _g(".4g", "gpomdp_best_mse")),
+            _Col(f"GPOMDP H = {href}", _g(".4g", "gpomdp_reference_mse")),
+            _Col("best UGPOMDP / α-UGPOMDP", _g(".4g", "best_ugpomdp_family_mse"),
+                 dash="no UGPOMDP-family estimator was compared"),
+            _Col("best α", _g("g", "alpha_ugpomdp_best_alpha"), dash="α-UGPOMDP was not compared"),
+            _Col("Q-PGT", _g(".4g", "qpgt_mse"), dash="Q-PGT was not compared"),
+            _Col("RPG", _g(".4g", "rpg_mse"), dash="RPG was not compared"),
+        ]
+        lines += _table(per, cols)
+    return lines
+
+
+#: Statuses of the symbolic audit that count as passing (their findings are counted, not listed).
+_PROOF_PASSING_STATUSES = ("verified",)
+
+
+def _proofs_section(cases: dict) -> list[str]:
+    f = proof_findings(cases)
+    if not f:
+        return []
+    counts: dict[str, int] = {}
+    for x in f:
+        counts[x["status"]] = counts.get(x["status"], 0) + 1
+    listed = [x for x in f if x["status"] not in _PROOF_PASSING_STATUSES]
+    lines = ["## Symbolic audit of the derivations (proofs_check)", "",
+             f"{len(f)} findings: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+             + f". The {len(listed)} not {' / '.join(_PROOF_PASSING_STATUSES)} are listed; every "
+             "finding, with its method and detail, is in `findings.json`.", ""]
+    cols = [
+        _Col("id", lambda x: x["id"]),
+        _Col("source", lambda x: x["source"]),
+        _Col("status", lambda x: x["status"]),
+        _Col("method", lambda x: x["method"]),
+        _Col("detail", lambda x: _first_sentence(x["detail"], 300)),
+    ]
+    return lines + _table(listed, cols)
+
+
+# ----------------------------------------------------------------------------- figures
+#: Display order of the figures (others follow alphabetically).
+_FIGURE_ORDER = ("fig1", "fig2", "fig6", "fig7", "tightness", "bias", "mc_convergence", "mse_budget")
+_HEATMAP_CAPTIONS = {
+    "fig1": "Fig. 1 of the paper: the bound ν of α-UGPOMDP, f1(γ^α) of eqs. (29)-(30)",
+    "fig2": "Fig. 2 of the paper: ν·E[H] of α-UGPOMDP (sample complexity factor of eq. 50), "
+            "with the α that minimises it",
+    "fig6": "Fig. 6 of the paper: the bound ν of α-QPGT, f2(γ^α)/(1−γ)² of eqs. (29), (31)",
+    "fig7": "Fig. 7 of the paper: ν·E[H] of α-QPGT (sample complexity factor of eq. 50), "
+            "with the α that minimises it",
+}
+_EXACT_CAPTIONS = {
+    "tightness": "exact E‖g‖²/ν of α-UGPOMDP and α-QPGT over (α, γ) (Theorem 8)",
+    "bias": "exact truncation bias of GPOMDP(H) against H beside γ^H; UGPOMDP's bias is zero (Lemma 1)",
+    "mc_convergence": "running-mean error of sampled estimators against n, with the exact root-mean-square error",
+    "mse_budget": "exact MSE of the averaged gradient per budget of transitions, GPOMDP(H) and the unbiased estimators",
+}
+
+
+def _figure_files(doc: dict, out: Path) -> list[str]:
+    names = doc["meta"].get("figures")
+    if names is None:
+        folder = out / "figures"
+        names = [p.name for p in folder.glob("*.png")] if folder.exists() else []
+    pngs = [n for n in names if n.endswith(".png")]
+    order = {n: i for i, n in enumerate(_FIGURE_ORDER)}
+    return sorted(pngs, key=lambda n: (order.get(n[:-4].split("_")[0] if n.startswith("fig") else n[:-4],
+                                                 len(order)), n))
+
+
+def _figure_data(out: Path, stem: str) -> dict:
+    """The arrays of a figure's data file that captions use (empty if it cannot be read)."""
+    keys = ("mdp_source", "policy_source", "alphas", "gammas", "argmin_alpha")
+    try:
+        with np.load(out / "figures" / f"{stem}.npz", allow_pickle=False) as z:
+            return {k: z[k] for k in keys if k in z.files}
+    except (OSError, ValueError):
+        return {}
+
+
+def _heatmap_caption(base: str, data: dict) -> str:
+    text = _HEATMAP_CAPTIONS[base]
+    am = data.get("argmin_alpha")
+    if am is not None and am.size:
+        text += (" (α = 0 for every γ shown)" if np.all(am == 0)
+                 else f" (from α = {am.min():.3g} to {am.max():.3g})")
+    axes = ""
+    if "alphas" in data and "gammas" in data and data["alphas"].size and data["gammas"].size:
+        axes = (f" over α from {data['alphas'].min():g} to {data['alphas'].max():.3g} and γ from "
+                f"{data['gammas'].min():g} to {data['gammas'].max():g}")
+    return (f"{text}. No MDP and no policy: the bound itself, with G = r_max = 1,{axes}; the dashed "
+            "rows mark γ = 0.95 and γ = 0.99.")
+
+
+def _figure_caption(stem: str, meta: dict, out: Path) -> str:
+    """Caption of a figure of the report: what it shows, on which MDP, with which policy and γ."""
+    base = stem.split("_")[0] if stem.startswith("fig") else stem
+    data = _figure_data(out, stem)
+    if base in _HEATMAP_CAPTIONS:
+        return _heatmap_caption(base, data)
+    what = _EXACT_CAPTIONS.get(stem, stem)
+    mdp_name = Path(str(data["mdp_source"])).stem if "mdp_source" in data else None
+    info = (meta.get("mdps") or {}).get(mdp_name or "", {})
+    if mdp_name and info:
+        mdp_txt = f"MDP `{mdp_name}` of the suite (S = {info['n_states']}, A = {info['n_actions']})"
+        gamma_txt = f"γ = {info['gamma']:g}"
+    elif mdp_name:
+        mdp_txt, gamma_txt = f"MDP `{mdp_name}`", "γ of that MDP"
+    else:
+        mdp_txt, gamma_txt = "the built-in random MDP of `figures.exact_figures.default_mdp`", "γ = 0.9"
+    if stem == "tightness":
+        gamma_txt = "γ replaced by each value of the grid from 0.9 to 0.99 (kernel, rewards and ρ kept)"
+    policy_txt = (str(data["policy_source"]) if "policy_source" in data
+                  else "fixed N(0, 1) logits, seed 7 (figures.exact_figures.default_policy)")
+    return f"{_capital(what)}. {mdp_txt}; policy: {policy_txt}, not the suite's policy; {gamma_txt}."
+
+
+def _figures_section(doc: dict, out: Path) -> list[str]:
+    files = _figure_files(doc, out)
+    if not files:
+        return []
+    lines = ["## Figures", ""]
+    for name in files:
+        stem = name[:-4]
+        lines += [f"### {stem}", "", f"![{stem}](figures/{name})", "",
+                  f"*{_md_escape(_figure_caption(stem, doc['meta'], out))}*", ""]
+    return lines
+
+
+# ----------------------------------------------------------------------------- the report
+def _header(doc: dict) -> list[str]:
+    meta = doc["meta"]
+    return ["# upg-theory verification report", "",
+            f"Seed {meta['seed']}{' (quick suite)' if meta['quick'] else ''}; "
+            f"upg-theory {meta['versions'].get('upg-theory')}, numpy {meta['versions'].get('numpy')}, "
+            f"python {meta['versions'].get('python')}.", ""]
+
+
+def _summary_section(summary: list[dict]) -> list[str]:
+    cols = [_Col("claim", lambda r: r["claim"]), _Col("source in the paper", lambda r: r["source"]),
+            _Col("verdict", lambda r: f"**{r['verdict']}**"), _Col("numbers", lambda r: r["numbers"],
+                                                                    dash="no numbers")]
+    return ["## Summary: one line per claim of the paper", ""] + _table(summary, cols)
+
+
+def _mdps_section(meta: dict) -> list[str]:
+    rows = [dict(d, name=n) for n, d in meta["mdps"].items()]
+    cols = [_Col("name", lambda d: d["name"]), _Col("description", lambda d: d["description"]),
+            _Col("S", lambda d: d["n_states"]), _Col("A", lambda d: d["n_actions"]),
+            _Col("γ", lambda d: d["gamma"]), _Col("r_max", _g(".3g", "r_max"))]
+    return (["## MDPs of the suite", ""] + _table(rows, cols)
+            + ["Each MDP is saved in `mdps/NAME.npz` with its policy logits in `mdps/NAME.theta.npy`.", ""])
+
+
+def render_markdown(doc: dict, out: Path) -> str:
+    """``REPORT.md``: the summary, how to read it, then one section per check, then the figures."""
+    cases = doc["cases"]
+    lines = (_header(doc) + _summary_section(doc["summary"]) + _legend_section(doc)
+             + _sample_size_section(doc) + _mdps_section(doc["meta"])
+             + _estimator_section(cases) + _bounds_section(cases) + _tightness_section(cases)
+             + _smoothness_section(cases) + _convergence_section(cases) + _mse_section(cases)
+             + _proofs_section(cases) + _figures_section(doc, Path(out)))
+    return "\n".join(lines) + "\n"
 
 
 def render_terminal(summary: list[dict]) -> str:
