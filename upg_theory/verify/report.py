@@ -492,9 +492,9 @@ def _tightness_section(cases: dict) -> list[str]:
             _Col("largest E‖g‖²/ν", _g(".6g", "max_ratio")),
             _Col("at γ", _g("g", "best_gamma")),
             _Col("on instance", lambda x: x.get("best_instance")),
-            _Col("verdict", lambda x: x.get("verdict")),
             _Col("counterexample file", lambda x: x.get("saved_to"),
                  dash="none written (a file is saved only for a counterexample)"),
+            _Col("verdict", lambda x: x.get("verdict")),
         ]
         lines += _table(r.get("rows") or [], cols)
     return lines
