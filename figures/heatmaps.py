@@ -302,6 +302,86 @@ def _sci_label(value):
     return rf"${mantissa:.1f}\times10^{{{exponent}}}$"
 
 
+#: Colour of the arg-min curve of figs 2 and 7 (drawn with a black edge, so it shows on any colour).
+ARGMIN_COLOR = "orange"
+#: Font size of the contour labels (points).
+CONTOUR_LABEL_SIZE = 6
+# gap (pixels) kept between a contour label and the frame of the axes
+_LABEL_MARGIN_PX = 2.0
+
+
+def _segments(path):
+    """The connected pieces of a contour path, as arrays of vertices (data coordinates)."""
+    verts, codes = path.vertices, path.codes
+    if codes is None:
+        return [verts]
+    starts = np.flatnonzero(codes == path.MOVETO)
+    bounds = list(starts) + [len(verts)]
+    return [verts[a:b] for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 2]
+
+
+def _overlaps(x, y, hx, hy, box) -> np.ndarray:
+    """Whether the boxes centred at (x, y) with half sizes (hx, hy) overlap the Bbox ``box``."""
+    return (x + hx > box.x0) & (x - hx < box.x1) & (y + hy > box.y0) & (y - hy < box.y1)
+
+
+def _label_positions(fig, ax, cs, fmt, avoid=()):
+    """One point per contour level where the label, rotated along the line, lies inside the axes.
+
+    The automatic placement of :meth:`matplotlib.axes.Axes.clabel` ignores the frame, so labels of
+    lines near the top of Figs. 1, 2, 6, 7 were cut. Here every vertex of a level's line is a
+    candidate; the label's rotated extent (from the renderer) must fit inside the axes with a small
+    margin and must not overlap the boxes in ``avoid`` (e.g. the legend). Among the fitting
+    vertices the one closest to a staggered target (30 %, 50 % or 70 % of the width, cycling
+    through the levels) is chosen, so labels of neighbouring lines do not stack. A level with no
+    fitting vertex is left unlabelled.
+    """
+    renderer = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    positions = []
+    for k, (level, path) in enumerate(zip(cs.levels, cs.get_paths())):
+        probe = ax.text(0.0, 0.0, fmt(level), fontsize=CONTOUR_LABEL_SIZE)
+        ext = probe.get_window_extent(renderer)
+        probe.remove()
+        target_x = frame.x0 + (0.3, 0.5, 0.7)[k % 3] * frame.width
+        best = None
+        for seg in _segments(path):
+            pix = ax.transData.transform(seg)
+            d = np.gradient(pix, axis=0)
+            ang = np.arctan2(d[:, 1], d[:, 0])
+            c, s_ = np.abs(np.cos(ang)), np.abs(np.sin(ang))
+            hx = (ext.width * c + ext.height * s_) / 2 + _LABEL_MARGIN_PX
+            hy = (ext.width * s_ + ext.height * c) / 2 + _LABEL_MARGIN_PX
+            x, y = pix[:, 0], pix[:, 1]
+            ok = (x - hx >= frame.x0) & (x + hx <= frame.x1) & (y - hy >= frame.y0) & (y + hy <= frame.y1)
+            for box in avoid:
+                ok &= ~_overlaps(x, y, hx, hy, box)
+            if not np.any(ok):
+                continue
+            idx = np.flatnonzero(ok)
+            j = idx[np.argmin(np.abs(x[idx] - target_x))]
+            dist = abs(x[j] - target_x)
+            if best is None or dist < best[0]:
+                best = (dist, tuple(seg[j]))
+        if best is not None:
+            positions.append((float(level), best[1]))
+    return positions
+
+
+def _draw_contours(fig, ax, a, g, v, levels):
+    """Black contour lines with labels placed inside the frame (see :func:`_label_positions`)."""
+    cs = ax.contour(a, g, v, levels=levels, colors="black", linewidths=0.6)
+    cs.set_in_layout(False)  # inside the axes; keeps the layout pass below cheap
+    fig.get_layout_engine().execute(fig)  # fixes the axes' pixel box before labels are placed
+    legend = ax.get_legend()
+    avoid = [legend.get_window_extent(fig.canvas.get_renderer())] if legend is not None else []
+    placed = _label_positions(fig, ax, cs, _sci_label, avoid)
+    if placed:
+        ax.clabel(cs, levels=[lv for lv, _ in placed], manual=[xy for _, xy in placed],
+                  fmt=_sci_label, fontsize=CONTOUR_LABEL_SIZE, inline=True)
+    return cs
+
+
 def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -> Figure:
     r"""Matplotlib figure of a heat map (Agg canvas, no pyplot).
 
@@ -336,18 +416,14 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
         vmax = vmin * (1.0 + 1e-12)
     norm = LogNorm(vmin=vmin, vmax=vmax)
     mesh = ax.pcolormesh(a, g, v, norm=norm, shading="nearest", cmap="viridis", rasterized=True)
+    mesh.set_in_layout(False)  # inside the axes by construction; its bounding box is costly to compute
     cbar = fig.colorbar(mesh, ax=ax)
     cbar.set_label(grid.quantity + r"  ($G = r_{\max} = 1$)")
-    if vmax > vmin * (1.0 + 1e-9):
-        levels = np.geomspace(vmin, vmax, n_contours + 2)[1:-1]
-        cs = ax.contour(a, g, v, levels=levels, colors="black", linewidths=0.6)
-        ax.clabel(cs, fmt=_sci_label, fontsize=6)
     for gm, color in MARKED_GAMMAS:
         if g[0] <= gm <= g[-1]:
             ax.axhline(gm, color=color, linewidth=1.4, linestyle="--", label=rf"$\gamma = {gm}$")
     if grid.argmin_alpha is not None:
-        ax.plot(grid.argmin_alpha, g, color="orange", linewidth=1.6, clip_on=False, zorder=5,
-                label=r"$\arg\min_{\alpha}\ \nu\,\mathbb{E}[H]$")  # visible on the alpha = 0 edge
+        _draw_argmin(ax, grid.argmin_alpha, g)
     ax.set_xlabel(r"$\alpha$")
     ax.set_ylabel(r"$\gamma$")
     ax.set_xlim(a[0], a[-1])
@@ -355,7 +431,27 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
     ax.set_title(grid.title, fontsize=8)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="lower left", fontsize=7, facecolor="0.6", framealpha=0.9)
+    if vmax > vmin * (1.0 + 1e-9):
+        _draw_contours(fig, ax, a, g, v, np.geomspace(vmin, vmax, n_contours + 2)[1:-1])
     return fig
+
+
+def _draw_argmin(ax, alpha_star, g):
+    """The minimising alpha per gamma, on top of the frame, with black-edged markers.
+
+    On Fig. 7 the minimiser is alpha = 0 for every gamma, i.e. on the left edge of the axes: the
+    curve is drawn above the frame (``clip_on=False``, high z-order) with markers half outside the
+    axes, so it stays visible there.
+    """
+    from matplotlib import patheffects
+
+    on_edge = bool(np.all(alpha_star == 0.0))
+    label = r"$\arg\min_{\alpha}\ \nu\,\mathbb{E}[H]$" + (r" ($\alpha = 0$ for every $\gamma$)" if on_edge else "")
+    step = max(1, len(g) // 8)
+    ax.plot(alpha_star, g, color=ARGMIN_COLOR, linewidth=2.0, marker="D", markersize=6,
+            markeredgecolor="black", markeredgewidth=0.8, markevery=(step // 2, step),
+            solid_capstyle="butt", clip_on=False, zorder=6, label=label,
+            path_effects=[patheffects.Stroke(linewidth=3.4, foreground="black"), patheffects.Normal()])
 
 
 # ----------------------------------------------------------------------------------------

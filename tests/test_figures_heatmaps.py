@@ -319,3 +319,62 @@ def test_write_data_and_csv_round_trip(tmp_path):
         output.write_figure(heatmaps.heatmap_figure(heatmaps.heatmap_grid("fig1", alphas=[0, .5], gammas=[.9, .95])),
                             tmp_path, "f", formats=("nonsense",))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "one.csv", "t.csv"]
+
+
+# ----------------------------------------------------------------------------------------
+# legibility: contour labels inside the frame, the arg-min curve visible
+# ----------------------------------------------------------------------------------------
+PAPER_ALPHAS = heatmaps.default_alphas(60)
+PAPER_GAMMAS = heatmaps.default_gammas(60)
+
+
+@pytest.mark.parametrize("kind", heatmaps.KINDS)
+def test_contour_labels_lie_inside_the_axes(kind):
+    grid = heatmaps.heatmap_grid(kind, alphas=PAPER_ALPHAS, gammas=PAPER_GAMMAS)
+    fig = heatmaps.heatmap_figure(grid)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    frame = ax.get_window_extent(renderer)
+    [cs] = [c for c in ax.collections if hasattr(c, "labelTexts")]
+    labels = cs.labelTexts
+    assert len(labels) >= 5  # of 8 levels: only lines hugging the frame may stay unlabelled
+    for t in labels:
+        box = t.get_window_extent(renderer)
+        # the extent is measured by the renderer on the final layout; 0.5 px allows for rounding
+        assert (box.x0 >= frame.x0 - 0.5 and box.x1 <= frame.x1 + 0.5
+                and box.y0 >= frame.y0 - 0.5 and box.y1 <= frame.y1 + 0.5), (t.get_text(), box, frame)
+    legend = ax.get_legend().get_window_extent(renderer)
+    assert not any(t.get_window_extent(renderer).overlaps(legend) for t in labels)
+
+
+def _argmin_pixels(fig):
+    """Pixels of the rendered figure in the arg-min colour, and the axes' pixel box (row 0 on top)."""
+    from matplotlib.colors import to_rgb
+
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(float) / 255.0
+    # anti-aliasing blends edges; 0.12 per channel keeps the body of the curve and its markers only
+    mask = np.all(np.abs(img - np.array(to_rgb(heatmaps.ARGMIN_COLOR))) < 0.12, axis=-1)
+    box = fig.axes[0].get_window_extent(fig.canvas.get_renderer())
+    return mask, box, img.shape[0]
+
+
+def test_fig7_argmin_curve_on_the_alpha_zero_edge_is_visible():
+    grid = heatmaps.heatmap_grid("fig7", alphas=PAPER_ALPHAS, gammas=PAPER_GAMMAS)
+    assert np.all(grid.argmin_alpha == 0.0)  # the curve lies on the frame (Remark 10)
+    fig = heatmaps.heatmap_figure(grid)
+    ax = fig.axes[0]
+    [line] = [ln for ln in ax.lines if ln.get_color() == heatmaps.ARGMIN_COLOR]
+    assert line.get_marker() not in (None, "", "None") and not line.get_clip_on()
+    assert line.get_zorder() > ax.spines["left"].get_zorder()
+    mask, box, height = _argmin_pixels(fig)
+    top, bottom = int(height - box.y1), int(height - box.y0)
+    cols = np.flatnonzero(mask[top:bottom].any(axis=0))
+    left = int(round(box.x0))
+    # visible outside the frame (on the white margin) by at least 3 px, and at least 6 px wide in all
+    assert cols.min() <= left - 3 and cols.max() - cols.min() + 1 >= 6
+    # and along most of the gamma range, not only at one marker (the black edges of the markers
+    # interrupt the colour every ~50 px)
+    rows = np.flatnonzero(mask[top:bottom, max(0, left - 3):left + 4].any(axis=1))
+    assert rows.size >= 0.7 * (bottom - top)
