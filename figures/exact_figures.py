@@ -634,7 +634,8 @@ def mc_convergence_figure(data: MCConvergenceData) -> Figure:
         err, band = data.error[i], data.band[i]
         positive = np.concatenate([err[err > 0], band[band > 0]])
         floor = float(positive.min()) / 3.0 if positive.size else 1e-12
-        ax.fill_between(data.n, floor, band, color="C0", alpha=0.15, lw=0)
+        ax.fill_between(data.n, floor, band, color="C0", alpha=0.15, lw=0,
+                        label="below the exact RMS error (shaded)")
         ax.loglog(data.n, band, "--", color="C0",
                   label=(r"exact $\sqrt{\mathrm{Var}/n}$" if data.unbiased[i]
                          else r"exact $\sqrt{\|b\|^2+\mathrm{Var}/n}$"))
@@ -733,8 +734,40 @@ def mse_budget_data(mdp: FiniteMDP | None = None, policy=None, budgets=None, hor
                          best_horizon=H_scan[best], best_mse=scan[best, np.arange(B.size)])
 
 
+#: Styles of the non-GPOMDP curves of ``mse_budget``: (colour, line style, marker), in order of
+#: the labels; curves that nearly coincide (Q-PGT and RPG, the UGPOMDP family) differ in all three.
+MSE_STYLES = (("C0", "-", "o"), ("C1", "--", "s"), ("C2", "-.", "^"), ("C3", ":", "v"),
+              ("C4", "--", "P"), ("C5", "-.", "X"), ("C6", ":", "D"), ("C8", "-", "*"))
+# markers per curve; each curve starts its markers at a different offset so that markers of
+# coinciding curves sit at different budgets
+_MSE_MARKERS_PER_CURVE = 7
+
+
+def _mse_styles(labels):
+    """(colour, line style, marker, markevery) of each curve of ``mse_budget``, all triples distinct."""
+    import matplotlib
+
+    labels = [str(lab) for lab in labels]
+    n_g = sum(lab.startswith("GPOMDP") for lab in labels)
+    greys = matplotlib.colormaps["Greys"]
+    out, g_i, u_i = [], 0, 0
+    for lab in labels:
+        if lab.startswith("GPOMDP"):
+            out.append((greys(0.4 + 0.6 * g_i / max(1, n_g - 1)), "-", "None", None))
+            g_i += 1
+        else:
+            colour, ls, marker = MSE_STYLES[u_i % len(MSE_STYLES)]
+            out.append((colour, ls, marker, u_i))
+            u_i += 1
+    return out, u_i
+
+
 def mse_budget_figure(data: MSEBudgetData) -> Figure:
     """Log-log MSE against budget (left) and GPOMDP's MSE-optimal horizon against budget (right).
+
+    GPOMDP(H) curves are grey; each other estimator has its own colour, line style and marker,
+    with markers at staggered budgets, so curves that coincide (Q-PGT and RPG on many MDPs, the
+    UGPOMDP family) stay distinguishable.
 
     Parameters
     ----------
@@ -746,18 +779,17 @@ def mse_budget_figure(data: MSEBudgetData) -> Figure:
     """
     fig = _new_figure(11.0, 4.6)
     ax, ax2 = fig.subplots(1, 2, width_ratios=[2.2, 1.0])
-    n_g = sum(str(lab).startswith("GPOMDP") for lab in data.labels)
-    cmap = __import__("matplotlib").colormaps["Greys"]
-    g_i = 0
-    for label, row in zip(data.labels, data.mse):
-        label = str(label)
-        if label.startswith("GPOMDP"):
-            ax.loglog(data.budget, row, "-", color=cmap(0.4 + 0.6 * g_i / max(1, n_g - 1)),
-                      lw=1.2, label=label)
-            g_i += 1
-        else:
-            style = "--" if ("Q-PGT" in label or "QPGT" in label) else "-"
-            ax.loglog(data.budget, row, style, lw=1.6, label=label)
+    styles, n_marked = _mse_styles(data.labels)
+    q = data.budget.size
+    step = max(1, q // _MSE_MARKERS_PER_CURVE)
+    for label, row, (colour, ls, marker, slot) in zip(data.labels, data.mse, styles):
+        kw = {}
+        if slot is not None:
+            offset = (slot * step) // max(1, n_marked)
+            kw = dict(marker=marker, markevery=(offset, step), markersize=5, markerfacecolor="none",
+                      markeredgewidth=1.1, zorder=3 + (n_marked - slot) * 0.01)
+        ax.loglog(data.budget, row, linestyle=ls, color=colour, lw=1.2 if slot is None else 1.5,
+                  label=str(label), **kw)
     ax.loglog(data.budget, data.best_mse, ":", color="k", lw=1.2, label="GPOMDP, best H per budget")
     ax.set_xlabel("budget $B$ (transitions)")
     ax.set_ylabel(r"MSE $E\|\hat G_B - \nabla J\|^2$")

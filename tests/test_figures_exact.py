@@ -393,3 +393,58 @@ def test_data_functions_accept_another_mdp_and_policy():
     d = ef.bias_data(mdp, pol, horizons=[1, 5, 9])
     assert d.gamma == 0.8 and d.bias_gpomdp.shape == (3,)
     assert d.bias_ugpomdp <= 1e3 * d.rounding_level  # Lemma 1 on a sparse-branching kernel
+
+
+# ----------------------------------------------------------------------------------------
+# legibility of the exact figures
+# ----------------------------------------------------------------------------------------
+def _style(line):
+    from matplotlib.colors import to_rgba
+
+    return (to_rgba(line.get_color()), line.get_linestyle(), str(line.get_marker()))
+
+
+def _marker_indices(line, n):
+    every = line.get_markevery()
+    if line.get_marker() in (None, "", "None"):
+        return set()
+    if every is None:
+        return set(range(n))
+    start, step = every
+    return set(range(start, n, step))
+
+
+def test_mse_budget_curves_are_distinguishable(mdp_pol):
+    mdp, pol = mdp_pol
+    data = ef.mse_budget_data(mdp, pol)  # the default 61 budgets, as drawn in the README
+    fig = ef.mse_budget_figure(data)
+    ax = fig.axes[0]
+    lines = [ln for ln in ax.lines if not ln.get_label().startswith("_")]
+    assert {ln.get_label() for ln in lines} >= {str(lab) for lab in data.labels}
+    styles = [_style(ln) for ln in lines]
+    assert len(set(styles)) == len(styles)  # distinct (colour, line style, marker) triples
+    # Q-PGT and RPG (and the UGPOMDP family) nearly coincide on this MDP ...
+    row = {str(lab): r for lab, r in zip(data.labels, data.mse)}
+    assert np.max(np.abs(np.log(row["Q-PGT"] / row[r"RPG ($\alpha$-QPGT, $\alpha$=1/2)"]))) < 0.2
+    # ... so every non-GPOMDP curve carries markers, at budgets no other curve marks
+    marked = [ln for ln in lines if not ln.get_label().startswith("GPOMDP")]
+    assert len(marked) == len(data.labels) - sum(str(lab).startswith("GPOMDP") for lab in data.labels)
+    idx = [_marker_indices(ln, data.budget.size) for ln in marked]
+    assert all(idx)
+    for i in range(len(idx)):
+        for j in range(i + 1, len(idx)):
+            assert not (idx[i] & idx[j]), (marked[i].get_label(), marked[j].get_label())
+
+
+def test_mc_convergence_band_has_a_legend_entry(mc):
+    from matplotlib.collections import PolyCollection
+
+    fig = ef.mc_convergence_figure(mc)
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(panels) == len(mc.labels)
+    for ax in panels:
+        handles, labels = ax.get_legend_handles_labels()
+        bands = [(h, lab) for h, lab in zip(handles, labels) if isinstance(h, PolyCollection)]
+        assert len(bands) == 1 and "RMS" in bands[0][1]
+        legend_texts = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert bands[0][1] in legend_texts
