@@ -226,3 +226,27 @@ def test_long_audit_table_lists_only_the_findings_that_do_not_pass(tmp_path):
     [(header, rows, _)] = _tables(sec)
     assert [r[header.index("id")] for r in rows] == ["a.bad0", "a.bad1", "a.bad2"]
     assert "103 findings: 3 refuted, 100 verified" in sec and "findings.json" in sec
+
+
+def test_long_tables_show_the_worst_row_per_group_and_every_failing_row(rendered, monkeypatch):
+    doc, out = rendered["doc"], rendered["out"]
+    monkeypatch.setattr(report, "MAX_TABLE_ROWS", 5)
+    md = report.render_markdown(doc, out)
+    sec = _section(md, "Exact vs Monte Carlo")
+    [(header, rows, _)] = _tables(sec)
+    est = [r for cid, r in doc["cases"].items() if cid.startswith("estimator.")]
+    assert f"{len(est)} rows; shown:" in sec and "results.json" in sec
+    failing = [r for r in est if r["test"]["verdict"] != "consistent"]
+    labels = {r["label"] for r in est}
+    assert len(rows) <= len(labels) + len(failing) < len(est)
+    shown = {(row[header.index("MDP")], row[header.index("estimator")]) for row in rows}
+    for label in labels:  # the largest |z| of each estimator, recomputed from the cases
+        worst = max((r for r in est if r["label"] == label), key=lambda r: float(r["test"]["max_abs_z"]))
+        assert (worst["mdp"], label) in shown
+    for r in failing:
+        assert (r["mdp"], r["label"]) in shown
+    # the bounds table too: one row per (estimator, alpha) at most, plus any violation
+    [(bh, brows, _)] = _tables(_section(md, "Second moments"))
+    configs = {(x["estimator"], x["alpha"]) for cid, r in doc["cases"].items() if cid.startswith("bounds.")
+               for x in r["rows"]}
+    assert len(brows) == len(configs)  # every configuration holds on the quick suite

@@ -327,6 +327,29 @@ def _case_name(cid: str) -> str:
     return cid.split(".", 1)[1] if "." in cid else cid
 
 
+def _bounded(rows: list, group: Callable[[dict], object], score: Callable[[dict], float],
+             passes: Callable[[dict], bool], what: str, where: str):
+    """``(rows shown, note lines)``: all rows, or for a long table a summary of them.
+
+    A table longer than :data:`MAX_TABLE_ROWS` shows, per group, the row with the largest
+    ``score`` and, in addition, every row that does not pass; the note says so and where the full
+    table is.
+    """
+    if len(rows) <= MAX_TABLE_ROWS:
+        return rows, []
+    best: dict = {}
+    for k, x in enumerate(rows):
+        g = group(x)
+        sc = score(x)
+        sc = -np.inf if sc is None or sc != sc else sc
+        if g not in best or sc > best[g][0]:
+            best[g] = (sc, k)
+    keep = sorted({k for _, k in best.values()} | {k for k, x in enumerate(rows) if not passes(x)})
+    note = [f"{len(rows)} rows; shown: the row with the largest {what} per group and every row "
+            f"that does not pass ({len(keep)} rows). Every row is in `results.json` under {where}.", ""]
+    return [rows[k] for k in keep], note
+
+
 # ----------------------------------------------------------------------------- header sections
 #: Verdict words of the report and what each means (the legend of REPORT.md).
 VERDICT_LEGEND = (
@@ -409,7 +432,9 @@ def _estimator_section(cases: dict) -> list[str]:
     est = _by_kind(cases, "estimator")
     if not est:
         return []
-    rows = list(est.values())
+    rows, note = _bounded(list(est.values()), lambda r: r["label"], lambda r: _num(r["test"]["max_abs_z"]),
+                          lambda r: r["test"]["verdict"] == "consistent", "max |z| (group: estimator)",
+                          '`cases."estimator.<MDP>.<estimator>"`')
     cols = [
         _Col("MDP", lambda r: r["mdp"]),
         _Col("estimator", lambda r: r["label"]),
@@ -423,7 +448,7 @@ def _estimator_section(cases: dict) -> list[str]:
              dash="no z-statistic is defined (every tested quantity is deterministic)"),
         _Col("verdict", lambda r: r["test"]["verdict"]),
     ]
-    return (["## Exact vs Monte Carlo, per estimator and MDP", ""] + _table(rows, cols)
+    return (["## Exact vs Monte Carlo, per estimator and MDP", ""] + note + _table(rows, cols)
             + ["Each comparison is a Bonferroni family of z-tests (mean, E‖g‖², length) at the "
                "per-case level shown in `results.json`; all cases together have family-wise error "
                "rate 1e-3.", ""])
@@ -457,6 +482,9 @@ def _bounds_section(cases: dict) -> list[str]:
     if not b:
         return []
     rows = [dict(row, _inputs=r.get("inputs") or {}) for r in b.values() for row in r["rows"]]
+    rows, note = _bounded(rows, lambda x: (x["estimator"], x.get("alpha")), lambda x: x.get("ratio"),
+                          lambda x: x.get("verdict") == "holds", "ratio E‖g‖²/ν (group: estimator and α)",
+                          '`cases."bounds.<MDP>".rows`')
 
     def mc(row):
         if row.get("mc_second_moment") is None or "ci_low" not in row:
@@ -475,7 +503,7 @@ def _bounds_section(cases: dict) -> list[str]:
         _Col("exact E‖g‖²/ν", _g(".3g", "ratio")),
         _Col("verdict", lambda r: r["verdict"]),
     ]
-    return (["## Second moments against the bound ν of eq. (29)", ""] + _table(rows, cols))
+    return ["## Second moments against the bound ν of eq. (29)", ""] + note + _table(rows, cols)
 
 
 def _tightness_section(cases: dict) -> list[str]:
@@ -519,12 +547,10 @@ def _smoothness_section(cases: dict) -> list[str]:
     lines = ["## Smoothness (Lemma 3)", "",
              "Lemma 3: ‖∇²J(θ)‖₂ ≤ L = r_max (G² + F)/(1 − γ)², with G², F of Assumption 5 at the "
              "policy checked; the ratio ‖∇²J‖₂/L must not exceed 1.", ""]
-    shown = rows
-    if len(rows) > MAX_TABLE_ROWS:
-        shown = [max((x for x in rows if x["instance"] == name), key=lambda x: x["ratio"])
-                 for name in dict.fromkeys(x["instance"] for x in rows)]
-        lines += [f"{len(rows)} policies checked; the policy with the largest ratio on each MDP is "
-                  "shown (every row is in `results.json`).", ""]
+    shown, note = _bounded(rows, lambda x: x["instance"], lambda x: x.get("ratio"),
+                           lambda x: x.get("verdict") == "holds", "ratio (group: MDP)",
+                           '`cases."smoothness.<MDP>".rows`')
+    lines += note
     cols = [
         _Col("MDP", lambda x: x["instance"]),
         _Col("policy", _policy_text),
