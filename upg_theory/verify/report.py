@@ -279,7 +279,7 @@ def _cell(col: _Col, row: dict):
         return DASH, v.reason
     if v is None or (isinstance(v, str) and not v.strip()):
         return DASH, col.dash
-    return _md_escape(v), None
+    return _md_escape(v).replace(DASH, "-"), None  # in a table, a dash only ever means "no value"
 
 
 def _table(rows, cols) -> list[str]:
