@@ -250,3 +250,11 @@ def test_long_tables_show_the_worst_row_per_group_and_every_failing_row(rendered
     configs = {(x["estimator"], x["alpha"]) for cid, r in doc["cases"].items() if cid.startswith("bounds.")
                for x in r["rows"]}
     assert len(brows) == len(configs)  # every configuration holds on the quick suite
+
+
+def test_summary_states_the_trajectories_behind_each_monte_carlo_comparison(rendered):
+    doc = rendered["doc"]
+    rows = [r for r in doc["summary"] if r["id"].startswith("unbiased.")]
+    assert rows
+    for r in rows:
+        assert f"{N_ESTIMATOR:,}".replace(",", " ") + " trajectories each" in r["numbers"]

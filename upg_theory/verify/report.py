@@ -63,7 +63,8 @@ def _estimator_rows(results: dict) -> list[dict]:
         crit = min(_num(r["test"]["critical_z"]) for r in rs)
         consistent = not rejected
         mc_txt = (f"MC vs exact (mean, E||g||^2, length): max |z| = {max_z:.2f} "
-                  f"(critical {crit:.2f}) on {len(rs)} MDPs")
+                  f"(critical {crit:.2f}) on {len(rs)} MDPs, {_counts(sorted({int(r['mc']['n']) for r in rs}))} "
+                  "trajectories each")
         if rs[0]["unbiased"]:
             verdict = CONFIRMED if worst_rel < UNBIASED_RTOL else REFUTED
             claim = f"{label} is unbiased: E[g] = grad J"
