@@ -623,8 +623,9 @@ def _mse_section(cases: dict) -> list[str]:
             _Col(f"GPOMDP H = {href}", _g(".4g", "gpomdp_reference_mse")),
             _Col("best UGPOMDP / α-UGPOMDP", _g(".4g", "best_ugpomdp_family_mse"),
                  dash="no UGPOMDP-family estimator was compared"),
-            _Col("best α", _g("g", "alpha_ugpomdp_best_alpha"), dash="α-UGPOMDP was not compared"),
+            _Col("best α of α-UGPOMDP", _g("g", "alpha_ugpomdp_best_alpha"), dash="α-UGPOMDP was not compared"),
             _Col("Q-PGT", _g(".4g", "qpgt_mse"), dash="Q-PGT was not compared"),
+            _Col("best α-QPGT", _g(".4g", "alpha_qpgt_mse"), dash="α-QPGT was not compared"),
             _Col("RPG", _g(".4g", "rpg_mse"), dash="RPG was not compared"),
         ]
         lines += _table(per, cols)
