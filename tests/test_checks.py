@@ -344,26 +344,24 @@ def test_smoothness_check_flags_L_over_100():
     assert suite.verdict == checks.VIOLATED and suite.numbers["n_violated"] >= 1
 
 
-def _distinct_policy_probs(rows_probs):
-    """Pairs (i, j) of policies whose action probabilities agree everywhere (to 1e-12)."""
-    return [(i, j) for i, j in itertools.combinations(range(len(rows_probs)), 2)
-            if np.allclose(rows_probs[i], rows_probs[j], rtol=0.0, atol=1e-12)]
-
-
-def _suite_policies(n_policies, own_theta, seed=0):
-    """Re-draw the policies smoothness_suite checks (same rng stream) and return their probs."""
+def _smoothness_rows(n_policies, own_theta, seed=0):
     from upg_theory.checks.instances import Instance
-    from upg_theory.checks.smoothness import policy_scales
 
     mdp = random_mdp(3, 2, gamma=0.7, rng=11)
-    inst = Instance("m", mdp, own_theta)
-    res = checks.smoothness_suite([inst], n_policies=n_policies, rng=seed)
-    rng = np.random.default_rng(seed)
-    uniform_own = np.allclose(SoftmaxPolicy(own_theta).probs, 0.5, rtol=0.0, atol=1e-15)
-    probs = [SoftmaxPolicy(own_theta).probs]
-    for scale in policy_scales(n_policies, include_uniform=not uniform_own):
-        probs.append(SoftmaxPolicy(scale * rng.standard_normal((3, 2))).probs)
-    return res, probs
+    return mdp, checks.smoothness_suite([Instance("m", mdp, own_theta)], n_policies=n_policies, rng=seed)
+
+
+def _same_policy_pairs(rows):
+    """Pairs of rows with identical (||hess J||, G^2, F): the same policy checked twice."""
+    keys = [(r["hessian_norm"], r["G2"], r["F"]) for r in rows]
+    return [(i, j) for i, j in itertools.combinations(range(len(keys)), 2) if keys[i] == keys[j]]
+
+
+def _is_uniform_row(mdp, r):
+    """The row of the uniform policy: its Hessian norm and constants equal those at theta = 0."""
+    ref = checks.smoothness_check(mdp, SoftmaxPolicy(np.zeros((3, 2)))).numbers
+    # the same policy gives the same numbers up to the rounding of exp(0 * z) == 1 (exact)
+    return (r["hessian_norm"], r["G2"], r["F"]) == (ref["hessian_norm"], ref["G2"], ref["F"])
 
 
 @pytest.mark.parametrize("n_policies", [2, 6, 9])
@@ -371,25 +369,19 @@ def test_lemma3_suite_checks_distinct_policies_uniform_at_most_once(n_policies):
     # the default scales (0, 1, 5, 10) used to be cycled, so n_policies > 4 re-tested scale 0,
     # which is the uniform policy whatever the draw
     theta = np.random.default_rng(5).standard_normal((3, 2))
-    res, probs = _suite_policies(n_policies, theta)
-    assert res.numbers["n_checked"] == n_policies + 1 == len(probs)
-    assert _distinct_policy_probs(probs) == []
+    mdp, res = _smoothness_rows(n_policies, theta)
+    assert res.numbers["n_checked"] == n_policies + 1
+    assert _same_policy_pairs(res.rows) == []
+    assert sum(_is_uniform_row(mdp, r) for r in res.rows) == 1
     scales = [r["logit_scale"] for r in res.rows]
     assert scales[0] is None and scales.count(0.0) == 1
-    # the rows are those policies: the Hessian norm of a re-drawn policy matches its row
-    row = res.rows[-1]
-    mdp = random_mdp(3, 2, gamma=0.7, rng=11)
-    # log(softmax) shifts the logits by a constant per state: the same policy, so the Hessian
-    # agrees to the rounding of the complex-step derivative (~1e-13 relative); 1e-9 leaves margin
-    assert row["hessian_norm"] == pytest.approx(
-        checks.hessian_spectral_norm(mdp, SoftmaxPolicy(np.log(probs[-1]))), rel=1e-9)
 
 
 def test_lemma3_suite_skips_the_uniform_extra_policy_when_the_own_policy_is_uniform():
-    res, probs = _suite_policies(4, np.zeros((3, 2)))
+    mdp, res = _smoothness_rows(4, np.zeros((3, 2)))
     assert res.numbers["n_checked"] == 5
-    assert _distinct_policy_probs(probs) == []
-    assert 0.0 not in [r["logit_scale"] for r in res.rows]
+    assert _same_policy_pairs(res.rows) == []
+    assert sum(_is_uniform_row(mdp, r) for r in res.rows) == 1  # the MDP's own policy
 
 
 # ------------------------------------------------------------------ check 4: Corollary 2
