@@ -6,6 +6,12 @@ checked), ``refuted`` (an instance or a printed step contradicts it; see the num
 ``partly`` (holds with a caveat the numbers state), ``n/a`` (the instances run cannot test it,
 e.g. every gradient is zero), and ``INCONSISTENT``: the toolkit's own exact
 and Monte Carlo answers disagree beyond the stated error rate, which makes ``verify`` exit 1.
+
+:func:`render_markdown` writes, in this order: the summary, the legend of every verdict word
+(:func:`_legend_section`, from :data:`VERDICT_LEGEND`), the Monte Carlo sample sizes, the MDPs,
+one section per check, the symbolic audit and the figures with captions naming the MDP, policy
+and gamma they were drawn from. Every table explains each "—" it shows right below it; a table
+longer than :data:`MAX_TABLE_ROWS` is summarised and the full table stays in ``results.json``.
 """
 
 from __future__ import annotations
