@@ -235,7 +235,7 @@ def test_long_tables_show_the_worst_row_per_group_and_every_failing_row(rendered
     sec = _section(md, "Exact vs Monte Carlo")
     [(header, rows, _)] = _tables(sec)
     est = [r for cid, r in doc["cases"].items() if cid.startswith("estimator.")]
-    assert f"{len(est)} rows; shown:" in sec and "results.json" in sec
+    assert f"{len(est)} rows; shown (" in sec and "results.json" in sec
     failing = [r for r in est if r["test"]["verdict"] != "consistent"]
     labels = {r["label"] for r in est}
     assert len(rows) <= len(labels) + len(failing) < len(est)

@@ -335,7 +335,7 @@ def _case_name(cid: str) -> str:
 
 
 def _bounded(rows: list, group: Callable[[dict], object], score: Callable[[dict], float],
-             passes: Callable[[dict], bool], what: str, where: str):
+             passes: Callable[[dict], bool], what: str, per: str, where: str):
     """``(rows shown, note lines)``: all rows, or for a long table a summary of them.
 
     A table longer than :data:`MAX_TABLE_ROWS` shows, per group, the row with the largest
@@ -352,8 +352,8 @@ def _bounded(rows: list, group: Callable[[dict], object], score: Callable[[dict]
         if g not in best or sc > best[g][0]:
             best[g] = (sc, k)
     keep = sorted({k for _, k in best.values()} | {k for k, x in enumerate(rows) if not passes(x)})
-    note = [f"{len(rows)} rows; shown: the row with the largest {what} per group and every row "
-            f"that does not pass ({len(keep)} rows). Every row is in `results.json` under {where}.", ""]
+    note = [f"{len(rows)} rows; shown ({len(keep)}): for each {per} the row with the largest {what}, "
+            f"and every row that does not pass. Every row is in `results.json` under {where}.", ""]
     return [rows[k] for k in keep], note
 
 
@@ -440,7 +440,7 @@ def _estimator_section(cases: dict) -> list[str]:
     if not est:
         return []
     rows, note = _bounded(list(est.values()), lambda r: r["label"], lambda r: _num(r["test"]["max_abs_z"]),
-                          lambda r: r["test"]["verdict"] == "consistent", "max |z| (group: estimator)",
+                          lambda r: r["test"]["verdict"] == "consistent", "max |z|", "estimator",
                           '`cases."estimator.<MDP>.<estimator>"`')
     cols = [
         _Col("MDP", lambda r: r["mdp"]),
@@ -490,7 +490,7 @@ def _bounds_section(cases: dict) -> list[str]:
         return []
     rows = [dict(row, _inputs=r.get("inputs") or {}) for r in b.values() for row in r["rows"]]
     rows, note = _bounded(rows, lambda x: (x["estimator"], x.get("alpha")), lambda x: x.get("ratio"),
-                          lambda x: x.get("verdict") == "holds", "ratio E‖g‖²/ν (group: estimator and α)",
+                          lambda x: x.get("verdict") == "holds", "ratio E‖g‖²/ν", "estimator and α",
                           '`cases."bounds.<MDP>".rows`')
 
     def mc(row):
@@ -555,7 +555,7 @@ def _smoothness_section(cases: dict) -> list[str]:
              "Lemma 3: ‖∇²J(θ)‖₂ ≤ L = r_max (G² + F)/(1 − γ)², with G², F of Assumption 5 at the "
              "policy checked; the ratio ‖∇²J‖₂/L must not exceed 1.", ""]
     shown, note = _bounded(rows, lambda x: x["instance"], lambda x: x.get("ratio"),
-                           lambda x: x.get("verdict") == "holds", "ratio (group: MDP)",
+                           lambda x: x.get("verdict") == "holds", "ratio", "MDP",
                            '`cases."smoothness.<MDP>".rows`')
     lines += note
     cols = [
