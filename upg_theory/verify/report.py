@@ -320,12 +320,6 @@ def _g(fmt: str, key: str):
     return cell
 
 
-def _fmt_cell(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return _md_escape(DASH if v is None else v)
-
-
 def _capital(text: str) -> str:
     return text[:1].upper() + text[1:]
 
