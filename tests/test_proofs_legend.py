@@ -82,7 +82,9 @@ def test_report_prints_the_legend_once_and_only_vocabulary_words(tmp_path):
     assert "3 claims" in audit["numbers"]                       # the toolkit row is not a claim
     assert {r["id"] for r in rows} == {"proofs.audit", "proofs.a.loose", "proofs.a.typo"}
     md = render_markdown(_doc(rows, _FINDINGS), tmp_path)
-    assert md.count("**Verdicts.**") == 1
+    assert md.count("## How to read the verdicts") == 1
+    for meaning in LEGEND.values():   # each verdict explained exactly once, in the vocabulary's words
+        assert md.count(meaning) == 1, meaning
     assert "verified" not in md and "confirmed" not in md
 
 
