@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .notation import (GAMMA, GAMMA_X, Y, eq_str, f1_closed, f1_printed, f2_closed, f2_printed, gamma, k,
-                       le_str, lt_str, x, y)
-from .primitives import Domain, power_series_sum, prove_equal, prove_inequality, prove_limit
+from .notation import GAMMA, GAMMA_X, eq_str, f1_closed, f1_printed, f2_closed, f2_printed, gamma, lt_str, x
+from .primitives import Domain, prove_equal, prove_inequality, prove_limit
 from .registry import Registry, outcome, outcome_loosely
 
 __all__ = ["registry", "F1_AT_1", "F2_AT_1", "F1_AT_GAMMA", "F2_AT_GAMMA"]

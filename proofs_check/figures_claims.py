@@ -26,7 +26,7 @@ from .primitives import MP_DIGITS, Domain, Verdict, all_hold, prove_equal, prove
 from .findings import Reading
 from .registry import Outcome, Registry, outcome, outcome_readings, reading
 from .sites import declare
-from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE, REFUTED
+from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE
 
 __all__ = ["registry", "psi_limit_profile", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
            "sample_complexity_2_sampled", "optimal_alpha", "GAMMA_TABLE"]

@@ -15,7 +15,7 @@ import sympy as sp
 
 from .corollary3 import EQ52, EQ53, NU_PRINTED, expected_horizons
 from .notation import G2, Y, eq_str, f2_closed, gamma, r_max, y
-from .primitives import Domain, Verdict, all_hold, prove_equal, prove_inequality, prove_limit
+from .primitives import Domain, Verdict, all_hold, prove_equal, prove_limit
 from .registry import Registry, outcome, outcome_readings, reading
 from .sites import declare
 
