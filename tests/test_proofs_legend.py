@@ -103,3 +103,13 @@ def test_findings_files_of_earlier_versions_load_with_todays_words():
             "detail": "Correction: c"},
            {"id": "x.z", "source": "s", "statement": "st", "method": "m", "status": "verified", "detail": ""}]
     assert [f.status for f in from_json(json.dumps(old))] == ["misprint", "holds"]
+
+
+def test_a_claim_with_a_failing_reading_gets_its_own_summary_row_naming_each_reading():
+    two = {"id": "a.two", "source": "eq. (52)", "statement": "s", "method": "m", "status": "holds", "detail": "d",
+           "readings": [{"label": "Lemma horizon", "status": "holds", "detail": "", "factor": ""},
+                        {"label": "text horizon", "status": "inconsistent", "detail": "32 vs 16", "factor": ""}]}
+    rows = summarise({"proofs": {"findings": _FINDINGS[:1] + [two]}})
+    [row] = [r for r in rows if r["id"] == "proofs.a.two"]
+    assert row["verdict"] == "holds"
+    assert row["numbers"] == "Lemma horizon: holds | text horizon: inconsistent"

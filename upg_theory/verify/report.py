@@ -219,22 +219,34 @@ def proof_findings(results: dict) -> list[dict]:
     return results.get("proofs", {}).get("findings", [])
 
 
+def _mixed_readings(finding: dict) -> bool:
+    """Whether some reading of a finding has another verdict than its headline."""
+    return any(r.get("status") != finding["status"] for r in finding.get("readings") or [])
+
+
 def _proof_rows(results):
     f = proof_findings(results)
     if not f:
         return []
     paper = [x for x in f if x.get("scope", "paper") == "paper"]
     status = [_v.LEGACY.get(x["status"], x["status"]) for x in paper]
-    bad = [(x, s) for x, s in zip(paper, status) if s != _v.HOLDS]
+    bad = [(x, s) for x, s in zip(paper, status) if s != _v.HOLDS or _mixed_readings(x)]
     decided = [s for s in status if s != _v.NOT_CHECKABLE]
     rows = [_row("proofs.audit", "The paper's derivations and statements, audited symbolically: the worst verdict "
-                 "(each claim that does not simply hold has its own row)",
+                 "(each claim that does not simply hold, in some reading, has its own row)",
                  "Lemmas 1-2, 7; Theorem 8; Cor. 3; Remarks 9-10; Sec. 4.2/5",
                  max(decided, key=_v.VERDICTS.index) if decided else NOT_APPLICABLE, _v.tally_text(status))]
     for x, s in bad:
         rows.append(_row(f"proofs.{x['id']}", _first_sentence(x["source"]), f"proofs_check {x['id']}",
-                         s, _first_sentence(x["detail"], 300)))
+                         s, _first_sentence(_readings_text(x) or x["detail"], 300)))
     return rows
+
+
+def _readings_text(finding: dict) -> str:
+    """``"reading: verdict | reading: verdict"`` of a finding with several readings ("" if none)."""
+    return " | ".join(f"{r['label']}: {_v.LEGACY.get(r['status'], r['status'])}"
+                      + (f" (factor {r['factor']})" if r.get("factor") else "")
+                      for r in finding.get("readings") or [])
 
 
 def _first_sentence(text: str, limit: int = 160) -> str:
@@ -634,12 +646,12 @@ def _proofs_section(cases: dict) -> list[str]:
     f = [dict(x, status=_v.LEGACY.get(x["status"], x["status"])) for x in f]
     paper = [x for x in f if x.get("scope", "paper") == "paper"]
     toolkit = [x for x in f if x.get("scope", "paper") != "paper"]
-    listed = [x for x in f if x["status"] not in _PROOF_PASSING_STATUSES]
+    listed = [x for x in f if x["status"] not in _PROOF_PASSING_STATUSES or _mixed_readings(x)]
     lines = ["## Symbolic audit of the derivations (proofs_check)", "",
              f"{_v.tally_text(x['status'] for x in paper)}"
              + (f"; toolkit consistency (upg_theory.bounds against the audit, not claims of the paper): "
                 f"{_v.tally(x['status'] for x in toolkit)[_v.HOLDS]}/{len(toolkit)} hold" if toolkit else "")
-             + f". The {len(listed)} that do not simply hold are listed; every "
+             + f". The {len(listed)} that do not simply hold (in some reading) are listed; every "
              "finding, with its method, readings and detail, is in `findings.json`.", ""]
     cols = [
         _Col("id", lambda x: x["id"]),
