@@ -59,6 +59,8 @@ def ensure_writable_dir(path) -> Path:
     """
     from .errors import UserInputError
 
+    if not str(path).strip():
+        raise UserInputError("the output folder is an empty path, expected a folder name")
     p = Path(path)
     try:
         p.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,9 @@ import time
 
 import numpy as np
 
+from .executors import pin_blas_threads
+from .suite import from_payload
+
 __all__ = ["CASE_KINDS", "execute"]
 
 
@@ -18,8 +21,6 @@ def _estimator_case(params, payload, seed):
     from tabular_mdps import policy_gradient
     from upg_theory import bounds, estimators
     from upg_theory.statistics import compare_to_exact
-
-    from .suite import from_payload
 
     mdp, pol = from_payload(payload)
     est = estimators.make(params["estimator"], **params["params"])
@@ -70,8 +71,6 @@ def _estimator_case(params, payload, seed):
 def _instance(payload, name):
     from upg_theory.checks import Instance
 
-    from .suite import from_payload
-
     mdp, _ = from_payload(payload)
     return Instance(name, mdp, np.asarray(payload["theta"]))
 
@@ -99,8 +98,6 @@ def _mse_budget_case(params, payload, seed):
     """Exact MSE of the averaged gradient at a fixed budget of transitions (GPOMDP(H) vs unbiased)."""
     from upg_theory.checks import mse_budget
 
-    from .suite import from_payload
-
     mdp, pol = from_payload(payload)
     return {"mdp": params["mdp"], **mse_budget(mdp, pol, [float(b) for b in params["budgets"]]).to_dict()}
 
@@ -108,8 +105,6 @@ def _mse_budget_case(params, payload, seed):
 def _convergence_case(params, payload, seed):
     """Proposition 1 / Corollary 2: PG runs with exact ||grad J(theta_k)||^2 against eq. (20)."""
     from upg_theory.checks import convergence_suite
-
-    from .suite import from_payload
 
     mdp, _ = from_payload(payload)
     res = convergence_suite(mdp, np.asarray(payload["theta"]), rng=np.random.default_rng(seed),
@@ -149,7 +144,13 @@ CASE_KINDS = {
 
 
 def execute(kind: str, params: dict, payload: dict | None, seed: np.random.SeedSequence):
-    """Run one case; returns ``(result, seconds)``. Module-level so that process pools can pickle it."""
+    """Run one case; returns ``(result, seconds)``. Module-level so that process pools can pickle it.
+
+    The case runs with one BLAS thread (:func:`~upg_theory.verify.executors.pin_blas_threads`)
+    wherever it runs, so its numbers do not depend on the process, the executor or the machine's
+    core count.
+    """
     t0 = time.perf_counter()
-    result = CASE_KINDS[kind](params, payload, seed)
+    with pin_blas_threads():
+        result = CASE_KINDS[kind](params, payload, seed)
     return result, time.perf_counter() - t0

@@ -4,6 +4,10 @@
 Dask distributed scheduler address gives the Dask client's executor (``dask[distributed]`` is an
 optional extra). Cases are pure functions of their specification, so the results do not depend
 on which executor ran them.
+
+Pool workers run with one BLAS thread (:func:`pin_blas_threads`) and watch their parent: when the
+parent dies (SIGKILL included) they exit within :data:`PARENT_POLL_SECONDS`, so killing
+``verify --jobs N`` leaves no process behind.
 """
 
 from __future__ import annotations
@@ -11,10 +15,68 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import threading
+import time
 
 from ..errors import UserInputError
 
-__all__ = ["SerialExecutor", "make_executor"]
+__all__ = ["SerialExecutor", "make_executor", "pin_blas_threads", "terminate", "PARENT_POLL_SECONDS"]
+
+#: How often a pool worker checks that the process that started it is still alive.
+PARENT_POLL_SECONDS = 0.2
+
+
+def pin_blas_threads():
+    """Limit BLAS and OpenMP to one thread (``threadpoolctl``); usable as a context manager.
+
+    Multi-threaded BLAS splits reductions (matrix products, norms) between threads, so the last
+    bits of a result depend on the number of threads, hence on the machine's core count and on
+    ``OPENBLAS_NUM_THREADS``. With one thread everywhere, a case gives the same bits in the main
+    process, in a pool worker and on a Dask worker, whatever the environment says.
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while True:
+        time.sleep(PARENT_POLL_SECONDS)
+        if os.getppid() != parent_pid:  # re-parented: the process that started us is gone
+            os._exit(1)
+
+
+def _init_worker(parent_pid: int) -> None:
+    """Pool initializer: exit when the parent dies, and one BLAS thread for the worker's life."""
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
+                     name="upg-parent-watch").start()
+    pin_blas_threads()
+
+
+class _ProcessPool(cf.ProcessPoolExecutor):
+    """A spawn-context process pool whose workers watch the parent and can be terminated."""
+
+    def __init__(self, max_workers: int):
+        super().__init__(max_workers=max_workers, mp_context=mp.get_context("spawn"),
+                         initializer=_init_worker, initargs=(os.getpid(),))
+
+    def terminate(self) -> None:
+        """Cancel pending calls and kill the workers now (running cases are abandoned)."""
+        procs = list((getattr(self, "_processes", None) or {}).values())
+        self.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in procs:
+            proc.join(timeout=5)
+
+
+def terminate(executor: cf.Executor) -> None:
+    """Stop ``executor`` at once: kill pool workers, cancel what has not started."""
+    if isinstance(executor, _ProcessPool):
+        executor.terminate()
+    else:
+        executor.shutdown(wait=False, cancel_futures=True)
 
 
 class SerialExecutor(cf.Executor):
@@ -70,7 +132,5 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> cf.Executor:
         return _ClientExecutor(client)
     if jobs == 1:
         return SerialExecutor()
-    # spawned (not forked) workers with single-threaded BLAS, so that --jobs N uses N cores
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+    # spawned (not forked) workers with one BLAS thread each, so that --jobs N uses N cores
+    return _ProcessPool(jobs)

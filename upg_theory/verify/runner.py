@@ -3,7 +3,10 @@
 Every case is a pure function of ``(kind, params, mdp payload, seed)``; seeds come from
 ``SeedSequence(--seed).spawn`` in suite order, so a run is reproducible and independent of
 ``--jobs`` and of the executor. Each finished case is written atomically to ``cases/<id>.json``;
-``--resume`` reuses those whose specification hash matches. ``results.json`` holds no timings
+``--resume`` reuses those whose key (specification, seed, package version and source fingerprint,
+:mod:`upg_theory.verify.case`) and result checksum match, and recomputes any other file with a
+note. BLAS runs on one thread for the whole run, in every process, so the bits of every number
+do not depend on ``--jobs``, the core count or ``OPENBLAS_NUM_THREADS``. ``results.json`` holds no timings
 (they go to ``timings.json``), so the same seed gives a byte-identical ``results.json``.
 """
 
@@ -14,70 +17,101 @@ import hashlib
 import json
 import os
 import platform
+import signal
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import CaseError, UserInputError
 from ..jsonio import dumps, ensure_writable_dir, write_text_atomic
-from .executors import SerialExecutor, make_executor
+from . import report, suite
+from .case import Case, mdp_digest, spec_hash
+from .cases import execute
+from .executors import SerialExecutor, make_executor, pin_blas_threads, terminate
 
-__all__ = ["Case", "run_cases", "run_verify", "INTERRUPT_AFTER_ENV"]
+__all__ = ["Case", "run_cases", "run_verify", "INTERRUPT_AFTER_ENV", "MAX_DENSE_BYTES"]
 
 #: Testing aid: raise KeyboardInterrupt after this many cases have finished (simulates Ctrl-C).
 INTERRUPT_AFTER_ENV = "UPG_THEORY_INTERRUPT_AFTER"
 
+#: Largest dense copy of one MDP's kernel (S * A * S float64) that ``verify`` accepts: every case
+#: works on a dense copy (the exact moments use dense solves), one per worker process.
+MAX_DENSE_BYTES = 1 << 30
 
-@dataclass(frozen=True)
-class Case:
-    """One independent unit of work of the audit.
-
-    Attributes
-    ----------
-    id : str
-        Stable, unique, file-name safe (``kind.mdp.detail``).
-    kind : str
-        Key of :data:`upg_theory.verify.cases.CASE_KINDS`.
-    params : dict
-        JSON-ready parameters.
-    mdp : str or None
-        Name of the suite MDP the case runs on.
-    """
-
-    id: str
-    kind: str
-    params: dict = field(default_factory=dict)
-    mdp: str | None = None
+#: A stored case file larger than this is not one ``verify`` wrote (the largest are ~100 kB).
+MAX_CASE_FILE_BYTES = 64 << 20
 
 
-def _spec_hash(case: Case, mdp_digest: str | None, seed_state) -> str:
-    blob = json.dumps({"id": case.id, "kind": case.kind, "params": case.params, "mdp": mdp_digest,
-                       "seed": seed_state}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+def _result_digest(result) -> str:
+    return hashlib.sha256(dumps(result, indent=None).encode()).hexdigest()[:16]
 
 
-def mdp_digest(payload: dict) -> str:
-    """A content hash of an MDP payload (P, r, rho, gamma, theta)."""
-    h = hashlib.sha256()
-    for key in sorted(payload):
-        v = payload[key]
-        h.update(key.encode())
-        h.update(np.ascontiguousarray(np.asarray(v, dtype=np.float64)).tobytes())
-    return h.hexdigest()[:16]
+def _note(msg: str) -> None:
+    print(f"upg-theory: note: {msg}", file=sys.stderr)
 
 
-def _progress(total: int, desc: str, quiet: bool):
-    """A tqdm bar on a terminal (optional extra ``progress``); None when quiet or not a TTY."""
-    if quiet or not sys.stderr.isatty():
-        return None
+def _read_stored(path: Path, key: str, case_id: str):
+    """``(stored document, None)`` if ``path`` holds this case's valid result, else ``(None, why)``."""
     try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, desc=desc, unit="case", leave=False, file=sys.stderr)
+        if path.stat().st_size > MAX_CASE_FILE_BYTES:
+            return None, f"is larger than {MAX_CASE_FILE_BYTES >> 20} MiB"
+        raw = path.read_bytes()
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
+    try:
+        doc = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        return None, "is not UTF-8 text"
+    except (ValueError, RecursionError):  # JSONDecodeError, over-long integers, deep nesting
+        return None, "is not valid JSON"
+    if not isinstance(doc, dict):
+        return None, f"holds a JSON {type(doc).__name__}, expected an object"
+    if doc.get("id") != case_id:
+        return None, f"is for case {doc.get('id')!r}"
+    if doc.get("spec_hash") != key:
+        return None, "was computed with another specification, seed, version or code"
+    result = doc.get("result")
+    if not isinstance(result, dict):
+        return None, "holds no result"
+    if doc.get("result_sha256") != _result_digest(result):
+        return None, "does not match its checksum (edited or damaged)"
+    seconds = doc.get("seconds")
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
+        doc["seconds"] = 0.0
+    return doc, None
+
+
+class _Progress:
+    """A tqdm bar on a terminal; otherwise one line per stage on stderr; nothing when quiet."""
+
+    def __init__(self, total: int, desc: str, quiet: bool):
+        self.desc, self.total, self.quiet, self.bar = desc, total, quiet, None
+        self.t0 = time.perf_counter()
+        if quiet or total == 0:
+            return
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="step", leave=False, file=sys.stderr)
+        else:
+            print(f"upg-theory: {desc}: {total} to run", file=sys.stderr, flush=True)
+
+    def update(self, n: int = 1) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def close(self, ok: bool = True) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        elif ok and not self.quiet and self.total:
+            print(f"upg-theory: {self.desc}: done in {time.perf_counter() - self.t0:.0f} s",
+                  file=sys.stderr, flush=True)
+
+
+def _progress(total: int, desc: str, quiet: bool) -> _Progress:
+    return _Progress(total, desc, quiet)
 
 
 def _in_completion_order(executor, todo, payloads):
@@ -87,8 +121,6 @@ def _in_completion_order(executor, todo, payloads):
     the next starts (an interrupt then loses at most the running case); pools get every case at
     once and report them as they complete. Unfinished futures are cancelled on exit.
     """
-    from .cases import execute
-
     def submit(item):
         case, ss = item[0], item[1]
         return executor.submit(execute, case.kind, case.params,
@@ -107,59 +139,77 @@ def _in_completion_order(executor, todo, payloads):
             fut.cancel()
 
 
-def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: int = 1,
-              scheduler: str | None = None, resume: bool = False, quiet: bool = True,
-              desc: str = "cases") -> tuple[dict, dict]:
-    """Execute ``cases`` and return ``(results by id, seconds by id)``.
-
-    Finished cases are written to ``out/cases/<id>.json`` as they complete.
-    """
-    case_dir = out / "cases"
-    case_dir.mkdir(parents=True, exist_ok=True)
+def _plan(cases, payloads, seed: int, case_dir: Path, resume: bool):
+    """Split ``cases`` into reusable stored results and ``(case, seed, key, path)`` still to run."""
     seeds = np.random.SeedSequence(seed).spawn(len(cases))
     digests = {name: mdp_digest(p) for name, p in payloads.items()}
     results: dict = {}
     timings: dict = {}
     todo = []
     for case, ss in zip(cases, seeds):
-        h = _spec_hash(case, digests.get(case.mdp), [ss.entropy, list(ss.spawn_key)])
+        key = spec_hash(case, digests.get(case.mdp), [ss.entropy, list(ss.spawn_key)])
         path = case_dir / f"{case.id}.json"
-        if resume and path.exists():
-            try:
-                stored = json.loads(path.read_text())
-            except (OSError, json.JSONDecodeError):
-                stored = None
-            if stored and stored.get("spec_hash") == h:
+        if resume and (path.exists() or path.is_symlink()):
+            stored, why = _read_stored(path, key, case.id)
+            if stored is not None:
                 results[case.id] = stored["result"]
-                timings[case.id] = stored.get("seconds", 0.0)
+                timings[case.id] = stored["seconds"]
                 continue
-        todo.append((case, ss, h, path))
+            _note(f"{path} {why}; recomputing it")
+        todo.append((case, ss, key, path))
+    return results, timings, todo
 
+
+def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: int = 1,
+              scheduler: str | None = None, resume: bool = False, quiet: bool = True,
+              desc: str = "cases", executor: cf.Executor | None = None) -> tuple[dict, dict]:
+    """Execute ``cases`` and return ``(results by id, seconds by id)``.
+
+    Finished cases are written to ``out/cases/<id>.json`` as they complete, each with the key of
+    :func:`~upg_theory.verify.case.spec_hash` and a checksum of its result. With ``resume`` a stored
+    file is reused only when both match; any other file is recomputed with a note naming it.
+    ``executor`` (which the caller then shuts down) replaces the one ``jobs``/``scheduler`` make.
+    """
+    own = executor is None
+    if own:
+        executor = make_executor(jobs, scheduler)   # before any folder: an unreachable scheduler
+    case_dir = Path(out) / "cases"                   # leaves nothing behind
+    try:
+        case_dir.mkdir(parents=True, exist_ok=True)
+        results, timings, todo = _plan(cases, payloads, seed, case_dir, resume)
+        _run_todo(executor, todo, payloads, results, timings, quiet, desc)
+    except BaseException:
+        terminate(executor)
+        raise
+    if own:
+        executor.shutdown(wait=True)
+    return {c.id: results[c.id] for c in cases}, timings
+
+
+def _run_todo(executor, todo, payloads, results, timings, quiet, desc) -> None:
     stop_after = int(os.environ.get(INTERRUPT_AFTER_ENV, "0") or 0)
     bar = _progress(len(todo), desc, quiet)
-    executor = make_executor(jobs, scheduler)
     finished = 0
+    ok = False
     try:
-        for (case, ss, h, path), fut in _in_completion_order(executor, todo, payloads):
+        for (case, ss, key, path), fut in _in_completion_order(executor, todo, payloads):
             try:
                 result, seconds = fut.result()
             except Exception as exc:  # a bug in a case, not bad input: keep the others' files
                 raise CaseError(case.id, exc) from exc
             result = json.loads(dumps(result, indent=None))  # canonical JSON-ready form
-            write_text_atomic(path, dumps({"spec_hash": h, "id": case.id, "seconds": seconds,
+            write_text_atomic(path, dumps({"spec_hash": key, "id": case.id, "seconds": seconds,
+                                           "result_sha256": _result_digest(result),
                                            "result": result}))
             results[case.id] = result
             timings[case.id] = seconds
             finished += 1
-            if bar is not None:
-                bar.update(1)
+            bar.update(1)
             if stop_after and finished >= stop_after:
                 raise KeyboardInterrupt
+        ok = True
     finally:
-        if bar is not None:
-            bar.close()
-        executor.shutdown(wait=True, cancel_futures=True)
-    return {c.id: results[c.id] for c in cases}, timings
+        bar.close(ok)
 
 
 def _versions() -> dict:
@@ -183,44 +233,132 @@ def _figures_stage(out: Path, mdps: dict, args) -> list[Path]:
              else figure_names())
     bar = _progress(len(names), "figures", args.quiet)
     written: list[Path] = []
+    ok = False
     try:
         for name in names:
             written += run_figures(out=out / "figures", only=[name],
                                    formats="png" if args.quick else "png,pdf",
                                    grid=60 if args.quick else 200,
                                    mdp_path=str(out / "mdps" / f"{first}.npz"), seed=args.seed)
-            if bar is not None:
-                bar.update(1)
+            bar.update(1)
+        ok = True
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close(ok)
     return written
+
+
+def _remove_stale(folder: Path, keep) -> list[Path]:
+    """Delete the files of ``folder`` (not sub-folders) that this run did not write."""
+    keep = {Path(p).resolve() for p in keep}
+    removed = []
+    if folder.is_dir():
+        for path in sorted(folder.iterdir()):
+            if (path.is_file() or path.is_symlink()) and path.resolve() not in keep:
+                path.unlink()
+                removed.append(path)
+    return removed
+
+
+def _stale_outputs(out: Path, written: dict, cases) -> None:
+    """Make ``mdps/`` and ``figures/`` hold exactly this run's files; name the other case files.
+
+    ``cases/`` is the cache of ``--resume``: files of other runs (another suite or seed) are kept,
+    since they are never reused unless their key matches, and are listed in a note.
+    """
+    removed = []
+    for sub, files in written.items():
+        removed += _remove_stale(out / sub, files)
+    if removed:
+        _note(f"removed {len(removed)} file(s) of an earlier run from {out}: "
+              + ", ".join(str(p.relative_to(out)) for p in removed[:5])
+              + (", ..." if len(removed) > 5 else ""))
+    ids = {f"{c.id}.json" for c in cases}
+    other = sorted(p.name for p in (out / "cases").glob("*.json") if p.name not in ids)
+    if other:
+        _note(f"{len(other)} file(s) in {out / 'cases'} are not cases of this run (kept for "
+              f"--resume, not in the report): {', '.join(other[:3])}{', ...' if len(other) > 3 else ''}")
+
+
+def check_size(mdps: dict) -> None:
+    """Refuse, before any work, an MDP whose dense copy would exceed :data:`MAX_DENSE_BYTES`.
+
+    Raises
+    ------
+    UserInputError
+        Naming the MDP, its size and the memory one dense copy of its kernel needs.
+    """
+    for name, s in mdps.items():
+        S, A = s.mdp.n_states, s.mdp.n_actions
+        need = 8 * S * A * S
+        if need > MAX_DENSE_BYTES:
+            raise UserInputError(
+                f"{s.description}: S={S} A={A} is too large for verify, whose cases work on a "
+                f"dense copy of P (S*A*S float64 = {need / 1e9:.3g} GB per copy; at most "
+                f"{MAX_DENSE_BYTES / 1e9:.3g} GB); use the library's sparse evaluation "
+                "(tabular_mdps.evaluate) for MDPs this size")
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C (workers stopped, finished cases kept)."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated
+
+
+def _sigterm_as_interrupt():
+    """Turn SIGTERM into :class:`_Terminated` while verify runs; returns the undo function."""
+    try:
+        old = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        return lambda: None
+    return lambda: signal.signal(signal.SIGTERM, old)
 
 
 def run_verify(args) -> int:
     """The ``upg-theory verify`` command (see :mod:`upg_theory.cli`). Returns the exit code."""
-    from . import report, suite
-
     if args.jobs < 1:
         raise UserInputError(f"--jobs is {args.jobs}, expected at least 1")
     if args.seed < 0:
         raise UserInputError(f"--seed is {args.seed}, expected a non-negative integer")
+    if not str(args.out).strip():
+        raise UserInputError("--out is empty, expected a folder for the report")
     # ---- inputs first: every bad-input error happens before any file or folder is written
     mdps = suite.build_mdps(seed=args.seed, quick=args.quick, files=args.mdp)
-    out = ensure_writable_dir(args.out)
+    check_size(mdps)
+    executor = make_executor(args.jobs, args.scheduler)
+    undo = _sigterm_as_interrupt()
+    try:
+        with pin_blas_threads():
+            return _verify(args, mdps, executor)
+    except KeyboardInterrupt as exc:
+        terminate(executor)
+        out = Path(args.out)
+        print("upg-theory: interrupted; finished cases are kept in "
+              f"{out / 'cases'} (rerun with --resume)", file=sys.stderr)
+        return 143 if isinstance(exc, _Terminated) else 130
+    except BaseException:
+        terminate(executor)
+        raise
+    finally:
+        undo()
+
+
+def _verify(args, mdps: dict, executor) -> int:
+    try:
+        out = ensure_writable_dir(args.out)
+    except UserInputError:
+        executor.shutdown(wait=False, cancel_futures=True)
+        raise
     cases = suite.build_cases(mdps, quick=args.quick, out_dir=out / "counterexamples")
     payloads = {name: suite.payload(m) for name, m in mdps.items()}
     t0 = time.perf_counter()
-    try:
-        results, timings = run_cases(cases, payloads, args.seed, out, jobs=args.jobs,
-                                     scheduler=args.scheduler, resume=args.resume,
-                                     quiet=args.quiet, desc="cases")
-    except KeyboardInterrupt:
-        print("upg-theory: interrupted; finished cases are kept in "
-              f"{out / 'cases'} (rerun with --resume)", file=sys.stderr)
-        return 130
-    suite.save_mdps(mdps, out / "mdps")
+    results, timings = run_cases(cases, payloads, args.seed, out, resume=args.resume,
+                                 quiet=args.quiet, desc="cases", executor=executor)
+    executor.shutdown(wait=True)
+    mdp_files = suite.save_mdps(mdps, out / "mdps")
     figure_files = _figures_stage(out, mdps, args)
+    _stale_outputs(out, {"mdps": mdp_files, "figures": figure_files}, cases)
     summary = report.summarise(results, mdps)
     doc = {"meta": {"seed": args.seed, "quick": bool(args.quick), "versions": _versions(),
                     "mdps": {n: suite.describe(m) for n, m in mdps.items()},

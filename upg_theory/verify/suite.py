@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import Case
+from .case import Case
 
 __all__ = ["SuiteMDP", "build_mdps", "build_cases", "payload", "describe", "save_mdps",
            "ESTIMATOR_CONFIGS", "from_payload"]
@@ -135,16 +135,18 @@ def describe(s: SuiteMDP) -> dict:
             "gamma": s.mdp.gamma, "r_max": s.mdp.r_max}
 
 
-def save_mdps(mdps: dict[str, SuiteMDP], folder: Path) -> None:
-    """Write every suite MDP (and its logits) to ``folder/<name>.npz`` atomically."""
+def save_mdps(mdps: dict[str, SuiteMDP], folder: Path) -> list[Path]:
+    """Write every suite MDP (and its logits) to ``folder/<name>.npz`` atomically; returns the files."""
     from tabular_mdps import save_mdp
+    from tabular_mdps.io import save_theta
 
     folder.mkdir(parents=True, exist_ok=True)
+    written = []
     for name, s in mdps.items():
         save_mdp(s.mdp, folder / f"{name}.npz")
-        tmp = folder / f".{name}.theta.tmp.npy"
-        np.save(tmp, s.theta)
-        tmp.replace(folder / f"{name}.theta.npy")
+        save_theta(s.theta, folder / f"{name}.theta.npy")
+        written += [folder / f"{name}.npz", folder / f"{name}.theta.npy"]
+    return written
 
 
 def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False, out_dir=None) -> list[Case]:
