@@ -11,6 +11,11 @@ File formats
     "indices": [...], "indptr": [...]}`` (CSR, row ``s*A + a`` holds ``P(.|s, a)``). Floats are
     written with 17 significant digits (``repr``), so a round trip is exact.
 
+Reading is bounded: a ``.json`` file is read up to :data:`MAX_JSON_BYTES` (a larger file, or an
+endless one such as ``/dev/zero``, is refused), an ``.npz`` archive whose members would inflate
+beyond :data:`MAX_NPZ_BYTES` is refused before anything is decompressed, an integer literal beyond
+the float64 range and JSON nested deeper than Python's parser allows are errors, not tracebacks.
+
 Loading always validates through :class:`~tabular_mdps.model.FiniteMDP`. Every problem raises
 :class:`MDPFileError` (a ``ValueError``) with one line naming the file and the problem. Writes go to
 a temporary file in the target directory followed by ``os.replace`` (atomic on POSIX and Windows):
@@ -20,6 +25,7 @@ an interrupted write never leaves a half-written file under the target name.
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 import zipfile
@@ -30,7 +36,18 @@ import scipy.sparse as sp
 
 from .model import FiniteMDP, MDPValidationError
 
-__all__ = ["MDPFileError", "save_mdp", "load_mdp", "load_theta", "save_theta", "atomic_write"]
+__all__ = ["MDPFileError", "save_mdp", "load_mdp", "load_theta", "save_theta", "atomic_write",
+           "MAX_JSON_BYTES", "MAX_NPZ_BYTES"]
+
+#: Largest ``.json`` MDP file read (a dense 100 x 10 x 100 kernel written by :func:`save_mdp` is
+#: about 2 MB; larger MDPs belong in ``.npz``).
+MAX_JSON_BYTES = 64 << 20
+
+#: Largest total uncompressed size of the members of an ``.npz`` MDP or parameter archive.
+MAX_NPZ_BYTES = 8 << 30
+
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")   # a zip file's first record, or an empty archive
+_NPY_MAGIC = b"\x93NUMPY"
 
 _DENSE_KEYS = ("P", "r", "rho", "gamma")
 _SPARSE_NPZ_KEYS = ("P_data", "P_indices", "P_indptr", "P_shape")
@@ -66,7 +83,10 @@ def atomic_write(path, write) -> None:
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write {os.fspath(path)}: {exc.strerror or exc}") from exc
     try:
         os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as fh:
@@ -74,11 +94,14 @@ def atomic_write(path, write) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError) and exc.errno is not None:
+            # e.g. ENOSPC from write/fsync carries no file name: name the target
+            raise OSError(exc.errno, f"cannot write {os.fspath(path)}: {exc.strerror or exc}") from exc
         raise
 
 
@@ -119,21 +142,66 @@ def _build(path, P, r, rho, gamma) -> FiniteMDP:
         raise _err(path, f"invalid MDP: {exc}") from None
 
 
+def _integers(name: str, value) -> np.ndarray:
+    """``value`` as int64, refusing non-integers (``0.7`` is not silently truncated to 0)."""
+    arr = np.asarray(value)
+    if arr.dtype == object or arr.dtype.kind not in "biuf":
+        raise ValueError(f"{name} is not an array of integers (dtype {arr.dtype})")
+    if arr.dtype.kind == "f":
+        bad = np.flatnonzero(~np.isfinite(arr) | (arr != np.round(arr)))
+        if bad.size:
+            k = int(bad[0])
+            raise ValueError(f"{name}[{k}] is {arr.ravel()[k].item()!r}, expected an integer")
+        if arr.size and np.max(np.abs(arr)) >= 2.0 ** 63:
+            raise ValueError(f"{name} has entries beyond the int64 range")
+    return arr.astype(np.int64)
+
+
 def _csr(path, data, indices, indptr, shape) -> sp.csr_matrix:
     try:
-        shape = tuple(int(x) for x in np.asarray(shape).ravel())
+        shape = tuple(int(x) for x in _integers("shape", shape).ravel())
         if len(shape) != 2:
             raise ValueError(f"shape has {len(shape)} entries, expected 2")
         m = sp.csr_matrix((np.asarray(data, dtype=np.float64),
-                           np.asarray(indices, dtype=np.int64),
-                           np.asarray(indptr, dtype=np.int64)), shape=shape)
+                           _integers("indices", indices),
+                           _integers("indptr", indptr)), shape=shape)
         m.check_format(full_check=True)
         return m
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise _err(path, f"malformed sparse P (CSR data/indices/indptr/shape): {exc}") from None
 
 
+def _check_archive(path, suffix: str) -> None:
+    """Refuse a file that is not a zip (``.npz``) / npy file, or whose members inflate too much.
+
+    ``np.load`` treats any unrecognised file as a pickle, so random bytes would be reported as
+    "pickled data"; the signature check names the real problem instead.
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except FileNotFoundError:
+        raise _err(path, "no such file") from None
+    except OSError as exc:
+        raise _err(path, f"cannot be read: {exc.strerror or exc}") from None
+    if suffix == ".npy":
+        if not head.startswith(_NPY_MAGIC):
+            raise _err(path, "not a readable .npy file (it does not start with the NumPy signature)")
+        return
+    if not head.startswith(_ZIP_MAGIC):
+        raise _err(path, "not a readable .npz archive (it does not start with the zip signature)")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            total = sum(info.file_size for info in zf.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise _err(path, f"not a readable .npz archive (truncated or corrupt?): {exc}") from None
+    if total > MAX_NPZ_BYTES:
+        raise _err(path, f"members inflate to {total / 1e9:.3g} GB, more than the "
+                         f"{MAX_NPZ_BYTES / 1e9:.3g} GB accepted")
+
+
 def _load_npz(path) -> FiniteMDP:
+    _check_archive(path, ".npz")
     try:
         archive = np.load(path, allow_pickle=False)
     except FileNotFoundError:
@@ -175,20 +243,48 @@ def _load_npz(path) -> FiniteMDP:
     return _build(path, P, arrays["r"], arrays["rho"], float(gamma.ravel()[0]))
 
 
-def _load_json(path) -> FiniteMDP:
+class _NumberError(ValueError):
+    pass
+
+
+def _parse_int(text: str):
+    """JSON integers: exact when short, refused when beyond the float64 range (400 digits...)."""
+    if len(text) <= 18:
+        return int(text)
+    x = float(text)
+    if not math.isfinite(x):
+        digits = len(text.lstrip("-"))
+        raise _NumberError(f"an integer with {digits} digits is beyond the float64 range")
+    return int(text)
+
+
+def _read_bounded(path, limit: int) -> bytes:
+    """The bytes of ``path``, refusing more than ``limit`` (also for endless files: /dev/zero)."""
     try:
         with open(path, "rb") as fh:
-            raw = fh.read()
+            raw = fh.read(limit + 1)
     except FileNotFoundError:
         raise _err(path, "no such file") from None
     except OSError as exc:
-        raise _err(path, f"cannot be read: {exc}") from None
+        raise _err(path, f"cannot be read: {exc.strerror or exc}") from None
+    if len(raw) > limit:
+        raise _err(path, f"is larger than {limit >> 20} MiB, the most read from a .json MDP "
+                         "(use .npz for large MDPs)")
+    return raw
+
+
+def _load_json(path) -> FiniteMDP:
+    raw = _read_bounded(path, MAX_JSON_BYTES)
     try:
-        doc = json.loads(raw.decode("utf-8"))
+        doc = json.loads(raw.decode("utf-8"), parse_int=_parse_int)
     except UnicodeDecodeError as exc:
         raise _err(path, f"is not UTF-8 text: {exc}") from None
     except json.JSONDecodeError as exc:
         raise _err(path, f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise _err(path, "JSON is nested too deeply (an MDP needs 3 levels)") from None
+    except ValueError as exc:   # _NumberError; int() beyond sys.get_int_max_str_digits
+        raise _err(path, f"invalid JSON number: {exc}") from None
     if not isinstance(doc, dict):
         raise _err(path, f"top-level JSON value is a {type(doc).__name__}, expected an object with "
                          "keys P, r, rho, gamma")
@@ -237,6 +333,7 @@ def load_theta(path, n_states: int, n_actions: int) -> np.ndarray:
     is accepted; the result is a float64 (S, A) array with finite entries.
     """
     suf = _suffix(path, (".npy", ".npz"), "parameter")
+    _check_archive(path, suf)
     try:
         obj = np.load(path, allow_pickle=False)
     except FileNotFoundError:

@@ -16,7 +16,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["FiniteMDP", "MDPValidationError", "ROW_SUM_TOL"]
+__all__ = ["FiniteMDP", "MDPValidationError", "ROW_SUM_TOL", "REWARD_SCALE_MAX"]
+
+#: Largest accepted ``(r_max / (1 - gamma)^2)^2``. Returns are bounded by ``r_max / (1 - gamma)``,
+#: second moments of the estimators by ``G^2 r_max^2 / (1 - gamma)^4`` times constants of eq. (29)
+#: (below 1e8 for G^2 <= 4 and gamma <= 1 - 1e-9, f1/f2 included); 1e-8 * the float64 maximum
+#: (about 1.8e300) leaves that room, so whatever the arithmetic forms from the rewards stays finite.
+REWARD_SCALE_MAX = 1e-8 * float(np.finfo(np.float64).max)
 
 #: Absolute tolerance on ``|sum_s' P(s'|s,a) - 1|`` and ``|sum_s rho(s) - 1|``. Probabilities written
 #: with 15-17 significant digits (JSON, npz) reproduce sums to ~1e-15; 1e-9 leaves room for
@@ -148,6 +154,24 @@ def _reward_moments(R, P_mat, S: int, A: int) -> tuple[np.ndarray, np.ndarray, f
     return r_bar, r2_bar, float(np.max(np.abs(R)))
 
 
+def _check_reward_scale(r_max: float, gamma: float) -> None:
+    """Refuse rewards whose returns' second moments the float64 arithmetic cannot carry.
+
+    Values, gradients (eq. 5) and the bounds of eq. (29) scale as ``r_max / (1 - gamma)`` and its
+    square over ``(1 - gamma)^2``; the check requires ``(r_max / (1 - gamma)^2)^2`` to stay below
+    :data:`REWARD_SCALE_MAX`, so rewards of +-1e308 (whose squares overflow) are refused here
+    rather than failing deep inside a solver.
+    """
+    with np.errstate(over="ignore"):
+        scale = np.float64(r_max) / np.float64(1.0 - gamma) ** 2
+        square = scale * scale
+    if not (np.isfinite(square) and square <= REWARD_SCALE_MAX):
+        raise MDPValidationError(
+            f"rewards up to |r| = {r_max:.6g} with gamma = {gamma:.6g} are too large for float64: "
+            f"(r_max / (1 - gamma)^2)^2 = {float(square):.3g} exceeds {REWARD_SCALE_MAX:.3g}; "
+            "rescale the rewards")
+
+
 @dataclass(frozen=True, eq=False)
 class FiniteMDP:
     """A finite discounted MDP ``{S, A, P, r, gamma, rho}`` (Section 2.1).
@@ -211,7 +235,8 @@ class FiniteMDP:
         R = None
         if sp.issparse(r) or np.ndim(r) == 3:
             R = _transition_rewards(r, P_mat, S, A)
-            r_arr, r2_arr, r_max = _reward_moments(R, P_mat, S, A)
+            with np.errstate(over="ignore"):   # huge rewards: refused by _check_reward_scale
+                r_arr, r2_arr, r_max = _reward_moments(R, P_mat, S, A)
             if sp.issparse(R):
                 R.data.setflags(write=False)
             else:
@@ -221,7 +246,8 @@ class FiniteMDP:
             if r_arr.shape != (S, A):
                 raise MDPValidationError(
                     f"r must have shape (S, A) = ({S}, {A}) or (S, A, S), got {r_arr.shape}")
-            r2_arr, r_max = r_arr * r_arr, float(np.max(np.abs(r_arr)))
+            with np.errstate(over="ignore"):   # huge rewards: refused by _check_reward_scale
+                r2_arr, r_max = r_arr * r_arr, float(np.max(np.abs(r_arr)))
         _check_distribution_rows("rho", rho_arr, ())
         try:
             g = float(gamma)
@@ -229,6 +255,7 @@ class FiniteMDP:
             raise MDPValidationError(f"gamma is {gamma!r}, expected a number in [0, 1)") from None
         if not (0.0 <= g < 1.0):
             raise MDPValidationError(f"gamma is {g}, expected 0 <= gamma < 1")
+        _check_reward_scale(r_max, g)
         for arr in (r_arr, r2_arr, rho_arr):
             arr.setflags(write=False)
         object.__setattr__(self, "P_matrix", P_mat)

@@ -13,11 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CaseError
+from .errors import CaseError, UserInputError
 
 __all__ = ["main", "build_parser"]
 
 EXIT_OK, EXIT_INCONSISTENT, EXIT_BAD_INPUT = 0, 1, 2
+
+#: Work limits checked before anything runs (the command refuses with its estimate beyond them).
+MAX_MEMORY_BYTES = 1 << 30          # one array-heavy computation (fixed-horizon tables, a grid)
+MAX_OPERATIONS = 1e12               # about an hour of dense linear algebra on one core
+MAX_TRANSITIONS = 1e12              # Monte Carlo: about a day at 1e7 transitions per second
 
 
 class _Parser(argparse.ArgumentParser):
@@ -25,6 +30,47 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):  # noqa: D401 - argparse API
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show every option's default: the value, ``off`` for flags; options without a value say
+    what happens by default in their own help text."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "%(default)" in text or "default" in text or action.required or \
+                action.default is argparse.SUPPRESS:
+            return text
+        if isinstance(action, argparse._StoreTrueAction):
+            return f"{text} (default: off)"
+        if action.default is None:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def _count(text: str) -> int:
+    """A positive count, also written as ``1e6``; refuses fractions and non-numbers."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not np.isfinite(x) or x != int(x):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+    return int(x)
+
+
+def _check_seed(seed: int) -> int:
+    if seed < 0:
+        raise UserInputError(f"--seed is {seed}, expected a non-negative integer")
+    return seed
+
+
+def _gb(nbytes: float) -> str:
+    return f"{nbytes / 1e9:.3g} GB"
 
 
 # ----------------------------------------------------------------------------- input helpers
@@ -54,6 +100,50 @@ def _make_estimator(args):
     return estimators.make(args.estimator, **params)
 
 
+def _resolved_params(args, est, mdp) -> tuple[dict, str]:
+    """The parameters the estimator runs with (defaults resolved) and a note on the defaults."""
+    from upg_theory import estimators
+
+    params = dict(est.params)
+    notes = []
+    if "horizon" in params and params["horizon"] is None:
+        params["horizon"] = estimators.default_horizon(mdp.gamma)
+        notes.append(f"horizon {params['horizon']} = round(1/(1-gamma)), the default; set --horizon")
+    if "alpha" in params and args.alpha is None:
+        notes.append(f"alpha {params['alpha']} is the default; set --alpha")
+    return params, "; ".join(notes)
+
+
+def _check_fixed_horizon_cost(mdp, H: int) -> None:
+    """Refuse a fixed horizon whose exact recursions would not fit in memory or time."""
+    S, A = mdp.n_states, mdp.n_actions
+    memory = 8.0 * 8 * (H + 1) * S * A     # about eight (H + 1, S, A) float64 tables
+    operations = float(H) * S ** 3         # O(H S^3), see upg_theory.exact_moments
+    if memory > MAX_MEMORY_BYTES or operations > MAX_OPERATIONS:
+        raise UserInputError(
+            f"--horizon {H} on S={S} A={A}: the exact fixed-horizon recursions need about "
+            f"{_gb(memory)} and {operations:.2g} operations (limits {_gb(MAX_MEMORY_BYTES)}, "
+            f"{MAX_OPERATIONS:.0e}); use a smaller horizon")
+
+
+def _check_sample_cost(args, est, mdp, params) -> None:
+    from upg_theory import bounds
+
+    if args.n < 1:
+        raise UserInputError(f"--n is {args.n}, expected a positive number of trajectories")
+    try:
+        length = float(bounds.expected_horizon(est.name, mdp.gamma, alpha=params.get("alpha"),
+                                               convention="sampled", horizon=params.get("horizon")))
+    except (ValueError, KeyError, TypeError):
+        length = 1.0                       # an estimator of one's own: at least one transition
+    transitions = float(args.n) * length
+    if transitions > MAX_TRANSITIONS:
+        raise UserInputError(
+            f"--n {args.n}: about {transitions:.2g} transitions ({length:.3g} per trajectory), "
+            f"about {transitions / 1e7 / 3600:.2g} hours at 1e7 transitions/s; at most "
+            f"{MAX_TRANSITIONS:.0e} transitions per run")
+
+
 def _print_json(obj) -> None:
     from .jsonio import dumps
 
@@ -70,9 +160,13 @@ def _emit(args, out: dict, lines) -> int:
 
 
 def _estimator_inputs(args):
-    """``(mdp, policy, estimator)`` of the moments / sample subcommands."""
+    """``(mdp, policy, estimator, resolved params, note)`` of the moments / sample subcommands."""
     mdp = _load_mdp(args.mdp)
-    return mdp, _load_policy(mdp, args.theta), _make_estimator(args)
+    est = _make_estimator(args)
+    params, note = _resolved_params(args, est, mdp)
+    if params.get("horizon") is not None:
+        _check_fixed_horizon_cost(mdp, int(params["horizon"]))
+    return mdp, _load_policy(mdp, args.theta), est, params, note
 
 
 def _fmt_vec(v, width: int = 8) -> str:
@@ -111,16 +205,16 @@ def _cmd_exact(args) -> int:
 def _cmd_moments(args) -> int:
     from tabular_mdps import policy_gradient
 
-    mdp, pol, est = _estimator_inputs(args)
+    mdp, pol, est, params, note = _estimator_inputs(args)
     m = est.moments(mdp, pol)
     grad = policy_gradient(mdp, pol)
     bias = np.asarray(m.mean) - grad
-    out = {"estimator": est.name, "params": est.params, "mean": m.mean,
+    out = {"estimator": est.name, "params": params, "mean": m.mean,
            "second_moment": m.second_moment, "variance": m.variance,
            "expected_length": m.expected_length, "bias_norm": float(np.linalg.norm(bias)),
            "grad_J": grad}
     return _emit(args, out, [
-        f"estimator        : {est.name} {est.params}",
+        f"estimator        : {est.name} {params}" + (f"   ({note})" if note else ""),
         f"E||g||^2         = {m.second_moment:.12g}",
         f"E||g - Eg||^2    = {m.variance:.12g}",
         f"E[length]        = {m.expected_length:.12g}",
@@ -129,15 +223,16 @@ def _cmd_moments(args) -> int:
 
 
 def _cmd_sample(args) -> int:
-    mdp, pol, est = _estimator_inputs(args)
-    if args.n < 1:
-        raise ValueError(f"--n is {args.n}, expected a positive number of trajectories")
+    _check_seed(args.seed)
+    mdp, pol, est, params, note = _estimator_inputs(args)
+    _check_sample_cost(args, est, mdp, params)
     mc = est.monte_carlo(mdp, pol, n=args.n, rng=args.seed)
-    out = {"estimator": est.name, "params": est.params, "n": mc.n, "seed": args.seed,
+    out = {"estimator": est.name, "params": params, "n": mc.n, "seed": args.seed,
            "mean": mc.mean, "mean_se": mc.mean_se, "second_moment": mc.second_moment,
            "second_moment_se": mc.second_moment_se, "mean_length": mc.mean_length}
     return _emit(args, out, [
-        f"estimator      : {est.name} {est.params}   n={mc.n} seed={args.seed}",
+        f"estimator      : {est.name} {params}   n={mc.n} seed={args.seed}"
+        + (f"   ({note})" if note else ""),
         f"E||g||^2 (MC)  = {mc.second_moment:.8g} +- {mc.second_moment_se:.2g} (1 s.e.)",
         f"mean length    = {mc.mean_length:.8g}",
         f"mean           = {_fmt_vec(mc.mean)}",
@@ -148,9 +243,12 @@ def _cmd_proofs(args) -> int:
     from .jsonio import write_text_atomic
     import proofs_check
 
-    for opt in (args.json, args.markdown):
-        if opt is not None:
-            _check_output_file(opt)
+    targets = [(flag, p) for flag, p in (("--json", args.json), ("--markdown", args.markdown))
+               if p is not None]
+    for flag, path in targets:          # every target checked before any work or any write
+        _check_output_file(path, flag)
+    if len(targets) == 2 and Path(args.json).resolve() == Path(args.markdown).resolve():
+        raise UserInputError(f"--json and --markdown are the same file {args.json!r}")
     findings = proofs_check.run_all()
     print(proofs_check.format_table(findings))
     if args.json:
@@ -160,10 +258,23 @@ def _cmd_proofs(args) -> int:
     return EXIT_OK
 
 
-def _check_output_file(path: str) -> None:
+def _check_output_file(path: str, flag: str = "output") -> None:
+    """Refuse an output file that is empty, a folder, or in a folder that cannot be written."""
+    import os
+
     from .jsonio import ensure_writable_dir
 
-    ensure_writable_dir(Path(path).resolve().parent)
+    if not str(path).strip():
+        raise UserInputError(f"{flag} is empty, expected a file name")
+    p = Path(path)
+    if p.is_dir():
+        raise UserInputError(f"{flag} {path!r} is a folder, expected a file name")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise UserInputError(f"{flag} {path!r} is not writable")
+    parent = p.resolve().parent
+    if not parent.is_dir():
+        raise UserInputError(f"{flag} {path!r}: folder {str(parent)!r} does not exist")
+    ensure_writable_dir(parent)
 
 
 def _cmd_figures(args) -> int:
@@ -172,6 +283,14 @@ def _cmd_figures(args) -> int:
     if args.list:
         print("\n".join(figure_names()))
         return EXIT_OK
+    if args.out is None or not str(args.out).strip():
+        raise UserInputError("--out is missing or empty, expected a folder for the figures")
+    _check_seed(args.seed)
+    grid_memory = 8.0 * 16 * args.grid ** 2     # about 16 (grid, grid) float64 maps alive at once
+    if grid_memory > MAX_MEMORY_BYTES:
+        raise UserInputError(f"--grid {args.grid}: the heatmaps need about {_gb(grid_memory)} "
+                             f"(limit {_gb(MAX_MEMORY_BYTES)}); use --grid "
+                             f"{int((MAX_MEMORY_BYTES / 128) ** 0.5)} or less")
 
     written = run_figures(out=args.out, only=args.only, formats=args.formats, grid=args.grid,
                           mdp_path=args.mdp, seed=args.seed, alpha_range=tuple(args.alpha_range),
@@ -193,8 +312,10 @@ def _add_estimator_args(p) -> None:
     p.add_argument("--theta", help="policy logits (S, A) as .npy or .npz (default: uniform logits)")
     p.add_argument("--estimator", required=True,
                    help="reinforce, gpomdp, pgt, ugpomdp, alpha_ugpomdp, qpgt, alpha_qpgt, rpg")
-    p.add_argument("--alpha", type=float, help="alpha in [0, 1) for the alpha_* estimators")
-    p.add_argument("--horizon", type=int, help="fixed horizon H for reinforce/gpomdp/pgt")
+    p.add_argument("--alpha", type=float, help="alpha in [0, 1) for alpha_ugpomdp and alpha_qpgt "
+                   "(default: 0.5, and the output says so)")
+    p.add_argument("--horizon", type=int, help="fixed horizon H for reinforce/gpomdp/pgt "
+                   "(default: round(1/(1-gamma)), printed in the output)")
     p.add_argument("--json", action="store_true", help="print machine-readable JSON")
 
 
@@ -206,19 +327,19 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
-    p = sub.add_parser("verify", help="run the whole audit and write a report (the main job)")
+    p = sub.add_parser("verify", formatter_class=_HelpFormatter, help="run the whole audit and write a report (the main job)")
     p.add_argument("--out", default="upg-report", help="report folder (default: ./upg-report)")
     p.add_argument("--seed", type=int, default=0, help="root seed of all randomness (default 0)")
     p.add_argument("--quick", action="store_true", help="small suite, finishes in well under 30 s")
     p.add_argument("--jobs", type=int, default=1, help="worker processes for independent cases")
-    p.add_argument("--mdp", nargs="+", metavar="FILE", help="MDP files to audit instead of the built-in suite")
+    p.add_argument("--mdp", nargs="+", metavar="FILE", help="MDP files to audit (default: the built-in suite)")
     p.add_argument("--resume", action="store_true", help="reuse cases already finished in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address (optional extra)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address, optional extra (default: local processes, see --jobs)")
     p.set_defaults(func=_cmd_verify)
 
-    p = sub.add_parser("figures", help="regenerate the paper's figures and the exact-data figures")
-    p.add_argument("--out", help="output folder (required unless --list)")
+    p = sub.add_parser("figures", formatter_class=_HelpFormatter, help="regenerate the paper's figures and the exact-data figures")
+    p.add_argument("--out", help="output folder (no default: required unless --list)")
     p.add_argument("--only", help="comma-separated figure names (default: all); see --list")
     p.add_argument("--formats", default="png,pdf", help="comma-separated formats (default png,pdf)")
     p.add_argument("--grid", type=int, default=200, help="heatmap resolution per axis (default 200)")
@@ -234,26 +355,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the figure names and exit")
     p.set_defaults(func=_cmd_figures)
 
-    p = sub.add_parser("proofs", help="symbolic audit of the paper's derivations")
-    p.add_argument("--json", metavar="FILE", help="write the findings as JSON")
-    p.add_argument("--markdown", metavar="FILE", help="write the findings as a Markdown table")
+    p = sub.add_parser("proofs", formatter_class=_HelpFormatter, help="symbolic audit of the paper's derivations")
+    p.add_argument("--json", metavar="FILE", help="write the findings as JSON (default: not written)")
+    p.add_argument("--markdown", metavar="FILE", help="write the findings as a Markdown table (default: not written)")
     p.set_defaults(func=_cmd_proofs)
 
-    p = sub.add_parser("exact", help="exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy")
+    p = sub.add_parser("exact", formatter_class=_HelpFormatter, help="exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy")
     p.add_argument("--mdp", required=True, help="MDP file (.npz or .json)")
     p.add_argument("--theta", help="policy logits (S, A) as .npy or .npz (default: uniform logits)")
-    p.add_argument("--optimal-method", default="lp", choices=["lp", "pi"], help="how J* is computed")
+    p.add_argument("--optimal-method", default="lp", choices=["lp", "pi"], help="how J* is computed: linear program or policy iteration")
     p.add_argument("--json", action="store_true", help="print machine-readable JSON")
     p.set_defaults(func=_cmd_exact)
 
-    p = sub.add_parser("moments", help="exact mean, second moment and length of one estimator")
+    p = sub.add_parser("moments", formatter_class=_HelpFormatter, help="exact mean, second moment and length of one estimator")
     _add_estimator_args(p)
     p.set_defaults(func=_cmd_moments)
 
-    p = sub.add_parser("sample", help="Monte Carlo mean and second moment of one estimator")
+    p = sub.add_parser("sample", formatter_class=_HelpFormatter, help="Monte Carlo mean and second moment of one estimator")
     _add_estimator_args(p)
-    p.add_argument("--n", type=int, default=100_000, help="number of trajectories (default 1e5)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--n", type=_count, default=100_000, help="number of trajectories, e.g. 1e6")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sampler, >= 0")
     p.set_defaults(func=_cmd_sample)
     return parser
 
@@ -275,7 +396,11 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         # input problems surface as ValueError subclasses (MDPValidationError, MDPFileError,
         # UserInputError, unknown estimator, alpha out of range) or OSError (unreadable file)
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if isinstance(exc, OSError) and exc.strerror:
+            text = exc.strerror + (f": {exc.filename}" if exc.filename else "")
+        else:
+            text = str(exc)
+        msg = text.splitlines()[0] if text else type(exc).__name__
         print(f"upg-theory: error: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
