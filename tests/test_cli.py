@@ -158,3 +158,58 @@ def test_usage_errors_are_one_line(capsys):
     assert exc.value.code == 2
     _, err = capsys.readouterr()
     assert len(err.strip().splitlines()) == 1 and "--mdp" in err
+
+
+# ----------------------------------------------------------------------------- help and defaults
+def _subparsers():
+    import argparse
+
+    from upg_theory.cli import build_parser
+
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return action.choices
+
+
+@pytest.mark.parametrize("command", ["verify", "figures", "proofs", "exact", "moments", "sample"])
+def test_help_shows_the_default_of_every_option(command):
+    """Each optional option says its default: the value itself, or what happens without it."""
+    import argparse
+
+    sub = _subparsers()[command]
+    text = " ".join(sub.format_help().split())
+    for action in sub._actions:
+        if isinstance(action, argparse._HelpAction) or action.required:
+            continue
+        helptext = " ".join(sub.formatter_class("x")._get_help_string(action).split())
+        assert "default" in helptext, f"{command} {action.option_strings}: {helptext!r}"
+        if action.default not in (None, False) and "%(default)" in helptext:
+            shown = " ".join(str(helptext % {"default": action.default}).split())
+            assert shown in text, shown
+    # the printed help really has the values (not only the format strings)
+    if command == "sample":
+        assert "(default: 100000)" in text and "(default: 0)" in text
+    if command == "verify":
+        assert "(default: 1)" in text   # --jobs
+
+
+def test_moments_gpomdp_prints_the_horizon_it_used(capsys, mdp_file):
+    from upg_theory.estimators import default_horizon
+
+    H = default_horizon(0.8)   # the fixture's gamma; round(1/(1-0.8)) = 5
+    code, out, _ = _run(capsys, ["moments", "--mdp", mdp_file, "--estimator", "gpomdp"])
+    assert code == 0
+    assert f"'horizon': {H}" in out and "None" not in out and "default" in out
+    code, out, _ = _run(capsys, ["moments", "--mdp", mdp_file, "--estimator", "gpomdp", "--json"])
+    assert json.loads(out)["params"]["horizon"] == H
+    code, out, _ = _run(capsys, ["moments", "--mdp", mdp_file, "--estimator", "gpomdp", "--horizon", "3"])
+    assert "'horizon': 3" in out and "default" not in out
+
+
+@pytest.mark.parametrize("command", [["moments"], ["sample", "--n", "100"]])
+def test_alpha_default_is_said_not_silent(capsys, mdp_file, command):
+    base = command + ["--mdp", mdp_file, "--estimator", "alpha_ugpomdp"]
+    code, out, _ = _run(capsys, base)
+    assert code == 0 and "alpha 0.5 is the default" in out
+    code, out, _ = _run(capsys, base + ["--alpha", "0.25"])
+    assert code == 0 and "'alpha': 0.25" in out and "default" not in out

@@ -13,11 +13,24 @@ def _python_blocks() -> list[str]:
 
 
 def test_readme_has_the_two_setup_commands_and_ci_runs_the_test_one():
+    import subprocess
+
     text = README.read_text()
-    assert "pip install -e . && upg-theory verify" in text
-    assert 'pip install -e ".[test]" && python -m pytest' in text
-    ci = (README.parent / ".ci" / "run").read_text()
-    assert 'python -m pip install --quiet -e ".[test]"' in ci and "python -m pytest" in ci
+    lines = [ln for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S)
+             for ln in block.splitlines()]
+    verify = [ln for ln in lines if "pip install -e . && upg-theory verify" in ln]
+    tests = [ln for ln in lines if 'pip install -e ".[test]" && python -m pytest' in ln]
+    assert len(verify) == 1 and len(tests) == 1
+    venvs = [re.match(r"python3 -m venv (\S+) ", ln).group(1) for ln in verify + tests]
+    assert venvs[0] != venvs[1]          # the two commands do not share an environment
+    ci = README.parent / ".ci" / "run"
+    assert "export " not in ci.read_text()   # no variable the README does not give
+    # .ci/run extracts exactly the README's test line and runs it
+    extract = subprocess.run(["bash", "-c", "sed -n '/^```bash$/,/^```$/p' README.md | grep -F "
+                              "'pip install -e \".[test]\"' | head -n 1"],
+                             cwd=README.parent, capture_output=True, text=True, check=True)
+    assert extract.stdout.strip() == tests[0]
+    assert "sed -n '/^```bash$/,/^```$/p' README.md" in ci.read_text()
 
 
 def test_readme_quick_start_runs_and_shows_an_unbiased_estimator(capsys):

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,6 +15,10 @@ from upg_theory.verify import INTERRUPT_AFTER_ENV
 from upg_theory.verify.suite import ESTIMATOR_CONFIGS
 
 REPORT_FILES = ("REPORT.md", "results.json", "findings.json", "timings.json")
+
+#: Environment variables that set BLAS / OpenMP thread counts.
+THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 
 @pytest.fixture(scope="module")
@@ -53,14 +60,54 @@ def test_verify_summary_has_a_verdict_for_every_estimator(quick_run):
         assert by_id[f"unbiased.{label}"]["verdict"] == "confirmed"
 
 
-def test_verify_results_are_identical_for_the_same_seed_and_any_jobs(quick_run, tmp_path):
+def _verify_in_subprocess(out, jobs: int, threads: str | None):
+    """``verify --quick --seed 7`` in a fresh interpreter; ``threads`` None = no thread variable."""
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
+    if threads is not None:
+        env.update({"OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads,
+                    "MKL_NUM_THREADS": threads})
+    return subprocess.Popen([sys.executable, "-m", "upg_theory.cli", "verify", "--quick", "--quiet",
+                             "--seed", "7", "--jobs", str(jobs), "--out", str(out)],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def test_verify_results_are_identical_for_the_same_seed_any_jobs_and_any_blas_threads(quick_run,
+                                                                                      tmp_path):
+    """results.json is byte-identical for --jobs 1 / 2, with and without thread variables.
+
+    The reference ran in this process, in whatever environment the tests run in; one run has no
+    thread variable at all (a plain shell: BLAS picks a thread per core), one asks for two BLAS
+    threads in the main process.
+    """
     _, out = quick_run
-    out2 = tmp_path / "again"
-    assert main(["verify", "--quick", "--quiet", "--seed", "7", "--jobs", "2", "--out", str(out2)]) == 0
-    assert (out2 / "results.json").read_bytes() == (out / "results.json").read_bytes()
+    runs = {"jobs 2, no thread variables": _verify_in_subprocess(tmp_path / "plain", 2, None),
+            "jobs 1, OPENBLAS_NUM_THREADS=2": _verify_in_subprocess(tmp_path / "threads", 1, "2")}
+    folders = {"jobs 2, no thread variables": tmp_path / "plain",
+               "jobs 1, OPENBLAS_NUM_THREADS=2": tmp_path / "threads"}
+    for name, proc in runs.items():
+        _, err = proc.communicate(timeout=1800)
+        assert proc.returncode == 0, f"{name}: {err.decode()}"
+    for name, folder in folders.items():
+        assert (folder / "results.json").read_bytes() == (out / "results.json").read_bytes(), name
 
 
-def test_verify_interrupt_then_resume_equals_an_uninterrupted_run(quick_run, tmp_path, monkeypatch):
+def test_cases_run_with_one_blas_thread_in_process(tmp_path, monkeypatch):
+    """The pin that makes the bits independent of the environment is in force inside a case."""
+    from threadpoolctl import threadpool_info
+
+    from upg_theory.verify import cases
+    from upg_theory.verify.runner import Case, run_cases
+
+    def threads(params, payload, seed):
+        return {"threads": sorted({lib["num_threads"] for lib in threadpool_info()})}
+
+    monkeypatch.setitem(cases.CASE_KINDS, "threads", threads)
+    res, _ = run_cases([Case("threads", "threads")], {}, seed=0, out=tmp_path)
+    assert res["threads"]["threads"] in ([1], [])   # [] only if no BLAS is loaded at all
+
+
+def test_verify_interrupt_then_resume_equals_an_uninterrupted_run(quick_run, tmp_path, monkeypatch,
+                                                                   capsys):
     _, out = quick_run
     out3 = tmp_path / "interrupted"
     monkeypatch.setenv(INTERRUPT_AFTER_ENV, "5")
@@ -72,8 +119,20 @@ def test_verify_interrupt_then_resume_equals_an_uninterrupted_run(quick_run, tmp
         json.loads(f.read_text())
     assert not list(out3.rglob("*.tmp"))
     monkeypatch.delenv(INTERRUPT_AFTER_ENV)
+    # files of an earlier, larger run in the same folder
+    for stale in ("mdps/garnet_old.npz", "figures/fig99.png", "cases/estimator.gone.ugpomdp.json"):
+        (out3 / stale).parent.mkdir(parents=True, exist_ok=True)
+        (out3 / stale).write_text("{}")
+    capsys.readouterr()
     assert main(["verify", "--quick", "--quiet", "--seed", "7", "--resume", "--out", str(out3)]) == 0
     assert (out3 / "results.json").read_bytes() == (out / "results.json").read_bytes()
+    err = capsys.readouterr().err
+    # the report folder holds only this run's files; the resume cache keeps other cases, named
+    assert not (out3 / "mdps" / "garnet_old.npz").exists()
+    assert not (out3 / "figures" / "fig99.png").exists()
+    assert sorted(p.name for p in (out3 / "mdps").iterdir()) == \
+        sorted(p.name for p in (out / "mdps").iterdir())
+    assert "estimator.gone.ugpomdp.json" in err
 
 
 def test_verify_different_seeds_give_different_monte_carlo(quick_run, tmp_path):
@@ -139,3 +198,96 @@ def test_a_failing_case_is_an_internal_error_with_exit_1(tmp_path, monkeypatch, 
     assert len(err.strip().splitlines()) == 1 and "smoothness" in err and "Traceback" not in err
     assert not (out / "results.json").exists()
     assert list((out / "cases").glob("estimator.*.json"))
+
+
+# ----------------------------------------------------------------------------- --resume validity
+def _toy_cases(monkeypatch, calls):
+    from upg_theory.verify import cases
+    from upg_theory.verify.runner import Case
+
+    def toy(params, payload, seed):
+        calls.append(params["k"])
+        return {"k": params["k"], "draw": float(np.random.default_rng(seed).random())}
+
+    monkeypatch.setitem(cases.CASE_KINDS, "toy", toy)
+    return [Case(f"toy.{k}", "toy", {"k": k}) for k in range(3)]
+
+
+def test_resume_reuses_valid_case_files(tmp_path, monkeypatch):
+    """Power check of the tests below: an untouched file is reused, not recomputed."""
+    from upg_theory.verify.runner import run_cases
+
+    calls: list = []
+    cs = _toy_cases(monkeypatch, calls)
+    first, _ = run_cases(cs, {}, seed=1, out=tmp_path)
+    again, _ = run_cases(cs, {}, seed=1, out=tmp_path, resume=True)
+    assert calls == [0, 1, 2] and again == first
+
+
+def _bad_case_contents(path):
+    doc = json.loads(path.read_text())
+    edited = json.loads(path.read_text())
+    edited["result"]["draw"] = 0.5
+    return {
+        "a list": b"[1, 2, 3]",
+        "no result": json.dumps({"spec_hash": doc["spec_hash"], "id": doc["id"]}).encode(),
+        "result null": json.dumps({**doc, "result": None}).encode(),
+        "non-UTF-8": b"\xff\xfe\x00garbage\x80",
+        "hand-edited": json.dumps(edited).encode(),
+        "truncated": path.read_bytes()[:20],
+        "400-digit number": b'{"spec_hash": ' + b"9" * 5000 + b"}",
+    }
+
+
+@pytest.mark.parametrize("kind", ["a list", "no result", "result null", "non-UTF-8", "hand-edited",
+                                  "truncated", "400-digit number"])
+def test_resume_recomputes_an_invalid_case_file_with_a_note_naming_it(tmp_path, monkeypatch, capsys,
+                                                                      kind):
+    from upg_theory.verify.runner import run_cases
+
+    calls: list = []
+    cs = _toy_cases(monkeypatch, calls)
+    first, _ = run_cases(cs, {}, seed=1, out=tmp_path)
+    path = tmp_path / "cases" / "toy.1.json"
+    path.write_bytes(_bad_case_contents(path)[kind])
+    capsys.readouterr()
+    again, _ = run_cases(cs, {}, seed=1, out=tmp_path, resume=True)
+    err = capsys.readouterr().err
+    assert calls == [0, 1, 2, 1]          # only the damaged case ran again
+    assert again == first                  # and gave the same result
+    assert str(path) in err and "recomputing" in err
+    assert json.loads(path.read_text())["result"] == first["toy.1"]   # the file is repaired
+
+
+@pytest.mark.parametrize("what", ["code_fingerprint", "package_version"])
+def test_resume_recomputes_everything_after_a_change_of_code_or_version(tmp_path, monkeypatch, capsys,
+                                                                        what):
+    from upg_theory.verify import case as case_mod
+    from upg_theory.verify.runner import run_cases
+
+    calls: list = []
+    cs = _toy_cases(monkeypatch, calls)
+    run_cases(cs, {}, seed=1, out=tmp_path)
+    monkeypatch.setattr(case_mod, what, lambda: "changed")
+    run_cases(cs, {}, seed=1, out=tmp_path, resume=True)
+    assert calls == [0, 1, 2, 0, 1, 2]
+    assert capsys.readouterr().err.count("another specification, seed, version or code") == 3
+
+
+def test_the_source_fingerprint_changes_with_every_source_edit(tmp_path):
+    from upg_theory.verify.case import code_fingerprint, source_fingerprint
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    base = source_fingerprint([pkg])
+    (pkg / "a.py").write_text("x = 2\n")
+    edited = source_fingerprint([pkg])
+    (pkg / "sub" / "b.py").write_text("")
+    added = source_fingerprint([pkg])
+    (pkg / "notes.txt").write_text("not code")
+    (pkg / "__pycache__").mkdir()
+    (pkg / "__pycache__" / "a.py").write_text("cache")
+    assert len({base, edited, added}) == 3
+    assert source_fingerprint([pkg]) == added     # data files and caches do not count
+    assert len(code_fingerprint()) == 16          # the installed packages have a fingerprint
