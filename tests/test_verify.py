@@ -291,3 +291,65 @@ def test_the_source_fingerprint_changes_with_every_source_edit(tmp_path):
     assert len({base, edited, added}) == 3
     assert source_fingerprint([pkg]) == added     # data files and caches do not count
     assert len(code_fingerprint()) == 16          # the installed packages have a fingerprint
+
+
+# ----------------------------------------------------------------------------- layers
+def _imports(path, package: str) -> set[str]:
+    """Every module ``path`` imports (top-level and inside functions), resolved to full names."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module
+            out.add(mod)
+            out |= {f"{mod}.{a.name}" for a in node.names}
+    return out
+
+
+def _modules():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    mods = {}
+    for pkg in ("tabular_mdps", "upg_theory"):
+        for path in (root / pkg).rglob("*.py"):
+            rel = path.relative_to(root).with_suffix("")
+            name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+            package = name if rel.name == "__init__" else ".".join(rel.parts[:-1])
+            mods[name] = (path, package)
+    return mods
+
+
+APPLICATION = ("upg_theory.cli", "upg_theory.verify", "upg_theory.experiments")
+
+
+def test_the_library_never_imports_the_application_layer():
+    mods = _modules()
+    for name, (path, package) in mods.items():
+        if name.startswith(APPLICATION):
+            continue
+        bad = {m for m in _imports(path, package) if m.startswith(APPLICATION)}
+        assert not bad, f"{name} imports {bad}"
+
+
+def test_the_verify_modules_have_no_import_cycle():
+    """Imports inside functions count too: suite/runner/cases/case form a one-way chain."""
+    mods = {n: v for n, v in _modules().items() if n.startswith("upg_theory.verify.")}
+    graph = {n: {m for m in _imports(p, pkg) if m in mods and m != n} for n, (p, pkg) in mods.items()}
+
+    def reaches(a, b, seen=()):
+        return any(c == b or (c not in seen and reaches(c, b, seen + (c,))) for c in graph[a])
+
+    cycles = [n for n in graph if reaches(n, n)]
+    assert not cycles, {n: graph[n] for n in cycles}
+    # power check of the detector: the old runner <-> suite pair is a cycle
+    graph["upg_theory.verify.case"] = graph["upg_theory.verify.case"] | {"upg_theory.verify.runner"}
+    assert reaches("upg_theory.verify.runner", "upg_theory.verify.runner")

@@ -273,7 +273,7 @@ def _check_output_file(path: str, flag: str = "output") -> None:
         raise UserInputError(f"{flag} {path!r} is not writable")
     parent = p.resolve().parent
     if not parent.is_dir():
-        raise UserInputError(f"{flag} {path!r}: folder {str(parent)!r} does not exist")
+        raise UserInputError(f"{flag} {path!r} is not writable: folder {str(parent)!r} does not exist")
     ensure_writable_dir(parent)
 
 
