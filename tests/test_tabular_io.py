@@ -233,3 +233,29 @@ def test_large_sparse_mdp_round_trip_stays_sparse(tmp_path):
     assert back.is_sparse
     assert (back.P_matrix != mdp.P_matrix).nnz == 0
     assert sp.issparse(back.P_matrix)
+
+
+def test_csr_index_arrays_must_hold_integers_not_truncated_floats(tmp_path):
+    """``indices: [0.7]`` used to be truncated to column 0 silently; integral floats still load."""
+    mdp = random_mdp(3, 2, rng=0, sparse=True)
+    Pm = mdp.P_matrix
+    base = dict(P_data=Pm.data, P_indptr=Pm.indptr, P_shape=np.array(Pm.shape), r=mdp.r,
+                rho=mdp.rho, gamma=np.array(mdp.gamma))
+    _write_npz(tmp_path / "ok.npz", P_indices=Pm.indices.astype(np.float64), **base)
+    _assert_same_mdp(load_mdp(tmp_path / "ok.npz"), mdp)
+    bad = Pm.indices.astype(np.float64)
+    bad[1] += 0.7
+    _write_npz(tmp_path / "frac.npz", P_indices=bad, **base)
+    _one_line_error(load_mdp, tmp_path / "frac.npz", match=r"frac\.npz: .*indices\[1\] is .*expected an integer")
+    doc = {"P_sparse": {"shape": [2, 2], "data": [1.0, 1.0], "indices": [0, 1], "indptr": [0, 1.5, 2]},
+           "r": [[0.0], [1.0]], "rho": [1.0, 0.0], "gamma": 0.5}
+    (tmp_path / "ptr.json").write_text(json.dumps(doc))
+    _one_line_error(load_mdp, tmp_path / "ptr.json", match=r"indptr\[1\] is 1\.5, expected an integer")
+
+
+def test_a_json_integer_beyond_the_float64_range_is_an_error_but_long_exact_ones_load(tmp_path):
+    path = tmp_path / "m.json"
+    path.write_text('{"P": [[[1]]], "r": [[' + "1" + "0" * 30 + ']], "rho": [1], "gamma": 0}')
+    assert load_mdp(path).r[0, 0] == 1e30        # 31 digits: a valid (if large) reward
+    path.write_text('{"P": [[[1]]], "r": [[' + "1" * 400 + ']], "rho": [1], "gamma": 0}')
+    _one_line_error(load_mdp, path, match=r"m\.json: .*400 digits")
