@@ -15,6 +15,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 
@@ -47,7 +48,12 @@ def _watch_parent(parent_pid: int) -> None:
 
 
 def _init_worker(parent_pid: int) -> None:
-    """Pool initializer: exit when the parent dies, and one BLAS thread for the worker's life."""
+    """Pool initializer: exit when the parent dies, and one BLAS thread for the worker's life.
+
+    Ctrl-C reaches the whole process group; the parent handles it (and stops the workers), so the
+    workers ignore SIGINT instead of each printing a traceback.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
                      name="upg-parent-watch").start()
     pin_blas_threads()
