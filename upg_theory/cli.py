@@ -164,8 +164,6 @@ def _estimator_inputs(args):
     mdp = _load_mdp(args.mdp)
     est = _make_estimator(args)
     params, note = _resolved_params(args, est, mdp)
-    if params.get("horizon") is not None:
-        _check_fixed_horizon_cost(mdp, int(params["horizon"]))
     return mdp, _load_policy(mdp, args.theta), est, params, note
 
 
@@ -206,6 +204,8 @@ def _cmd_moments(args) -> int:
     from tabular_mdps import policy_gradient
 
     mdp, pol, est, params, note = _estimator_inputs(args)
+    if params.get("horizon") is not None:
+        _check_fixed_horizon_cost(mdp, int(params["horizon"]))
     m = est.moments(mdp, pol)
     grad = policy_gradient(mdp, pol)
     bias = np.asarray(m.mean) - grad
