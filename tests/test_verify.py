@@ -236,11 +236,12 @@ def _bad_case_contents(path):
         "hand-edited": json.dumps(edited).encode(),
         "truncated": path.read_bytes()[:20],
         "400-digit number": b'{"spec_hash": ' + b"9" * 5000 + b"}",
+        "endless": None,   # a link to /dev/zero
     }
 
 
 @pytest.mark.parametrize("kind", ["a list", "no result", "result null", "non-UTF-8", "hand-edited",
-                                  "truncated", "400-digit number"])
+                                  "truncated", "400-digit number", "endless"])
 def test_resume_recomputes_an_invalid_case_file_with_a_note_naming_it(tmp_path, monkeypatch, capsys,
                                                                       kind):
     from upg_theory.verify.runner import run_cases
@@ -249,7 +250,14 @@ def test_resume_recomputes_an_invalid_case_file_with_a_note_naming_it(tmp_path, 
     cs = _toy_cases(monkeypatch, calls)
     first, _ = run_cases(cs, {}, seed=1, out=tmp_path)
     path = tmp_path / "cases" / "toy.1.json"
-    path.write_bytes(_bad_case_contents(path)[kind])
+    content = _bad_case_contents(path)[kind]
+    if content is None:
+        if not os.path.exists("/dev/zero"):
+            pytest.skip("no /dev/zero")
+        path.unlink()
+        path.symlink_to("/dev/zero")
+    else:
+        path.write_bytes(content)
     capsys.readouterr()
     again, _ = run_cases(cs, {}, seed=1, out=tmp_path, resume=True)
     err = capsys.readouterr().err
@@ -353,3 +361,14 @@ def test_the_verify_modules_have_no_import_cycle():
     # power check of the detector: the old runner <-> suite pair is a cycle
     graph["upg_theory.verify.case"] = graph["upg_theory.verify.case"] | {"upg_theory.verify.runner"}
     assert reaches("upg_theory.verify.runner", "upg_theory.verify.runner")
+
+
+def test_progress_is_one_line_per_stage_when_stderr_is_not_a_terminal(tmp_path, monkeypatch, capsys):
+    from upg_theory.verify.runner import run_cases
+
+    cs = _toy_cases(monkeypatch, [])
+    run_cases(cs, {}, seed=1, out=tmp_path / "loud", quiet=False, desc="toy cases")
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "upg-theory: toy cases: 3 to run" and err[1].startswith("upg-theory: toy cases: done")
+    run_cases(cs, {}, seed=1, out=tmp_path / "quiet", quiet=True)
+    assert capsys.readouterr().err == ""

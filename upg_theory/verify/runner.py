@@ -55,11 +55,12 @@ def _note(msg: str) -> None:
 def _read_stored(path: Path, key: str, case_id: str):
     """``(stored document, None)`` if ``path`` holds this case's valid result, else ``(None, why)``."""
     try:
-        if path.stat().st_size > MAX_CASE_FILE_BYTES:
-            return None, f"is larger than {MAX_CASE_FILE_BYTES >> 20} MiB"
-        raw = path.read_bytes()
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_CASE_FILE_BYTES + 1)   # bounded, even for an endless file
     except OSError as exc:
         return None, f"cannot be read ({exc.strerror or exc})"
+    if len(raw) > MAX_CASE_FILE_BYTES:
+        return None, f"is larger than {MAX_CASE_FILE_BYTES >> 20} MiB"
     try:
         doc = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
