@@ -25,41 +25,44 @@ EXIT_TIMEOUT = 30.0
 
 
 def _stat(pid: int):
-    """``(ppid, state)`` of ``pid``, or None when it no longer exists."""
+    """``(ppid, state, start time)`` of ``pid``, or None when it no longer exists."""
     try:
         text = Path(f"/proc/{pid}/stat").read_text()
     except (FileNotFoundError, ProcessLookupError, PermissionError):
         return None
     fields = text[text.rindex(")") + 2:].split()
-    return int(fields[1]), fields[0]
+    return int(fields[1]), fields[0], int(fields[19])
 
 
-def _descendants(root: int) -> set[int]:
+def _descendants(root: int) -> set[tuple[int, int]]:
     children: dict[int, list[int]] = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
             st = _stat(int(entry))
             if st is not None:
                 children.setdefault(st[0], []).append(int(entry))
-    out, todo = set(), [root]
+    found, todo = set(), [root]
     while todo:
         for c in children.get(todo.pop(), []):
-            if c not in out:
-                out.add(c)
+            if c not in found:
+                found.add(c)
                 todo.append(c)
-    return out
+    # (pid, start time): a pid reused by an unrelated process later is not mistaken for ours
+    return {(p, st[2]) for p in found if (st := _stat(p)) is not None}
 
 
-def _cmdline(pid: int) -> str:
+def _cmdline(proc: tuple[int, int]) -> str:
+    pid = proc[0]
     try:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
     except OSError:
         return ""
 
 
-def _alive(pid: int) -> bool:
-    st = _stat(pid)
-    return st is not None and st[1] not in ("Z", "X")   # a zombie has exited (awaits reaping)
+def _alive(proc: tuple[int, int]) -> bool:
+    st = _stat(proc[0])
+    # a zombie has exited (it only awaits reaping); another start time is another process
+    return st is not None and st[1] not in ("Z", "X") and st[2] == proc[1]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])

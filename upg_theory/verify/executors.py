@@ -16,6 +16,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import signal
+import sys
 import threading
 import time
 
@@ -47,6 +48,23 @@ def _watch_parent(parent_pid: int) -> None:
             os._exit(1)
 
 
+def _die_with_parent() -> None:
+    """On Linux, ask the kernel to SIGKILL this process when its parent dies (PR_SET_PDEATHSIG).
+
+    Immediate even while a long C call holds the GIL (which would delay the watcher thread); the
+    watcher thread remains the portable fallback.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)   # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _init_worker(parent_pid: int) -> None:
     """Pool initializer: exit when the parent dies, and one BLAS thread for the worker's life.
 
@@ -54,6 +72,9 @@ def _init_worker(parent_pid: int) -> None:
     workers ignore SIGINT instead of each printing a traceback.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
+    if os.getppid() != parent_pid:   # the parent died before we got here
+        os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
                      name="upg-parent-watch").start()
     pin_blas_threads()
