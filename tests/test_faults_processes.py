@@ -7,6 +7,7 @@ parent only, and then waits for each recorded descendant to disappear. Linux onl
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -93,7 +94,10 @@ def test_killing_verify_jobs_2_leaves_no_worker_processes(tmp_path, sig):
         assert not survivors, f"processes left after {sig.name}: {survivors}"
         assert code == (143 if sig == signal.SIGTERM else -signal.SIGKILL)  # 128 + SIGTERM
         assert not (out / "results.json").exists()
-        assert not list(out.rglob("*.tmp"))   # no half-written file
+        for f in (out / "cases").glob("*.json"):   # no half-written case file under its name
+            json.loads(f.read_text())
+        if sig == signal.SIGTERM:   # SIGKILL may strike mid-write: the next run removes its .tmp
+            assert not list(out.rglob("*.tmp"))
     finally:
         if proc.poll() is None:
             proc.kill()

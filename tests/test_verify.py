@@ -372,3 +372,16 @@ def test_progress_is_one_line_per_stage_when_stderr_is_not_a_terminal(tmp_path, 
     assert err[0] == "upg-theory: toy cases: 3 to run" and err[1].startswith("upg-theory: toy cases: done")
     run_cases(cs, {}, seed=1, out=tmp_path / "quiet", quiet=True)
     assert capsys.readouterr().err == ""
+
+
+def test_a_temporary_file_left_by_a_killed_run_is_removed_by_the_next(tmp_path, monkeypatch):
+    from upg_theory.verify.runner import run_cases
+
+    cs = _toy_cases(monkeypatch, [])
+    (tmp_path / "cases").mkdir()
+    leftover = tmp_path / "cases" / ".toy.1.json.k3j9x.tmp"
+    leftover.write_bytes(b'{"spec_hash": "12')
+    other = tmp_path / "cases" / "notes.tmp"      # not a name the atomic writer makes: kept
+    other.write_text("mine")
+    run_cases(cs, {}, seed=1, out=tmp_path, resume=True)
+    assert not leftover.exists() and other.exists()

@@ -177,6 +177,8 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
     case_dir = Path(out) / "cases"                   # leaves nothing behind
     try:
         case_dir.mkdir(parents=True, exist_ok=True)
+        for tmp in case_dir.glob(".*.json.*.tmp"):   # left by a run killed mid-write (SIGKILL)
+            tmp.unlink()
         results, timings, todo = _plan(cases, payloads, seed, case_dir, resume)
         _run_todo(executor, todo, payloads, results, timings, quiet, desc)
     except BaseException:
