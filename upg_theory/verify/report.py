@@ -100,8 +100,9 @@ def _estimator_rows(results: dict) -> list[dict]:
         if name in ("ugpomdp", "alpha_ugpomdp", "qpgt", "alpha_qpgt", "rpg"):
             worst = max(gaps)
             ratio = max(r["exact"]["expected_length"] / r["stated_expected_horizon"] for r in rs)
-            v = CONFIRMED if worst < 1e-9 else PARTLY
-            txt = (f"exact E[length] / stated E[H]: up to {ratio:.3f}" if v == PARTLY
+            # the lemma's E[H] against the length the algorithm samples: lemma vs algorithm
+            v = CONFIRMED if worst < 1e-9 else _v.INCONSISTENT
+            txt = (f"exact E[length] / stated E[H]: up to {ratio:.3f}" if v != CONFIRMED
                    else f"exact E[length] = stated E[H] to {worst:.1e}")
             if name in ("qpgt", "alpha_qpgt", "rpg"):
                 txt += " (Alg. 4/7 visit H1 + H2 - 1 state-action pairs; the lemma counts H2 only)"
@@ -208,7 +209,7 @@ def _mse_rows(results):
     for r in m.values():
         verdicts.append(r["verdict"])
         parts.append(f"{r['mdp']}: {winner_summary(r.get('numbers') or {})}")
-    v = CONFIRMED if all(x == "holds" for x in verdicts) else PARTLY
+    v = max((claim_verdict(x) for x in verdicts), key=_v.VERDICTS.index)  # violated: GPOMDP(H) wins a budget
     return [_row("mse_budget", "Unbiased estimators beat truncated GPOMDP at a fixed budget of transitions "
                  "(exact MSE = bias^2 + Var E[len]/B)", "Sections 1, 5 (motivation; Fig. 9)", v,
                  " | ".join(parts))]
