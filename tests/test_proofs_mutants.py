@@ -16,7 +16,8 @@ import pytest
 import sympy as sp
 
 import tabular_mdps.io
-from proofs_check import VERDICTS, run_all
+from proofs_check import VERDICTS
+from proofs_check.audit import all_checks
 from proofs_check.mutants import (format_mutants, mutants_of, mutants_summary, run_mutants, score_check)
 from proofs_check.notation import GAMMA, gamma
 from proofs_check.primitives import Verdict, prove_equal, prove_series
@@ -30,8 +31,8 @@ from upg_theory.cli import main
 def test_every_paper_claim_check_is_killed_by_at_least_one_mutant():
     scores = run_mutants(stop_at_first_kill=True)
     summary = mutants_summary(scores)
-    assert summary["checks_total"] == len({f.id for f in run_all(prefix="lemma7.")}) + \
-        sum(1 for s in scores if not s.id.startswith("lemma7."))  # one score per paper-claim check
+    checks, _ = all_checks()
+    assert [s.id for s in scores] == [c.id for c in checks if c.scope == "paper"]  # one per paper claim
     assert not summary["unkilled"], format_mutants(scores)
     # the only undecided claim is the one whose evidence the paper does not give
     assert summary["undecided"] == ["sec5.half_beats_zero_per_fig2"]
