@@ -230,9 +230,6 @@ class _Model:
         check_compatible(mdp, policy)
         if np.iscomplexobj(policy.probs):
             raise ValueError("policy has complex parameters; exact moments need real parameters")
-        if mdp.has_transition_rewards:
-            raise NotImplementedError("exact moments with rewards on transitions R(s, a, s') "
-                                      "are not implemented yet")
         self.S, self.A = mdp.n_states, mdp.n_actions
         self.gamma = mdp.gamma
         self.pi = np.asarray(policy.probs, dtype=np.float64)
@@ -243,6 +240,72 @@ class _Model:
         self.P3 = None if self.sparse else self.P.reshape(self.S, self.A, self.S)
         self.P_pi = state_kernel(mdp, self.pi)
         self.mu0 = self.rho[:, None] * self.pi
+        self._init_rewards(mdp)
+
+    def _init_rewards(self, mdp: FiniteMDP) -> None:
+        """Reward law of one transition (``docs/derivations.md``, Section 9).
+
+        ``r_sq = E[R^2 | x]``. ``P_cross`` is the (S*A, S) matrix the cross terms are applied with:
+        ``P`` itself for rewards on pairs (the reward ``r_x`` then multiplies afterwards, see
+        :meth:`cross`), ``P o R = P(s'|x) R(x, s')`` for rewards on transitions;
+        ``P_cross2 = P o R^2`` (REINFORCE only).
+        """
+        self.transition = mdp.has_transition_rewards
+        if not self.transition:
+            self.r_sq = self.r ** 2
+            self.P_cross, self.P_cross2 = self.P, None
+            self.P3_cross = self.P3
+            return
+        self.r_sq = np.asarray(mdp.r2, dtype=np.float64)
+        R = mdp.R
+        if self.sparse:
+            # R has exactly P's CSR pattern, R.data aligned with P_matrix.data
+            P0 = mdp.P_matrix
+            R = sp.csr_matrix((np.asarray(R.data), P0.indices, P0.indptr), shape=P0.shape)
+            P1 = sp.csr_matrix((np.asarray(P0.data), P0.indices, P0.indptr), shape=P0.shape)
+            self.P_cross = P1.multiply(R).tocsr()
+            self.P_cross2 = self.P_cross.multiply(R).tocsr()
+            self.P3_cross = None
+        else:
+            R2d = np.asarray(R, dtype=np.float64).reshape(self.S * self.A, self.S)
+            self.P_cross = self.P * R2d
+            self.P_cross2 = self.P_cross * R2d
+            self.P3_cross = self.P_cross.reshape(self.S, self.A, self.S)
+
+    def cross(self, coef: float, y: np.ndarray) -> np.ndarray:
+        """``coef`` times the reward-weighted term whose kernel part is ``y`` (S, A).
+
+        Rewards on pairs: ``coef * r * y`` with ``y = K f`` (the pair-reward expressions, bit for
+        bit). Rewards on transitions: ``coef * y`` with ``y = K_R f`` already weighted by
+        ``R(x, s')`` through :attr:`P_cross`.
+        """
+        if self.transition:
+            return coef * y
+        return coef * self.r * y
+
+    def K_cross(self, f: np.ndarray) -> np.ndarray:
+        """``sum_{s'} P_cross(x, s') (Pi f)(s')`` (S, A): ``K f`` (pairs) or ``K_R f`` (transitions)."""
+        return np.asarray(self.P_cross @ self.state_mean(f)).reshape(self.S, self.A)
+
+    def K_cross2(self, f: np.ndarray) -> np.ndarray:
+        """``E[R(x, s')^2 (Pi f)(s')]`` (S, A): ``r^2 K f`` (pairs) or ``(P o R^2)(Pi f)``."""
+        if not self.transition:
+            return self.r * self.r * self.K(f)
+        return np.asarray(self.P_cross2 @ self.state_mean(f)).reshape(self.S, self.A)
+
+    def cross_kernel(self):
+        """``P_r = Pi P_cross``-weighted state kernel: ``[s, s'] = sum_a pi(a|s) P(s'|s,a) R(s,a,s')``.
+
+        For rewards on pairs this is :meth:`weighted_kernel` of ``r`` (the same numbers).
+        """
+        if not self.transition:
+            return self.weighted_kernel(self.r)
+        if self.sparse:
+            rows = np.repeat(np.arange(self.S), self.A)
+            Pi = sp.csr_matrix((self.pi.ravel(), (rows, np.arange(self.S * self.A))),
+                               shape=(self.S, self.S * self.A))
+            return (Pi @ self.P_cross).tocsr()
+        return np.einsum("sa,sat->st", self.pi, self.P3_cross)
 
     def state_mean(self, f: np.ndarray) -> np.ndarray:
         """``(Pi f)(s) = sum_a pi(a|s) f(s, a)`` for f (S, A) -> (S,)."""
@@ -262,17 +325,19 @@ class _Model:
             return (Pi_w @ self.P).tocsr()
         return np.einsum("sa,sat->st", pw, self.P3)
 
-    def own_block_gather(self, j0: int, j1: int, X: np.ndarray) -> np.ndarray:
+    def own_block_gather(self, j0: int, j1: int, X: np.ndarray, cross: bool = False) -> np.ndarray:
         """``out[j, a, q] = sum_t P(t | s, a) X[t, j, q]`` with ``s = j0 + j``, for s in [j0, j1).
 
         ``X`` has shape (S, j1 - j0, q): column block ``j`` belongs to state ``j0 + j``. This is the
         "own state" part of ``P X`` that the tabular contractions need (cost ``nnz(P rows) * q``).
+        With ``cross=True`` the matrix is :attr:`P_cross` instead of ``P``.
         """
         m, q = j1 - j0, X.shape[2]
         if not self.sparse:
             # batched (A, S) @ (S, q) products, one per state of the chunk
-            return np.matmul(self.P3[j0:j1], X.transpose(1, 0, 2))
-        sub = self.P[j0 * self.A:j1 * self.A]
+            P3 = self.P3_cross if cross else self.P3
+            return np.matmul(P3[j0:j1], X.transpose(1, 0, 2))
+        sub = (self.P_cross if cross else self.P)[j0 * self.A:j1 * self.A]
         counts = np.diff(sub.indptr)
         rows = np.repeat(np.arange(m * self.A), counts)
         vals = sub.data[:, None] * X[sub.indices, rows // self.A, :]
@@ -301,9 +366,12 @@ class _TabularScores:
         self.chunks = [(j, min(S, j + m)) for j in range(0, S, m)]
 
     def blocks(self, f: np.ndarray) -> np.ndarray:
-        """``score_sum(pi * f)`` as (S, A): row s is ``sum_a pi(a|s) f(s,a) psi_{s,a}`` (block s)."""
-        return np.asarray(self.policy.score_sum(self.model.pi * f)).reshape(self.model.S,
-                                                                             self.model.A)
+        """``score_sum(pi * f)`` as (..., S, A): row s is ``sum_a pi(a|s) f(s,a) psi_{s,a}``.
+
+        ``f`` may carry leading (stacked) axes, (..., S, A).
+        """
+        f = np.asarray(f)
+        return np.asarray(self.policy.score_sum(self.model.pi * f)).reshape(f.shape)
 
     def dot(self, v: np.ndarray) -> np.ndarray:
         """``psi_{s,a} . v`` for a parameter vector v given as (..., S, A) -> (..., S, A)."""
@@ -330,10 +398,10 @@ class _DenseScores:
         j0, j1 = chunk
         return np.einsum("sa,sad->sd", self.model.pi * f, self.psi3[:, :, j0:j1])
 
-    def contract(self, X: np.ndarray, chunk) -> np.ndarray:
-        """``psi_x . (P X)(x)`` over the chunk's columns, (S, A)."""
+    def contract(self, X: np.ndarray, chunk, cross: bool = False) -> np.ndarray:
+        """``psi_x . (P X)(x)`` over the chunk's columns, (S, A) (``P_cross`` if ``cross``)."""
         j0, j1 = chunk
-        PX = np.asarray(self.model.P @ X)
+        PX = np.asarray((self.model.P_cross if cross else self.model.P) @ X)
         return np.einsum("xd,xd->x", PX, self.psi[:, j0:j1]).reshape(self.model.S, self.model.A)
 
     def mean_vector(self, X: np.ndarray, chunk) -> np.ndarray:
@@ -348,12 +416,17 @@ def _scores(model: _Model, policy: LogLinearPolicy):
 
 # ------------------------------------------------------------------------- geometric horizons
 def _return_moments(model: _Model, hz: GeometricHorizon, res_g, res_c):
-    """``V``, ``Q = M_gamma r``, ``E[R^2] = M_c (r^2 + 2 gamma r K Q)`` and ``w_c = mu_0^T M_c``."""
+    """``V``, ``Q = M_gamma r``, ``E[R^2] = M_c (r^2 + 2 gamma r K Q)`` and ``w_c = mu_0^T M_c``.
+
+    With rewards on transitions ``r^2`` is ``E[R^2 | x]`` and ``r K Q`` is ``K_R Q = (P o R) V``
+    (``docs/derivations.md``, Section 9).
+    """
     g, c = model.gamma, hz.c
     V = res_g.solve(model.state_mean(model.r))
     KQ = np.asarray(model.P @ V).reshape(model.S, model.A)          # K Q = P V
     Q = model.r + g * KQ
-    f = model.r ** 2 + 2.0 * g * model.r * KQ
+    KRQ = KQ if not model.transition else np.asarray(model.P_cross @ V).reshape(model.S, model.A)
+    f = model.r_sq + model.cross(2.0 * g, KRQ)
     ER2 = f + c * np.asarray(model.P @ res_c.solve(model.state_mean(f))).reshape(model.S, model.A)
     w_c = res_c.solve(model.rho, transpose=True)[:, None] * model.pi
     return V, Q, ER2, w_c
@@ -370,8 +443,9 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
     sides, in chunks of states.
     """
     S, A, g = model.S, model.A, model.gamma
-    P_r = model.weighted_kernel(model.r)
+    P_r = model.cross_kernel()
     eta_g, eta_c, zeta = (np.empty((S, A)) for _ in range(3))
+    eta_x = np.empty((S, A)) if model.transition else eta_g
     for j0, j1 in sc.chunks:
         m = j1 - j0
         E = np.zeros((S, m))
@@ -382,9 +456,11 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
         stacked = np.stack([Ng, Nc, W], axis=2)                        # (S, m, 3)
         sel = model.own_block_gather(j0, j1, stacked)                  # (m, A, 3)
         eta_g[j0:j1], eta_c[j0:j1], zeta[j0:j1] = sel[..., 0], sel[..., 1], sel[..., 2]
+        if model.transition:                                           # (P o R) N_gamma, own state
+            eta_x[j0:j1] = model.own_block_gather(j0, j1, Ng[:, :, None], cross=True)[..., 0]
     k1 = sc.dot(sc.blocks(Q))
     k2 = sc.dot(sc.blocks(ER2))
-    return eta_g * k1, eta_c * k2 + g * zeta * k1
+    return eta_x * k1, eta_c * k2 + g * zeta * k1
 
 
 def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, res_g, res_c,
@@ -394,13 +470,13 @@ def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, r
     ``K m_g = P X_1`` with ``X_1 = N_gamma Pi(psi Q)`` and ``K E[gR] = P X_2`` with
     ``X_2 = N_c (Pi(psi E[R^2]) + gamma P_r X_1)``; parameter columns in chunks.
     """
-    P_r = model.weighted_kernel(model.r)
+    P_r = model.cross_kernel()
     kg = np.zeros((model.S, model.A))
     ky = np.zeros((model.S, model.A))
     for chunk in sc.chunks:
         X1 = res_g.solve(sc.init(Q, chunk))
         X2 = res_c.solve(sc.init(ER2, chunk) + model.gamma * np.asarray(P_r @ X1))
-        kg += sc.contract(X1, chunk)
+        kg += sc.contract(X1, chunk, cross=model.transition)
         ky += sc.contract(X2, chunk)
     return kg, ky
 
@@ -452,7 +528,7 @@ def alpha_ugpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float 
     sc = _scores(model, policy)
     contractions = _contractions_tabular if isinstance(sc, _TabularScores) else _contractions_dense
     kg, ky = contractions(model, sc, hz, res_g, res_c, same, Q, ER2)
-    b = sc.sq_norms * ER2 + 2.0 * model.gamma * model.r * kg + 2.0 * hz.c * ky
+    b = sc.sq_norms * ER2 + model.cross(2.0 * model.gamma, kg) + 2.0 * hz.c * ky
     second = float(np.sum(w_c * b))
     # E[g] = mu_0^T M_gamma (psi Q) = score_sum(w_gamma Q), w_gamma^T = mu_0^T M_gamma
     w_g = res_g.solve(model.rho, transpose=True)[:, None] * model.pi
@@ -532,11 +608,12 @@ def _return_tables(model: _Model, delta: float, H: int):
     S, A = model.S, model.A
     m1 = np.zeros((H + 1, S, A))
     m2 = np.zeros((H + 1, S, A))
-    r = model.r
+    r, r_sq = model.r, model.r_sq
     for n in range(1, H + 1):
         Km1 = model.K(m1[n - 1])
+        KRm1 = model.K_cross(m1[n - 1]) if model.transition else Km1
         m1[n] = r + delta * Km1
-        m2[n] = r * r + 2.0 * delta * r * Km1 + delta ** 2 * model.K(m2[n - 1])
+        m2[n] = r_sq + model.cross(2.0 * delta, KRm1) + delta ** 2 * model.K(m2[n - 1])
     return m1, m2
 
 
@@ -546,8 +623,9 @@ def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coe
     With ``B(f) = Pi(psi f)`` (S x d), ``X_1^(0) = X_2^(0) = 0`` and, for n >= 1,
     ``X_1^(n) = B(src1[n]) + delta P_pi X_1^(n-1)``,
     ``X_2^(n) = B(src2[n]) + coef delta P_r X_1^(n-1) + delta^2 P_pi X_2^(n-1)``, returns
-    ``k1[n] = psi . (P X_1^(n))``, ``k2[n] = psi . (P X_2^(n))`` (each (H+1, S, A)) and
-    ``rho^T X_1^(n)``, ``rho^T X_2^(n)`` (each (H+1, d)). GPOMDP has coef = 1
+    ``k1[n] = psi . (P X_1^(n))``, ``kx[n] = psi . (P_cross X_1^(n))`` (``k1`` itself for rewards
+    on pairs), ``k2[n] = psi . (P X_2^(n))`` (each (H+1, S, A)) and ``rho^T X_1^(n)``,
+    ``rho^T X_2^(n)`` (each (H+1, d)). ``P_r`` is :meth:`_Model.cross_kernel`. GPOMDP has coef = 1
     (X_1 = Pi m_g, X_2 = Pi E[gR]); REINFORCE coef = 2 (X_1 = Pi E[R Psi], X_2 = Pi E[R^2 Psi]).
     """
     if isinstance(sc, _TabularScores):
@@ -555,8 +633,9 @@ def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coe
     H = len(src1) - 1
     S, A = model.S, model.A
     P_pi = model.P_pi
-    P_r = model.weighted_kernel(model.r)
+    P_r = model.cross_kernel()
     k1 = np.zeros((H + 1, S, A))
+    kx = np.zeros((H + 1, S, A)) if model.transition else k1
     k2 = np.zeros((H + 1, S, A))
     means1, means2 = [], []
     for chunk in sc.chunks:
@@ -569,12 +648,92 @@ def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coe
                   + delta ** 2 * np.asarray(P_pi @ X2))
             X1 = sc.init(src1[n], chunk) + delta * np.asarray(P_pi @ X1)
             k1[n] += sc.contract(X1, chunk)
+            if model.transition:
+                kx[n] += sc.contract(X1, chunk, cross=True)
             k2[n] += sc.contract(X2, chunk)
             mc1[n] = sc.mean_vector(X1, chunk)
             mc2[n] = sc.mean_vector(X2, chunk)
         means1.append(mc1)
         means2.append(mc2)
-    return k1, k2, np.concatenate(means1, axis=1), np.concatenate(means2, axis=1)
+    return k1, kx, k2, np.concatenate(means1, axis=1), np.concatenate(means2, axis=1)
+
+
+#: Lag sums of at most this many terms are summed directly (the exact float operations of a plain
+#: loop); longer ones by FFT convolution, O(H log H) instead of O(H^2).
+DIRECT_LAG_SUM_MAX = 256
+
+
+def _lag_sum(a: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Causal convolution along axis 0: ``out[i] = sum_{k<=i} a[k] u[i-k]`` for ``i < len(u)``.
+
+    ``a`` and ``u`` broadcast in their trailing axes. Up to :data:`DIRECT_LAG_SUM_MAX` terms the
+    sum is formed lag by lag; beyond, by ``scipy.signal.fftconvolve``, whose rounding error is of
+    order ``eps log2(H)`` times ``sum_k |a_k| |u_(i-k)|`` (tested against the direct sum).
+    """
+    n = u.shape[0]
+    shape = np.broadcast_shapes(a.shape[1:], u.shape[1:])
+    m = min(n, a.shape[0])
+    if n <= DIRECT_LAG_SUM_MAX:
+        out = np.zeros((n,) + shape)
+        for k in range(m):
+            out[k:] += a[k] * u[:n - k]
+        return out
+    from scipy import fft as sfft
+
+    # lags on the last (contiguous) axis; zero-padding to a fast length >= n + m - 1 makes the
+    # circular convolution linear
+    nfft = sfft.next_fast_len(n + m - 1, real=True)
+    fa = sfft.rfft(np.ascontiguousarray(np.moveaxis(a[:m], 0, -1)), nfft)
+    fu = sfft.rfft(np.ascontiguousarray(np.moveaxis(u, 0, -1)), nfft)
+    out = sfft.irfft(fa * fu, nfft)[..., :n]
+    return np.ascontiguousarray(np.moveaxis(out, -1, 0))
+
+
+def _power_columns(model: _Model, sc: "_TabularScores", delta: float, H: int, P_r):
+    """Own-state entries of ``P P_pi^k``, ``P_cross P_pi^k`` and ``P T_L / delta^L`` for k, L < H.
+
+    ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j`` is propagated scaled,
+    ``T~_L = T_L / delta^L = delta P_pi T~_(L-1) + P_r P_pi^L`` (bounded by ``r_max L``, so no
+    underflow to subnormal numbers at long horizons). Returns ``e, ex, f~`` (each (H, S, A));
+    ``ex is e`` for rewards on pairs. Two S x S x S products per step; O(H S A) memory.
+    """
+    S, A = model.S, model.A
+    P_pi = model.P_pi
+    e = np.zeros((H, S, A))
+    ex = np.zeros((H, S, A)) if model.transition else e
+    f = np.zeros((H, S, A))
+    for j0, j1 in sc.chunks:
+        m = j1 - j0
+        E = np.zeros((S, m))
+        E[np.arange(j0, j1), np.arange(m)] = 1.0        # columns of P_pi^0
+        T = np.asarray(P_r @ E)                          # T~_0 = T_0 = P_r
+        for k in range(H):
+            sel = model.own_block_gather(j0, j1, np.stack([E, T], axis=2))
+            e[k, j0:j1], f[k, j0:j1] = sel[..., 0], sel[..., 1]
+            if model.transition:
+                ex[k, j0:j1] = model.own_block_gather(j0, j1, E[:, :, None], cross=True)[..., 0]
+            if k + 1 < H:
+                E = np.asarray(P_pi @ E)
+                T = delta * np.asarray(P_pi @ T) + np.asarray(P_r @ E)
+    return e, ex, f
+
+
+def _row_powers(model: _Model, delta: float, H: int, P_r):
+    """``nu_k = rho^T P_pi^k`` and ``tau~_L = rho^T T_L / delta^L`` for k, L < H, each (H, S).
+
+    ``tau~_L = tau~_(L-1) P_pi + delta^L nu_L P_r`` (``T_L`` unrolled from the right, scaled).
+    """
+    S = model.S
+    P_pi = model.P_pi
+    left = (lambda x, M: np.asarray(M.T @ x)) if sp.issparse(P_pi) else (lambda x, M: x @ M)
+    nu = np.zeros((H, S))
+    tau = np.zeros((H, S))
+    row = model.rho.copy()
+    for k in range(H):
+        nu[k] = row
+        tau[k] = (left(tau[k - 1], P_pi) if k else 0.0) + delta ** k * left(row, P_r)
+        row = left(row, P_pi)
+    return nu, tau
 
 
 def _fixed_horizon_contractions_tabular(model: _Model, sc: "_TabularScores", delta: float, src1,
@@ -582,78 +741,68 @@ def _fixed_horizon_contractions_tabular(model: _Model, sc: "_TabularScores", del
     """Tabular form of :func:`_fixed_horizon_contractions`, by lags (docs/derivations.md, 4).
 
     Unrolling the recursions, with ``kt_i[m] = psi_x . score_sum(pi src_i[m])``,
-    ``e_k(x) = (P P_pi^k)(x, s(x))`` and ``f_L(x) = (P T_L)(x, s(x))``,
+    ``e_k(x) = (P P_pi^k)(x, s(x))``, ``ex_k(x) = (P_cross P_pi^k)(x, s(x))`` and
+    ``f_L(x) = (P T_L)(x, s(x))``,
     ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j = delta^2 P_pi T_(L-1) + delta^L P_r P_pi^L``:
 
-    ``k1[n] = sum_{k<n} delta^k e_k kt_1[n-k]``,
+    ``k1[n] = sum_{k<n} delta^k e_k kt_1[n-k]`` (``kx`` likewise with ``ex``),
     ``k2[n] = sum_{k<n} delta^(2k) e_k kt_2[n-k] + coef delta sum_{L<=n-2} f_L kt_1[n-1-L]``.
 
-    Only S x S matrix products (columns chunked by states): ``3 S^3`` flops per step instead of
-    ``3 S^2 d``.
+    These lag sums are causal convolutions (:func:`_lag_sum`); the columns of ``P_pi^k`` and
+    ``T_L`` cost two S x S x S products per step (:func:`_power_columns`). In all
+    ``O(H S^3 + H log H S A)`` time and ``O(H S A)`` memory.
     """
     H = len(src1) - 1
     S, A = model.S, model.A
-    P_pi = model.P_pi
-    P_r = model.weighted_kernel(model.r)
-    e = np.zeros((H, S, A))
-    f = np.zeros((H, S, A))
-    for j0, j1 in sc.chunks:
-        m = j1 - j0
-        E = np.zeros((S, m))
-        E[np.arange(j0, j1), np.arange(m)] = 1.0        # columns of P_pi^0
-        T = np.asarray(P_r @ E)                          # T_0 = P_r
-        for k in range(H):
-            sel = model.own_block_gather(j0, j1, np.stack([E, T], axis=2))
-            e[k, j0:j1], f[k, j0:j1] = sel[..., 0], sel[..., 1]
-            if k + 1 < H:
-                E = np.asarray(P_pi @ E)
-                T = delta ** 2 * np.asarray(P_pi @ T) + delta ** (k + 1) * np.asarray(P_r @ E)
-    kt1 = np.stack([sc.dot(sc.blocks(s)) for s in src1])
-    kt2 = np.stack([sc.dot(sc.blocks(s)) for s in src2])
+    P_r = model.cross_kernel()
+    e, ex, f = _power_columns(model, sc, delta, H, P_r)
+    pw = delta ** np.arange(H, dtype=np.float64)                 # delta^k (0^0 = 1)
+    pw2 = delta ** (2.0 * np.arange(H, dtype=np.float64))        # delta^(2k)
+    b1 = sc.blocks(src1)                                         # (H+1, S, A)
+    b2 = sc.blocks(src2)
+    kt1 = sc.dot(b1)
+    kt2 = sc.dot(b2)
     k1 = np.zeros((H + 1, S, A))
     k2 = np.zeros((H + 1, S, A))
-    for k in range(H):
-        # n runs over k+1..H; kt index n-k runs over 1..H-k
-        k1[k + 1:] += delta ** k * e[k] * kt1[1:H + 1 - k]
-        k2[k + 1:] += delta ** (2 * k) * e[k] * kt2[1:H + 1 - k]
-        if k + 2 <= H:
-            # L = k: n runs over k+2..H; kt1 index n-1-L runs over 1..H-1-k
-            k2[k + 2:] += coef * delta * f[k] * kt1[1:H - k]
+    # n = k + i with i = n - k in 1..H: out[n - 1] = sum_k a_k kt[1 + (n - 1 - k)]
+    k1[1:] = _lag_sum(pw[:, None, None] * e, kt1[1:])
+    kx = k1
+    if model.transition:
+        kx = np.zeros((H + 1, S, A))
+        kx[1:] = _lag_sum(pw[:, None, None] * ex, kt1[1:])
+    k2[1:] = _lag_sum(pw2[:, None, None] * e, kt2[1:])
+    if H >= 2:
+        # L = n - 2 - j with kt1 index n - 1 - L = 1 + j: out[n - 2] = sum_L c_L kt1[1 + (n-2-L)]
+        cf = (coef * delta) * (pw[:H - 1, None, None] * f[:H - 1])
+        k2[2:] += _lag_sum(cf, kt1[1:H])
     # means: rho^T X_1^(n) = sum_{k<n} delta^k nu_k B(src1[n-k]) and
-    # rho^T X_2^(n) = sum_{k<n} delta^(2k) nu_k B(src2[n-k]) + coef delta sum_{L<=n-2} tau_L B(src1[n-1-L])
-    # with rows nu_k = rho^T P_pi^k and tau_L = rho^T T_L = delta tau_(L-1) P_pi + delta^(2L) nu_L P_r
-    # (T_L unrolled from the right); B(f) rows are disjoint parameter blocks, so
+    # rho^T X_2^(n) = sum_{k<n} delta^(2k) nu_k B(src2[n-k]) + coef delta sum_{L<=n-2} tau_L B(src1[n-1-L]),
+    # tau_L = delta^L tau~_L; B(f) rows are disjoint parameter blocks, so
     # w^T B(f) = (w[:, None] * blocks(f)) flattened.
-    left = (lambda x, M: np.asarray(M.T @ x)) if sp.issparse(P_pi) else (lambda x, M: x @ M)
-    nu = np.zeros((H, S))
-    tau = np.zeros((H, S))
-    row = model.rho.copy()
-    for k in range(H):
-        nu[k] = row
-        tau[k] = (delta * left(tau[k - 1], P_pi) if k else 0.0) + delta ** (2 * k) * left(row, P_r)
-        row = left(row, P_pi)
-    b1 = np.stack([sc.blocks(s) for s in src1])          # (H+1, S, A)
-    b2 = np.stack([sc.blocks(s) for s in src2])
+    nu, tau = _row_powers(model, delta, H, P_r)
     means1 = np.zeros((H + 1, S, A))
     means2 = np.zeros((H + 1, S, A))
-    for k in range(H):
-        means1[k + 1:] += delta ** k * nu[k][None, :, None] * b1[1:H + 1 - k]
-        means2[k + 1:] += delta ** (2 * k) * nu[k][None, :, None] * b2[1:H + 1 - k]
-        if k + 2 <= H:
-            means2[k + 2:] += coef * delta * tau[k][None, :, None] * b1[1:H - k]
-    return k1, k2, means1.reshape(H + 1, S * A), means2.reshape(H + 1, S * A)
+    means1[1:] = _lag_sum((pw[:, None] * nu)[:, :, None], b1[1:])
+    means2[1:] = _lag_sum((pw2[:, None] * nu)[:, :, None], b2[1:])
+    if H >= 2:
+        ct = (coef * delta) * (pw[:H - 1, None] * tau[:H - 1])
+        means2[2:] += _lag_sum(ct[:, :, None], b1[1:H])
+    return k1, kx, k2, means1.reshape(H + 1, S * A), means2.reshape(H + 1, S * A)
 
 
 def _gpomdp_tables(model: _Model, sc, delta: float, H: int):
-    """Per-horizon exact mean (H+1, d) and second moment (H+1,) of GPOMDP with discount delta."""
+    """Per-horizon exact mean (H+1, d) and second moment (H+1,) of GPOMDP with discount delta.
+
+    ``Z^(n) = ||psi||^2 U^(n) + 2 delta r k1^(n-1) + 2 delta^2 k2^(n-1) + delta^2 K Z^(n-1)``
+    (``r k1`` is ``psi . (K_R m_g)`` for rewards on transitions), and ``E||g||^2 = mu_0^T Z^(n)``.
+    """
     S, A = model.S, model.A
     m1, m2 = _return_tables(model, delta, H)
-    k1, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0)
+    _, kx, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0)
     Z = np.zeros((S, A))
     second = np.zeros(H + 1)
-    r = model.r
     for n in range(1, H + 1):
-        Z = (sc.sq_norms * m2[n] + 2.0 * delta * r * k1[n - 1] + 2.0 * delta ** 2 * k2[n - 1]
+        Z = (sc.sq_norms * m2[n] + model.cross(2.0 * delta, kx[n - 1]) + 2.0 * delta ** 2 * k2[n - 1]
              + delta ** 2 * model.K(Z))
         second[n] = float(np.sum(model.mu0 * Z))
     return means, second
@@ -721,23 +870,29 @@ def pgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None = N
 def _reinforce_tables(model: _Model, sc, H: int):
     """Joint moments of (R, Psi) with n = H steps remaining, averaged over ``mu_0``.
 
-    Returns ``ER[a]``, ``ERPsi[a]`` (d,), ``ERPsi2[a]`` for a = 0, 1, 2.
+    Returns ``ER[a]``, ``ERPsi[a]`` (d,), ``ERPsi2[a]`` for a = 0, 1, 2. With rewards on
+    transitions ``r K f`` becomes ``K_R f`` and ``r^2 K f`` becomes ``K_(R^2) f``
+    (``docs/derivations.md``, Section 9).
     """
     S, A, g = model.S, model.A, model.gamma
-    r = model.r
     A1, A2 = _return_tables(model, g, H)            # E[R], E[R^2] per pair
     # beta_0 = Pi E[Psi] = 0 for every n (sum_a pi(a|s) psi_{s,a} = 0), so its terms vanish;
     # beta_1 = Pi E[R Psi] and beta_2 = Pi E[R^2 Psi] follow the GPOMDP pattern with coef = 2
-    k1, k2, mean1, mean2 = _fixed_horizon_contractions(model, sc, g, A1, A2, 2.0)
+    k1, kx, k2, mean1, mean2 = _fixed_horizon_contractions(model, sc, g, A1, A2, 2.0)
     sq = sc.sq_norms
     C0 = np.zeros((S, A))
     C1 = np.zeros((S, A))
     C2 = np.zeros((S, A))
     for n in range(1, H + 1):
         KC0, KC1, KC2 = model.K(C0), model.K(C1), model.K(C2)
-        C2 = (sq * A2[n] + 4.0 * g * r * k1[n - 1] + 2.0 * g * g * k2[n - 1]
-              + r * r * KC0 + 2.0 * g * r * KC1 + g * g * KC2)
-        C1 = sq * A1[n] + 2.0 * g * k1[n - 1] + r * KC0 + g * KC1
+        if model.transition:
+            KRC0, KRC1, KR2C0 = model.K_cross(C0), model.K_cross(C1), model.K_cross2(C0)
+        else:
+            KRC0, KRC1, KR2C0 = KC0, KC1, None
+        C2 = (sq * A2[n] + model.cross(4.0 * g, kx[n - 1]) + 2.0 * g * g * k2[n - 1]
+              + (model.r * model.r * KC0 if KR2C0 is None else KR2C0)
+              + model.cross(2.0 * g, KRC1) + g * g * KC2)
+        C1 = sq * A1[n] + 2.0 * g * k1[n - 1] + model.cross(1.0, KRC0) + g * KC1
         C0 = sq + KC0
     mu0 = model.mu0
     d = mean1.shape[1]
