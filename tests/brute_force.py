@@ -11,6 +11,12 @@ estimator is evaluated on it by its printed formula:
 * alpha-QPGT, eq. (13) as run by Algorithm 7 (Q-PGT, eq. (9) / Algorithm 4, for alpha = 0):
   ``(1/(1-gamma)) psi_{H_1-1} sum_{t=H_1-1}^{H_1+H_2-2} gamma^(alpha (t-H_1+1)) r_t``.
 
+Rewards on transitions ``R(s, a, s')`` (``mdp.has_transition_rewards``): the reward of pair ``t``
+is ``R(s_t, a_t, s_{t+1})``, and the state ``s_k`` after the last pair is drawn too (the reward of
+the last pair depends on it), so every trajectory is also expanded over ``s_k ~ P(.|s_{k-1},
+a_{k-1})`` with that probability (``Trajectories.next_states``). The estimators' printed formulas
+are then evaluated on the realised rewards; nothing else changes.
+
 Fixed horizons are enumerated exactly. Geometric horizons are enumerated up to a depth ``D`` (all
 trajectories and all horizons with at most ``D`` pairs); the neglected part is bounded explicitly
 (:class:`Reference` carries the bounds), using only ``r_max``, the score norms and the horizon law:
@@ -32,7 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Trajectories", "Reference", "enumerate_trajectories", "reinforce_estimate",
+__all__ = ["Trajectories", "Reference", "enumerate_trajectories", "realised_rewards",
+           "reinforce_estimate",
            "gpomdp_estimate", "pgt_estimate", "qpgt_estimate", "fixed_horizon_reference",
            "alpha_ugpomdp_reference", "alpha_qpgt_reference", "score_constants"]
 
@@ -55,6 +62,7 @@ class Trajectories:
     states: np.ndarray   # (n, k) int
     actions: np.ndarray  # (n, k) int
     prob: np.ndarray     # (n,)
+    next_states: np.ndarray | None = None   # (n,) state after the last pair (transition rewards)
 
 
 @dataclass(frozen=True)
@@ -87,8 +95,31 @@ def _pair_kernel(mdp, policy) -> np.ndarray:
     return T
 
 
-def enumerate_trajectories(mdp, policy, max_length: int):
-    """Trajectories of every length ``1, ..., max_length``, as a list of :class:`Trajectories`."""
+def _with_next_state(mdp, traj: Trajectories) -> Trajectories:
+    """Expand every trajectory over the state drawn after its last pair, by explicit loops."""
+    S, A = mdp.n_states, mdp.n_actions
+    P = np.asarray(mdp.to_dense().P)
+    s_last, a_last = traj.states[:, -1], traj.actions[:, -1]
+    rows, nxt, prob = [], [], []
+    for s2 in range(S):
+        p = traj.prob * P[s_last, a_last, s2]
+        keep = np.flatnonzero(p > 0)
+        rows.append(keep)
+        nxt.append(np.full(keep.size, s2, dtype=traj.states.dtype))
+        prob.append(p[keep])
+    rows = np.concatenate(rows)
+    return Trajectories(traj.states[rows], traj.actions[rows], np.concatenate(prob),
+                        np.concatenate(nxt))
+
+
+def enumerate_trajectories(mdp, policy, max_length: int, next_state=None):
+    """Trajectories of every length ``1, ..., max_length``, as a list of :class:`Trajectories`.
+
+    ``next_state`` (default: ``mdp.has_transition_rewards``) also enumerates the state after the
+    last pair, which the reward of the last pair depends on for rewards on transitions.
+    """
+    if next_state is None:
+        next_state = bool(getattr(mdp, "has_transition_rewards", False))
     S, A = mdp.n_states, mdp.n_actions
     pi = np.asarray(policy.probs, dtype=float)
     T = _pair_kernel(mdp, policy)
@@ -99,7 +130,8 @@ def enumerate_trajectories(mdp, policy, max_length: int):
     prob = start[keep]
     out = []
     for k in range(1, max_length + 1):
-        out.append(Trajectories(paths // A, paths % A, prob))
+        traj = Trajectories(paths // A, paths % A, prob)
+        out.append(_with_next_state(mdp, traj) if next_state else traj)
         if k == max_length:
             break
         last = paths[:, -1]
@@ -116,45 +148,59 @@ def enumerate_trajectories(mdp, policy, max_length: int):
 def _batches(traj: Trajectories):
     n = len(traj.prob)
     for i in range(0, n, _BATCH):
-        yield traj.states[i:i + _BATCH], traj.actions[i:i + _BATCH], traj.prob[i:i + _BATCH]
+        ns = None if traj.next_states is None else traj.next_states[i:i + _BATCH]
+        yield traj.states[i:i + _BATCH], traj.actions[i:i + _BATCH], ns, traj.prob[i:i + _BATCH]
 
 
-def reinforce_estimate(states, actions, mdp, policy, discount: float) -> np.ndarray:
+def realised_rewards(states, actions, mdp, next_states=None) -> np.ndarray:
+    """``r_t`` of each row, (n, k): ``r(s_t, a_t)``, or ``R(s_t, a_t, s_{t+1})`` for rewards on
+    transitions, with ``s_k = next_states`` after the last pair."""
+    if not getattr(mdp, "has_transition_rewards", False):
+        return mdp.r[states, actions]
+    if next_states is None:
+        raise ValueError("rewards on transitions need the state after the last pair")
+    R = mdp.to_dense().R
+    succ = np.concatenate([states[:, 1:], np.asarray(next_states)[:, None]], axis=1)
+    return R[states, actions, succ]
+
+
+def reinforce_estimate(states, actions, mdp, policy, discount: float, next_states=None) -> np.ndarray:
     """Eq. (6) for each row: ``(sum_t delta^t r_t) * sum_t psi_t``, shape (n, d)."""
     k = states.shape[1]
-    r = mdp.r[states, actions]
+    r = realised_rewards(states, actions, mdp, next_states)
     psi = policy.scores[states, actions]
     ret = r @ discount ** np.arange(k)
     return ret[:, None] * psi.sum(axis=1)
 
 
-def gpomdp_estimate(states, actions, mdp, policy, discount: float) -> np.ndarray:
+def gpomdp_estimate(states, actions, mdp, policy, discount: float, next_states=None) -> np.ndarray:
     """Eq. (7) / (11) / (12) for each row: ``sum_t delta^t r_t sum_{t'<=t} psi_{t'}``, (n, d)."""
     k = states.shape[1]
-    r = mdp.r[states, actions]
+    r = realised_rewards(states, actions, mdp, next_states)
     psi = policy.scores[states, actions]
     v = np.cumsum(psi, axis=1)
     w = r * discount ** np.arange(k)
     return np.einsum("nt,ntd->nd", w, v)
 
 
-def pgt_estimate(states, actions, mdp, policy, discount: float) -> np.ndarray:
+def pgt_estimate(states, actions, mdp, policy, discount: float, next_states=None) -> np.ndarray:
     """Eq. (8) / (23) for each row: ``sum_t psi_t sum_{t'>=t} delta^{t'} r_{t'}``, (n, d)."""
     k = states.shape[1]
-    r = mdp.r[states, actions] * discount ** np.arange(k)
+    r = realised_rewards(states, actions, mdp, next_states) * discount ** np.arange(k)
     psi = policy.scores[states, actions]
     tail = np.cumsum(r[:, ::-1], axis=1)[:, ::-1]
     return np.einsum("nt,ntd->nd", tail, psi)
 
 
-def qpgt_estimate(states, actions, mdp, policy, h1: int, gamma: float, beta: float) -> np.ndarray:
+def qpgt_estimate(states, actions, mdp, policy, h1: int, gamma: float, beta: float,
+                  next_states=None) -> np.ndarray:
     """Eq. (13) as in Algorithm 7 for rows of length ``h1 + h2 - 1``, (n, d).
 
     ``(1/(1-gamma)) psi_{h1-1} sum_{t=h1-1}^{k-1} beta^(t-(h1-1)) r_t``.
     """
     k = states.shape[1]
     j = h1 - 1
-    r = mdp.r[states[:, j:], actions[:, j:]]
+    r = realised_rewards(states, actions, mdp, next_states)[:, j:]
     q_hat = r @ beta ** np.arange(k - j)
     psi = policy.scores[states[:, j], actions[:, j]]
     return q_hat[:, None] * psi / (1.0 - gamma)
@@ -163,8 +209,8 @@ def qpgt_estimate(states, actions, mdp, policy, h1: int, gamma: float, beta: flo
 def _moments_of(traj: Trajectories, fn):
     mean = 0.0
     second = 0.0
-    for s, a, w in _batches(traj):
-        g = fn(s, a)
+    for s, a, ns, w in _batches(traj):
+        g = fn(s, a, ns)
         mean = mean + w @ g
         second += float(w @ np.einsum("nd,nd->n", g, g))
     return np.asarray(mean), second
@@ -179,7 +225,7 @@ def fixed_horizon_reference(mdp, policy, horizon: int, estimator: str, discount=
     delta = mdp.gamma if discount is None else discount
     fn = {"reinforce": reinforce_estimate, "gpomdp": gpomdp_estimate, "pgt": pgt_estimate}[estimator]
     traj = enumerate_trajectories(mdp, policy, horizon)[-1]
-    return _moments_of(traj, lambda s, a: fn(s, a, mdp, policy, delta))
+    return _moments_of(traj, lambda s, a, ns: fn(s, a, mdp, policy, delta, ns))
 
 
 def score_constants(policy):
@@ -221,11 +267,11 @@ def alpha_ugpomdp_reference(mdp, policy, alpha: float, depth: int, trajectories=
     for k in range(1, depth + 1):
         w_h = (1.0 - p) * p ** (k - 1)
         m_k, s_k = _moments_of(trajs[k - 1],
-                               lambda s, a: gpomdp_estimate(s, a, mdp, policy, beta))
+                               lambda s, a, ns: gpomdp_estimate(s, a, mdp, policy, beta, ns))
         mean = mean + w_h * m_k
         second += w_h * s_k
     psi_max, G2 = score_constants(policy)
-    r_max = float(np.max(np.abs(mdp.r)))
+    r_max = float(mdp.r_max)   # max |R(s, a, s')| for rewards on transitions
 
     def bound_sq(k):
         k = np.asarray(k, dtype=float)
@@ -259,15 +305,15 @@ def alpha_qpgt_reference(mdp, policy, alpha: float, depth: int, trajectories=Non
     mean = 0.0
     second = 0.0
     for L in range(1, depth + 1):
-        for s, a, w in _batches(trajs[L - 1]):
+        for s, a, ns, w in _batches(trajs[L - 1]):
             for h1 in range(1, L + 1):
                 h2 = L - h1 + 1
                 w_h = (1.0 - gamma) * gamma ** (h1 - 1) * (1.0 - p) * p ** (h2 - 1)
-                g = qpgt_estimate(s, a, mdp, policy, h1, gamma, beta)
+                g = qpgt_estimate(s, a, mdp, policy, h1, gamma, beta, ns)
                 mean = mean + w_h * (w @ g)
                 second += w_h * float(w @ np.einsum("nd,nd->n", g, g))
     psi_max, G2 = score_constants(policy)
-    r_max = float(np.max(np.abs(mdp.r)))
+    r_max = float(mdp.r_max)   # max |R(s, a, s')| for rewards on transitions
     scale = r_max ** 2 * G2 / (1.0 - gamma) ** 2
 
     def s_of(h2):

@@ -468,9 +468,6 @@ class TrajectorySampler:
         check_compatible(mdp, policy)
         if method not in ("auto", "joint", "two_stage"):
             raise ValueError(f"method is {method!r}, expected 'auto', 'joint' or 'two_stage'")
-        if mdp.has_transition_rewards:
-            raise NotImplementedError("sampling with rewards on transitions R(s, a, s') "
-                                      "is not implemented yet")
         pi = _real_probs(policy)
         S, A = mdp.n_states, mdp.n_actions
         self.n_states, self.n_actions, self.n_pairs = S, A, S * A
@@ -497,6 +494,35 @@ class TrajectorySampler:
             self._action = _AliasSampler(pi, pairs)
             self._init_state = _CdfSampler(mdp.rho)
             self.n_uniforms = 2
+        self._init_transition_rewards(mdp, Pp, Pc)
+
+    def _init_transition_rewards(self, mdp: FiniteMDP, Pp, Pc) -> None:
+        """Rewards on transitions: the reward of pair ``x`` is ``R(x, s')`` for the drawn next state.
+
+        The next state is also drawn after the last pair (from one extra uniform per trajectory,
+        drawn after the block's other uniforms), so that the last reward has its law too.
+        """
+        self.transition = mdp.has_transition_rewards
+        if not self.transition:
+            return
+        S = self.n_states
+        self._last_state = getattr(self, "_state", None) or _AliasSampler(Pp, Pc)
+        R = mdp.R
+        if sp.issparse(R):
+            rows = np.repeat(np.arange(R.shape[0], dtype=_INTP), np.diff(R.indptr))
+            keys = rows * S + R.indices.astype(_INTP)
+            o = np.argsort(keys, kind="stable")
+            self._R_keys, self._R_vals = keys[o], np.asarray(R.data, dtype=np.float64)[o]
+        else:
+            self._R_keys = None
+            self._R_vals = np.ascontiguousarray(R, dtype=np.float64).ravel()   # [x * S + s']
+
+    def _transition_reward(self, x: np.ndarray, s_next: np.ndarray) -> np.ndarray:
+        """``R(x, s')`` for pairs ``x`` and drawn next states ``s'`` (dense index or CSR nonzero)."""
+        key = x * self.n_states + s_next
+        if self._R_keys is not None:
+            key = np.searchsorted(self._R_keys, key)
+        return self._R_vals.take(key)
 
     # --------------------------------------------------------------- one draw for many
     def _draw_initial(self, U: np.ndarray, ptr: np.ndarray) -> np.ndarray:
@@ -556,6 +582,8 @@ class TrajectorySampler:
                 raise ValueError("horizon law produced a trajectory with no state-action pair")
             T = int(L.sum())
             U = gen.random(self.n_uniforms * T)
+            if self.transition:   # the state after each trajectory's last pair
+                U = (U, gen.random(nb))
             if per_chunk is None:
                 dense_cells = (pend_traj + nb) * self.n_pairs if self.n_pairs <= DENSE_W_MAX_PAIRS else 0
                 if pending and (dense_cells > CHUNK_ELEMENTS
@@ -574,13 +602,17 @@ class TrajectorySampler:
     def _run_chunk(self, rule, pending, record_paths) -> Iterator[Block]:
         Hs = [h for h, _ in pending]
         H = np.concatenate(Hs) if len(Hs) > 1 else Hs[0]
+        U_last = None
+        if self.transition:
+            U_last = np.concatenate([u[1] for _, u in pending])
+            pending = [(h, u[0]) for h, u in pending]
         U = np.concatenate([u for _, u in pending]) if len(pending) > 1 else pending[0][1]
         law = rule.horizons
         L = np.ascontiguousarray(law.lengths(H), dtype=_INTP)
         tau = np.ascontiguousarray(law.starts(H), dtype=_INTP)
         if np.any(tau < 0) or np.any(tau >= L):
             raise ValueError("horizon law produced a reward start outside its trajectory")
-        W, paths = self._simulate(rule, L, tau, H, U, record_paths)
+        W, paths = self._simulate(rule, L, tau, H, U, record_paths, U_last)
         start = 0
         for h in Hs:
             nb = h.shape[0]
@@ -589,7 +621,7 @@ class TrajectorySampler:
                         paths=None if paths is None else paths[start:stop])
             start = stop
 
-    def _simulate(self, rule: TrajectoryRule, L, tau, H, U, record):
+    def _simulate(self, rule: TrajectoryRule, L, tau, H, U, record, U_last=None):
         """Step all trajectories of one chunk together (alive ones form a prefix when sorted by L)."""
         n_c = L.shape[0]
         SA = self.n_pairs
@@ -631,6 +663,10 @@ class TrajectorySampler:
             jb, ib = np.empty(n_c, dtype=_INTP), np.empty(n_c, dtype=_INTP)
             kb = np.empty(n_c, dtype=bool)
         rb = np.empty(n_c)
+        trans = self.transition
+        if trans:
+            s_next = np.empty(n_c, dtype=_INTP)
+        rec_r = np.empty(T) if (record and trans) else None
         pos = 0
         for t in range(L_max):
             m = int(alive[t])
@@ -638,7 +674,20 @@ class TrajectorySampler:
             if keep_keys:
                 np.add(key_base[:m], xa, out=keys[pos:pos + m])
             r = rb[:m]
-            rewards.take(xa, out=r, mode="clip")  # indices are valid: clip skips buffering
+            if trans:
+                # draw the next pairs now: the reward depends on the next state, which is drawn
+                # (from the extra uniform) also for the trajectories whose last pair this is
+                m2 = int(alive[t + 1])
+                x_next = self._draw_next(xa[:m2], U, ptr[:m2]) if m2 else None
+                if m2:
+                    np.floor_divide(x_next, self.n_actions, out=s_next[:m2])
+                if m2 < m:
+                    s_next[m2:m] = self._last_state.draw(xa[m2:], U_last.take(order[m2:m]))
+                r[:] = self._transition_reward(xa, s_next[:m])
+                if rec_r is not None:
+                    rec_r[pos:pos + m] = r
+            else:
+                rewards.take(xa, out=r, mode="clip")  # indices are valid: clip skips buffering
             if kind == "tail":
                 prefix[pos:pos + m] = acc[:m]
                 rank[pos:pos + m] = ranks[:m]
@@ -662,6 +711,9 @@ class TrajectorySampler:
             m2 = int(alive[t + 1])
             if m2 == 0:
                 break
+            if trans:
+                x[:m2] = x_next
+                continue
             if not joint:
                 x[:m2] = self._draw_next(x[:m2], U, ptr[:m2])
                 continue
@@ -699,7 +751,7 @@ class TrajectorySampler:
             W = self._weights(keys, R.take(ids), n_c)
         else:
             W = self._weights(key_base + visited, acc * scale, n_c)
-        paths = self._paths(keys, L, H) if record else None
+        paths = self._paths(keys, L, H, rec_r) if record else None
         return W, paths
 
     def _weights(self, keys, c, n_c):
@@ -711,16 +763,18 @@ class TrajectorySampler:
         ids = keys // SA
         return sp.csr_matrix((c, (ids, keys - ids * SA)), shape=(n_c, SA))
 
-    def _paths(self, keys, L, H):
+    def _paths(self, keys, L, H, rec_r=None):
         SA, A = self.n_pairs, self.n_actions
         ids = keys // SA
         o = np.argsort(ids, kind="stable")  # entries are time-major: stable sort keeps time order
         sa = (keys - ids * SA)[o]
+        rew = None if rec_r is None else rec_r[o]       # realised transition rewards
         bounds = np.concatenate([[0], np.cumsum(L)])
         out = []
         for i in range(L.shape[0]):
             x = sa[bounds[i]:bounds[i + 1]]
-            out.append(Path(states=x // A, actions=x % A, rewards=self.rewards[x],
+            r_i = self.rewards[x] if rew is None else rew[bounds[i]:bounds[i + 1]]
+            out.append(Path(states=x // A, actions=x % A, rewards=r_i,
                             horizons=tuple(int(h) for h in H[i])))
         return out
 
