@@ -127,6 +127,14 @@ def _tightness_case(params, payload, seed):
     return res.to_dict()
 
 
+def _stochastic_rewards_case(params, payload, seed):
+    """Do the nu bounds of eq. (29) hold for bounded stochastic rewards R(s, a, s')? (exact)"""
+    from upg_theory.checks.stochastic_rewards import stochastic_reward_check
+
+    seq = np.random.default_rng(seed).integers(2 ** 31)
+    return stochastic_reward_check(rng=int(seq), quick=bool(params.get("quick", True))).to_dict()
+
+
 def _proofs_case(params, payload, seed):
     """The symbolic audit of :mod:`proofs_check`."""
     import proofs_check
@@ -145,6 +153,7 @@ CASE_KINDS = {
     "convergence": _convergence_case,
     "tightness": _tightness_case,
     "proofs": _proofs_case,
+    "stochastic_rewards": _stochastic_rewards_case,
 }
 
 
