@@ -719,3 +719,105 @@ def test_discount_outside_unit_interval_is_rejected():
     mdp = random_mdp(2, 2, rng=0)
     with pytest.raises(ValueError, match="discount"):
         em.gpomdp_moments_by_horizon(mdp, policy_from(0, 2, 2), 3, discount=1.5)
+
+
+# ------------------------------------------------------- long fixed horizons (O(H) memory, FFT)
+def pair_level_gpomdp_discounted(mdp, pol, H, delta):
+    """:func:`pair_level_gpomdp` with a reward discount ``delta`` (1 allowed): Section 4 at the pair
+    level with (S*A, d) unknowns; returns the means (H+1, d) and second moments (H+1,)."""
+    S, A = mdp.n_states, mdp.n_actions
+    K = state_action_kernel(mdp, pol.probs)
+    K = K.toarray() if hasattr(K, "toarray") else K
+    psi = pol.scores.reshape(S * A, -1)
+    r = mdp.r.ravel()
+    sq = np.sum(psi ** 2, axis=1)
+    mu0 = (mdp.rho[:, None] * pol.probs).ravel()
+    mR, U, Z = (np.zeros(S * A) for _ in range(3))
+    mg, Y = np.zeros_like(psi), np.zeros_like(psi)
+    means, second = [np.zeros(psi.shape[1])], [0.0]
+    for _ in range(H):
+        Kmg, KY = K @ mg, K @ Y
+        U_new = r * r + 2 * delta * r * (K @ mR) + delta ** 2 * (K @ U)
+        Z = sq * U_new + 2 * delta * r * np.sum(psi * Kmg, 1) + 2 * delta ** 2 * np.sum(psi * KY, 1) \
+            + delta ** 2 * (K @ Z)
+        mR_new = r + delta * (K @ mR)
+        Y = psi * U_new[:, None] + delta * r[:, None] * Kmg + delta ** 2 * KY
+        mg = psi * mR_new[:, None] + delta * Kmg
+        mR, U = mR_new, U_new
+        means.append(mu0 @ mg)
+        second.append(float(mu0 @ Z))
+    return np.array(means), np.array(second)
+
+
+@pytest.mark.parametrize("delta", [None, 1.0])
+@pytest.mark.parametrize("seed,branching", [(0, None), (1, 2)])
+def test_long_horizon_lag_sums_by_fft_equal_the_pair_level_recursion(seed, branching, delta):
+    """H = 400 > DIRECT_LAG_SUM_MAX: the FFT lag sums against the plain pair-level recursion, for
+    every horizon 0..400, with gamma = 0.95 and with delta = 1 (returns growing like n).
+
+    Tolerance: FFT rounding is eps log2(H) times the sum of |terms|; at delta = 1 the values grow
+    like n^3 and the relative error of each is ~1e-13; 1e-10 of each row's magnitude (plus 1e-10
+    of the largest for near-zero mean components) is far below any modelling error.
+    """
+    assert em.DIRECT_LAG_SUM_MAX < 400
+    mdp = random_mdp(4, 3, gamma=0.95, branching=branching, rng=seed)
+    pol = policy_from(seed, 4, 3)
+    d = mdp.gamma if delta is None else delta
+    means, second = em.gpomdp_moments_by_horizon(mdp, pol, 400, discount=delta)
+    ref_means, ref_second = pair_level_gpomdp_discounted(mdp, pol, 400, d)
+    np.testing.assert_allclose(second, ref_second, rtol=1e-10)
+    scale = np.abs(ref_means).max(axis=1, keepdims=True)
+    assert np.all(np.abs(means - ref_means) <= 1e-10 * scale + 1e-10 * np.abs(ref_means).max())
+    for sparse in (False, True):
+        m = em.gpomdp_moments(mdp.to_sparse() if sparse else mdp, pol, 400)
+        if delta is None:
+            assert m.second_moment == pytest.approx(ref_second[-1], rel=1e-10)
+            np.testing.assert_allclose(m.mean, ref_means[-1], rtol=1e-10,
+                                       atol=1e-10 * np.abs(ref_means[-1]).max())
+
+
+def test_fft_lag_sums_equal_the_direct_lag_sums(monkeypatch):
+    """The two ways of forming the causal convolutions agree (FFT rounding ~ eps log2 n times the
+    sum of |terms|, so 1e-12 of that sum), including broadcasting and several pairs."""
+    rng = np.random.default_rng(0)
+    n = 700
+    a1, u1 = rng.standard_normal((3, 1, n)), rng.standard_normal((3, 2, n))
+    a2 = rng.standard_normal((3, 2, n)) * 0.99 ** np.arange(n)
+    fft = em._lag_sums([(a1, u1), (a2, u1)])
+    monkeypatch.setattr(em, "DIRECT_LAG_SUM_MAX", 10 ** 6)
+    direct = em._lag_sums([(a1, u1), (a2, u1)])
+    mag = em._lag_sums([(np.abs(a1), np.abs(u1)), (np.abs(a2), np.abs(u1))])
+    assert np.all(np.abs(fft - direct) <= 1e-12 * mag)
+    np.testing.assert_allclose(em._lag_sum_last(a2, u1), direct[..., -1] - em._lag_sums(
+        [(a1, u1)])[..., -1], rtol=1e-12)
+
+
+def test_reinforce_long_horizon_fft_path_equals_direct_path_and_gpomdp_mean(monkeypatch):
+    """REINFORCE at H = 300: FFT lag sums vs direct lag sums (1e-11 relative: FFT rounding), and
+    its mean equals GPOMDP's (two separate recursions, 1e-9 of the gradient scale)."""
+    mdp = random_mdp(4, 2, gamma=0.9, rng=3)
+    pol = policy_from(3, 4, 2)
+    a = em.reinforce_moments(mdp, pol, 300)
+    assert np.linalg.norm(a.mean - em.gpomdp_moments(mdp, pol, 300).mean) <= EXACT_RTOL * \
+        gradient_scale(mdp, pol)
+    monkeypatch.setattr(em, "DIRECT_LAG_SUM_MAX", 10 ** 6)
+    b = em.reinforce_moments(mdp, pol, 300)
+    assert a.second_moment == pytest.approx(b.second_moment, rel=1e-11)
+    np.testing.assert_allclose(a.mean, b.mean, rtol=1e-11, atol=1e-11 * np.abs(b.mean).max())
+
+
+def test_fixed_horizon_memory_grows_linearly_in_the_horizon():
+    """H = 20000 on S*A = 6: O(H S A) arrays are ~1e6 doubles (8 MB each); the former O(H^2) lag
+    tables would need H^2 S A = 2.4e9 doubles. A 300 MB peak (tracemalloc) separates the two."""
+    import tracemalloc
+
+    mdp = random_mdp(3, 2, gamma=0.99, rng=0)
+    pol = policy_from(0, 3, 2)
+    tracemalloc.start()
+    try:
+        m = em.gpomdp_moments(mdp, pol, 20000)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 300 * 2 ** 20
+    assert np.isfinite(m.second_moment) and np.all(np.isfinite(m.mean))

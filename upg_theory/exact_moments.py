@@ -293,6 +293,18 @@ class _Model:
             return self.r * self.r * self.K(f)
         return np.asarray(self.P_cross2 @ self.state_mean(f)).reshape(self.S, self.A)
 
+    def cross_kernel2(self):
+        """``Pi (P o R^2)``: ``[s, s'] = sum_a pi(a|s) P(s'|s,a) R(s,a,s')^2`` (``Pi diag(r^2) P``)."""
+        if not self.transition:
+            return self.weighted_kernel(self.r * self.r)
+        if self.sparse:
+            rows = np.repeat(np.arange(self.S), self.A)
+            Pi = sp.csr_matrix((self.pi.ravel(), (rows, np.arange(self.S * self.A))),
+                               shape=(self.S, self.S * self.A))
+            return (Pi @ self.P_cross2).tocsr()
+        return np.einsum("sa,sat->st", self.pi,
+                         self.P_cross2.reshape(self.S, self.A, self.S))
+
     def cross_kernel(self):
         """``P_r = Pi P_cross``-weighted state kernel: ``[s, s'] = sum_a pi(a|s) P(s'|s,a) R(s,a,s')``.
 
@@ -603,21 +615,53 @@ def _check_discount(discount, gamma: float) -> float:
     return d
 
 
+def _state_recursion(M, src: np.ndarray, coupled=()) -> np.ndarray:
+    """``y[0] = 0``, ``y[n] = src[n-1] + M y[n-1] + sum_j C_j x_j[n-1]`` for n = 1..N (N = len(src)).
+
+    ``M`` and the ``C_j`` are S x S (dense or CSR), ``src`` (N, S); ``coupled`` holds pairs
+    ``(C_j, x_j)`` with ``x_j`` of shape (N + 1, S). One matrix-vector product per step and term.
+    """
+    N, S = src.shape
+    y = np.zeros((N + 1, S))
+    for n in range(1, N + 1):
+        v = src[n - 1] + M @ y[n - 1]
+        for C, x in coupled:
+            v = v + C @ x[n - 1]
+        y[n] = v
+    return y
+
+
+def _apply_rows(M, Y: np.ndarray, S: int, A: int) -> np.ndarray:
+    """``(M y_n)`` reshaped to (S, A) for every row ``y_n`` of ``Y`` (n, S); ``M`` is (S*A, S)."""
+    return np.asarray(M @ Y.T).T.reshape(Y.shape[0], S, A)
+
+
 def _return_tables(model: _Model, delta: float, H: int):
-    """``E[R^(n)]`` and ``E[(R^(n))^2]`` for n = 0..H, each (H+1, S, A) (steps remaining n)."""
+    """``E[R^(n)]`` and ``E[(R^(n))^2]`` for n = 0..H, each (H+1, S, A) (steps remaining n).
+
+    ``m1^(n) = r + delta K m1^(n-1)`` and ``m2^(n) = r^2 + 2 delta r K m1^(n-1) + delta^2 K m2^(n-1)``
+    (``r2`` and ``K_R`` for rewards on transitions), run at the state level: with
+    ``v^(n) = Pi m1^(n)`` and ``u^(n) = Pi m2^(n)``, ``v^(n) = Pi r + delta P_pi v^(n-1)`` and
+    ``u^(n) = Pi r^2 + 2 delta P_r v^(n-1) + delta^2 P_pi u^(n-1)`` (``Pi (r K f) = P_r Pi f``), then
+    ``K m^(n-1) = P v^(n-1)`` for all n in one product.
+    """
     S, A = model.S, model.A
+    P_pi = model.P_pi
+    P_r = model.cross_kernel()
+    ones = np.ones((H, 1))
+    v = _state_recursion(delta * P_pi, ones * model.state_mean(model.r))
+    u = _state_recursion(delta ** 2 * P_pi, ones * model.state_mean(model.r_sq),
+                         coupled=((2.0 * delta * P_r, v),))
     m1 = np.zeros((H + 1, S, A))
     m2 = np.zeros((H + 1, S, A))
-    r, r_sq = model.r, model.r_sq
-    for n in range(1, H + 1):
-        Km1 = model.K(m1[n - 1])
-        KRm1 = model.K_cross(m1[n - 1]) if model.transition else Km1
-        m1[n] = r + delta * Km1
-        m2[n] = r_sq + model.cross(2.0 * delta, KRm1) + delta ** 2 * model.K(m2[n - 1])
+    m1[1:] = model.r + delta * _apply_rows(model.P, v[:-1], S, A)
+    m2[1:] = (model.r_sq + model.cross(2.0 * delta, _apply_rows(model.P_cross, v[:-1], S, A))
+              + delta ** 2 * _apply_rows(model.P, u[:-1], S, A))
     return m1, m2
 
 
-def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coef: float):
+def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coef: float,
+                                all_horizons: bool = True):
     """Contractions of the fixed-horizon recursions, for n = 0..H (H + 1 = len(src1)).
 
     With ``B(f) = Pi(psi f)`` (S x d), ``X_1^(0) = X_2^(0) = 0`` and, for n >= 1,
@@ -629,7 +673,7 @@ def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coe
     (X_1 = Pi m_g, X_2 = Pi E[gR]); REINFORCE coef = 2 (X_1 = Pi E[R Psi], X_2 = Pi E[R^2 Psi]).
     """
     if isinstance(sc, _TabularScores):
-        return _fixed_horizon_contractions_tabular(model, sc, delta, src1, src2, coef)
+        return _fixed_horizon_contractions_tabular(model, sc, delta, src1, src2, coef, all_horizons)
     H = len(src1) - 1
     S, A = model.S, model.A
     P_pi = model.P_pi
@@ -662,31 +706,51 @@ def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coe
 #: loop); longer ones by FFT convolution, O(H log H) instead of O(H^2).
 DIRECT_LAG_SUM_MAX = 256
 
+#: Entries of the buffer of ``P_pi^k`` / ``T~_k`` columns gathered together (2**20: 8 MiB x 2).
+POWER_GATHER_ENTRIES = 2 ** 20
 
-def _lag_sum(a: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Causal convolution along axis 0: ``out[i] = sum_{k<=i} a[k] u[i-k]`` for ``i < len(u)``.
 
-    ``a`` and ``u`` broadcast in their trailing axes. Up to :data:`DIRECT_LAG_SUM_MAX` terms the
-    sum is formed lag by lag; beyond, by ``scipy.signal.fftconvolve``, whose rounding error is of
-    order ``eps log2(H)`` times ``sum_k |a_k| |u_(i-k)|`` (tested against the direct sum).
+def _lag_sums(pairs) -> np.ndarray:
+    """``sum_j conv(a_j, u_j)`` along the LAST axis, causal and cut at ``n = u_j.shape[-1]``:
+    ``out[..., i] = sum_j sum_{k<=i} a_j[..., k] u_j[..., i-k]`` for ``i < n``.
+
+    The arrays broadcast in their leading axes. Up to :data:`DIRECT_LAG_SUM_MAX` lags the sums are
+    formed lag by lag; beyond, by real FFTs on the contiguous last axis (zero-padded to a fast
+    length >= 2n - 1, so the circular convolution is the linear one), the products summed in the
+    frequency domain and the spectrum of a ``u`` shared by several pairs computed once. The FFT's
+    rounding error is of order ``eps log2(n)`` times ``sum_k |a_k| |u_(i-k)|`` (tested against the
+    direct sum).
     """
-    n = u.shape[0]
-    shape = np.broadcast_shapes(a.shape[1:], u.shape[1:])
-    m = min(n, a.shape[0])
+    n = pairs[0][1].shape[-1]
+    shape = np.broadcast_shapes(*[x.shape[:-1] for pair in pairs for x in pair])
     if n <= DIRECT_LAG_SUM_MAX:
-        out = np.zeros((n,) + shape)
-        for k in range(m):
-            out[k:] += a[k] * u[:n - k]
+        out = np.zeros(shape + (n,))
+        for a, u in pairs:
+            for k in range(min(n, a.shape[-1])):
+                out[..., k:] += a[..., k:k + 1] * u[..., :n - k]
         return out
     from scipy import fft as sfft
 
-    # lags on the last (contiguous) axis; zero-padding to a fast length >= n + m - 1 makes the
-    # circular convolution linear
-    nfft = sfft.next_fast_len(n + m - 1, real=True)
-    fa = sfft.rfft(np.ascontiguousarray(np.moveaxis(a[:m], 0, -1)), nfft)
-    fu = sfft.rfft(np.ascontiguousarray(np.moveaxis(u, 0, -1)), nfft)
-    out = sfft.irfft(fa * fu, nfft)[..., :n]
-    return np.ascontiguousarray(np.moveaxis(out, -1, 0))
+    nfft = _fft_length(2 * n - 1)
+    spec = lambda x: sfft.rfft(x[..., :n], nfft, axis=-1)
+    cache, total = {}, 0.0
+    for a, u in pairs:
+        if id(u) not in cache:
+            cache[id(u)] = spec(u)
+        total = total + spec(a) * cache[id(u)]
+    return np.broadcast_to(sfft.irfft(total, nfft, axis=-1)[..., :n], shape + (n,))
+
+
+def _fft_length(m: int) -> int:
+    """The smallest ``2^k``, ``3 * 2^k`` or ``5 * 2^k`` >= m (fast real FFT lengths)."""
+    return min(c << max(0, (-(-m // c) - 1).bit_length()) for c in (1, 3, 5))
+
+
+def _lag_sum_last(a: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The last term of :func:`_lag_sums` only, ``sum_k a[..., k] u[..., n-1-k]``, in O(n)."""
+    n = u.shape[-1]
+    m = min(n, a.shape[-1])
+    return np.einsum("...k,...k->...", a[..., :m], u[..., n - 1::-1][..., :m])
 
 
 def _power_columns(model: _Model, sc: "_TabularScores", delta: float, H: int, P_r):
@@ -694,27 +758,36 @@ def _power_columns(model: _Model, sc: "_TabularScores", delta: float, H: int, P_
 
     ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j`` is propagated scaled,
     ``T~_L = T_L / delta^L = delta P_pi T~_(L-1) + P_r P_pi^L`` (bounded by ``r_max L``, so no
-    underflow to subnormal numbers at long horizons). Returns ``e, ex, f~`` (each (H, S, A));
-    ``ex is e`` for rewards on pairs. Two S x S x S products per step; O(H S A) memory.
+    underflow to subnormal numbers at long horizons). Returns ``e, ex, f~``, each (S, A, H) (lags
+    last); ``ex is e`` for rewards on pairs. Two S x S x S products per step; the gathers along
+    the rows of P are batched over up to :data:`POWER_GATHER_ENTRIES` columns. O(H S A) memory.
     """
     S, A = model.S, model.A
     P_pi = model.P_pi
-    e = np.zeros((H, S, A))
-    ex = np.zeros((H, S, A)) if model.transition else e
-    f = np.zeros((H, S, A))
+    e = np.zeros((S, A, H))
+    ex = np.zeros((S, A, H)) if model.transition else e
+    f = np.zeros((S, A, H))
     for j0, j1 in sc.chunks:
         m = j1 - j0
+        steps = max(1, min(H, POWER_GATHER_ENTRIES // max(1, 2 * S * m)))   # gathered at once
+        buf = np.empty((2, steps, S, m))
         E = np.zeros((S, m))
         E[np.arange(j0, j1), np.arange(m)] = 1.0        # columns of P_pi^0
         T = np.asarray(P_r @ E)                          # T~_0 = T_0 = P_r
-        for k in range(H):
-            sel = model.own_block_gather(j0, j1, np.stack([E, T], axis=2))
-            e[k, j0:j1], f[k, j0:j1] = sel[..., 0], sel[..., 1]
+        for k0 in range(0, H, steps):
+            nk = min(steps, H - k0)
+            for i in range(nk):
+                buf[0, i], buf[1, i] = E, T
+                if k0 + i + 1 < H:
+                    E = np.asarray(P_pi @ E)
+                    T = delta * np.asarray(P_pi @ T) + np.asarray(P_r @ E)
+            X = buf[:, :nk].transpose(2, 3, 0, 1).reshape(S, m, 2 * nk)
+            sel = model.own_block_gather(j0, j1, X).reshape(m, A, 2, nk)
+            e[j0:j1, :, k0:k0 + nk] = sel[:, :, 0]
+            f[j0:j1, :, k0:k0 + nk] = sel[:, :, 1]
             if model.transition:
-                ex[k, j0:j1] = model.own_block_gather(j0, j1, E[:, :, None], cross=True)[..., 0]
-            if k + 1 < H:
-                E = np.asarray(P_pi @ E)
-                T = delta * np.asarray(P_pi @ T) + np.asarray(P_r @ E)
+                XE = np.ascontiguousarray(buf[0, :nk].transpose(1, 2, 0))
+                ex[j0:j1, :, k0:k0 + nk] = model.own_block_gather(j0, j1, XE, cross=True)
     return e, ex, f
 
 
@@ -737,7 +810,7 @@ def _row_powers(model: _Model, delta: float, H: int, P_r):
 
 
 def _fixed_horizon_contractions_tabular(model: _Model, sc: "_TabularScores", delta: float, src1,
-                                        src2, coef: float):
+                                        src2, coef: float, all_horizons: bool = True):
     """Tabular form of :func:`_fixed_horizon_contractions`, by lags (docs/derivations.md, 4).
 
     Unrolling the recursions, with ``kt_i[m] = psi_x . score_sum(pi src_i[m])``,
@@ -748,63 +821,70 @@ def _fixed_horizon_contractions_tabular(model: _Model, sc: "_TabularScores", del
     ``k1[n] = sum_{k<n} delta^k e_k kt_1[n-k]`` (``kx`` likewise with ``ex``),
     ``k2[n] = sum_{k<n} delta^(2k) e_k kt_2[n-k] + coef delta sum_{L<=n-2} f_L kt_1[n-1-L]``.
 
-    These lag sums are causal convolutions (:func:`_lag_sum`); the columns of ``P_pi^k`` and
+    With ``all_horizons=False`` the means are formed at ``n = H`` only (the other rows are 0).
+
+    These lag sums are causal convolutions (:func:`_lag_sums`); the columns of ``P_pi^k`` and
     ``T_L`` cost two S x S x S products per step (:func:`_power_columns`). In all
     ``O(H S^3 + H log H S A)`` time and ``O(H S A)`` memory.
     """
     H = len(src1) - 1
     S, A = model.S, model.A
     P_r = model.cross_kernel()
-    e, ex, f = _power_columns(model, sc, delta, H, P_r)
+    e, ex, f = _power_columns(model, sc, delta, H, P_r)            # (S, A, H): lags last
     pw = delta ** np.arange(H, dtype=np.float64)                 # delta^k (0^0 = 1)
     pw2 = delta ** (2.0 * np.arange(H, dtype=np.float64))        # delta^(2k)
     b1 = sc.blocks(src1)                                         # (H+1, S, A)
     b2 = sc.blocks(src2)
-    kt1 = sc.dot(b1)
-    kt2 = sc.dot(b2)
+    lags_last = lambda x: np.ascontiguousarray(np.moveaxis(x, 0, -1))
+    u1, u2 = lags_last(sc.dot(b1)[1:]), lags_last(sc.dot(b2)[1:])   # kt_i[m], m = 1..H
+    # n = k + i with i = n - k in 1..H: out[n - 1] = sum_k a_k kt[1 + (n - 1 - k)]; the f_L term
+    # (kt1 index n - 1 - L) is the same convolution delayed by one lag: weights [0, c_0, c_1, ...]
+    delayed = lambda x: np.concatenate([np.zeros(x.shape[:-1] + (1,)), x[..., :H - 1]], axis=-1)
+    cf = delayed((coef * delta) * (pw * f))
     k1 = np.zeros((H + 1, S, A))
     k2 = np.zeros((H + 1, S, A))
-    # n = k + i with i = n - k in 1..H: out[n - 1] = sum_k a_k kt[1 + (n - 1 - k)]
-    k1[1:] = _lag_sum(pw[:, None, None] * e, kt1[1:])
+    k1[1:] = np.moveaxis(_lag_sums([(pw * e, u1)]), -1, 0)
     kx = k1
     if model.transition:
         kx = np.zeros((H + 1, S, A))
-        kx[1:] = _lag_sum(pw[:, None, None] * ex, kt1[1:])
-    k2[1:] = _lag_sum(pw2[:, None, None] * e, kt2[1:])
-    if H >= 2:
-        # L = n - 2 - j with kt1 index n - 1 - L = 1 + j: out[n - 2] = sum_L c_L kt1[1 + (n-2-L)]
-        cf = (coef * delta) * (pw[:H - 1, None, None] * f[:H - 1])
-        k2[2:] += _lag_sum(cf, kt1[1:H])
+        kx[1:] = np.moveaxis(_lag_sums([(pw * ex, u1)]), -1, 0)
+    k2[1:] = np.moveaxis(_lag_sums([(pw2 * e, u2), (cf, u1)]), -1, 0)
     # means: rho^T X_1^(n) = sum_{k<n} delta^k nu_k B(src1[n-k]) and
     # rho^T X_2^(n) = sum_{k<n} delta^(2k) nu_k B(src2[n-k]) + coef delta sum_{L<=n-2} tau_L B(src1[n-1-L]),
     # tau_L = delta^L tau~_L; B(f) rows are disjoint parameter blocks, so
     # w^T B(f) = (w[:, None] * blocks(f)) flattened.
     nu, tau = _row_powers(model, delta, H, P_r)
+    v1, v2 = lags_last(b1[1:]), lags_last(b2[1:])
+    a1 = (pw[:, None] * nu).T[:, None, :]                       # (S, 1, H)
+    a2 = (pw2[:, None] * nu).T[:, None, :]
+    ct = delayed((coef * delta) * (pw[:, None] * tau).T)[:, None, :]
     means1 = np.zeros((H + 1, S, A))
     means2 = np.zeros((H + 1, S, A))
-    means1[1:] = _lag_sum((pw[:, None] * nu)[:, :, None], b1[1:])
-    means2[1:] = _lag_sum((pw2[:, None] * nu)[:, :, None], b2[1:])
-    if H >= 2:
-        ct = (coef * delta) * (pw[:H - 1, None] * tau[:H - 1])
-        means2[2:] += _lag_sum(ct[:, :, None], b1[1:H])
+    if all_horizons:
+        means1[1:] = np.moveaxis(_lag_sums([(a1, v1)]), -1, 0)
+        means2[1:] = np.moveaxis(_lag_sums([(a2, v2), (ct, v1)]), -1, 0)
+    else:                           # only n = H is used (the other rows stay 0)
+        means1[H] = _lag_sum_last(a1, v1)
+        means2[H] = _lag_sum_last(a2, v2) + _lag_sum_last(ct, v1)
     return k1, kx, k2, means1.reshape(H + 1, S * A), means2.reshape(H + 1, S * A)
 
 
-def _gpomdp_tables(model: _Model, sc, delta: float, H: int):
+def _gpomdp_tables(model: _Model, sc, delta: float, H: int, all_horizons: bool = True):
     """Per-horizon exact mean (H+1, d) and second moment (H+1,) of GPOMDP with discount delta.
 
     ``Z^(n) = ||psi||^2 U^(n) + 2 delta r k1^(n-1) + 2 delta^2 k2^(n-1) + delta^2 K Z^(n-1)``
-    (``r k1`` is ``psi . (K_R m_g)`` for rewards on transitions), and ``E||g||^2 = mu_0^T Z^(n)``.
+    (``r k1`` is ``psi . (K_R m_g)`` for rewards on transitions), and ``E||g||^2 = mu_0^T Z^(n)``:
+    with ``z^(n) = Pi Z^(n)``, ``z^(n) = Pi src^(n) + delta^2 P_pi z^(n-1)`` and
+    ``mu_0^T Z^(n) = mu_0^T src^(n) + delta^2 (P^T mu_0) . z^(n-1)``.
     """
     S, A = model.S, model.A
     m1, m2 = _return_tables(model, delta, H)
-    _, kx, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0)
-    Z = np.zeros((S, A))
+    _, kx, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0, all_horizons)
+    src = sc.sq_norms * m2[1:] + model.cross(2.0 * delta, kx[:-1]) + 2.0 * delta ** 2 * k2[:-1]
+    z = _state_recursion(delta ** 2 * model.P_pi, np.einsum("sa,nsa->ns", model.pi, src))
+    w = np.asarray(model.P.T @ model.mu0.ravel()).ravel()          # P^T mu_0 (S,)
     second = np.zeros(H + 1)
-    for n in range(1, H + 1):
-        Z = (sc.sq_norms * m2[n] + model.cross(2.0 * delta, kx[n - 1]) + 2.0 * delta ** 2 * k2[n - 1]
-             + delta ** 2 * model.K(Z))
-        second[n] = float(np.sum(model.mu0 * Z))
+    second[1:] = np.einsum("sa,nsa->n", model.mu0, src) + delta ** 2 * (z[:-1] @ w)
     return means, second
 
 
@@ -857,7 +937,7 @@ def gpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None 
     """
     model = _Model(mdp, policy)
     H = _check_horizon(horizon, mdp.gamma)
-    means, second = _gpomdp_tables(model, _scores(model, policy), model.gamma, H)
+    means, second = _gpomdp_tables(model, _scores(model, policy), model.gamma, H, all_horizons=False)
     return Moments(mean=means[H], second_moment=float(second[H]), expected_length=float(H),
                    gradient=policy_gradient(mdp, policy))
 
@@ -878,22 +958,32 @@ def _reinforce_tables(model: _Model, sc, H: int):
     A1, A2 = _return_tables(model, g, H)            # E[R], E[R^2] per pair
     # beta_0 = Pi E[Psi] = 0 for every n (sum_a pi(a|s) psi_{s,a} = 0), so its terms vanish;
     # beta_1 = Pi E[R Psi] and beta_2 = Pi E[R^2 Psi] follow the GPOMDP pattern with coef = 2
-    k1, kx, k2, mean1, mean2 = _fixed_horizon_contractions(model, sc, g, A1, A2, 2.0)
+    k1, kx, k2, mean1, mean2 = _fixed_horizon_contractions(model, sc, g, A1, A2, 2.0,
+                                                           all_horizons=False)
     sq = sc.sq_norms
-    C0 = np.zeros((S, A))
-    C1 = np.zeros((S, A))
-    C2 = np.zeros((S, A))
-    for n in range(1, H + 1):
-        KC0, KC1, KC2 = model.K(C0), model.K(C1), model.K(C2)
-        if model.transition:
-            KRC0, KRC1, KR2C0 = model.K_cross(C0), model.K_cross(C1), model.K_cross2(C0)
-        else:
-            KRC0, KRC1, KR2C0 = KC0, KC1, None
-        C2 = (sq * A2[n] + model.cross(4.0 * g, kx[n - 1]) + 2.0 * g * g * k2[n - 1]
-              + (model.r * model.r * KC0 if KR2C0 is None else KR2C0)
-              + model.cross(2.0 * g, KRC1) + g * g * KC2)
-        C1 = sq * A1[n] + 2.0 * g * k1[n - 1] + model.cross(1.0, KRC0) + g * KC1
-        C0 = sq + KC0
+    # state level for n < H (c_a = Pi C_a; Pi (r K f) = P_r Pi f, Pi (r^2 K f) = P_r2 Pi f):
+    # c0 = Pi sq + P_pi c0', c1 = Pi s1 + P_r c0' + g P_pi c1',
+    # c2 = Pi s2 + P_r2 c0' + 2 g P_r c1' + g^2 P_pi c2'
+    P_pi, P_r, P_r2 = model.P_pi, model.cross_kernel(), model.cross_kernel2()
+    N = H - 1
+    s1 = sq * A1[1:H] + 2.0 * g * k1[:H - 1]
+    s2 = sq * A2[1:H] + model.cross(4.0 * g, kx[:H - 1]) + 2.0 * g * g * k2[:H - 1]
+    pi_mean = lambda f: np.einsum("sa,nsa->ns", model.pi, f)
+    c0 = _state_recursion(P_pi, np.ones((N, 1)) * model.state_mean(sq))
+    c1 = _state_recursion(g * P_pi, pi_mean(s1), coupled=((P_r, c0),))
+    c2 = _state_recursion(g * g * P_pi, pi_mean(s2), coupled=((P_r2, c0), (2.0 * g * P_r, c1)))
+    # the last step (n = H) at the pair level, K C = P c
+    KC0, KC1, KC2 = (np.asarray(model.P @ c[N]).reshape(S, A) for c in (c0, c1, c2))
+    if model.transition:
+        KRC0 = np.asarray(model.P_cross @ c0[N]).reshape(S, A)
+        KRC1 = np.asarray(model.P_cross @ c1[N]).reshape(S, A)
+        KR2C0 = np.asarray(model.P_cross2 @ c0[N]).reshape(S, A)
+    else:
+        KRC0, KRC1, KR2C0 = KC0, KC1, model.r * model.r * KC0
+    C2 = (sq * A2[H] + model.cross(4.0 * g, kx[H - 1]) + 2.0 * g * g * k2[H - 1] + KR2C0
+          + model.cross(2.0 * g, KRC1) + g * g * KC2)
+    C1 = sq * A1[H] + 2.0 * g * k1[H - 1] + model.cross(1.0, KRC0) + g * KC1
+    C0 = sq + KC0
     mu0 = model.mu0
     d = mean1.shape[1]
     return {
