@@ -36,6 +36,8 @@ def _parser():
     ap.add_argument("--repeat", type=int, default=3, help="best of this many runs (exact path)")
     ap.add_argument("--sparse-states", type=int, default=2000,
                     help="also time a sparse Garnet MDP with this many states (0: skip)")
+    ap.add_argument("--long-horizon", type=int, default=10000,
+                    help="also time fixed-horizon GPOMDP at this H on 50x5, gamma 0.99 (0: skip)")
     ap.add_argument("--blas-threads", type=int, default=1,
                     help="BLAS threads (0: leave the environment unchanged)")
     return ap
@@ -177,6 +179,27 @@ def run_sparse(S: int, A: int, gamma: float, branching: int, repeat: int):
         print(f"  {name:<20} {t_fast:10.3f}   E||g||^2 = {m.second_moment:.6g}")
 
 
+def run_long_horizon(H: int, repeat: int):
+    """Fixed-horizon GPOMDP at a long horizon: lag sums by FFT (now) vs lag by lag (the former
+    O(H^2) summation, forced through ``DIRECT_LAG_SUM_MAX``), all horizons 0..H; and
+    ``gpomdp_moments(H)``, which stops at ``rounding_horizon(gamma)``."""
+    mdp = random_mdp(50, 5, gamma=0.99, rng=0)
+    pol = SoftmaxPolicy(np.random.default_rng(1).standard_normal((50, 5)))
+    print(f"\nfixed horizon H={H}, S=50 A=5 dense, gamma=0.99")
+    t_single, m = timed(lambda: em.gpomdp_moments(mdp, pol, H), repeat)
+    print(f"  gpomdp_moments(H)            {t_single:8.3f} s  (computed at min(H, "
+          f"{em.rounding_horizon(0.99)}))")
+    t_fft, (_, sec_fft) = timed(lambda: em.gpomdp_moments_by_horizon(mdp, pol, H), 1)
+    saved = em.DIRECT_LAG_SUM_MAX
+    em.DIRECT_LAG_SUM_MAX = H          # every lag sum formed lag by lag
+    try:
+        t_dir, (_, sec_dir) = timed(lambda: em.gpomdp_moments_by_horizon(mdp, pol, H), 1)
+    finally:
+        em.DIRECT_LAG_SUM_MAX = saved
+    print(f"  all horizons, FFT lag sums   {t_fft:8.3f} s | lag by lag (former) {t_dir:8.3f} s | "
+          f"ratio {t_dir / t_fft:.1f} | max rel diff {np.max(np.abs(sec_fft - sec_dir)) / np.max(sec_dir):.1e}")
+
+
 def main(args):
     threads = {v: os.environ.get(v, "unset") for v in _THREAD_VARS}
     print("BLAS threads:", ", ".join(f"{k}={v}" for k, v in threads.items()),
@@ -186,6 +209,8 @@ def main(args):
         run_dense(S, A, args.gamma, not args.no_baseline, args.repeat)
     if args.sparse_states:
         run_sparse(args.sparse_states, 2, args.gamma, 5, 1)
+    if args.long_horizon:
+        run_long_horizon(args.long_horizon, args.repeat)
 
 
 if __name__ == "__main__":

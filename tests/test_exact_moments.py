@@ -821,3 +821,42 @@ def test_fixed_horizon_memory_grows_linearly_in_the_horizon():
         tracemalloc.stop()
     assert peak < 300 * 2 ** 20
     assert np.isfinite(m.second_moment) and np.all(np.isfinite(m.mean))
+
+
+@pytest.mark.parametrize("gamma", [0.3, 0.8])
+def test_gpomdp_beyond_the_rounding_horizon_equals_the_long_horizon_recursion(gamma):
+    """gpomdp_moments(H) for H past rounding_horizon(gamma) is computed at that horizon; the
+    neglected terms are proven below 2^-60 of the natural scales, so the plain recursion run 200
+    steps further (gpomdp_moments_by_horizon, no cutoff) agrees to rounding: 1e-13 of the scales.
+    A horizon of 10^9 is then cheap (no O(H) arrays)."""
+    mdp = random_mdp(4, 3, gamma=gamma, rng=6)
+    pol = policy_from(6, 4, 3)
+    n = em.rounding_horizon(gamma)
+    means, second = em.gpomdp_moments_by_horizon(mdp, pol, n + 200)
+    for H in (n + 1, n + 200, 10 ** 9):
+        m = em.gpomdp_moments(mdp, pol, H)
+        assert m.expected_length == float(H)
+        assert abs(m.second_moment - second[min(H, n + 200)]) <= 1e-13 * second_scale(mdp, pol, 0.0)
+        assert np.linalg.norm(m.mean - means[min(H, n + 200)]) <= 1e-13 * gradient_scale(mdp, pol)
+
+
+def test_rounding_horizon_bound_is_met_and_minimal():
+    """At n = rounding_horizon(delta) the tail bound (closed form, evaluated with mpmath to avoid
+    any float underflow question) is below 2^-60, and at n - 1 it is not (so n is the smallest)."""
+    for delta in (0.1, 0.5, 0.9, 0.99):
+        def tail(n):
+            with mpmath.workdps(30):
+                d, q = mpmath.mpf(delta), 1 - mpmath.mpf(delta)
+                c = max(q ** 2, 2 * q ** mpmath.mpf(1.5))
+                return c * d ** n * mpmath.sqrt((n + 1) / q ** 2 + d / q ** 3)
+        n = em.rounding_horizon(delta)
+        assert tail(n) <= mpmath.mpf(2) ** -60 < tail(n - 1)
+
+
+def test_fixed_horizons_needing_too_much_memory_are_refused_in_one_line():
+    mdp = random_mdp(3, 2, gamma=0.9, rng=0)
+    pol = policy_from(0, 3, 2)
+    for fn in (em.reinforce_moments, em.reinforce_joint_moments,
+               lambda m, p, H: em.gpomdp_moments_by_horizon(m, p, H)):
+        with pytest.raises(ValueError, match=r"^horizon 1000000000000 needs about [0-9.e+]+ GiB"):
+            fn(mdp, pol, 10 ** 12)

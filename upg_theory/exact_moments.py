@@ -53,8 +53,15 @@ return ``R`` and the score sum ``Psi``. Their bias ``E[g] - G`` is returned (``M
 tabular policies the d-dimensional recursions are unrolled over lags, so that only S x S matrix
 products ``P_pi^k`` and ``T_L`` are propagated (``docs/derivations.md``, Section 4).
 
-Cost (dense, tabular, S*A = 1000): geometric horizons O(S^3) (milliseconds); fixed horizons
-O(H S^3) (about a second at H = 100). See ``benchmarks/bench_moments.py``.
+Rewards on transitions ``R(s, a, s')``: the means use ``r(s, a) = E[R | s, a]``; the second moments
+use the joint law of (next state, reward) -- ``E[R^2 | x]`` for ``r^2`` and
+``K_R f = (P o R) Pi f`` for ``r K f`` (``docs/derivations.md``, Section 9); rewards on pairs take
+the pair-reward expressions unchanged.
+
+Cost (dense, tabular): geometric horizons O(S^3) (milliseconds at S*A = 1000); fixed horizons
+O(H S^3 + H log H S A) time and O(H S A) memory (lag sums as FFT convolutions, Section 10), and
+GPOMDP beyond :func:`rounding_horizon` at the cost of that horizon. See
+``benchmarks/bench_moments.py``.
 """
 
 from __future__ import annotations
@@ -84,6 +91,7 @@ __all__ = [
     "gpomdp_moments_by_horizon",
     "reinforce_joint_moments",
     "return_second_moment",
+    "rounding_horizon",
 ]
 
 #: Entries of one dense work array (state rows x parameter columns) before the parameter
@@ -212,6 +220,58 @@ def geometric_horizon(gamma: float, alpha: float = 0.0) -> GeometricHorizon:
     p = math.pow(g, 1.0 - a)
     one_minus_p = -math.expm1((1.0 - a) * math.log(g))
     return GeometricHorizon(beta=beta, p=p, one_minus_p=one_minus_p, c=g * beta)
+
+
+#: Largest working memory of the exact fixed-horizon recursions, O(H S A) (about 25 arrays of
+#: (H + 1) S A doubles); a longer horizon is refused with a clear message instead of swapping.
+FIXED_HORIZON_MAX_BYTES = 4 * 2 ** 30
+#: Bytes per (step, pair) of the fixed-horizon recursions (measured peak ~25 doubles; margin).
+_FIXED_HORIZON_BYTES_PER_ENTRY = 30 * 8
+#: Relative size (of the natural scales r_max G / (1-gamma)^2 and r_max^2 G^2 / (1-gamma)^3) below
+#: which the GPOMDP terms beyond a horizon are neglected (:func:`rounding_horizon`).
+ROUNDING_TAIL = 2.0 ** -60
+
+
+def rounding_horizon(delta: float) -> int:
+    r"""Horizon beyond which GPOMDP's moments move by less than rounding (``delta < 1``).
+
+    With ``Delta = g_H - g_n = sum_{t=n}^{H-1} delta^t r_t v_t`` (any ``H > n``), Cauchy-Schwarz,
+    ``|r_t| <= r_max`` and the martingale bound ``E||v_t||^2 <= (t+1) G^2`` give
+    ``||E g_H - E g_n|| <= r_max G sqrt(T_0 T_1)`` and
+    ``|E||g_H||^2 - E||g_n||^2| <= 2 r_max^2 G^2 sqrt(T_0 T_1) / (1-delta)^(3/2)``, with
+    ``T_0 = sum_{t>=n} delta^t`` and ``T_1 = sum_{t>=n} delta^t (t+1)``. Returns the smallest
+    ``n`` (found by doubling and bisection) at which both are below :data:`ROUNDING_TAIL` times
+    the natural scales ``r_max G / (1-delta)^2`` and ``r_max^2 G^2 / (1-delta)^3``.
+    """
+    d = float(delta)
+    if not (0.0 <= d < 1.0):
+        raise ValueError(f"delta is {delta!r}, expected 0 <= delta < 1")
+    if d == 0.0:
+        return 1
+    q = 1.0 - d
+    lc = math.log(max(q * q, 2.0 * q ** 1.5))
+
+    def small(n: int) -> bool:
+        # log of max(...) * delta^n * sqrt((n+1)/q^2 + d/q^3) = log(max(...) sqrt(T_0 T_1))
+        return lc + n * math.log(d) + 0.5 * math.log((n + 1) / q ** 2 + d / q ** 3) <= \
+            math.log(ROUNDING_TAIL)
+
+    hi = 1
+    while not small(hi):
+        hi *= 2
+    lo = hi // 2
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if small(mid) else (mid, hi)
+    return hi
+
+
+def _check_memory(H: int, S: int, A: int) -> None:
+    need = (H + 1) * S * A * _FIXED_HORIZON_BYTES_PER_ENTRY
+    if need > FIXED_HORIZON_MAX_BYTES:
+        raise ValueError(f"horizon {H} needs about {need / 2 ** 30:.3g} GiB for exact fixed-horizon "
+                         f"moments at S*A = {S * A} (O(H S A) memory); at most "
+                         f"{FIXED_HORIZON_MAX_BYTES / 2 ** 30:.3g} GiB is allowed")
 
 
 def _check_horizon(horizon, gamma: float) -> int:
@@ -912,6 +972,7 @@ def gpomdp_moments_by_horizon(mdp: FiniteMDP, policy: LogLinearPolicy, max_horiz
     model = _Model(mdp, policy)
     H = _check_horizon(max_horizon, mdp.gamma)
     delta = _check_discount(discount, mdp.gamma)
+    _check_memory(H, model.S, model.A)
     return _gpomdp_tables(model, _scores(model, policy), delta, H)
 
 
@@ -930,6 +991,11 @@ def gpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None 
     horizon : int, optional
         ``H >= 1``; default ``round(1 / (1 - gamma))``.
 
+    Beyond :func:`rounding_horizon` steps the remaining terms change the moments by less than
+    2^-60 of their natural scale (a proven bound), so a longer horizon is computed at that one:
+    ``H = 10**9`` costs what ``H ~ 4500`` costs at gamma = 0.99. Memory O(H S A), time
+    O(H S^3 + H log H S A) (``docs/derivations.md``, Section 10).
+
     Returns
     -------
     Moments
@@ -937,8 +1003,10 @@ def gpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None 
     """
     model = _Model(mdp, policy)
     H = _check_horizon(horizon, mdp.gamma)
-    means, second = _gpomdp_tables(model, _scores(model, policy), model.gamma, H, all_horizons=False)
-    return Moments(mean=means[H], second_moment=float(second[H]), expected_length=float(H),
+    n = min(H, rounding_horizon(model.gamma))      # beyond n the terms are below rounding
+    _check_memory(n, model.S, model.A)
+    means, second = _gpomdp_tables(model, _scores(model, policy), model.gamma, n, all_horizons=False)
+    return Moments(mean=means[n], second_moment=float(second[n]), expected_length=float(H),
                    gradient=policy_gradient(mdp, policy))
 
 
@@ -1005,6 +1073,7 @@ def reinforce_joint_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: in
     """
     model = _Model(mdp, policy)
     H = _check_horizon(horizon, mdp.gamma)
+    _check_memory(H, model.S, model.A)
     return _reinforce_tables(model, _scores(model, policy), H)
 
 
@@ -1023,6 +1092,7 @@ def reinforce_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | No
     """
     model = _Model(mdp, policy)
     H = _check_horizon(horizon, mdp.gamma)
+    _check_memory(H, model.S, model.A)   # E[R^2 ||Psi||^2] grows with H: no rounding horizon
     jm = _reinforce_tables(model, _scores(model, policy), H)
     return Moments(mean=jm["ERPsi"][1], second_moment=float(jm["ERPsi2"][2]),
                    expected_length=float(H), gradient=policy_gradient(mdp, policy))
