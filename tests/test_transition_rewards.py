@@ -48,8 +48,7 @@ def features_policy(seed: int, S: int, A: int, d: int = 3) -> LogLinearPolicy:
 
 def expected_reward_model(mdp: FiniteMDP) -> FiniteMDP:
     """The same MDP with r(s, a) = E[R | s, a] on pairs (what the toolkit kept before)."""
-    pair = FiniteMDP(mdp.to_dense().P, mdp.r, mdp.rho, mdp.gamma)
-    return pair.to_sparse() if mdp.is_sparse else pair
+    return FiniteMDP(mdp.P_matrix if mdp.is_sparse else mdp.P, mdp.r, mdp.rho, mdp.gamma)
 
 
 def gradient_scale(mdp, policy) -> float:
@@ -482,3 +481,30 @@ def test_nu_bound_with_the_expected_rewards_r_max_is_refuted():
     rows = stochastic_reward_ratios([("coin", coin_mdp(0.9), np.zeros((2, 2)))])
     assert all(r["ratio"] <= 1 + 1e-9 for r in rows)
     assert all(r["ratio_expected_r_max"] > 1 for r in rows)
+
+
+# ------------------------------------------------------------------ large sparse MDPs (S*A = 1e5)
+@pytest.mark.slow
+def test_large_sparse_mdp_with_transition_rewards_exact_moments_agree_with_monte_carlo():
+    """S*A = 10^5 (Garnet, 3 successors), rewards on transitions, a log-linear policy with d = 4:
+    the exact moments go through the Krylov back end of tabular_mdps.linalg (true residual
+    <= 1e-12 per solve, so relative error <= 1e-12 (1+c)/(1-c) <= 2e-11 at gamma = 0.9) with d
+    right-hand sides. Checked two ways: the mean against tabular_mdps' G (its own solves; 1e-9 of
+    the gradient scale), and E||g||^2 against Monte Carlo (FWER 1e-3, the module's test)."""
+    S, A, d = 25_000, 4, 4
+    base = random_mdp(S, A, gamma=0.9, branching=3, rng=0, sparse=True)
+    R = base.P_matrix.copy()
+    R.data = np.random.default_rng(1).choice([-1.0, 1.0], R.data.size)
+    mdp = base.with_rewards(R)
+    assert mdp.has_transition_rewards and mdp.is_sparse
+    rng = np.random.default_rng(2)
+    pol = LogLinearPolicy(rng.standard_normal((S, A, d)), rng.standard_normal(d))
+    est = estimators.make("ugpomdp")
+    mom = est.moments(mdp, pol)
+    G = policy_gradient(mdp, pol)
+    assert np.linalg.norm(mom.mean - G) <= EXACT_RTOL * gradient_scale(mdp, pol)
+    mc = est.monte_carlo(mdp, pol, 200_000, rng=3)
+    res = compare_to_exact(mc, mom, ALPHA_FW)
+    assert not res.reject, res.summary()
+    wrong = est.moments(expected_reward_model(mdp), pol)
+    assert "second_moment" in compare_to_exact(mc, wrong, ALPHA_FW).rejected
