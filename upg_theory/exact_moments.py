@@ -58,6 +58,12 @@ use the joint law of (next state, reward) -- ``E[R^2 | x]`` for ``r^2`` and
 ``K_R f = (P o R) Pi f`` for ``r K f`` (``docs/derivations.md``, Section 9); rewards on pairs take
 the pair-reward expressions unchanged.
 
+Large sparse MDPs: ``I - c P_pi`` is factored densely up to :data:`DENSE_FACTOR_MAX_STATES` states,
+by SuperLU beyond when the fill-in is affordable, otherwise solved by Krylov iterations to a true
+relative residual of ``tabular_mdps.linalg.KRYLOV_RTOL`` (1e-12) per right-hand side. Log-linear
+policies need ``d`` right-hand sides (S*A = 10^5 with d = 4 takes about a second); the tabular
+selected-entries path needs S of them.
+
 Cost (dense, tabular): geometric horizons O(S^3) (milliseconds at S*A = 1000); fixed horizons
 O(H S^3 + H log H S A) time and O(H S A) memory (lag sums as FFT convolutions, Section 10), and
 GPOMDP beyond :func:`rounding_horizon` at the cost of that horizon. See
@@ -508,6 +514,9 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
                           same: bool, Q, ER2):
     """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a tabular policy via selected entries.
 
+    For rewards on transitions the first is ``psi . (K_R m_g)``, from the own-state entries of
+    ``(P o R) N_gamma`` (eq. 9.4 of the derivations).
+
     With ``b1 = score_sum(pi Q)``, ``b2 = score_sum(pi E[R^2])`` and ``P_r = Pi diag(r) P``:
     ``psi_x.(K m_g)(x) = (P N_gamma)(x, s) psi_x.b1`` and
     ``psi_x.(K E[gR])(x) = (P N_c)(x, s) psi_x.b2 + gamma (P N_c P_r N_gamma)(x, s) psi_x.b1``,
@@ -540,7 +549,8 @@ def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, r
     """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a log-linear policy (d right-hand sides).
 
     ``K m_g = P X_1`` with ``X_1 = N_gamma Pi(psi Q)`` and ``K E[gR] = P X_2`` with
-    ``X_2 = N_c (Pi(psi E[R^2]) + gamma P_r X_1)``; parameter columns in chunks.
+    ``X_2 = N_c (Pi(psi E[R^2]) + gamma P_r X_1)``; parameter columns in chunks. For rewards on
+    transitions the first contraction is along ``P o R`` (``K_R m_g = (P o R) X_1``).
     """
     P_r = model.cross_kernel()
     kg = np.zeros((model.S, model.A))
@@ -580,6 +590,8 @@ def alpha_ugpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float 
                     + 2c\, \psi_x\cdot(K E[gR])(x)\big),\quad w_c^\top = \mu_0^\top (I - cK)^{-1},
 
     with ``c = gamma^(1+alpha)``; see the module docstring and ``docs/derivations.md`` (Section 2).
+    With rewards on transitions ``r^2`` is ``E[R^2 | x]`` and ``r_x psi_x.(K m_g)(x)`` is
+    ``psi_x.(K_R m_g)(x)``, ``K_R = (P o R) Pi`` (eqs. 9.1-9.4 of the derivations).
     Two factorisations of size S (one when alpha = 0).
 
     Parameters
@@ -620,7 +632,8 @@ def alpha_qpgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float = 0
         E[g] = \frac{1}{1-\gamma}\sum_x d_\rho(s)\pi(a|s) Q(x)\psi_x = G, \qquad
         E\|g\|^2 = \frac{1}{(1-\gamma)^2}\sum_x d_\rho(s)\pi(a|s)\|\psi_x\|^2 E[\hat Q^2](x),
 
-    with ``E[Q-hat^2] = (I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)``.
+    with ``E[Q-hat^2] = (I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)`` (for rewards on
+    transitions ``E[R^2 | x] + 2 gamma K_R Q``, eq. 9.1 of the derivations).
 
     Returns
     -------
