@@ -97,7 +97,7 @@ def _pair_kernel(mdp, policy) -> np.ndarray:
 
 def _with_next_state(mdp, traj: Trajectories) -> Trajectories:
     """Expand every trajectory over the state drawn after its last pair, by explicit loops."""
-    S, A = mdp.n_states, mdp.n_actions
+    S = mdp.n_states
     P = np.asarray(mdp.to_dense().P)
     s_last, a_last = traj.states[:, -1], traj.actions[:, -1]
     rows, nxt, prob = [], [], []

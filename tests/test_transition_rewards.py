@@ -321,7 +321,6 @@ def test_one_hot_log_linear_path_equals_tabular_path_with_transition_rewards(mp,
 
 
 def test_chunked_columns_give_the_same_moments_with_transition_rewards(monkeypatch):
-    mdp, _ = tiny(0, 0.9)
     base = random_mdp(7, 3, gamma=0.9, branching=3, rng=5)
     mdp = base.with_rewards(transition_rewards_for(base, "spread", 5)).to_sparse()
     pols = [policy_from(5, 7, 3), features_policy(5, 7, 3, d=6)]

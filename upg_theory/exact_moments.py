@@ -349,16 +349,6 @@ class _Model:
             return coef * y
         return coef * self.r * y
 
-    def K_cross(self, f: np.ndarray) -> np.ndarray:
-        """``sum_{s'} P_cross(x, s') (Pi f)(s')`` (S, A): ``K f`` (pairs) or ``K_R f`` (transitions)."""
-        return np.asarray(self.P_cross @ self.state_mean(f)).reshape(self.S, self.A)
-
-    def K_cross2(self, f: np.ndarray) -> np.ndarray:
-        """``E[R(x, s')^2 (Pi f)(s')]`` (S, A): ``r^2 K f`` (pairs) or ``(P o R^2)(Pi f)``."""
-        if not self.transition:
-            return self.r * self.r * self.K(f)
-        return np.asarray(self.P_cross2 @ self.state_mean(f)).reshape(self.S, self.A)
-
     def cross_kernel2(self):
         """``Pi (P o R^2)``: ``[s, s'] = sum_a pi(a|s) P(s'|s,a) R(s,a,s')^2`` (``Pi diag(r^2) P``)."""
         if not self.transition:
@@ -388,10 +378,6 @@ class _Model:
     def state_mean(self, f: np.ndarray) -> np.ndarray:
         """``(Pi f)(s) = sum_a pi(a|s) f(s, a)`` for f (S, A) -> (S,)."""
         return np.einsum("sa,sa->s", self.pi, f)
-
-    def K(self, f: np.ndarray) -> np.ndarray:
-        """``(K f)(x) = sum_{s'} P(s'|x) sum_{a'} pi(a'|s') f(s', a')`` for f (S, A) -> (S, A)."""
-        return np.asarray(self.P @ self.state_mean(f)).reshape(self.S, self.A)
 
     def weighted_kernel(self, w: np.ndarray):
         """``Pi diag(w) P``: ``[s, s'] = sum_a pi(a|s) w(s, a) P(s'|s, a)`` (S, S), dense or CSR."""
@@ -950,7 +936,6 @@ def _gpomdp_tables(model: _Model, sc, delta: float, H: int, all_horizons: bool =
     with ``z^(n) = Pi Z^(n)``, ``z^(n) = Pi src^(n) + delta^2 P_pi z^(n-1)`` and
     ``mu_0^T Z^(n) = mu_0^T src^(n) + delta^2 (P^T mu_0) . z^(n-1)``.
     """
-    S, A = model.S, model.A
     m1, m2 = _return_tables(model, delta, H)
     _, kx, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0, all_horizons)
     src = sc.sq_norms * m2[1:] + model.cross(2.0 * delta, kx[:-1]) + 2.0 * delta ** 2 * k2[:-1]
