@@ -410,9 +410,9 @@ def test_samples_with_transition_rewards_are_reproducible_and_differ_from_expect
 def coin_mdp(gamma):
     """P(.|s, a) uniform on two states, reward +1 into state 0 and -1 into state 1: the rewards
     r_t are i.i.d. +-1, independent of (s_t, a_t) and of everything before t, E[R | s, a] = 0."""
-    from upg_theory.checks.stochastic_rewards import _coin_mdp
+    from upg_theory.checks.stochastic_rewards import coin_mdp as make
 
-    return _coin_mdp(gamma)
+    return make(gamma)
 
 
 @pytest.mark.parametrize("gamma,alpha", [(0.5, 0.0), (0.9, 0.0), (0.9, 0.3), (0.99, 0.5)])
@@ -507,3 +507,15 @@ def test_large_sparse_mdp_with_transition_rewards_exact_moments_agree_with_monte
     assert not res.reject, res.summary()
     wrong = est.moments(expected_reward_model(mdp), pol)
     assert "second_moment" in compare_to_exact(mc, wrong, ALPHA_FW).rejected
+
+
+def test_stochastic_rewards_is_a_verify_case_kind():
+    """The audit runs as the verify case kind "stochastic_rewards" and returns JSON-ready output."""
+    import json
+
+    from upg_theory.verify.cases import CASE_KINDS, execute
+
+    assert "stochastic_rewards" in CASE_KINDS
+    result, seconds = execute("stochastic_rewards", {"quick": True}, None, np.random.SeedSequence(0))
+    assert result["verdict"] == "holds" and seconds >= 0
+    json.dumps(result)

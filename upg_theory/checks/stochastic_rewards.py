@@ -49,6 +49,7 @@ from .tightness import best_reward_vertex, proof_chain_ratio_bound
 
 __all__ = [
     "CONFIGS",
+    "coin_mdp",
     "transition_reward_support",
     "transition_reward_quadratic_form",
     "stochastic_reward_instances",
@@ -107,7 +108,7 @@ def _pair_embedding(support: np.ndarray, S: int, A: int) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------------- the instances
-def _coin_mdp(gamma: float) -> FiniteMDP:
+def coin_mdp(gamma: float) -> FiniteMDP:
     """Two states, two actions, ``P(.|s,a)`` uniform, reward +1 into state 0 and -1 into state 1:
     ``E[R|s,a] = 0`` and ``Var R = 1`` everywhere (the largest reward variance at ``|R| <= 1``)."""
     P = np.full((2, 2, 2), 0.5)
@@ -117,7 +118,7 @@ def _coin_mdp(gamma: float) -> FiniteMDP:
 
 
 def _biased_coin_mdp(gamma: float) -> FiniteMDP:
-    """As :func:`_coin_mdp` with ``P(0|s,a) = 0.8``, reward +1 into 0 and -1 into 1 except that
+    """As :func:`coin_mdp` with ``P(0|s,a) = 0.8``, reward +1 into 0 and -1 into 1 except that
     action 1 pays +1 either way: a mean of 0.6 or 1 with a variance of 0.64 or 0."""
     P = np.empty((2, 2, 2))
     P[:, :, 0], P[:, :, 1] = 0.8, 0.2
@@ -141,7 +142,7 @@ def stochastic_reward_instances(rng=0, quick: bool = True) -> list[tuple[str, Fi
     gammas = (0.5, 0.9) if quick else (0.0, 0.5, 0.9, 0.99)
     out = []
     for g in gammas:
-        out.append((f"coin(g={g})", _coin_mdp(g), np.zeros((2, 2))))
+        out.append((f"coin(g={g})", coin_mdp(g), np.zeros((2, 2))))
         out.append((f"biased_coin(g={g})", _biased_coin_mdp(g), np.array([[0.0, 1.5], [-1.0, 0.5]])))
     shapes = [(3, 2, None), (5, 3, 2)] if quick else [(3, 2, None), (5, 3, 2), (8, 4, 3), (20, 4, 4)]
     kinds = ("uniform", "spread", "coin")
@@ -272,6 +273,6 @@ def stochastic_reward_check(rng=0, quick: bool = True, rtol: float = DEFAULT_RTO
                "max_ratio_with_expected_reward_r_max": max_bar,
                "n_suite_cases": len(suite), "n_search_cases": len(tight), "rtol": rtol}
     inputs = {"quick": bool(quick), "configs": [list(c) for c in CONFIGS],
-              "coin_mdp": describe_mdp(_coin_mdp(0.9))}
+              "coin_mdp": describe_mdp(coin_mdp(0.9))}
     return CheckResult(name="stochastic_rewards_nu_bound", inputs=inputs, numbers=numbers,
                        verdict=verdict, detail=detail, rows=tuple(suite + tight))
