@@ -253,9 +253,8 @@ def stochastic_reward_check(rng=0, quick: bool = True, rtol: float = DEFAULT_RTO
     excess_chain = max(r["ratio"] - r["proof_chain_bound"] for r in tight)
     ok = max(max_suite, max_tight) <= 1.0 + rtol and excess_chain <= rtol
     verdict = HOLDS if ok else VIOLATED
-    gain_txt = (f"on these kernels and policies the supremum over stochastic rewards equals the one "
-                f"over deterministic rewards, to {max(gain, 0.0):.1g}: a constant reward is a "
-                f"maximiser" if gain <= 1e-9 else
+    gain_txt = (f"on these kernels and policies stochastic rewards did not raise the supremum over "
+                f"deterministic rewards (difference {max(gain, 0.0):.1g})" if gain <= 1e-9 else
                 f"stochastic rewards raise the supremum over deterministic rewards on the same "
                 f"kernel and policy by up to {gain:.3g}")
     bar_txt = "infinite" if not np.isfinite(max_bar) else f"{max_bar:.3g}"
