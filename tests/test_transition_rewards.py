@@ -405,6 +405,82 @@ def test_samples_with_transition_rewards_are_reproducible_and_differ_from_expect
     assert not np.array_equal(a.grads, c.grads)
 
 
+# ------------------------------------------------------------- hand computations (a third way)
+def coin_mdp(gamma):
+    """P(.|s, a) uniform on two states, reward +1 into state 0 and -1 into state 1: the rewards
+    r_t are i.i.d. +-1, independent of (s_t, a_t) and of everything before t, E[R | s, a] = 0."""
+    from upg_theory.checks.stochastic_rewards import coin_mdp as make
+
+    return make(gamma)
+
+
+@pytest.mark.parametrize("gamma,alpha", [(0.5, 0.0), (0.9, 0.0), (0.9, 0.3), (0.99, 0.5)])
+def test_coin_rewards_give_the_hand_computed_second_moments(gamma, alpha):
+    """Uniform policy, A = 2: ||psi||^2 = 1/2 always. Zero-mean i.i.d. rewards kill every cross
+    term r_t r_u (t < u: r_u is independent of r_t, v_t, v_u), so with c = gamma^(1+alpha):
+    alpha-UGPOMDP E||g||^2 = (1/2) sum_t c^t (t+1) = 1/(2 (1-c)^2); alpha-QPGT
+    E[Q-hat^2 | x] = sum_t c^t, E||g||^2 = 1/(2 (1-gamma)^2 (1-c)); GPOMDP(H)
+    E||g||^2 = sum_{t<H} gamma^(2t) (t+1) / 2. The expected-reward model gives 0 for all.
+
+    Closed forms vs LU solves of condition <= 200: 1e-12 relative is rounding level.
+    """
+    mdp = coin_mdp(gamma)
+    pol = SoftmaxPolicy(np.zeros((2, 2)))
+    c = gamma ** (1 + alpha)
+    assert em.alpha_ugpomdp_moments(mdp, pol, alpha).second_moment == pytest.approx(
+        1 / (2 * (1 - c) ** 2), rel=1e-12)
+    assert em.alpha_qpgt_moments(mdp, pol, alpha).second_moment == pytest.approx(
+        1 / (2 * (1 - gamma) ** 2 * (1 - c)), rel=1e-12)
+    for H in (1, 7, 300):   # 300 > DIRECT_LAG_SUM_MAX: the FFT lag sums
+        expected = sum(gamma ** (2 * t) * (t + 1) / 2 for t in range(H))
+        for m in (mdp, mdp.to_sparse()):
+            assert em.gpomdp_moments(m, pol, H).second_moment == pytest.approx(expected, rel=1e-12)
+    pair = expected_reward_model(mdp)
+    assert em.alpha_ugpomdp_moments(pair, pol, alpha).second_moment == 0.0
+
+
+# ------------------------------------------------------ audit: eq. (29) with stochastic rewards
+def test_transition_reward_quadratic_form_reproduces_exact_second_moments():
+    """z^T M z (M by polarisation) equals the exact E||g||^2 for random rewards z on P's support;
+    the quadratic form is exact up to the rounding of ~n^2 solves (1e-10 relative)."""
+    from upg_theory.checks.stochastic_rewards import transition_reward_quadratic_form
+
+    base = random_mdp(2, 2, gamma=0.8, branching=None, rng=4)
+    pol = policy_from(4, 2, 2)
+    M, support = transition_reward_quadratic_form(base, pol, "alpha_ugpomdp", 0.4)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        z = rng.uniform(-1, 1, support.size)
+        R = np.zeros(8)
+        R[support] = z
+        exact = em.alpha_ugpomdp_moments(base.with_rewards(R.reshape(2, 2, 2)), pol, 0.4)
+        assert z @ M @ z == pytest.approx(exact.second_moment, rel=1e-10)
+
+
+def test_nu_bounds_hold_for_bounded_stochastic_rewards():
+    """The audit finding: eq. (29) with r_max = max|R(s, a, s')| holds on every suite-like case and
+    in the exact search over R in [-1, 1]^(S x A x S); the tolerance is the checks' 1e-9."""
+    from upg_theory.checks.stochastic_rewards import stochastic_reward_check
+
+    res = stochastic_reward_check(rng=0, quick=True)
+    assert res.verdict == "holds", res.detail
+    assert res.numbers["max_ratio_suite"] <= 1 + 1e-9
+    assert res.numbers["max_ratio_search"] <= 1 + 1e-9
+    # the search reaches the known attained value 1 of the alpha-QPGT bound (it is not vacuous)
+    assert res.numbers["max_ratio_search"] >= 1 - 1e-9
+    assert res.to_dict()["verdict"] == "holds"
+
+
+def test_nu_bound_with_the_expected_rewards_r_max_is_refuted():
+    """Power check of the audit: the same exact ratios with r_max = max|E[R | s, a]| exceed 1 (the
+    zero-mean coin has nu = 0 < E||g||^2), so the check can say 'fails'."""
+    from upg_theory.checks.stochastic_rewards import stochastic_reward_ratios
+
+    rows = stochastic_reward_ratios([("coin", coin_mdp(0.9), np.zeros((2, 2)))])
+    assert all(r["ratio"] <= 1 + 1e-9 for r in rows)
+    assert all(r["ratio_expected_r_max"] > 1 for r in rows)
+
+
 # ------------------------------------------------------------------ large sparse MDPs (S*A = 1e5)
 @pytest.mark.slow
 def test_large_sparse_mdp_with_transition_rewards_exact_moments_agree_with_monte_carlo():
