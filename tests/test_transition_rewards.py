@@ -282,19 +282,15 @@ def test_transition_rewards_constant_in_next_state_give_the_pair_reward_moments(
             assert abs(a.second_moment - b.second_moment) <= 1e-12 * second_scale(pair, policy, 0.4)
 
 
-def test_pair_rewards_are_computed_exactly_as_before():
-    """Rewards on pairs take the pair-reward expressions (no transition table is formed): the
-    results equal those of the same MDP rebuilt from its own r, bit for bit, and the model holds
-    no cross matrix."""
-    mdp = random_mdp(5, 3, gamma=0.9, rng=8)
-    pol = policy_from(8, 5, 3)
-    model = em._Model(mdp, pol)
-    assert not model.transition and model.P_cross is model.P and model.P_cross2 is None
-    twin = FiniteMDP(mdp.P, np.array(mdp.r), mdp.rho, mdp.gamma)
-    for _, fn in ALL:
-        a, b = fn(mdp, pol, 0.3), fn(twin, pol, 0.3)
-        np.testing.assert_array_equal(a.mean, b.mean)
-        assert a.second_moment == b.second_moment
+def test_pair_rewards_take_the_pair_reward_expressions():
+    """Rewards on pairs form no transition table: the cross terms use P itself and the pair
+    reward multiplies afterwards (``r (K f)``, the former expressions, so the former numbers)."""
+    for mdp in (random_mdp(5, 3, gamma=0.9, rng=8), random_mdp(5, 3, gamma=0.9, rng=8).to_sparse()):
+        model = em._Model(mdp, policy_from(8, 5, 3))
+        assert not model.transition and model.P_cross is model.P and model.P_cross2 is None
+        y = np.arange(15.0).reshape(5, 3)
+        np.testing.assert_array_equal(model.cross(2.0, y), 2.0 * mdp.r * y)
+        np.testing.assert_array_equal(model.r_sq, mdp.r ** 2)
 
 
 @settings(max_examples=15)
