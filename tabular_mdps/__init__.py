@@ -6,7 +6,10 @@ The public API contract (DESIGN.md)::
                               evaluate, policy_gradient, policy_hessian, optimal_value, els_constants)
 """
 
-from .classic import GRID_ACTIONS, chain, from_gymnasium, grid_cells, gridworld
+from .classic import GRID_ACTIONS, chain, grid_cells, gridworld
+from .gym_tables import GYM_TABLES, gym_table, gym_table_provenance
+from .gymnasium_import import (GymnasiumImport, TimeLimitIgnoredWarning, from_gymnasium,
+                               import_gymnasium)
 from .evaluation import (Evaluation, evaluate, policy_gradient, policy_hessian, state_action_kernel,
                          state_kernel)
 from .generators import random_mdp, random_policy_logits
@@ -22,6 +25,8 @@ __all__ = [
     "Evaluation", "evaluate", "policy_gradient", "policy_hessian", "state_kernel",
     "state_action_kernel", "Resolvent", "resolvent",
     "chain", "gridworld", "grid_cells", "from_gymnasium", "GRID_ACTIONS",
+    "import_gymnasium", "GymnasiumImport", "TimeLimitIgnoredWarning",
+    "gym_table", "gym_table_provenance", "GYM_TABLES",
     "MDPFileError", "load_mdp", "save_mdp", "load_theta", "save_theta",
     "OptimalResult", "optimal_value", "policy_iteration", "value_iteration",
 ]

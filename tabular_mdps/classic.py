@@ -1,7 +1,10 @@
 """Classic finite MDPs: a RiverSwim chain, a gridworld, and Gymnasium toy-text environments.
 
-All three return a validated :class:`~tabular_mdps.model.FiniteMDP` (Section 2.1 of the paper:
-``P(s'|s,a)``, deterministic ``r(s,a)``, ``rho``, ``gamma``).
+All return a validated :class:`~tabular_mdps.model.FiniteMDP` (Section 2.1 of the paper:
+``P(s'|s,a)``, ``r(s,a)``, ``rho``, ``gamma``). The Gymnasium environments come either from an
+installed Gymnasium (:func:`from_gymnasium`, in :mod:`tabular_mdps.gymnasium_import`) or from the
+tables shipped with the package (:func:`gym_table`, in :mod:`tabular_mdps.gym_tables`); both keep
+the rewards on transitions ``R(s, a, s')`` and send terminated transitions to a sink state.
 """
 
 from __future__ import annotations
@@ -11,9 +14,11 @@ from collections.abc import Iterable
 import numpy as np
 import scipy.sparse as sp
 
+from .gym_tables import gym_table
+from .gymnasium_import import from_gymnasium
 from .model import FiniteMDP
 
-__all__ = ["chain", "gridworld", "grid_cells", "from_gymnasium", "GRID_ACTIONS"]
+__all__ = ["chain", "gridworld", "grid_cells", "from_gymnasium", "gym_table", "GRID_ACTIONS"]
 
 #: Gridworld actions, in index order, as (row, column) displacements: up, right, down, left.
 GRID_ACTIONS = ((-1, 0), (0, 1), (1, 0), (0, -1))
@@ -222,68 +227,3 @@ def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: 
         rho = np.zeros(S)
         rho[index[start_cell]] = 1.0
     return FiniteMDP(P, r, rho / rho.sum(), gamma)
-
-
-def from_gymnasium(env, gamma: float = 0.99, rho=None) -> FiniteMDP:
-    """Convert a Gymnasium toy-text environment (FrozenLake, CliffWalking, Taxi, ...) to a FiniteMDP.
-
-    Reads the model table ``env.unwrapped.P[s][a] = [(prob, next_state, reward, terminated), ...]``
-    (the attribute those environments expose). No Gymnasium import is needed: any object with that
-    table works (gymnasium is an optional extra, ``pip install upg-theory[gym]``).
-
-    * ``P(s'|s,a)`` sums the probabilities of the entries with that next state;
-    * ``r(s, a) = sum prob * reward`` is the expected reward;
-    * **terminal states become absorbing with zero reward**: a state entered by any transition with
-      ``terminated=True`` gets ``P(s|s,a) = 1`` and ``r(s,a) = 0`` for every action (whatever its
-      own table row says), so the discounted return of the MDP equals the episode's return;
-    * ``rho``: the argument if given, else ``env.unwrapped.initial_state_distrib`` if present, else
-      uniform.
-
-    Parameters
-    ----------
-    env : object with ``unwrapped.P`` (or ``P``)
-    gamma : float in [0, 1)
-    rho : array_like, optional
-
-    Returns
-    -------
-    FiniteMDP
-    """
-    base = getattr(env, "unwrapped", env)
-    table = getattr(base, "P", None)
-    if table is None:
-        raise ValueError("env has no transition table env.unwrapped.P (not a toy-text environment?)")
-    S = len(table)
-    if S == 0:
-        raise ValueError("env.unwrapped.P is empty")
-    A = len(table[0])
-    P = np.zeros((S, A, S))
-    r = np.zeros((S, A))
-    terminal = np.zeros(S, dtype=bool)
-    for s in range(S):
-        if len(table[s]) != A:
-            raise ValueError(f"env.unwrapped.P[{s}] has {len(table[s])} actions, expected {A}")
-        for a in range(A):
-            for entry in table[s][a]:
-                try:
-                    prob, nxt, reward, done = entry[:4]
-                except (TypeError, ValueError):
-                    raise ValueError(f"env.unwrapped.P[{s}][{a}] entry {entry!r} is not "
-                                     "(prob, next_state, reward, terminated)") from None
-                nxt = int(nxt)
-                if not 0 <= nxt < S:
-                    raise ValueError(f"env.unwrapped.P[{s}][{a}] has next_state {nxt}, "
-                                     f"expected 0 <= next_state < {S}")
-                P[s, a, nxt] += float(prob)
-                r[s, a] += float(prob) * float(reward)
-                if done and prob > 0:
-                    terminal[nxt] = True
-    P[terminal] = 0.0
-    t_idx = np.flatnonzero(terminal)
-    P[t_idx, :, t_idx] = 1.0
-    r[terminal] = 0.0
-    if rho is None:
-        rho = getattr(base, "initial_state_distrib", None)
-    if rho is None:
-        rho = np.full(S, 1.0 / S)
-    return FiniteMDP(P, r, np.asarray(rho, dtype=float), gamma)

@@ -5,11 +5,15 @@ File formats
 ``.npz`` (``numpy.savez_compressed``; always read with ``allow_pickle=False``)
     ``P`` (S, A, S), ``r`` (S, A), ``rho`` (S,), ``gamma`` (scalar). A sparse kernel is stored
     instead as CSR arrays ``P_data``, ``P_indices``, ``P_indptr`` and ``P_shape = (S*A, S)``.
+    Rewards on transitions: ``r`` of shape (S, A, S), or, with a sparse kernel, ``r_data`` in place
+    of ``r``: ``R(s, a, s')`` at the nonzeros of P, aligned with ``P_data`` (canonical CSR).
 ``.json``
     An object with keys ``"P"`` (nested lists S x A x S), ``"r"``, ``"rho"``, ``"gamma"``; instead
     of ``"P"`` a sparse kernel may be given as ``"P_sparse": {"shape": [S*A, S], "data": [...],
-    "indices": [...], "indptr": [...]}`` (CSR, row ``s*A + a`` holds ``P(.|s, a)``). Floats are
-    written with 17 significant digits (``repr``), so a round trip is exact.
+    "indices": [...], "indptr": [...]}`` (CSR, row ``s*A + a`` holds ``P(.|s, a)``). Rewards on
+    transitions: ``"r"`` nested S x A x S, or with ``"P_sparse"`` a list ``"r_data"`` (in place of
+    ``"r"``) aligned with ``"P_sparse"["data"]``. Floats are written with 17 significant digits
+    (``repr``), so a round trip is exact.
 
 Loading always validates through :class:`~tabular_mdps.model.FiniteMDP`. Every problem raises
 :class:`MDPFileError` (a ``ValueError``) with one line naming the file and the problem. Writes go to
@@ -96,7 +100,7 @@ def save_mdp(mdp: FiniteMDP, path) -> None:
                       "P_shape": np.array(Pm.shape, dtype=np.int64)}
         else:
             arrays = {"P": mdp.P}
-        arrays.update(r=mdp.r, rho=mdp.rho, gamma=np.array(mdp.gamma))
+        arrays.update(_reward_fields(mdp, tolist=False), rho=mdp.rho, gamma=np.array(mdp.gamma))
         atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
         return
     doc: dict = {}
@@ -106,12 +110,48 @@ def save_mdp(mdp: FiniteMDP, path) -> None:
                            "indices": Pm.indices.tolist(), "indptr": Pm.indptr.tolist()}
     else:
         doc["P"] = mdp.P.tolist()
-    doc.update(r=mdp.r.tolist(), rho=mdp.rho.tolist(), gamma=mdp.gamma)
+    doc.update(_reward_fields(mdp, tolist=True), rho=mdp.rho.tolist(), gamma=mdp.gamma)
     text = json.dumps(doc, allow_nan=False)
     atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 
+def _reward_fields(mdp: FiniteMDP, tolist: bool) -> dict:
+    """``{"r": ...}`` (S, A) or (S, A, S), or ``{"r_data": ...}`` aligned with a sparse P's data."""
+    if mdp.R is None:
+        value, key = mdp.r, "r"
+    elif sp.issparse(mdp.R):
+        value, key = mdp.R.data, "r_data"
+    else:
+        value, key = mdp.R, "r"
+    return {key: value.tolist() if tolist else value}
+
+
 # ---------------------------------------------------------------------- loading
+def _reward_key(path, keys, sparse: bool) -> str:
+    """``"r_data"`` (transition rewards on a sparse P's pattern) or ``"r"``; never both."""
+    if "r_data" not in keys:
+        return "r"
+    if "r" in keys:
+        raise _err(path, "has both 'r' and 'r_data', expected one of them")
+    if not sparse:
+        raise _err(path, "'r_data' (rewards aligned with P_data) needs a sparse P, found a dense P")
+    return "r_data"
+
+
+def _aligned_rewards(path, r_data, P: sp.csr_matrix) -> sp.csr_matrix:
+    """Transition rewards ``r_data`` on the pattern of the file's CSR ``P`` (same order)."""
+    try:
+        data = np.asarray(r_data, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise _err(path, f"'r_data' is not a numeric array ({exc})") from None
+    if data.shape != P.data.shape:
+        raise _err(path, f"'r_data' has shape {data.shape}, expected {P.data.shape} (one reward "
+                         "per stored entry of P)")
+    if not P.has_canonical_format:
+        raise _err(path, "'r_data' needs P in canonical CSR form (sorted indices, no duplicates)")
+    return sp.csr_matrix((data, P.indices, P.indptr), shape=P.shape)
+
+
 def _build(path, P, r, rho, gamma) -> FiniteMDP:
     try:
         return FiniteMDP(P, r, rho, gamma)
@@ -145,7 +185,8 @@ def _load_npz(path) -> FiniteMDP:
     with archive:
         keys = set(archive.files)
         sparse = "P" not in keys and any(k in keys for k in _SPARSE_NPZ_KEYS)
-        needed = (_SPARSE_NPZ_KEYS if sparse else ("P",)) + ("r", "rho", "gamma")
+        r_key = _reward_key(path, keys, sparse)
+        needed = (_SPARSE_NPZ_KEYS if sparse else ("P",)) + (r_key, "rho", "gamma")
         missing = [k for k in needed if k not in keys]
         if missing:
             raise _err(path, f"missing key(s) {', '.join(missing)} (found: "
@@ -172,7 +213,8 @@ def _load_npz(path) -> FiniteMDP:
         raise _err(path, f"gamma has shape {gamma.shape}, expected a scalar")
     P = (_csr(path, arrays["P_data"], arrays["P_indices"], arrays["P_indptr"], arrays["P_shape"])
          if sparse else arrays["P"])
-    return _build(path, P, arrays["r"], arrays["rho"], float(gamma.ravel()[0]))
+    r = arrays["r"] if r_key == "r" else _aligned_rewards(path, arrays["r_data"], P)
+    return _build(path, P, r, arrays["rho"], float(gamma.ravel()[0]))
 
 
 def _load_json(path) -> FiniteMDP:
@@ -195,7 +237,8 @@ def _load_json(path) -> FiniteMDP:
     if "P" in doc and "P_sparse" in doc:
         raise _err(path, "has both 'P' and 'P_sparse', expected one of them")
     sparse = "P_sparse" in doc
-    needed = ("P_sparse" if sparse else "P", "r", "rho", "gamma")
+    r_key = _reward_key(path, doc, sparse)
+    needed = ("P_sparse" if sparse else "P", r_key, "rho", "gamma")
     missing = [k for k in needed if k not in doc]
     if missing:
         raise _err(path, f"missing key(s) {', '.join(missing)} (found: "
@@ -213,7 +256,8 @@ def _load_json(path) -> FiniteMDP:
     gamma = doc["gamma"]
     if isinstance(gamma, bool) or not isinstance(gamma, (int, float)):
         raise _err(path, f"gamma is {gamma!r}, expected a number")
-    return _build(path, P, doc["r"], doc["rho"], gamma)
+    r = doc["r"] if r_key == "r" else _aligned_rewards(path, doc["r_data"], P)
+    return _build(path, P, r, doc["rho"], gamma)
 
 
 def load_mdp(path) -> FiniteMDP:
