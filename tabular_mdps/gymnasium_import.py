@@ -197,19 +197,24 @@ def _sink_slots(keys: np.ndarray, reward: np.ndarray) -> np.ndarray:
     return out
 
 
-def _assemble(tab: _Table, steps: int) -> tuple[sp.csr_matrix, sp.csr_matrix, int]:
-    """CSR kernel and aligned CSR rewards on ``steps * S + n_sinks`` states; returns n_sinks."""
+def _assemble(tab: _Table, steps: int, augment: bool) -> tuple[sp.csr_matrix, sp.csr_matrix, int]:
+    """CSR kernel and aligned CSR rewards on ``steps * S + n_sinks`` states; returns n_sinks.
+
+    Without ``augment`` (``steps == 1``) a transition leads to its next state or, terminated, to a
+    sink; with it, ``(s, t)`` leads to ``(s', t + 1)``, or to a sink when terminated or truncated
+    (``t == steps - 1``).
+    """
     S, A, E = tab.n_states, tab.n_actions, tab.s.size
     t = np.repeat(np.arange(steps, dtype=np.int64), E)
     s, a, nxt = (np.tile(x, steps) for x in (tab.s, tab.a, tab.nxt))
     prob, rew, term = (np.tile(x, steps) for x in (tab.prob, tab.reward, tab.terminated))
     row = (t * S + s) * A + a
-    to_sink = term | (t == steps - 1) if steps > 1 else term
+    to_sink = (term | (t == steps - 1)) if augment else term
     slot = np.zeros(row.size, np.int64)
     slot[to_sink] = _sink_slots(row[to_sink], rew[to_sink])
     n_sinks = int(slot.max()) + 1 if slot.size else 1
     first_sink = steps * S
-    col = np.where(to_sink, first_sink + slot, (t + 1) * S + nxt if steps > 1 else nxt)
+    col = np.where(to_sink, first_sink + slot, ((t + 1) * S if augment else 0) + nxt)
     keep = prob > 0
     row, col, prob, rew = row[keep], col[keep], prob[keep], rew[keep]
     n = first_sink + n_sinks
@@ -279,7 +284,7 @@ def import_gymnasium(env, gamma: float = 0.99, rho=None, time_limit: str = "igno
                       "truncated return: use time_limit='augment' for the latter",
                       TimeLimitIgnoredWarning, stacklevel=3)
     steps = T if time_limit == "augment" else 1
-    P, R, n_sinks = _assemble(tab, steps)
+    P, R, n_sinks = _assemble(tab, steps, time_limit == "augment")
     n = P.shape[1]
     rho_env = _initial_distribution(env, rho, tab.n_states)
     rho_full = np.zeros(n)

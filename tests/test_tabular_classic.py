@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 import sympy
 
-from tabular_mdps import (MDPValidationError, chain, evaluate, from_gymnasium, grid_cells, gridworld,
-                          optimal_value, uniform_policy)
+import warnings
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from tabular_mdps import (MDPValidationError, TimeLimitIgnoredWarning, chain, evaluate,
+                          from_gymnasium, grid_cells, gridworld, import_gymnasium, optimal_value,
+                          uniform_policy)
 
 # ------------------------------------------------------------------ RiverSwim chain
 
@@ -185,34 +191,177 @@ class _FakeToyText:
         return self
 
 
-def test_from_gymnasium_merges_duplicates_and_makes_terminals_absorbing():
-    env = _FakeToyText()
-    mdp = from_gymnasium(env, gamma=0.9)
-    assert mdp.shape == (4, 4)
-    # state 0, action 0 (left): slips down (-> H=2), left (stay 0), up (stay 0)
-    # (merged duplicates: 1/3 + 1/3 in float is within 1 ulp of 2/3; atol 1e-15, 1e-16 for r)
-    np.testing.assert_allclose(mdp.P[0, 0], [2 / 3, 0, 1 / 3, 0], rtol=0, atol=1e-15)
-    # state 1, action 1 (down): slips right (stay 1), down (-> G=3), left (-> 0): reward 1/3
-    np.testing.assert_allclose(mdp.P[1, 1], [1 / 3, 1 / 3, 0, 1 / 3], rtol=0, atol=1e-15)
-    assert abs(mdp.r[1, 1] - 1 / 3) <= 1e-16
-    for t in (2, 3):                                     # terminal: absorbing, zero reward
-        np.testing.assert_array_equal(mdp.P[t, :, t], 1.0)
-        np.testing.assert_array_equal(mdp.r[t], 0.0)
-    np.testing.assert_array_equal(mdp.rho, [1, 0, 0, 0])
+class _Table:
+    """Any table ``P[s][a]``, with an optional ``TimeLimit``-like wrapper around it."""
+
+    def __init__(self, P, isd=None):
+        self.P = P
+        if isd is not None:
+            self.initial_state_distrib = np.asarray(isd, dtype=float)
+
+    @property
+    def unwrapped(self):
+        return self
 
 
-def test_from_gymnasium_values_equal_episode_returns():
-    # deterministic 2x2 lake: right then down reaches G, reward 1 on the 2nd transition: J* = gamma
-    mdp = from_gymnasium(_FakeToyText(slippery=False), gamma=0.9)
-    assert abs(optimal_value(mdp, "lp").J_star - 0.9) <= 1e-9        # LP accuracy (HiGHS)
-    # PI: exact solve of a 2-step deterministic chain (V = 0.9 * 1 after two substitutions): 1e-15
-    assert abs(optimal_value(mdp, "pi").J_star - 0.9) <= 1e-15
+class _TimeLimit:
+    """Mimics ``gymnasium.wrappers.TimeLimit``: ``_max_episode_steps`` and the wrapped ``env``."""
+
+    def __init__(self, env, T):
+        self.env, self._max_episode_steps = env, T
+
+    @property
+    def unwrapped(self):
+        return self.env.unwrapped
+
+
+def _table_value(table, pi, gamma, depth):
+    """Expected discounted return of ``depth`` steps from each state, read off the env's table.
+
+    Dynamic programming over the table itself (``V_d(s) = sum_a pi sum_entries p (r + gamma
+    [not terminated] V_{d-1}(s'))``): no sink, no merging -- independent of the conversion.
+    """
+    S = len(table)
+    V = np.zeros(S)
+    for _ in range(depth):
+        V = np.array([sum(pi[s, a] * sum(p * (r + (0.0 if done else gamma * V[n]))
+                                          for p, n, r, done in table[s][a])
+                          for a in range(len(table[s]))) for s in range(S)])
+    return V
+
+
+def test_from_gymnasium_terminated_transitions_enter_one_sink_with_their_rewards():
+    mdp = from_gymnasium(_FakeToyText(), gamma=0.9)
+    assert mdp.shape == (5, 4) and mdp.has_transition_rewards        # 4 env states + the sink
+    # state 0, left: slips down into H (terminated -> sink), left and up stay at 0
+    # (merged duplicates: 1/3 + 1/3 in float is within 1 ulp of 2/3; atol 1e-15)
+    np.testing.assert_allclose(mdp.P[0, 0], [2 / 3, 0, 0, 0, 1 / 3], rtol=0, atol=1e-15)
+    # state 1, down: slips right (stay 1), down into G (reward 1, terminated -> sink), left (-> 0)
+    np.testing.assert_allclose(mdp.P[1, 1], [1 / 3, 1 / 3, 0, 0, 1 / 3], rtol=0, atol=1e-15)
+    assert mdp.R[1, 1, 4] == 1.0 and mdp.R[1, 1, 0] == 0.0
+    assert abs(mdp.r[1, 1] - 1 / 3) <= 1e-16 and abs(mdp.r2[1, 1] - 1 / 3) <= 1e-16  # 1 ulp
+    np.testing.assert_array_equal(mdp.P[4, :, 4], 1.0)                # the sink: absorbing,
+    np.testing.assert_array_equal(mdp.R[4], 0.0)                      # zero reward
+    np.testing.assert_array_equal(mdp.P[2, :, 4], 1.0)                # H's own row ends at once
+    np.testing.assert_array_equal(mdp.rho, [1, 0, 0, 0, 0])
+
+
+def test_from_gymnasium_state_entered_terminally_and_not_keeps_its_meaning():
+    """Taxi's drop-off: state 1 is entered terminally (action 0, +5) and by an ordinary move
+    (action 1, -1); only the transition ends the episode, state 1 goes on (back to 0, -1)."""
+    table = {0: {0: [(1.0, 1, 5.0, True)], 1: [(1.0, 1, -1.0, False)]},
+             1: {0: [(1.0, 0, -1.0, False)], 1: [(1.0, 0, -1.0, False)]}}
+    imp = import_gymnasium(_Table(table), gamma=0.9)
+    assert imp.sink == 2 == imp.mdp.n_states - 1 and imp.horizon is None
+    pi = np.array([[0.25, 0.75], [0.5, 0.5]])
+    V = evaluate(imp.mdp, _fixed_policy(imp.lift(pi))).V
+    # 400 steps of DP: truncation error <= 0.9**400 * 5 / 0.1 ~ 2e-17; rounding of two 3x3
+    # solves ~1e-15 on values ~10: 1e-12
+    np.testing.assert_allclose(V[:2], _table_value(table, pi, 0.9, 400), rtol=0, atol=1e-12)
+    # the old state-terminal model (state 1 absorbing, r = 0) gives V(1) = 0
+    assert abs(V[1]) > 1.0
+
+
+def _fixed_policy(pi):
+    """A softmax policy with exactly these probabilities (log-probabilities as logits)."""
+    from tabular_mdps import SoftmaxPolicy
+
+    pi = np.asarray(pi, dtype=float)
+    return SoftmaxPolicy(np.log(np.where(pi > 0, pi, 1e-300)))
+
+
+@st.composite
+def _toy_tables(draw):
+    """Random toy-text tables: 1-4 states, 1-3 actions, 1-3 listed outcomes per pair (duplicates
+    allowed), rewards in {-1, 0, 2} per outcome (the same for equal (s', terminated)), random
+    termination flags."""
+    S = draw(st.integers(1, 4))
+    A = draw(st.integers(1, 3))
+    rew = draw(st.lists(st.sampled_from([-1.0, 0.0, 2.0]), min_size=2 * S * A * S,
+                        max_size=2 * S * A * S))
+    table = {}
+    for s in range(S):
+        table[s] = {}
+        for a in range(A):
+            k = draw(st.integers(1, 3))
+            nxt = draw(st.lists(st.integers(0, S - 1), min_size=k, max_size=k))
+            done = draw(st.lists(st.booleans(), min_size=k, max_size=k))
+            w = np.array(draw(st.lists(st.integers(1, 4), min_size=k, max_size=k)), float)
+            table[s][a] = [(w[i] / w.sum(), nxt[i], rew[((s * A + a) * S + nxt[i]) * 2 + done[i]],
+                            done[i]) for i in range(k)]
+    return table
+
+
+@given(table=_toy_tables(), gamma=st.sampled_from([0.0, 0.5, 0.9]), T=st.integers(1, 4),
+       seed=st.integers(0, 2**31))
+def test_from_gymnasium_values_equal_returns_of_the_table(table, gamma, T, seed):
+    """V of the imported MDP = the discounted return read off the table: infinite-horizon
+    ("ignore") and truncated at T steps ("augment"), for every start state and a random policy."""
+    S, A = len(table), len(table[0])
+    pi = np.random.default_rng(seed).dirichlet(np.ones(A), size=S)
+    env = _Table(table)
+    imp = import_gymnasium(env, gamma=gamma)
+    V = evaluate(imp.mdp, _fixed_policy(imp.lift(pi))).V
+    # 300 DP steps: truncation <= 0.9**300 * 2 / 0.1 ~ 4e-13; solves of <= 13 states with
+    # cond <= 2 / (1 - gamma) = 20: rounding ~1e-14 on values <= 20; 1e-11
+    np.testing.assert_allclose(V[:S], _table_value(table, pi, gamma, 300), rtol=0, atol=1e-11)
+    with pytest.warns(TimeLimitIgnoredWarning, match=f"T = {T} steps"):
+        import_gymnasium(_TimeLimit(env, T), gamma=gamma)
+    aug = import_gymnasium(_TimeLimit(env, T), gamma=gamma, time_limit="augment")
+    Va = evaluate(aug.mdp, _fixed_policy(aug.lift(pi))).V
+    # T <= 4 DP steps are exact sums of <= 12^4 products: rounding ~1e-15 on values <= 8; 1e-12
+    np.testing.assert_allclose([Va[aug.state_index(s, 0)] for s in range(S)],
+                               _table_value(table, pi, gamma, T), rtol=0, atol=1e-12)
+    for mdp in (imp.mdp, aug.mdp):                  # the sinks: absorbing, zero reward, last
+        for k in (imp if mdp is imp.mdp else aug).sinks:
+            np.testing.assert_array_equal(mdp.P[k, :, k], 1.0)
+            np.testing.assert_array_equal(mdp.r[k], 0.0)
+
+
+def test_from_gymnasium_time_limit_modes():
+    env = _TimeLimit(_FakeToyText(), 3)
+    with pytest.warns(TimeLimitIgnoredWarning, match=r"truncates episodes at T = 3 steps"):
+        imp = import_gymnasium(env, gamma=0.9)
+    assert imp.horizon == 3 and imp.mdp.n_states == 5
+    aug = import_gymnasium(env, gamma=0.9, time_limit="augment")
+    # states (s, t), t < 3, index t * 4 + s, then the sink(s): a slip from 1 (down) reaches G with
+    # reward 1 and stays at 1 with reward 0 at the last step, so two sinks are needed there
+    assert aug.mdp.n_states == 3 * 4 + 2 and aug.sinks == (12, 13)
+    assert aug.state_index(1, 2) == 9
+    np.testing.assert_array_equal(aug.mdp.rho[:4], [1, 0, 0, 0])
+    assert aug.mdp.rho[4:].sum() == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")              # no limit: no warning
+        import_gymnasium(_FakeToyText(), gamma=0.9)
+    with pytest.raises(ValueError, match=r"time_limit='augment' needs a time limit, and env has none"):
+        import_gymnasium(_FakeToyText(), time_limit="augment")
+    with pytest.raises(ValueError, match=r"time_limit is 'truncate', expected one of 'ignore', 'augment'"):
+        from_gymnasium(env, time_limit="truncate")
+    with pytest.raises(ValueError, match=r"t is 3, expected 0 <= t < 3"):
+        aug.state_index(0, 3)
+
+
+def test_from_gymnasium_one_sink_per_terminal_reward_of_a_pair_and_clash_error():
+    # (0, 0) ends the episode with reward 0 or 1 (a hole and the goal one slip apart)
+    table = {0: {0: [(0.5, 0, 0.0, True), (0.5, 1, 1.0, True)]}, 1: {0: [(1.0, 1, 0.0, False)]}}
+    imp = import_gymnasium(_Table(table), gamma=0.5)
+    assert imp.sinks == (2, 3)
+    np.testing.assert_array_equal(imp.mdp.P[0, 0], [0, 0, 0.5, 0.5])
+    np.testing.assert_array_equal(imp.mdp.R[0, 0], [0, 0, 0.0, 1.0])
+    assert imp.mdp.r2[0, 0] == 0.5                  # E[R^2] of the two outcomes, exactly
+    table[1][0] = [(0.5, 0, 0.0, False), (0.5, 0, 3.0, False)]
+    with pytest.raises(ValueError, match=r"env\.unwrapped\.P\[1\]\[0\] reaches next state 0 with "
+                                         r"rewards 0 and 3"):
+        from_gymnasium(_Table(table))
 
 
 def test_from_gymnasium_rho_precedence_and_errors():
     no_isd = _FakeToyText(with_isd=False)
-    np.testing.assert_array_equal(from_gymnasium(no_isd).rho, np.full(4, 0.25))
-    np.testing.assert_array_equal(from_gymnasium(_FakeToyText(), rho=[0, 1, 0, 0]).rho, [0, 1, 0, 0])
+    np.testing.assert_array_equal(from_gymnasium(no_isd).rho, [0.25, 0.25, 0.25, 0.25, 0])
+    np.testing.assert_array_equal(from_gymnasium(_FakeToyText(), rho=[0, 1, 0, 0]).rho,
+                                  [0, 1, 0, 0, 0])
+    with pytest.raises(ValueError, match=r"rho has shape \(5,\), expected \(4,\)"):
+        from_gymnasium(_FakeToyText(), rho=np.full(5, 0.2))
 
     class NoTable:
         unwrapped = None
@@ -230,21 +379,38 @@ def test_from_gymnasium_rho_precedence_and_errors():
     del env.P[3][3]
     with pytest.raises(ValueError, match=r"env\.unwrapped\.P\[3\] has 3 actions, expected 4"):
         from_gymnasium(env)
+    env = _FakeToyText()
+    env.P[0][0] = [(1.0, 1, 0.0)]
+    with pytest.raises(ValueError, match=r"is not \(prob, next_state, reward, terminated\)"):
+        from_gymnasium(env)
+    env = _FakeToyText()
+    env.fickle_passenger = True
+    with pytest.raises(ValueError, match=r"fickle_passenger=True"):
+        from_gymnasium(env)
 
 
-def test_from_gymnasium_with_real_frozenlake():
+def test_from_gymnasium_sparse_and_dense_agree():
+    dense = from_gymnasium(_FakeToyText(), gamma=0.9)
+    sparse = from_gymnasium(_FakeToyText(), gamma=0.9, sparse=True)
+    assert sparse.is_sparse and not dense.is_sparse
+    np.testing.assert_array_equal(sparse.to_dense().P, dense.P)
+    np.testing.assert_array_equal(sparse.to_dense().R, dense.R)
+
+
+def test_from_gymnasium_with_real_frozenlake_and_cliffwalking():
     gym = pytest.importorskip("gymnasium", reason="gymnasium is an optional extra (upg-theory[gym])")
-    env = gym.make("FrozenLake-v1", is_slippery=False)
-    mdp = from_gymnasium(env, gamma=0.9)
-    assert mdp.shape == (16, 4)
+    with pytest.warns(TimeLimitIgnoredWarning, match="T = 100 steps"):
+        mdp = from_gymnasium(gym.make("FrozenLake-v1", is_slippery=False), gamma=0.9)
+    assert mdp.shape == (17, 4)                       # 16 cells + the sink
     # the shortest safe path on the 4x4 map has 6 moves; reward 1 on the 6th transition (t = 5)
-    # exact PI solve of a 16-state deterministic kernel, cond <= 19: rounding ~1e-14; 1e-12
+    # exact PI solve of a 17-state deterministic kernel, cond <= 19: rounding ~1e-14; 1e-12
     assert abs(optimal_value(mdp, "pi").J_star - 0.9 ** 5) <= 1e-12
-    slippery = from_gymnasium(gym.make("FrozenLake-v1", is_slippery=True), gamma=0.99)
+    with pytest.warns(TimeLimitIgnoredWarning):
+        slippery = from_gymnasium(gym.make("FrozenLake-v1", is_slippery=True), gamma=0.99)
     # the value-iteration result widely reproduced for the slippery 4x4 map, V*(start) ~ 0.542
     # (quoted to 3 decimals, i.e. +-5e-4 rounding; 1e-3 also allows for the sources' VI tolerance)
     assert abs(optimal_value(slippery, "pi").J_star - 0.542) <= 1e-3
-    # CliffWalking: the optimal path along the cliff edge takes 13 steps of reward -1
+    # CliffWalking (no time limit): the optimal path along the cliff edge takes 13 steps of -1
     cliff = from_gymnasium(gym.make("CliffWalking-v1" if "CliffWalking-v1" in gym.registry
                                     else "CliffWalking-v0"), gamma=0.99)
     # exact PI solve with cond <= 2/(1-0.99) = 200 of values ~ 12: ~1e-12 rounding; 1e-10

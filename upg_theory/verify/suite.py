@@ -1,9 +1,11 @@
 """The built-in verification suite: which MDPs and policies, and which cases run on them.
 
 The default suite: random dense MDPs of several sizes and discount factors, a Garnet MDP, a
-RiverSwim-like chain, a 5x5 gridworld and, when the optional ``gymnasium`` extra is installed,
-FrozenLake. Each MDP comes with a fixed policy (seeded Gaussian logits), so every number of the
-report is reproducible from ``--seed``. ``--quick`` uses a smaller suite and fewer samples.
+RiverSwim-like chain, a 5x5 gridworld and the Gymnasium toy-text environments FrozenLake 4x4
+(slippery) and CliffWalking (plus Taxi when :data:`WITH_TAXI`), with rewards on transitions, read
+from the tables shipped with the package (:func:`tabular_mdps.gym_table`), so the suite is the
+same whether or not gymnasium is installed. Each MDP comes with a fixed policy (seeded Gaussian
+logits), so every number of the report is reproducible from ``--seed``. ``--quick`` uses a smaller suite and fewer samples.
 """
 
 from __future__ import annotations
@@ -87,11 +89,21 @@ def build_mdps(seed: int = 0, quick: bool = False, files=None) -> dict[str, Suit
                 else classic.gridworld(gamma=0.9)
             out["gridworld"] = SuiteMDP("gridworld", gw, _logits(rng, gw.n_states, gw.n_actions, 0.5),
                                         f"gridworld S={gw.n_states} gamma=0.9")
-            fl = _frozen_lake()
-            if fl is not None:
-                out["frozenlake"] = SuiteMDP("frozenlake", fl, _logits(rng, fl.n_states, fl.n_actions, 0.5),
-                                             "Gymnasium FrozenLake-v1 4x4 (slippery), gamma=0.95")
+            for key, name, label in _GYM_SUITE:
+                m = classic.gym_table(name)
+                out[key] = SuiteMDP(key, m, _logits(rng, m.n_states, m.n_actions, 0.5),
+                                    f"Gymnasium {label} (shipped table; rewards on transitions, "
+                                    f"sink state {m.n_states - 1}), gamma={m.gamma}")
     return out
+
+
+#: Taxi (501 states, 3006 state-action pairs) in the full suite; see the README for its cost.
+WITH_TAXI = False
+
+#: (suite key, shipped table, description) of the Gymnasium environments of the full suite.
+_GYM_SUITE = (("frozenlake", "FrozenLake-v1", "FrozenLake-v1 4x4 (slippery)"),
+              ("cliffwalking", "CliffWalking-v1", "CliffWalking-v1")) + (
+    (("taxi", "Taxi-v4", "Taxi-v4"),) if WITH_TAXI else ())
 
 
 def _accepts_rng(fn) -> bool:
@@ -100,25 +112,11 @@ def _accepts_rng(fn) -> bool:
     return "rng" in inspect.signature(fn).parameters
 
 
-def _frozen_lake():
-    try:
-        import gymnasium  # noqa: F401
-    except ImportError:
-        return None
-    from tabular_mdps.classic import from_gymnasium
-    import gymnasium as gym
-
-    env = gym.make("FrozenLake-v1")
-    try:
-        return from_gymnasium(env, gamma=0.95)
-    finally:
-        env.close()
-
-
 def payload(s: SuiteMDP) -> dict:
     """The picklable arrays a worker needs to rebuild an MDP and its policy."""
     m = s.mdp.to_dense()
-    return {"P": np.asarray(m.P), "r": np.asarray(m.r), "rho": np.asarray(m.rho),
+    r = m.r if m.R is None else m.R                 # (S, A), or (S, A, S) rewards on transitions
+    return {"P": np.asarray(m.P), "r": np.asarray(r), "rho": np.asarray(m.rho),
             "gamma": np.float64(m.gamma), "theta": s.theta}
 
 
