@@ -224,7 +224,7 @@ def test_time_limit_is_detected_and_ignore_warns():
 
 # ---------------------------------------------------------------------- second moments
 @functools.lru_cache(maxsize=1)
-def _ugpomdp_sq_norms(n=30_000):
+def _ugpomdp_sq_norms(n=50_000):
     """||g||^2 of n UGPOMDP gradients (Algorithm 2: H - 1 ~ Geom(1 - gamma), g = sum_t r_t
     sum_{t' <= t} grad log pi(a_t'|s_t')) from episodes of FrozenLake's own step, gamma 0.95."""
     gamma = 0.95
@@ -280,3 +280,18 @@ def test_ugpomdp_exact_second_moment_with_transition_rewards_equals_monte_carlo(
     sq, _, _ = _ugpomdp_sq_norms()
     mean, se = sq.mean(), sq.std(ddof=1) / np.sqrt(sq.size)
     assert abs(mean - exact) <= Z * se, f"MC {mean:.4f} +- {se:.4f}, exact {exact:.4f}"
+
+
+def test_readme_environment_example_runs_as_printed(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S)
+                 if "import_gymnasium" in b)
+    ns: dict = {}
+    exec(compile(block, "README environments", "exec"), ns)
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("FiniteMDP(S=100001, A=6") and out[0].endswith("100000 1520")
+    assert out[1] == "(17, 4, 17) 16"
+    assert ns["pol"].probs.shape == (100001, 6)
