@@ -114,7 +114,7 @@ class _Table:
     terminated: np.ndarray
 
 
-def _entry(table, s, a, entry, S):
+def _entry(s, a, entry, S):
     try:
         prob, nxt, reward, done = entry[:4]
         prob, reward, nxt_i = float(prob), float(reward), int(nxt)
@@ -156,7 +156,7 @@ def read_transition_table(env) -> _Table:
             raise ValueError(f"env.unwrapped.P[{s}] has {len(table[s])} actions, expected {A}")
         for a in range(A):
             for entry in table[s][a]:
-                rows.append((s, a) + _entry(table, s, a, entry, S))
+                rows.append((s, a) + _entry(s, a, entry, S))
     cols = list(zip(*rows)) if rows else [()] * 6
     return _Table(S, A, np.array(cols[0], np.int64), np.array(cols[1], np.int64),
                   np.array(cols[3], np.int64), np.array(cols[2], np.float64),
