@@ -344,6 +344,46 @@ def test_smoothness_check_flags_L_over_100():
     assert suite.verdict == checks.VIOLATED and suite.numbers["n_violated"] >= 1
 
 
+def _smoothness_rows(n_policies, own_theta, seed=0):
+    from upg_theory.checks.instances import Instance
+
+    mdp = random_mdp(3, 2, gamma=0.7, rng=11)
+    return mdp, checks.smoothness_suite([Instance("m", mdp, own_theta)], n_policies=n_policies, rng=seed)
+
+
+def _same_policy_pairs(rows):
+    """Pairs of rows with identical (||hess J||, G^2, F): the same policy checked twice."""
+    keys = [(r["hessian_norm"], r["G2"], r["F"]) for r in rows]
+    return [(i, j) for i, j in itertools.combinations(range(len(keys)), 2) if keys[i] == keys[j]]
+
+
+def _is_uniform_row(mdp, r):
+    """The row of the uniform policy: its Hessian norm and constants equal those at theta = 0."""
+    ref = checks.smoothness_check(mdp, SoftmaxPolicy(np.zeros((3, 2)))).numbers
+    # the same policy gives the same numbers up to the rounding of exp(0 * z) == 1 (exact)
+    return (r["hessian_norm"], r["G2"], r["F"]) == (ref["hessian_norm"], ref["G2"], ref["F"])
+
+
+@pytest.mark.parametrize("n_policies", [2, 6, 9])
+def test_lemma3_suite_checks_distinct_policies_uniform_at_most_once(n_policies):
+    # the default scales (0, 1, 5, 10) used to be cycled, so n_policies > 4 re-tested scale 0,
+    # which is the uniform policy whatever the draw
+    theta = np.random.default_rng(5).standard_normal((3, 2))
+    mdp, res = _smoothness_rows(n_policies, theta)
+    assert res.numbers["n_checked"] == n_policies + 1
+    assert _same_policy_pairs(res.rows) == []
+    assert sum(_is_uniform_row(mdp, r) for r in res.rows) == 1
+    scales = [r["logit_scale"] for r in res.rows]
+    assert scales[0] is None and scales.count(0.0) == 1
+
+
+def test_lemma3_suite_skips_the_uniform_extra_policy_when_the_own_policy_is_uniform():
+    mdp, res = _smoothness_rows(4, np.zeros((3, 2)))
+    assert res.numbers["n_checked"] == 5
+    assert _same_policy_pairs(res.rows) == []
+    assert sum(_is_uniform_row(mdp, r) for r in res.rows) == 1  # the MDP's own policy
+
+
 # ------------------------------------------------------------------ check 4: Corollary 2
 
 
@@ -476,6 +516,27 @@ def test_mse_crossover_budget_separates_the_winner():
     res = checks.mse_budget(mdp, pol, [0.9 * B_star, 1.1 * B_star])
     lo, hi = res.numbers["per_budget"]
     assert not lo["unbiased_beats_reference_gpomdp"] and hi["unbiased_beats_reference_gpomdp"]
+
+
+def test_mse_summary_names_the_winner_at_each_budget_and_merges_runs():
+    mdp = random_mdp(3, 2, gamma=0.8, rng=0)
+    pol = SoftmaxPolicy(np.random.default_rng(1).standard_normal((3, 2)))
+    budgets = [1e2, 1e3, 1e4, 1e5, 1e6]
+    res = checks.mse_budget(mdp, pol, budgets)
+    # the winner recomputed from the rows, independently of per_budget
+    winners = [min((r for r in res.rows if r["budget"] == b), key=lambda r: r["mse"])["label"]
+               for b in budgets]
+    from upg_theory.checks.mse_budget import winner_summary, winners_by_budget
+
+    runs = winners_by_budget(res.numbers["per_budget"])
+    assert [lab for lab, bs in runs for _ in bs] == winners
+    assert all(runs[k][0] != runs[k + 1][0] for k in range(len(runs) - 1))  # merged
+    text = winner_summary(res.numbers)
+    for label, bs in runs:
+        assert f"{label} at B = {bs[0]:.0e}" in text
+    assert text in res.detail
+    # the crossover sentence agrees with the crossover number
+    assert f"B > {res.numbers['crossover_budget_all_horizons']:.2g}" in text
 
 
 def test_mse_budget_rejects_non_positive_budget():
