@@ -295,3 +295,33 @@ def test_readme_environment_example_runs_as_printed(capsys):
     assert out[0].startswith("FiniteMDP(S=100001, A=6") and out[0].endswith("100000 1520")
     assert out[1] == "(17, 4, 17) 16"
     assert ns["pol"].probs.shape == (100001, 6)
+
+
+@pytest.mark.slow
+def test_frozenlake8x8_two_sinks_values_equal_rollouts():
+    """FrozenLake8x8 (slippery) has pairs that end the episode with reward 0 or 1 (a hole and the
+    goal one slip apart), hence two sinks. Its V(start), gamma 0.99, matches rollouts of
+    env.unwrapped.step, and J of its 200-step time-augmented MDP those of the wrapped env.step
+    (own Bonferroni pair at FWER 1e-3; power: the non-slippery lake's values are rejected)."""
+    z = float(norm.isf(1e-3 / 4))
+    gamma, L, n = 0.99, 3000, 4000
+    env = _make("FrozenLake8x8-v1", is_slippery=True)
+    imp = _ignore(env, gamma)
+    assert imp.sinks == (64, 65)
+    theta = np.tile([0.0, 0.6, 0.6, 0.0], (64, 1))          # leaning down and right
+    pi, cdf = _policy_tables(theta)
+    V = evaluate(imp.mdp, SoftmaxPolicy(imp.lift(theta))).V
+    dry = _ignore(_make("FrozenLake8x8-v1", is_slippery=False), gamma)
+    V_dry = evaluate(dry.mdp, SoftmaxPolicy(dry.lift(theta))).V
+    aug = import_gymnasium(env, gamma=gamma, time_limit="augment")
+    pol = SoftmaxPolicy(aug.lift(theta))
+    K = state_kernel(aug.mdp, pol.probs)
+    J_aug = aug.mdp.rho @ resolvent(K, gamma, method="lu").solve((pol.probs * aug.mdp.r).sum(1))
+    env.reset(seed=11)
+    rng = np.random.default_rng(12)
+    for step, exact, wrong, bias in ((env.unwrapped.step, V[0], V_dry[0], _bias(gamma, L, 1.0)),
+                                     (env.step, J_aug, V_dry[0], 0.0)):
+        R = _returns(env, step, _from_reset(env), cdf, gamma, n, L, rng)
+        mean, se = R.mean(), R.std(ddof=1) / np.sqrt(n)
+        assert abs(mean - exact) <= z * se + bias, f"MC {mean:.4f} +- {se:.4f}, exact {exact:.4f}"
+        assert abs(mean - wrong) > z * se + bias
