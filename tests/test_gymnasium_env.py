@@ -269,14 +269,11 @@ def test_ugpomdp_second_moment_of_the_reward_signal_is_not_the_expected_reward_m
     assert abs(mean - wrong) > Z * se, f"MC {mean:.4f} +- {se:.4f} vs expected-reward {wrong:.4f}"
 
 
-@pytest.mark.xfail(raises=NotImplementedError, strict=True,
-                   reason="exact second moments with rewards on transitions (joint law) are not "
-                          "implemented yet")
 def test_ugpomdp_exact_second_moment_with_transition_rewards_equals_monte_carlo():
     """Exact E||g||^2 of UGPOMDP with R(s, a, s') = Monte Carlo of FrozenLake's reward signal."""
     imp = _ignore(_make("FrozenLake-v1", is_slippery=True), 0.95)
     theta = 0.5 * np.random.default_rng(12).standard_normal((16, 4))
-    exact = _ugpomdp_exact(imp.mdp, imp.lift(theta))          # raises until the joint law lands
+    exact = _ugpomdp_exact(imp.mdp, imp.lift(theta))
     sq, _, _ = _ugpomdp_sq_norms()
     mean, se = sq.mean(), sq.std(ddof=1) / np.sqrt(sq.size)
     assert abs(mean - exact) <= Z * se, f"MC {mean:.4f} +- {se:.4f}, exact {exact:.4f}"

@@ -258,3 +258,16 @@ def test_summary_states_the_trajectories_behind_each_monte_carlo_comparison(rend
     assert rows
     for r in rows:
         assert f"{N_ESTIMATOR:,}".replace(",", " ") + " trajectories each" in r["numbers"]
+
+
+def test_verify_reports_the_stochastic_reward_finding_from_its_case():
+    """The exact check of eq. (29) with rewards on transitions is a case of the suite and a row
+    of the summary whose verdict follows the case's own (here a failing case gives 'refuted')."""
+    from upg_theory.verify import report, suite
+
+    cases = suite.build_cases(suite.build_mdps(seed=0, quick=True), quick=True)
+    assert [c.kind for c in cases].count("stochastic_rewards") == 1
+    for verdict, word in (("holds", report.CONFIRMED), ("violated", report.REFUTED)):
+        rows = report._stochastic_reward_rows(
+            {"stochastic_rewards": {"kind": "stochastic_rewards", "verdict": verdict, "detail": "d"}})
+        assert [r["verdict"] for r in rows] == [word]

@@ -174,6 +174,15 @@ def _smoothness_rows(results):
                  CONFIRMED if worst <= 1.0 else REFUTED, f"worst ||hess J||_2 / L = {worst:.3g} over {n} policies")]
 
 
+def _stochastic_reward_rows(results):
+    s = _by_kind(results, "stochastic_rewards")
+    return [_row("theorem8.nu.stochastic_rewards",
+                 "E||g||^2 <= nu of (29) also for bounded stochastic rewards R(s, a, s'), "
+                 "r_max = max |R|", "Theorem 8 (the paper's stated limitation: deterministic r)",
+                 CONFIRMED if r["verdict"] == "holds" else REFUTED, _first_sentence(r["detail"], 400))
+            for r in s.values()]
+
+
 def _convergence_rows(results):
     c = _by_kind(results, "convergence")
     rows = []
@@ -241,7 +250,7 @@ def _first_sentence(text: str, limit: int = 160) -> str:
 def summarise(results: dict, mdps=None) -> list[dict]:
     """One row per claim of the paper: ``id, claim, source, verdict, numbers, consistent``."""
     return (_estimator_rows(results) + _bound_rows(results) + _smoothness_rows(results)
-            + _convergence_rows(results) + _mse_rows(results) + _proof_rows(results))
+            + _stochastic_reward_rows(results) + _convergence_rows(results) + _mse_rows(results) + _proof_rows(results))
 
 
 def inconsistent(summary: list[dict]) -> bool:

@@ -177,5 +177,7 @@ def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False, out_dir=None) ->
     cases.append(Case("tightness", "tightness",
                       {"max_searches": 1 if quick else 6,
                        "out_dir": None if out_dir is None else str(out_dir)}))
+    # exact: the nu bounds of (29) with rewards on transitions; the small search fits either budget
+    cases.append(Case("stochastic_rewards", "stochastic_rewards", {"quick": True}))
     cases.append(Case("proofs", "proofs", {}))
     return cases
