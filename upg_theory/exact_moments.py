@@ -53,8 +53,21 @@ return ``R`` and the score sum ``Psi``. Their bias ``E[g] - G`` is returned (``M
 tabular policies the d-dimensional recursions are unrolled over lags, so that only S x S matrix
 products ``P_pi^k`` and ``T_L`` are propagated (``docs/derivations.md``, Section 4).
 
-Cost (dense, tabular, S*A = 1000): geometric horizons O(S^3) (milliseconds); fixed horizons
-O(H S^3) (about a second at H = 100). See ``benchmarks/bench_moments.py``.
+Rewards on transitions ``R(s, a, s')``: the means use ``r(s, a) = E[R | s, a]``; the second moments
+use the joint law of (next state, reward) -- ``E[R^2 | x]`` for ``r^2`` and
+``K_R f = (P o R) Pi f`` for ``r K f`` (``docs/derivations.md``, Section 9); rewards on pairs take
+the pair-reward expressions unchanged.
+
+Large sparse MDPs: ``I - c P_pi`` is factored densely up to :data:`DENSE_FACTOR_MAX_STATES` states,
+by SuperLU beyond when the fill-in is affordable, otherwise solved by Krylov iterations to a true
+relative residual of ``tabular_mdps.linalg.KRYLOV_RTOL`` (1e-12) per right-hand side. Log-linear
+policies need ``d`` right-hand sides (S*A = 10^5 with d = 4 takes about a second); the tabular
+selected-entries path needs S of them.
+
+Cost (dense, tabular): geometric horizons O(S^3) (milliseconds at S*A = 1000); fixed horizons
+O(H S^3 + H log H S A) time and O(H S A) memory (lag sums as FFT convolutions, Section 10), and
+GPOMDP beyond :func:`rounding_horizon` at the cost of that horizon. See
+``benchmarks/bench_moments.py``.
 """
 
 from __future__ import annotations
@@ -84,6 +97,7 @@ __all__ = [
     "gpomdp_moments_by_horizon",
     "reinforce_joint_moments",
     "return_second_moment",
+    "rounding_horizon",
 ]
 
 #: Entries of one dense work array (state rows x parameter columns) before the parameter
@@ -214,6 +228,58 @@ def geometric_horizon(gamma: float, alpha: float = 0.0) -> GeometricHorizon:
     return GeometricHorizon(beta=beta, p=p, one_minus_p=one_minus_p, c=g * beta)
 
 
+#: Largest working memory of the exact fixed-horizon recursions, O(H S A) (about 25 arrays of
+#: (H + 1) S A doubles); a longer horizon is refused with a clear message instead of swapping.
+FIXED_HORIZON_MAX_BYTES = 4 * 2 ** 30
+#: Bytes per (step, pair) of the fixed-horizon recursions (measured peak ~25 doubles; margin).
+_FIXED_HORIZON_BYTES_PER_ENTRY = 30 * 8
+#: Relative size (of the natural scales r_max G / (1-gamma)^2 and r_max^2 G^2 / (1-gamma)^3) below
+#: which the GPOMDP terms beyond a horizon are neglected (:func:`rounding_horizon`).
+ROUNDING_TAIL = 2.0 ** -60
+
+
+def rounding_horizon(delta: float) -> int:
+    r"""Horizon beyond which GPOMDP's moments move by less than rounding (``delta < 1``).
+
+    With ``Delta = g_H - g_n = sum_{t=n}^{H-1} delta^t r_t v_t`` (any ``H > n``), Cauchy-Schwarz,
+    ``|r_t| <= r_max`` and the martingale bound ``E||v_t||^2 <= (t+1) G^2`` give
+    ``||E g_H - E g_n|| <= r_max G sqrt(T_0 T_1)`` and
+    ``|E||g_H||^2 - E||g_n||^2| <= 2 r_max^2 G^2 sqrt(T_0 T_1) / (1-delta)^(3/2)``, with
+    ``T_0 = sum_{t>=n} delta^t`` and ``T_1 = sum_{t>=n} delta^t (t+1)``. Returns the smallest
+    ``n`` (found by doubling and bisection) at which both are below :data:`ROUNDING_TAIL` times
+    the natural scales ``r_max G / (1-delta)^2`` and ``r_max^2 G^2 / (1-delta)^3``.
+    """
+    d = float(delta)
+    if not (0.0 <= d < 1.0):
+        raise ValueError(f"delta is {delta!r}, expected 0 <= delta < 1")
+    if d == 0.0:
+        return 1
+    q = 1.0 - d
+    lc = math.log(max(q * q, 2.0 * q ** 1.5))
+
+    def small(n: int) -> bool:
+        # log of max(...) * delta^n * sqrt((n+1)/q^2 + d/q^3) = log(max(...) sqrt(T_0 T_1))
+        return lc + n * math.log(d) + 0.5 * math.log((n + 1) / q ** 2 + d / q ** 3) <= \
+            math.log(ROUNDING_TAIL)
+
+    hi = 1
+    while not small(hi):
+        hi *= 2
+    lo = hi // 2
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if small(mid) else (mid, hi)
+    return hi
+
+
+def _check_memory(H: int, S: int, A: int) -> None:
+    need = (H + 1) * S * A * _FIXED_HORIZON_BYTES_PER_ENTRY
+    if need > FIXED_HORIZON_MAX_BYTES:
+        raise ValueError(f"horizon {H} needs about {need / 2 ** 30:.3g} GiB for exact fixed-horizon "
+                         f"moments at S*A = {S * A} (O(H S A) memory); at most "
+                         f"{FIXED_HORIZON_MAX_BYTES / 2 ** 30:.3g} GiB is allowed")
+
+
 def _check_horizon(horizon, gamma: float) -> int:
     if horizon is None:
         return max(1, int(round(1.0 / (1.0 - gamma))))
@@ -230,9 +296,6 @@ class _Model:
         check_compatible(mdp, policy)
         if np.iscomplexobj(policy.probs):
             raise ValueError("policy has complex parameters; exact moments need real parameters")
-        if mdp.has_transition_rewards:
-            raise NotImplementedError("exact moments with rewards on transitions R(s, a, s') "
-                                      "are not implemented yet")
         self.S, self.A = mdp.n_states, mdp.n_actions
         self.gamma = mdp.gamma
         self.pi = np.asarray(policy.probs, dtype=np.float64)
@@ -243,14 +306,78 @@ class _Model:
         self.P3 = None if self.sparse else self.P.reshape(self.S, self.A, self.S)
         self.P_pi = state_kernel(mdp, self.pi)
         self.mu0 = self.rho[:, None] * self.pi
+        self._init_rewards(mdp)
+
+    def _init_rewards(self, mdp: FiniteMDP) -> None:
+        """Reward law of one transition (``docs/derivations.md``, Section 9).
+
+        ``r_sq = E[R^2 | x]``. ``P_cross`` is the (S*A, S) matrix the cross terms are applied with:
+        ``P`` itself for rewards on pairs (the reward ``r_x`` then multiplies afterwards, see
+        :meth:`cross`), ``P o R = P(s'|x) R(x, s')`` for rewards on transitions;
+        ``P_cross2 = P o R^2`` (REINFORCE only).
+        """
+        self.transition = mdp.has_transition_rewards
+        if not self.transition:
+            self.r_sq = self.r ** 2
+            self.P_cross, self.P_cross2 = self.P, None
+            self.P3_cross = self.P3
+            return
+        self.r_sq = np.asarray(mdp.r2, dtype=np.float64)
+        R = mdp.R
+        if self.sparse:
+            # R has exactly P's CSR pattern, R.data aligned with P_matrix.data
+            P0 = mdp.P_matrix
+            R = sp.csr_matrix((np.asarray(R.data), P0.indices, P0.indptr), shape=P0.shape)
+            P1 = sp.csr_matrix((np.asarray(P0.data), P0.indices, P0.indptr), shape=P0.shape)
+            self.P_cross = P1.multiply(R).tocsr()
+            self.P_cross2 = self.P_cross.multiply(R).tocsr()
+            self.P3_cross = None
+        else:
+            R2d = np.asarray(R, dtype=np.float64).reshape(self.S * self.A, self.S)
+            self.P_cross = self.P * R2d
+            self.P_cross2 = self.P_cross * R2d
+            self.P3_cross = self.P_cross.reshape(self.S, self.A, self.S)
+
+    def cross(self, coef: float, y: np.ndarray) -> np.ndarray:
+        """``coef`` times the reward-weighted term whose kernel part is ``y`` (S, A).
+
+        Rewards on pairs: ``coef * r * y`` with ``y = K f`` (the pair-reward expressions, bit for
+        bit). Rewards on transitions: ``coef * y`` with ``y = K_R f`` already weighted by
+        ``R(x, s')`` through :attr:`P_cross`.
+        """
+        if self.transition:
+            return coef * y
+        return coef * self.r * y
+
+    def cross_kernel2(self):
+        """``Pi (P o R^2)``: ``[s, s'] = sum_a pi(a|s) P(s'|s,a) R(s,a,s')^2`` (``Pi diag(r^2) P``)."""
+        if not self.transition:
+            return self.weighted_kernel(self.r * self.r)
+        if self.sparse:
+            rows = np.repeat(np.arange(self.S), self.A)
+            Pi = sp.csr_matrix((self.pi.ravel(), (rows, np.arange(self.S * self.A))),
+                               shape=(self.S, self.S * self.A))
+            return (Pi @ self.P_cross2).tocsr()
+        return np.einsum("sa,sat->st", self.pi,
+                         self.P_cross2.reshape(self.S, self.A, self.S))
+
+    def cross_kernel(self):
+        """``P_r = Pi P_cross``-weighted state kernel: ``[s, s'] = sum_a pi(a|s) P(s'|s,a) R(s,a,s')``.
+
+        For rewards on pairs this is :meth:`weighted_kernel` of ``r`` (the same numbers).
+        """
+        if not self.transition:
+            return self.weighted_kernel(self.r)
+        if self.sparse:
+            rows = np.repeat(np.arange(self.S), self.A)
+            Pi = sp.csr_matrix((self.pi.ravel(), (rows, np.arange(self.S * self.A))),
+                               shape=(self.S, self.S * self.A))
+            return (Pi @ self.P_cross).tocsr()
+        return np.einsum("sa,sat->st", self.pi, self.P3_cross)
 
     def state_mean(self, f: np.ndarray) -> np.ndarray:
         """``(Pi f)(s) = sum_a pi(a|s) f(s, a)`` for f (S, A) -> (S,)."""
         return np.einsum("sa,sa->s", self.pi, f)
-
-    def K(self, f: np.ndarray) -> np.ndarray:
-        """``(K f)(x) = sum_{s'} P(s'|x) sum_{a'} pi(a'|s') f(s', a')`` for f (S, A) -> (S, A)."""
-        return np.asarray(self.P @ self.state_mean(f)).reshape(self.S, self.A)
 
     def weighted_kernel(self, w: np.ndarray):
         """``Pi diag(w) P``: ``[s, s'] = sum_a pi(a|s) w(s, a) P(s'|s, a)`` (S, S), dense or CSR."""
@@ -262,17 +389,19 @@ class _Model:
             return (Pi_w @ self.P).tocsr()
         return np.einsum("sa,sat->st", pw, self.P3)
 
-    def own_block_gather(self, j0: int, j1: int, X: np.ndarray) -> np.ndarray:
+    def own_block_gather(self, j0: int, j1: int, X: np.ndarray, cross: bool = False) -> np.ndarray:
         """``out[j, a, q] = sum_t P(t | s, a) X[t, j, q]`` with ``s = j0 + j``, for s in [j0, j1).
 
         ``X`` has shape (S, j1 - j0, q): column block ``j`` belongs to state ``j0 + j``. This is the
         "own state" part of ``P X`` that the tabular contractions need (cost ``nnz(P rows) * q``).
+        With ``cross=True`` the matrix is :attr:`P_cross` instead of ``P``.
         """
         m, q = j1 - j0, X.shape[2]
         if not self.sparse:
             # batched (A, S) @ (S, q) products, one per state of the chunk
-            return np.matmul(self.P3[j0:j1], X.transpose(1, 0, 2))
-        sub = self.P[j0 * self.A:j1 * self.A]
+            P3 = self.P3_cross if cross else self.P3
+            return np.matmul(P3[j0:j1], X.transpose(1, 0, 2))
+        sub = (self.P_cross if cross else self.P)[j0 * self.A:j1 * self.A]
         counts = np.diff(sub.indptr)
         rows = np.repeat(np.arange(m * self.A), counts)
         vals = sub.data[:, None] * X[sub.indices, rows // self.A, :]
@@ -301,9 +430,12 @@ class _TabularScores:
         self.chunks = [(j, min(S, j + m)) for j in range(0, S, m)]
 
     def blocks(self, f: np.ndarray) -> np.ndarray:
-        """``score_sum(pi * f)`` as (S, A): row s is ``sum_a pi(a|s) f(s,a) psi_{s,a}`` (block s)."""
-        return np.asarray(self.policy.score_sum(self.model.pi * f)).reshape(self.model.S,
-                                                                             self.model.A)
+        """``score_sum(pi * f)`` as (..., S, A): row s is ``sum_a pi(a|s) f(s,a) psi_{s,a}``.
+
+        ``f`` may carry leading (stacked) axes, (..., S, A).
+        """
+        f = np.asarray(f)
+        return np.asarray(self.policy.score_sum(self.model.pi * f)).reshape(f.shape)
 
     def dot(self, v: np.ndarray) -> np.ndarray:
         """``psi_{s,a} . v`` for a parameter vector v given as (..., S, A) -> (..., S, A)."""
@@ -330,10 +462,10 @@ class _DenseScores:
         j0, j1 = chunk
         return np.einsum("sa,sad->sd", self.model.pi * f, self.psi3[:, :, j0:j1])
 
-    def contract(self, X: np.ndarray, chunk) -> np.ndarray:
-        """``psi_x . (P X)(x)`` over the chunk's columns, (S, A)."""
+    def contract(self, X: np.ndarray, chunk, cross: bool = False) -> np.ndarray:
+        """``psi_x . (P X)(x)`` over the chunk's columns, (S, A) (``P_cross`` if ``cross``)."""
         j0, j1 = chunk
-        PX = np.asarray(self.model.P @ X)
+        PX = np.asarray((self.model.P_cross if cross else self.model.P) @ X)
         return np.einsum("xd,xd->x", PX, self.psi[:, j0:j1]).reshape(self.model.S, self.model.A)
 
     def mean_vector(self, X: np.ndarray, chunk) -> np.ndarray:
@@ -348,12 +480,17 @@ def _scores(model: _Model, policy: LogLinearPolicy):
 
 # ------------------------------------------------------------------------- geometric horizons
 def _return_moments(model: _Model, hz: GeometricHorizon, res_g, res_c):
-    """``V``, ``Q = M_gamma r``, ``E[R^2] = M_c (r^2 + 2 gamma r K Q)`` and ``w_c = mu_0^T M_c``."""
+    """``V``, ``Q = M_gamma r``, ``E[R^2] = M_c (r^2 + 2 gamma r K Q)`` and ``w_c = mu_0^T M_c``.
+
+    With rewards on transitions ``r^2`` is ``E[R^2 | x]`` and ``r K Q`` is ``K_R Q = (P o R) V``
+    (``docs/derivations.md``, Section 9).
+    """
     g, c = model.gamma, hz.c
     V = res_g.solve(model.state_mean(model.r))
     KQ = np.asarray(model.P @ V).reshape(model.S, model.A)          # K Q = P V
     Q = model.r + g * KQ
-    f = model.r ** 2 + 2.0 * g * model.r * KQ
+    KRQ = KQ if not model.transition else np.asarray(model.P_cross @ V).reshape(model.S, model.A)
+    f = model.r_sq + model.cross(2.0 * g, KRQ)
     ER2 = f + c * np.asarray(model.P @ res_c.solve(model.state_mean(f))).reshape(model.S, model.A)
     w_c = res_c.solve(model.rho, transpose=True)[:, None] * model.pi
     return V, Q, ER2, w_c
@@ -363,6 +500,9 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
                           same: bool, Q, ER2):
     """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a tabular policy via selected entries.
 
+    For rewards on transitions the first is ``psi . (K_R m_g)``, from the own-state entries of
+    ``(P o R) N_gamma`` (eq. 9.4 of the derivations).
+
     With ``b1 = score_sum(pi Q)``, ``b2 = score_sum(pi E[R^2])`` and ``P_r = Pi diag(r) P``:
     ``psi_x.(K m_g)(x) = (P N_gamma)(x, s) psi_x.b1`` and
     ``psi_x.(K E[gR])(x) = (P N_c)(x, s) psi_x.b2 + gamma (P N_c P_r N_gamma)(x, s) psi_x.b1``,
@@ -370,8 +510,9 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
     sides, in chunks of states.
     """
     S, A, g = model.S, model.A, model.gamma
-    P_r = model.weighted_kernel(model.r)
+    P_r = model.cross_kernel()
     eta_g, eta_c, zeta = (np.empty((S, A)) for _ in range(3))
+    eta_x = np.empty((S, A)) if model.transition else eta_g
     for j0, j1 in sc.chunks:
         m = j1 - j0
         E = np.zeros((S, m))
@@ -382,9 +523,11 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
         stacked = np.stack([Ng, Nc, W], axis=2)                        # (S, m, 3)
         sel = model.own_block_gather(j0, j1, stacked)                  # (m, A, 3)
         eta_g[j0:j1], eta_c[j0:j1], zeta[j0:j1] = sel[..., 0], sel[..., 1], sel[..., 2]
+        if model.transition:                                           # (P o R) N_gamma, own state
+            eta_x[j0:j1] = model.own_block_gather(j0, j1, Ng[:, :, None], cross=True)[..., 0]
     k1 = sc.dot(sc.blocks(Q))
     k2 = sc.dot(sc.blocks(ER2))
-    return eta_g * k1, eta_c * k2 + g * zeta * k1
+    return eta_x * k1, eta_c * k2 + g * zeta * k1
 
 
 def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, res_g, res_c,
@@ -392,15 +535,16 @@ def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, r
     """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a log-linear policy (d right-hand sides).
 
     ``K m_g = P X_1`` with ``X_1 = N_gamma Pi(psi Q)`` and ``K E[gR] = P X_2`` with
-    ``X_2 = N_c (Pi(psi E[R^2]) + gamma P_r X_1)``; parameter columns in chunks.
+    ``X_2 = N_c (Pi(psi E[R^2]) + gamma P_r X_1)``; parameter columns in chunks. For rewards on
+    transitions the first contraction is along ``P o R`` (``K_R m_g = (P o R) X_1``).
     """
-    P_r = model.weighted_kernel(model.r)
+    P_r = model.cross_kernel()
     kg = np.zeros((model.S, model.A))
     ky = np.zeros((model.S, model.A))
     for chunk in sc.chunks:
         X1 = res_g.solve(sc.init(Q, chunk))
         X2 = res_c.solve(sc.init(ER2, chunk) + model.gamma * np.asarray(P_r @ X1))
-        kg += sc.contract(X1, chunk)
+        kg += sc.contract(X1, chunk, cross=model.transition)
         ky += sc.contract(X2, chunk)
     return kg, ky
 
@@ -432,6 +576,8 @@ def alpha_ugpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float 
                     + 2c\, \psi_x\cdot(K E[gR])(x)\big),\quad w_c^\top = \mu_0^\top (I - cK)^{-1},
 
     with ``c = gamma^(1+alpha)``; see the module docstring and ``docs/derivations.md`` (Section 2).
+    With rewards on transitions ``r^2`` is ``E[R^2 | x]`` and ``r_x psi_x.(K m_g)(x)`` is
+    ``psi_x.(K_R m_g)(x)``, ``K_R = (P o R) Pi`` (eqs. 9.1-9.4 of the derivations).
     Two factorisations of size S (one when alpha = 0).
 
     Parameters
@@ -452,7 +598,7 @@ def alpha_ugpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float 
     sc = _scores(model, policy)
     contractions = _contractions_tabular if isinstance(sc, _TabularScores) else _contractions_dense
     kg, ky = contractions(model, sc, hz, res_g, res_c, same, Q, ER2)
-    b = sc.sq_norms * ER2 + 2.0 * model.gamma * model.r * kg + 2.0 * hz.c * ky
+    b = sc.sq_norms * ER2 + model.cross(2.0 * model.gamma, kg) + 2.0 * hz.c * ky
     second = float(np.sum(w_c * b))
     # E[g] = mu_0^T M_gamma (psi Q) = score_sum(w_gamma Q), w_gamma^T = mu_0^T M_gamma
     w_g = res_g.solve(model.rho, transpose=True)[:, None] * model.pi
@@ -472,7 +618,8 @@ def alpha_qpgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float = 0
         E[g] = \frac{1}{1-\gamma}\sum_x d_\rho(s)\pi(a|s) Q(x)\psi_x = G, \qquad
         E\|g\|^2 = \frac{1}{(1-\gamma)^2}\sum_x d_\rho(s)\pi(a|s)\|\psi_x\|^2 E[\hat Q^2](x),
 
-    with ``E[Q-hat^2] = (I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)``.
+    with ``E[Q-hat^2] = (I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)`` (for rewards on
+    transitions ``E[R^2 | x] + 2 gamma K_R Q``, eq. 9.1 of the derivations).
 
     Returns
     -------
@@ -527,36 +674,71 @@ def _check_discount(discount, gamma: float) -> float:
     return d
 
 
+def _state_recursion(M, src: np.ndarray, coupled=()) -> np.ndarray:
+    """``y[0] = 0``, ``y[n] = src[n-1] + M y[n-1] + sum_j C_j x_j[n-1]`` for n = 1..N (N = len(src)).
+
+    ``M`` and the ``C_j`` are S x S (dense or CSR), ``src`` (N, S); ``coupled`` holds pairs
+    ``(C_j, x_j)`` with ``x_j`` of shape (N + 1, S). One matrix-vector product per step and term.
+    """
+    N, S = src.shape
+    y = np.zeros((N + 1, S))
+    for n in range(1, N + 1):
+        v = src[n - 1] + M @ y[n - 1]
+        for C, x in coupled:
+            v = v + C @ x[n - 1]
+        y[n] = v
+    return y
+
+
+def _apply_rows(M, Y: np.ndarray, S: int, A: int) -> np.ndarray:
+    """``(M y_n)`` reshaped to (S, A) for every row ``y_n`` of ``Y`` (n, S); ``M`` is (S*A, S)."""
+    return np.asarray(M @ Y.T).T.reshape(Y.shape[0], S, A)
+
+
 def _return_tables(model: _Model, delta: float, H: int):
-    """``E[R^(n)]`` and ``E[(R^(n))^2]`` for n = 0..H, each (H+1, S, A) (steps remaining n)."""
+    """``E[R^(n)]`` and ``E[(R^(n))^2]`` for n = 0..H, each (H+1, S, A) (steps remaining n).
+
+    ``m1^(n) = r + delta K m1^(n-1)`` and ``m2^(n) = r^2 + 2 delta r K m1^(n-1) + delta^2 K m2^(n-1)``
+    (``r2`` and ``K_R`` for rewards on transitions), run at the state level: with
+    ``v^(n) = Pi m1^(n)`` and ``u^(n) = Pi m2^(n)``, ``v^(n) = Pi r + delta P_pi v^(n-1)`` and
+    ``u^(n) = Pi r^2 + 2 delta P_r v^(n-1) + delta^2 P_pi u^(n-1)`` (``Pi (r K f) = P_r Pi f``), then
+    ``K m^(n-1) = P v^(n-1)`` for all n in one product.
+    """
     S, A = model.S, model.A
+    P_pi = model.P_pi
+    P_r = model.cross_kernel()
+    ones = np.ones((H, 1))
+    v = _state_recursion(delta * P_pi, ones * model.state_mean(model.r))
+    u = _state_recursion(delta ** 2 * P_pi, ones * model.state_mean(model.r_sq),
+                         coupled=((2.0 * delta * P_r, v),))
     m1 = np.zeros((H + 1, S, A))
     m2 = np.zeros((H + 1, S, A))
-    r = model.r
-    for n in range(1, H + 1):
-        Km1 = model.K(m1[n - 1])
-        m1[n] = r + delta * Km1
-        m2[n] = r * r + 2.0 * delta * r * Km1 + delta ** 2 * model.K(m2[n - 1])
+    m1[1:] = model.r + delta * _apply_rows(model.P, v[:-1], S, A)
+    m2[1:] = (model.r_sq + model.cross(2.0 * delta, _apply_rows(model.P_cross, v[:-1], S, A))
+              + delta ** 2 * _apply_rows(model.P, u[:-1], S, A))
     return m1, m2
 
 
-def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coef: float):
+def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coef: float,
+                                all_horizons: bool = True):
     """Contractions of the fixed-horizon recursions, for n = 0..H (H + 1 = len(src1)).
 
     With ``B(f) = Pi(psi f)`` (S x d), ``X_1^(0) = X_2^(0) = 0`` and, for n >= 1,
     ``X_1^(n) = B(src1[n]) + delta P_pi X_1^(n-1)``,
     ``X_2^(n) = B(src2[n]) + coef delta P_r X_1^(n-1) + delta^2 P_pi X_2^(n-1)``, returns
-    ``k1[n] = psi . (P X_1^(n))``, ``k2[n] = psi . (P X_2^(n))`` (each (H+1, S, A)) and
-    ``rho^T X_1^(n)``, ``rho^T X_2^(n)`` (each (H+1, d)). GPOMDP has coef = 1
+    ``k1[n] = psi . (P X_1^(n))``, ``kx[n] = psi . (P_cross X_1^(n))`` (``k1`` itself for rewards
+    on pairs), ``k2[n] = psi . (P X_2^(n))`` (each (H+1, S, A)) and ``rho^T X_1^(n)``,
+    ``rho^T X_2^(n)`` (each (H+1, d)). ``P_r`` is :meth:`_Model.cross_kernel`. GPOMDP has coef = 1
     (X_1 = Pi m_g, X_2 = Pi E[gR]); REINFORCE coef = 2 (X_1 = Pi E[R Psi], X_2 = Pi E[R^2 Psi]).
     """
     if isinstance(sc, _TabularScores):
-        return _fixed_horizon_contractions_tabular(model, sc, delta, src1, src2, coef)
+        return _fixed_horizon_contractions_tabular(model, sc, delta, src1, src2, coef, all_horizons)
     H = len(src1) - 1
     S, A = model.S, model.A
     P_pi = model.P_pi
-    P_r = model.weighted_kernel(model.r)
+    P_r = model.cross_kernel()
     k1 = np.zeros((H + 1, S, A))
+    kx = np.zeros((H + 1, S, A)) if model.transition else k1
     k2 = np.zeros((H + 1, S, A))
     means1, means2 = [], []
     for chunk in sc.chunks:
@@ -569,93 +751,198 @@ def _fixed_horizon_contractions(model: _Model, sc, delta: float, src1, src2, coe
                   + delta ** 2 * np.asarray(P_pi @ X2))
             X1 = sc.init(src1[n], chunk) + delta * np.asarray(P_pi @ X1)
             k1[n] += sc.contract(X1, chunk)
+            if model.transition:
+                kx[n] += sc.contract(X1, chunk, cross=True)
             k2[n] += sc.contract(X2, chunk)
             mc1[n] = sc.mean_vector(X1, chunk)
             mc2[n] = sc.mean_vector(X2, chunk)
         means1.append(mc1)
         means2.append(mc2)
-    return k1, k2, np.concatenate(means1, axis=1), np.concatenate(means2, axis=1)
+    return k1, kx, k2, np.concatenate(means1, axis=1), np.concatenate(means2, axis=1)
 
 
-def _fixed_horizon_contractions_tabular(model: _Model, sc: "_TabularScores", delta: float, src1,
-                                        src2, coef: float):
-    """Tabular form of :func:`_fixed_horizon_contractions`, by lags (docs/derivations.md, 4).
+#: Lag sums of at most this many terms are summed directly (the exact float operations of a plain
+#: loop); longer ones by FFT convolution, O(H log H) instead of O(H^2).
+DIRECT_LAG_SUM_MAX = 256
 
-    Unrolling the recursions, with ``kt_i[m] = psi_x . score_sum(pi src_i[m])``,
-    ``e_k(x) = (P P_pi^k)(x, s(x))`` and ``f_L(x) = (P T_L)(x, s(x))``,
-    ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j = delta^2 P_pi T_(L-1) + delta^L P_r P_pi^L``:
+#: Entries of the buffer of ``P_pi^k`` / ``T~_k`` columns gathered together (2**20: 8 MiB x 2).
+POWER_GATHER_ENTRIES = 2 ** 20
 
-    ``k1[n] = sum_{k<n} delta^k e_k kt_1[n-k]``,
-    ``k2[n] = sum_{k<n} delta^(2k) e_k kt_2[n-k] + coef delta sum_{L<=n-2} f_L kt_1[n-1-L]``.
 
-    Only S x S matrix products (columns chunked by states): ``3 S^3`` flops per step instead of
-    ``3 S^2 d``.
+def _lag_sums(pairs) -> np.ndarray:
+    """``sum_j conv(a_j, u_j)`` along the LAST axis, causal and cut at ``n = u_j.shape[-1]``:
+    ``out[..., i] = sum_j sum_{k<=i} a_j[..., k] u_j[..., i-k]`` for ``i < n``.
+
+    The arrays broadcast in their leading axes. Up to :data:`DIRECT_LAG_SUM_MAX` lags the sums are
+    formed lag by lag; beyond, by real FFTs on the contiguous last axis (zero-padded to a fast
+    length >= 2n - 1, so the circular convolution is the linear one), the products summed in the
+    frequency domain and the spectrum of a ``u`` shared by several pairs computed once. The FFT's
+    rounding error is of order ``eps log2(n)`` times ``sum_k |a_k| |u_(i-k)|`` (tested against the
+    direct sum).
     """
-    H = len(src1) - 1
+    n = pairs[0][1].shape[-1]
+    shape = np.broadcast_shapes(*[x.shape[:-1] for pair in pairs for x in pair])
+    if n <= DIRECT_LAG_SUM_MAX:
+        out = np.zeros(shape + (n,))
+        for a, u in pairs:
+            for k in range(min(n, a.shape[-1])):
+                out[..., k:] += a[..., k:k + 1] * u[..., :n - k]
+        return out
+    from scipy import fft as sfft
+
+    nfft = _fft_length(2 * n - 1)
+    spec = lambda x: sfft.rfft(x[..., :n], nfft, axis=-1)
+    cache, total = {}, 0.0
+    for a, u in pairs:
+        if id(u) not in cache:
+            cache[id(u)] = spec(u)
+        total = total + spec(a) * cache[id(u)]
+    return np.broadcast_to(sfft.irfft(total, nfft, axis=-1)[..., :n], shape + (n,))
+
+
+def _fft_length(m: int) -> int:
+    """The smallest ``2^k``, ``3 * 2^k`` or ``5 * 2^k`` >= m (fast real FFT lengths)."""
+    return min(c << max(0, (-(-m // c) - 1).bit_length()) for c in (1, 3, 5))
+
+
+def _lag_sum_last(a: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The last term of :func:`_lag_sums` only, ``sum_k a[..., k] u[..., n-1-k]``, in O(n)."""
+    n = u.shape[-1]
+    m = min(n, a.shape[-1])
+    return np.einsum("...k,...k->...", a[..., :m], u[..., n - 1::-1][..., :m])
+
+
+def _power_columns(model: _Model, sc: "_TabularScores", delta: float, H: int, P_r):
+    """Own-state entries of ``P P_pi^k``, ``P_cross P_pi^k`` and ``P T_L / delta^L`` for k, L < H.
+
+    ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j`` is propagated scaled,
+    ``T~_L = T_L / delta^L = delta P_pi T~_(L-1) + P_r P_pi^L`` (bounded by ``r_max L``, so no
+    underflow to subnormal numbers at long horizons). Returns ``e, ex, f~``, each (S, A, H) (lags
+    last); ``ex is e`` for rewards on pairs. Two S x S x S products per step; the gathers along
+    the rows of P are batched over up to :data:`POWER_GATHER_ENTRIES` columns. O(H S A) memory.
+    """
     S, A = model.S, model.A
     P_pi = model.P_pi
-    P_r = model.weighted_kernel(model.r)
-    e = np.zeros((H, S, A))
-    f = np.zeros((H, S, A))
+    e = np.zeros((S, A, H))
+    ex = np.zeros((S, A, H)) if model.transition else e
+    f = np.zeros((S, A, H))
     for j0, j1 in sc.chunks:
         m = j1 - j0
+        steps = max(1, min(H, POWER_GATHER_ENTRIES // max(1, 2 * S * m)))   # gathered at once
+        buf = np.empty((2, steps, S, m))
         E = np.zeros((S, m))
         E[np.arange(j0, j1), np.arange(m)] = 1.0        # columns of P_pi^0
-        T = np.asarray(P_r @ E)                          # T_0 = P_r
-        for k in range(H):
-            sel = model.own_block_gather(j0, j1, np.stack([E, T], axis=2))
-            e[k, j0:j1], f[k, j0:j1] = sel[..., 0], sel[..., 1]
-            if k + 1 < H:
-                E = np.asarray(P_pi @ E)
-                T = delta ** 2 * np.asarray(P_pi @ T) + delta ** (k + 1) * np.asarray(P_r @ E)
-    kt1 = np.stack([sc.dot(sc.blocks(s)) for s in src1])
-    kt2 = np.stack([sc.dot(sc.blocks(s)) for s in src2])
-    k1 = np.zeros((H + 1, S, A))
-    k2 = np.zeros((H + 1, S, A))
-    for k in range(H):
-        # n runs over k+1..H; kt index n-k runs over 1..H-k
-        k1[k + 1:] += delta ** k * e[k] * kt1[1:H + 1 - k]
-        k2[k + 1:] += delta ** (2 * k) * e[k] * kt2[1:H + 1 - k]
-        if k + 2 <= H:
-            # L = k: n runs over k+2..H; kt1 index n-1-L runs over 1..H-1-k
-            k2[k + 2:] += coef * delta * f[k] * kt1[1:H - k]
-    # means: rho^T X_1^(n) = sum_{k<n} delta^k nu_k B(src1[n-k]) and
-    # rho^T X_2^(n) = sum_{k<n} delta^(2k) nu_k B(src2[n-k]) + coef delta sum_{L<=n-2} tau_L B(src1[n-1-L])
-    # with rows nu_k = rho^T P_pi^k and tau_L = rho^T T_L = delta tau_(L-1) P_pi + delta^(2L) nu_L P_r
-    # (T_L unrolled from the right); B(f) rows are disjoint parameter blocks, so
-    # w^T B(f) = (w[:, None] * blocks(f)) flattened.
+        T = np.asarray(P_r @ E)                          # T~_0 = T_0 = P_r
+        for k0 in range(0, H, steps):
+            nk = min(steps, H - k0)
+            for i in range(nk):
+                buf[0, i], buf[1, i] = E, T
+                if k0 + i + 1 < H:
+                    E = np.asarray(P_pi @ E)
+                    T = delta * np.asarray(P_pi @ T) + np.asarray(P_r @ E)
+            X = buf[:, :nk].transpose(2, 3, 0, 1).reshape(S, m, 2 * nk)
+            sel = model.own_block_gather(j0, j1, X).reshape(m, A, 2, nk)
+            e[j0:j1, :, k0:k0 + nk] = sel[:, :, 0]
+            f[j0:j1, :, k0:k0 + nk] = sel[:, :, 1]
+            if model.transition:
+                XE = np.ascontiguousarray(buf[0, :nk].transpose(1, 2, 0))
+                ex[j0:j1, :, k0:k0 + nk] = model.own_block_gather(j0, j1, XE, cross=True)
+    return e, ex, f
+
+
+def _row_powers(model: _Model, delta: float, H: int, P_r):
+    """``nu_k = rho^T P_pi^k`` and ``tau~_L = rho^T T_L / delta^L`` for k, L < H, each (H, S).
+
+    ``tau~_L = tau~_(L-1) P_pi + delta^L nu_L P_r`` (``T_L`` unrolled from the right, scaled).
+    """
+    S = model.S
+    P_pi = model.P_pi
     left = (lambda x, M: np.asarray(M.T @ x)) if sp.issparse(P_pi) else (lambda x, M: x @ M)
     nu = np.zeros((H, S))
     tau = np.zeros((H, S))
     row = model.rho.copy()
     for k in range(H):
         nu[k] = row
-        tau[k] = (delta * left(tau[k - 1], P_pi) if k else 0.0) + delta ** (2 * k) * left(row, P_r)
+        tau[k] = (left(tau[k - 1], P_pi) if k else 0.0) + delta ** k * left(row, P_r)
         row = left(row, P_pi)
-    b1 = np.stack([sc.blocks(s) for s in src1])          # (H+1, S, A)
-    b2 = np.stack([sc.blocks(s) for s in src2])
+    return nu, tau
+
+
+def _fixed_horizon_contractions_tabular(model: _Model, sc: "_TabularScores", delta: float, src1,
+                                        src2, coef: float, all_horizons: bool = True):
+    """Tabular form of :func:`_fixed_horizon_contractions`, by lags (docs/derivations.md, 4).
+
+    Unrolling the recursions, with ``kt_i[m] = psi_x . score_sum(pi src_i[m])``,
+    ``e_k(x) = (P P_pi^k)(x, s(x))``, ``ex_k(x) = (P_cross P_pi^k)(x, s(x))`` and
+    ``f_L(x) = (P T_L)(x, s(x))``,
+    ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j = delta^2 P_pi T_(L-1) + delta^L P_r P_pi^L``:
+
+    ``k1[n] = sum_{k<n} delta^k e_k kt_1[n-k]`` (``kx`` likewise with ``ex``),
+    ``k2[n] = sum_{k<n} delta^(2k) e_k kt_2[n-k] + coef delta sum_{L<=n-2} f_L kt_1[n-1-L]``.
+
+    With ``all_horizons=False`` the means are formed at ``n = H`` only (the other rows are 0).
+
+    These lag sums are causal convolutions (:func:`_lag_sums`); the columns of ``P_pi^k`` and
+    ``T_L`` cost two S x S x S products per step (:func:`_power_columns`). In all
+    ``O(H S^3 + H log H S A)`` time and ``O(H S A)`` memory.
+    """
+    H = len(src1) - 1
+    S, A = model.S, model.A
+    P_r = model.cross_kernel()
+    e, ex, f = _power_columns(model, sc, delta, H, P_r)            # (S, A, H): lags last
+    pw = delta ** np.arange(H, dtype=np.float64)                 # delta^k (0^0 = 1)
+    pw2 = delta ** (2.0 * np.arange(H, dtype=np.float64))        # delta^(2k)
+    b1 = sc.blocks(src1)                                         # (H+1, S, A)
+    b2 = sc.blocks(src2)
+    lags_last = lambda x: np.ascontiguousarray(np.moveaxis(x, 0, -1))
+    u1, u2 = lags_last(sc.dot(b1)[1:]), lags_last(sc.dot(b2)[1:])   # kt_i[m], m = 1..H
+    # n = k + i with i = n - k in 1..H: out[n - 1] = sum_k a_k kt[1 + (n - 1 - k)]; the f_L term
+    # (kt1 index n - 1 - L) is the same convolution delayed by one lag: weights [0, c_0, c_1, ...]
+    delayed = lambda x: np.concatenate([np.zeros(x.shape[:-1] + (1,)), x[..., :H - 1]], axis=-1)
+    cf = delayed((coef * delta) * (pw * f))
+    k1 = np.zeros((H + 1, S, A))
+    k2 = np.zeros((H + 1, S, A))
+    k1[1:] = np.moveaxis(_lag_sums([(pw * e, u1)]), -1, 0)
+    kx = k1
+    if model.transition:
+        kx = np.zeros((H + 1, S, A))
+        kx[1:] = np.moveaxis(_lag_sums([(pw * ex, u1)]), -1, 0)
+    k2[1:] = np.moveaxis(_lag_sums([(pw2 * e, u2), (cf, u1)]), -1, 0)
+    # means: rho^T X_1^(n) = sum_{k<n} delta^k nu_k B(src1[n-k]) and
+    # rho^T X_2^(n) = sum_{k<n} delta^(2k) nu_k B(src2[n-k]) + coef delta sum_{L<=n-2} tau_L B(src1[n-1-L]),
+    # tau_L = delta^L tau~_L; B(f) rows are disjoint parameter blocks, so
+    # w^T B(f) = (w[:, None] * blocks(f)) flattened.
+    nu, tau = _row_powers(model, delta, H, P_r)
+    v1, v2 = lags_last(b1[1:]), lags_last(b2[1:])
+    a1 = (pw[:, None] * nu).T[:, None, :]                       # (S, 1, H)
+    a2 = (pw2[:, None] * nu).T[:, None, :]
+    ct = delayed((coef * delta) * (pw[:, None] * tau).T)[:, None, :]
     means1 = np.zeros((H + 1, S, A))
     means2 = np.zeros((H + 1, S, A))
-    for k in range(H):
-        means1[k + 1:] += delta ** k * nu[k][None, :, None] * b1[1:H + 1 - k]
-        means2[k + 1:] += delta ** (2 * k) * nu[k][None, :, None] * b2[1:H + 1 - k]
-        if k + 2 <= H:
-            means2[k + 2:] += coef * delta * tau[k][None, :, None] * b1[1:H - k]
-    return k1, k2, means1.reshape(H + 1, S * A), means2.reshape(H + 1, S * A)
+    if all_horizons:
+        means1[1:] = np.moveaxis(_lag_sums([(a1, v1)]), -1, 0)
+        means2[1:] = np.moveaxis(_lag_sums([(a2, v2), (ct, v1)]), -1, 0)
+    else:                           # only n = H is used (the other rows stay 0)
+        means1[H] = _lag_sum_last(a1, v1)
+        means2[H] = _lag_sum_last(a2, v2) + _lag_sum_last(ct, v1)
+    return k1, kx, k2, means1.reshape(H + 1, S * A), means2.reshape(H + 1, S * A)
 
 
-def _gpomdp_tables(model: _Model, sc, delta: float, H: int):
-    """Per-horizon exact mean (H+1, d) and second moment (H+1,) of GPOMDP with discount delta."""
-    S, A = model.S, model.A
+def _gpomdp_tables(model: _Model, sc, delta: float, H: int, all_horizons: bool = True):
+    """Per-horizon exact mean (H+1, d) and second moment (H+1,) of GPOMDP with discount delta.
+
+    ``Z^(n) = ||psi||^2 U^(n) + 2 delta r k1^(n-1) + 2 delta^2 k2^(n-1) + delta^2 K Z^(n-1)``
+    (``r k1`` is ``psi . (K_R m_g)`` for rewards on transitions), and ``E||g||^2 = mu_0^T Z^(n)``:
+    with ``z^(n) = Pi Z^(n)``, ``z^(n) = Pi src^(n) + delta^2 P_pi z^(n-1)`` and
+    ``mu_0^T Z^(n) = mu_0^T src^(n) + delta^2 (P^T mu_0) . z^(n-1)``.
+    """
     m1, m2 = _return_tables(model, delta, H)
-    k1, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0)
-    Z = np.zeros((S, A))
+    _, kx, k2, means, _ = _fixed_horizon_contractions(model, sc, delta, m1, m2, 1.0, all_horizons)
+    src = sc.sq_norms * m2[1:] + model.cross(2.0 * delta, kx[:-1]) + 2.0 * delta ** 2 * k2[:-1]
+    z = _state_recursion(delta ** 2 * model.P_pi, np.einsum("sa,nsa->ns", model.pi, src))
+    w = np.asarray(model.P.T @ model.mu0.ravel()).ravel()          # P^T mu_0 (S,)
     second = np.zeros(H + 1)
-    r = model.r
-    for n in range(1, H + 1):
-        Z = (sc.sq_norms * m2[n] + 2.0 * delta * r * k1[n - 1] + 2.0 * delta ** 2 * k2[n - 1]
-             + delta ** 2 * model.K(Z))
-        second[n] = float(np.sum(model.mu0 * Z))
+    second[1:] = np.einsum("sa,nsa->n", model.mu0, src) + delta ** 2 * (z[:-1] @ w)
     return means, second
 
 
@@ -683,6 +970,7 @@ def gpomdp_moments_by_horizon(mdp: FiniteMDP, policy: LogLinearPolicy, max_horiz
     model = _Model(mdp, policy)
     H = _check_horizon(max_horizon, mdp.gamma)
     delta = _check_discount(discount, mdp.gamma)
+    _check_memory(H, model.S, model.A)
     return _gpomdp_tables(model, _scores(model, policy), delta, H)
 
 
@@ -701,6 +989,11 @@ def gpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None 
     horizon : int, optional
         ``H >= 1``; default ``round(1 / (1 - gamma))``.
 
+    Beyond :func:`rounding_horizon` steps the remaining terms change the moments by less than
+    2^-60 of their natural scale (a proven bound), so a longer horizon is computed at that one:
+    ``H = 10**9`` costs what ``H ~ 4500`` costs at gamma = 0.99. Memory O(H S A), time
+    O(H S^3 + H log H S A) (``docs/derivations.md``, Section 10).
+
     Returns
     -------
     Moments
@@ -708,8 +1001,10 @@ def gpomdp_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None 
     """
     model = _Model(mdp, policy)
     H = _check_horizon(horizon, mdp.gamma)
-    means, second = _gpomdp_tables(model, _scores(model, policy), model.gamma, H)
-    return Moments(mean=means[H], second_moment=float(second[H]), expected_length=float(H),
+    n = min(H, rounding_horizon(model.gamma))      # beyond n the terms are below rounding
+    _check_memory(n, model.S, model.A)
+    means, second = _gpomdp_tables(model, _scores(model, policy), model.gamma, n, all_horizons=False)
+    return Moments(mean=means[n], second_moment=float(second[n]), expected_length=float(H),
                    gradient=policy_gradient(mdp, policy))
 
 
@@ -721,24 +1016,40 @@ def pgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | None = N
 def _reinforce_tables(model: _Model, sc, H: int):
     """Joint moments of (R, Psi) with n = H steps remaining, averaged over ``mu_0``.
 
-    Returns ``ER[a]``, ``ERPsi[a]`` (d,), ``ERPsi2[a]`` for a = 0, 1, 2.
+    Returns ``ER[a]``, ``ERPsi[a]`` (d,), ``ERPsi2[a]`` for a = 0, 1, 2. With rewards on
+    transitions ``r K f`` becomes ``K_R f`` and ``r^2 K f`` becomes ``K_(R^2) f``
+    (``docs/derivations.md``, Section 9).
     """
     S, A, g = model.S, model.A, model.gamma
-    r = model.r
     A1, A2 = _return_tables(model, g, H)            # E[R], E[R^2] per pair
     # beta_0 = Pi E[Psi] = 0 for every n (sum_a pi(a|s) psi_{s,a} = 0), so its terms vanish;
     # beta_1 = Pi E[R Psi] and beta_2 = Pi E[R^2 Psi] follow the GPOMDP pattern with coef = 2
-    k1, k2, mean1, mean2 = _fixed_horizon_contractions(model, sc, g, A1, A2, 2.0)
+    k1, kx, k2, mean1, mean2 = _fixed_horizon_contractions(model, sc, g, A1, A2, 2.0,
+                                                           all_horizons=False)
     sq = sc.sq_norms
-    C0 = np.zeros((S, A))
-    C1 = np.zeros((S, A))
-    C2 = np.zeros((S, A))
-    for n in range(1, H + 1):
-        KC0, KC1, KC2 = model.K(C0), model.K(C1), model.K(C2)
-        C2 = (sq * A2[n] + 4.0 * g * r * k1[n - 1] + 2.0 * g * g * k2[n - 1]
-              + r * r * KC0 + 2.0 * g * r * KC1 + g * g * KC2)
-        C1 = sq * A1[n] + 2.0 * g * k1[n - 1] + r * KC0 + g * KC1
-        C0 = sq + KC0
+    # state level for n < H (c_a = Pi C_a; Pi (r K f) = P_r Pi f, Pi (r^2 K f) = P_r2 Pi f):
+    # c0 = Pi sq + P_pi c0', c1 = Pi s1 + P_r c0' + g P_pi c1',
+    # c2 = Pi s2 + P_r2 c0' + 2 g P_r c1' + g^2 P_pi c2'
+    P_pi, P_r, P_r2 = model.P_pi, model.cross_kernel(), model.cross_kernel2()
+    N = H - 1
+    s1 = sq * A1[1:H] + 2.0 * g * k1[:H - 1]
+    s2 = sq * A2[1:H] + model.cross(4.0 * g, kx[:H - 1]) + 2.0 * g * g * k2[:H - 1]
+    pi_mean = lambda f: np.einsum("sa,nsa->ns", model.pi, f)
+    c0 = _state_recursion(P_pi, np.ones((N, 1)) * model.state_mean(sq))
+    c1 = _state_recursion(g * P_pi, pi_mean(s1), coupled=((P_r, c0),))
+    c2 = _state_recursion(g * g * P_pi, pi_mean(s2), coupled=((P_r2, c0), (2.0 * g * P_r, c1)))
+    # the last step (n = H) at the pair level, K C = P c
+    KC0, KC1, KC2 = (np.asarray(model.P @ c[N]).reshape(S, A) for c in (c0, c1, c2))
+    if model.transition:
+        KRC0 = np.asarray(model.P_cross @ c0[N]).reshape(S, A)
+        KRC1 = np.asarray(model.P_cross @ c1[N]).reshape(S, A)
+        KR2C0 = np.asarray(model.P_cross2 @ c0[N]).reshape(S, A)
+    else:
+        KRC0, KRC1, KR2C0 = KC0, KC1, model.r * model.r * KC0
+    C2 = (sq * A2[H] + model.cross(4.0 * g, kx[H - 1]) + 2.0 * g * g * k2[H - 1] + KR2C0
+          + model.cross(2.0 * g, KRC1) + g * g * KC2)
+    C1 = sq * A1[H] + 2.0 * g * k1[H - 1] + model.cross(1.0, KRC0) + g * KC1
+    C0 = sq + KC0
     mu0 = model.mu0
     d = mean1.shape[1]
     return {
@@ -760,6 +1071,7 @@ def reinforce_joint_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: in
     """
     model = _Model(mdp, policy)
     H = _check_horizon(horizon, mdp.gamma)
+    _check_memory(H, model.S, model.A)
     return _reinforce_tables(model, _scores(model, policy), H)
 
 
@@ -778,6 +1090,7 @@ def reinforce_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | No
     """
     model = _Model(mdp, policy)
     H = _check_horizon(horizon, mdp.gamma)
+    _check_memory(H, model.S, model.A)   # E[R^2 ||Psi||^2] grows with H: no rounding horizon
     jm = _reinforce_tables(model, _scores(model, policy), H)
     return Moments(mean=jm["ERPsi"][1], second_moment=float(jm["ERPsi2"][2]),
                    expected_length=float(H), gradient=policy_gradient(mdp, policy))
