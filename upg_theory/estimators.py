@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from tabular_mdps import SoftmaxPolicy
 from .exact_moments import check_alpha
 
-from .sampling import (BLOCK_SIZE, FixedHorizon, GeometricHorizon, Path, TrajectoryRule,
+from .sampling import (BLOCK_SIZE, DENSE_W_MAX_PAIRS, FixedHorizon, GeometricHorizon, Path, TrajectoryRule,
                        TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation)
 
 __all__ = [
@@ -94,7 +94,9 @@ class MonteCarlo:
     def from_sample(cls, sample: Sample, block_size: int = BLOCK_SIZE) -> "MonteCarlo":
         """The summary of a :class:`Sample`, accumulated in blocks of ``block_size`` rows.
 
-        With the default block size this is bitwise equal to ``monte_carlo`` on the same seed.
+        With the default block size this is bitwise equal to ``monte_carlo`` on the same seed when
+        the weight tables are dense (S*A <= ``DENSE_W_MAX_PAIRS``); above that, ``monte_carlo`` of a
+        tabular softmax policy sums the same terms in another order (equal to rounding).
         """
         acc = _Merger()
         g = np.asarray(sample.grads, dtype=np.float64)
@@ -131,20 +133,32 @@ class _Stats:
 def _block_stats(g, lengths) -> _Stats:
     """Two-pass moments of one block (dense (nb, d) array or CSR matrix)."""
     nb = g.shape[0]
-    L = np.asarray(lengths, dtype=np.float64)
     if sp.issparse(g):
         g = sp.csr_matrix(g)
-        g2 = g.multiply(g)
-        x = np.asarray(g2.sum(axis=1)).ravel()
-        s1 = np.asarray(g.sum(axis=0)).ravel()
-        mean_g = s1 / nb
-        # one pass for sparse rows (most coordinates are 0 in most rows): clip rounding below 0
-        m2_g = np.maximum(np.asarray(g2.sum(axis=0)).ravel() - s1 * mean_g, 0.0)
-    else:
-        x = np.einsum("ij,ij->i", g, g)
-        mean_g = g.mean(axis=0)
-        dev = g - mean_g
-        m2_g = np.einsum("ij,ij->j", dev, dev)
+        d = g.shape[1]
+        sq = g.data * g.data
+        rows = np.repeat(np.arange(nb), np.diff(g.indptr))
+        # sums by bincount over the stored entries, in storage order (deterministic rounding)
+        x = np.bincount(rows, weights=sq, minlength=nb)
+        s1 = np.bincount(g.indices, weights=g.data, minlength=d)
+        s2 = np.bincount(g.indices, weights=sq, minlength=d)
+        return _stats_from_sums(nb, x, s1, s2, lengths)
+    x = np.einsum("ij,ij->i", g, g)
+    mean_g = g.mean(axis=0)
+    dev = g - mean_g
+    m2_g = np.einsum("ij,ij->j", dev, dev)
+    return _stats_from(nb, x, mean_g, m2_g, lengths)
+
+
+def _stats_from_sums(nb, x, s1, s2, lengths) -> _Stats:
+    """Block moments from per-estimate ``||g_i||^2`` and the column sums of ``g`` and ``g^2``."""
+    mean_g = s1 / nb
+    # one pass for sparse rows (most coordinates are 0 in most rows): clip rounding below 0
+    return _stats_from(nb, x, mean_g, np.maximum(s2 - s1 * mean_g, 0.0), lengths)
+
+
+def _stats_from(nb, x, mean_g, m2_g, lengths) -> _Stats:
+    L = np.asarray(lengths, dtype=np.float64)
     mean_x = float(x.mean())
     dx = x - mean_x
     dx2 = dx * dx
@@ -154,6 +168,71 @@ def _block_stats(g, lengths) -> _Stats:
     # alignment of the block in memory, so results are bitwise reproducible across chunkings
     return _Stats(n=nb, mean_g=mean_g, m2_g=m2_g, mean_x=mean_x, m2_x=float(dx2.sum()),
                   m3_x=float(np.sum(dx2 * dx)), mean_l=mean_l, m2_l=float(np.sum(dl * dl)))
+
+
+def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
+    r"""Block moments of the tabular-softmax estimates ``g_i = score_sum(W_i)`` from CSR weights,
+    without forming ``g`` on all ``A`` actions of every visited state.
+
+    Per trajectory ``i`` and visited state ``s`` (a *group*, row sum :math:`w_s = \sum_a W_{isa}`):
+    :math:`g_{isa} = W_{isa} - w_s\pi(a|s)`; on the actions not visited in the group it is
+    :math:`-w_s\pi(a|s)`, whose squares sum to :math:`w_s^2\sum_{b\notin\text{visited}}\pi(b|s)^2`
+    (read from a table of :math:`\sum_{b\ne a}\pi(b|s)^2` when one action was visited, summed
+    directly otherwise: no cancellation in ``||g_i||^2``). Column sums of ``g`` and ``g^2`` follow
+    by ``bincount`` over entries and groups.
+    """
+    nb = W.shape[0]
+    S, A = pi.shape
+    W.sum_duplicates()
+    nnz = W.data.shape[0]
+    rows = np.repeat(np.arange(nb), np.diff(W.indptr))
+    p, w = W.indices.astype(np.intp, copy=False), W.data
+    s = p // A
+    first = np.empty(nnz, dtype=bool)
+    first[:1] = True
+    grp = rows * S + s
+    np.not_equal(grp[1:], grp[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    gid = np.cumsum(first) - 1
+    ws = np.add.reduceat(w, starts) if nnz else np.zeros(0)
+    gs, grows = s[starts], rows[starts]
+    pif = pi.ravel()
+    pi2 = pif * pif
+    wse = ws.take(gid)
+    ge = w - wse * pif.take(p)
+    ge2 = ge * ge
+    n_vis = np.diff(np.append(starts, nnz))
+    u2 = np.empty(starts.shape[0])
+    one = n_vis == 1
+    off2 = _others_sq(pi)
+    u2[one] = off2.take(p.take(starts[one]))
+    many = np.flatnonzero(~one)
+    if many.size:
+        sub = (pi * pi)[gs[many]]
+        local = np.full(starts.shape[0], -1, dtype=np.intp)
+        local[many] = np.arange(many.size)
+        e = np.flatnonzero(local.take(gid) >= 0)
+        sub[local.take(gid.take(e)), p.take(e) - s.take(e) * A] = 0.0
+        u2[many] = sub.sum(axis=1)
+    ws2 = ws * ws
+    x = np.bincount(rows, weights=ge2, minlength=nb) + np.bincount(grows, weights=ws2 * u2,
+                                                                   minlength=nb)
+    ws_by_state = np.repeat(np.bincount(gs, weights=ws, minlength=S), A)
+    ws2_by_state = np.repeat(np.bincount(gs, weights=ws2, minlength=S), A)
+    s1 = np.bincount(p, weights=w, minlength=S * A) - pif * ws_by_state
+    s2 = np.bincount(p, weights=ge2, minlength=S * A) + pi2 * np.maximum(
+        ws2_by_state - np.bincount(p, weights=wse * wse, minlength=S * A), 0.0)
+    return _stats_from_sums(nb, x, s1, s2, lengths)
+
+
+def _others_sq(pi: np.ndarray) -> np.ndarray:
+    """``out[s, a] = sum_{b != a} pi(b|s)^2`` (flat), by prefix and suffix sums: no cancellation."""
+    q = pi * pi
+    pre = np.zeros_like(q)
+    np.cumsum(q[:, :-1], axis=1, out=pre[:, 1:])
+    suf = np.zeros_like(q)
+    suf[:, :-1] = np.cumsum(q[:, :0:-1], axis=1)[:, ::-1]
+    return (pre + suf).ravel()
 
 
 def _merge(a: _Stats, b: _Stats) -> _Stats:
@@ -230,14 +309,39 @@ def grads_from_weights(policy, W):
         if type(policy).score_sum is SoftmaxPolicy.score_sum and np.isrealobj(policy.probs):
             return _softmax_score_sum(W, np.asarray(policy.probs, dtype=np.float64))
         return policy.score_sum(W)
-    if isinstance(policy, SoftmaxPolicy):
-        # sum_a W[s,a] (e_{s,a} - pi(.|s)) = W[s,:] - (sum_a W[s,a]) pi(s,:), row by row (sparse)
-        pairs = np.arange(S * A)
-        E = sp.csr_matrix((np.ones(S * A), (pairs, pairs // A)), shape=(S * A, S))
-        Pi = sp.csr_matrix((np.asarray(policy.probs, dtype=np.float64).ravel(), (pairs // A, pairs)),
-                           shape=(S, S * A))
-        return sp.csr_matrix(W - (W @ E) @ Pi)
+    if isinstance(policy, SoftmaxPolicy) and np.isrealobj(policy.probs):
+        return _softmax_score_sum_csr(sp.csr_matrix(W), np.asarray(policy.probs, dtype=np.float64))
     return np.asarray(W @ np.asarray(policy.scores).reshape(S * A, -1))
+
+
+def _softmax_score_sum_csr(W: sp.csr_matrix, pi: np.ndarray) -> sp.csr_matrix:
+    """``SoftmaxPolicy.score_sum`` of CSR weights (nb, S*A), as CSR, without sparse products.
+
+    For each trajectory and visited state ``s``: ``g[s, a] = W[s, a] - (sum_b W[s, b]) pi(a|s)``
+    on all ``A`` actions (the row sums by ``reduceat`` over the stored entries, in index order).
+    """
+    nb = W.shape[0]
+    S, A = pi.shape
+    W.sum_duplicates()  # canonical: sorted indices, no duplicates (a no-op for the engine's W)
+    rows = np.repeat(np.arange(nb), np.diff(W.indptr))
+    s = W.indices // A
+    grp = rows * S + s
+    first = np.empty(grp.shape[0], dtype=bool)
+    if grp.shape[0] == 0:
+        return sp.csr_matrix((nb, S * A))
+    first[0] = True
+    np.not_equal(grp[1:], grp[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    ws = np.add.reduceat(W.data, starts)
+    gs = s[starts]
+    gb = pi[gs] * -ws[:, None]
+    gb[np.cumsum(first) - 1, W.indices - s * A] += W.data  # (group, action) cells are distinct
+    indptr = np.zeros(nb + 1, dtype=W.indptr.dtype)
+    np.cumsum(np.bincount(rows[starts], minlength=nb) * A, out=indptr[1:])
+    cols = (gs[:, None] * A + np.arange(A)).ravel()
+    out = sp.csr_matrix((gb.ravel(), cols, indptr), shape=(nb, S * A))
+    out.has_sorted_indices = True
+    return out
 
 
 def _softmax_score_sum(W: np.ndarray, pi: np.ndarray) -> np.ndarray:
@@ -317,7 +421,8 @@ class Estimator(ABC):
 
         Results are bitwise identical for every ``chunk_size`` (it only sets how many trajectories
         are stepped together); for one-trajectory estimators they equal
-        ``MonteCarlo.from_sample(self.sample(mdp, policy, n, rng))`` bitwise.
+        ``MonteCarlo.from_sample(self.sample(mdp, policy, n, rng))`` bitwise for dense weight tables
+        (to rounding above ``DENSE_W_MAX_PAIRS`` pairs, see :meth:`MonteCarlo.from_sample`).
 
         Returns
         -------
@@ -327,9 +432,14 @@ class Estimator(ABC):
         if chunk_size is not None:
             chunk_size = _check_count(chunk_size, "chunk_size")
         acc = _Merger()
-        for g, L in self._blocks(mdp, policy, n, rng, chunk_size):
-            acc.push(_block_stats(g, L))
+        for st in self._stats_blocks(mdp, policy, n, rng, chunk_size):
+            acc.push(st)
         return acc.result()
+
+    def _stats_blocks(self, mdp, policy, n, rng, chunk_size) -> Iterator[_Stats]:
+        """Moments of each block of estimates (subclasses may skip forming the estimates)."""
+        for g, L in self._blocks(mdp, policy, n, rng, chunk_size):
+            yield _block_stats(g, L)
 
     def batch(self, m: int) -> "BatchEstimator":
         """The estimator averaging ``m`` independent trajectories (its moments follow eq. 32)."""
@@ -371,6 +481,16 @@ class TrajectoryEstimator(Estimator):
         engine = TrajectorySampler(mdp, policy, method=self.method)
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size, block_size=block_size):
             yield grads_from_weights(policy, blk.W), blk.lengths
+
+    def _stats_blocks(self, mdp, policy, n, rng, chunk_size):
+        engine = TrajectorySampler(mdp, policy, method=self.method)
+        fast = isinstance(policy, SoftmaxPolicy) and engine.n_pairs > DENSE_W_MAX_PAIRS
+        pi = np.asarray(policy.probs, dtype=np.float64)
+        for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size):
+            if fast:
+                yield _softmax_csr_stats(blk.W, pi, blk.lengths)
+            else:
+                yield _block_stats(grads_from_weights(policy, blk.W), blk.lengths)
 
     def simulate(self, mdp, policy, n: int, rng=None, *, record_paths: bool = False,
                  chunk_size: int | None = None) -> Simulation:

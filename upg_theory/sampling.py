@@ -48,6 +48,7 @@ reference the engine is tested against.
 from __future__ import annotations
 
 import math
+import weakref
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Iterator
@@ -78,10 +79,17 @@ JOINT_MAX_ENTRIES = 2**20
 #: above it they are CSR matrices (one row per trajectory).
 DENSE_W_MAX_PAIRS = 1024
 
-#: Memory budget per chunk (number of float64 elements of the dense W table and of each per-step
-#: buffer). Every array stays below glibc's 32 MiB mmap threshold, so buffers are reused between
-#: chunks instead of being page-faulted in afresh.
+#: Memory budget per chunk: transitions stepped together (each per-transition buffer -- pairs,
+#: rewards, uniforms -- has this many elements at most, except that one block is always simulated
+#: whole).
 CHUNK_ELEMENTS = 2**22
+
+#: Transitions per chunk when W is sparse (S*A > DENSE_W_MAX_PAIRS): the per-transition buffers of
+#: the sort that forms W stay small enough to be cache-resident.
+CSR_CHUNK_ELEMENTS = 2**19
+
+#: Memory budget of the dense weight table W of one chunk (trajectories times S*A, float64).
+DENSE_W_CELLS = 2**23
 
 _INTP = np.intp
 
@@ -363,18 +371,20 @@ def alias_table(p) -> AliasTable:
 
 
 class _AliasSampler:
-    """Flat alias tables for O(1) vectorised draws: ``draw(rows, u)`` -> mapped column values."""
+    """Flat alias tables for O(1) vectorised draws: ``draw(rows, u)`` -> mapped column values.
 
-    def __init__(self, p: np.ndarray, values: np.ndarray):
+    ``extra`` (optional, same shape as ``p``) is a second value per column -- the reward of a
+    transition -- read with the same flat output index as the column value (``extra_out``).
+    """
+
+    def __init__(self, p: np.ndarray, values: np.ndarray, extra: np.ndarray | None = None):
         tab = alias_table(p)
         m, K = tab.prob.shape
         self.K = K
         self.prob = np.ascontiguousarray(tab.prob.ravel())
-        vals = np.asarray(values, dtype=_INTP).reshape(m, K)
-        out = np.empty((m, K, 2), dtype=_INTP)
-        out[:, :, 0] = np.take_along_axis(vals, tab.alias, axis=1)  # rejected: the alias
-        out[:, :, 1] = vals                                          # accepted: the column
-        self.out = out.ravel()
+        self.out = _with_alias(np.asarray(values, dtype=_INTP).reshape(m, K), tab.alias)
+        self.extra_out = (None if extra is None else
+                          _with_alias(np.asarray(extra, dtype=np.float64).reshape(m, K), tab.alias))
 
     def draw(self, rows: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Draw one column per entry of ``rows`` from uniforms ``u`` (``u`` is overwritten)."""
@@ -387,6 +397,52 @@ class _AliasSampler:
         idx <<= 1
         idx += keep
         return self.out.take(idx)
+
+
+def _with_alias(vals: np.ndarray, alias: np.ndarray) -> np.ndarray:
+    """Flat table ``out[2 (row K + col) + keep]``: the alias's value (rejected) or the column's."""
+    m, K = vals.shape
+    out = np.empty((m, K, 2), dtype=vals.dtype)
+    out[:, :, 0] = np.take_along_axis(vals, alias, axis=1)  # rejected: the alias
+    out[:, :, 1] = vals                                      # accepted: the column
+    return out.ravel()
+
+
+class _Work:
+    """Per-trajectory scratch buffers of one chunk (reused by every step)."""
+
+    def __init__(self, n: int):
+        self.v = np.empty(n)
+        self.p = np.empty(n)
+        self.j = np.empty(n, dtype=_INTP)
+        self.i = np.empty(n, dtype=_INTP)
+        self.k = np.empty(n, dtype=bool)
+        self.s = np.empty(n, dtype=_INTP)
+        self.src = np.empty(n, dtype=_INTP)
+        self.u = np.empty(n)
+
+
+def _alias_draw(smp: _AliasSampler, rows, u, out, w: _Work, m: int) -> np.ndarray:
+    """Inlined :meth:`_AliasSampler.draw` on preallocated buffers; writes the columns to ``out``.
+
+    Returns the flat output index (a view into ``w.i``), which also addresses ``smp.extra_out``.
+    """
+    v = w.v[:m]
+    np.multiply(u, smp.K, out=v)
+    j = w.j[:m]
+    np.copyto(j, v, casting="unsafe")  # truncation = floor for v >= 0
+    idx = w.i[:m]
+    np.multiply(rows, smp.K, out=idx)
+    idx += j
+    v -= j  # fractional part
+    pr = w.p[:m]
+    smp.prob.take(idx, out=pr, mode="clip")  # indices are valid: clip skips buffering
+    keep = w.k[:m]
+    np.less(v, pr, out=keep)
+    idx <<= 1
+    idx += keep
+    smp.out.take(idx, out=out, mode="clip")
+    return idx
 
 
 class _CdfSampler:
@@ -417,7 +473,7 @@ def root_seed_sequence(rng=None) -> np.random.SeedSequence:
     return np.random.SeedSequence(gen.integers(0, 2**63, size=4, dtype=np.uint64))
 
 
-# ----------------------------------------------------------------------------- the engine
+# ----------------------------------------------------------------------------- kernel tables
 def _real_probs(policy) -> np.ndarray:
     pi = np.asarray(policy.probs)
     if np.iscomplexobj(pi):
@@ -425,9 +481,12 @@ def _real_probs(policy) -> np.ndarray:
     return np.asarray(pi, dtype=np.float64)
 
 
-def _csr_rows_padded(P: sp.csr_matrix):
-    """Rows of a CSR matrix padded to equal length: (probabilities, column indices)."""
-    P = sp.csr_matrix(P)
+def _csr_rows_padded(P: sp.csr_matrix, R: sp.csr_matrix | None = None):
+    """Rows of a CSR matrix padded to equal length: (probabilities, column indices, rewards).
+
+    ``R`` (transition rewards with exactly ``P``'s pattern, ``R.data`` aligned with ``P.data``)
+    is padded the same way; the third result is None without it.
+    """
     nnz = np.diff(P.indptr)
     Kmax = max(int(nnz.max()), 1)
     m = P.shape[0]
@@ -437,18 +496,68 @@ def _csr_rows_padded(P: sp.csr_matrix):
     cols = np.zeros((m, Kmax), dtype=_INTP)
     probs[rows, slot] = P.data
     cols[rows, slot] = P.indices
+    rew = None
+    if R is not None:
+        rew = np.zeros((m, Kmax))
+        rew[rows, slot] = R.data
     # padded slots have probability 0 and are never returned; point them at a valid column
     cols[probs == 0] = np.broadcast_to(cols[:, :1], (m, Kmax))[probs == 0]
-    return probs, cols
+    return probs, cols, rew
 
 
+class _KernelTables:
+    """What the sampler needs of an MDP alone, built once per MDP (:func:`kernel_tables`).
+
+    ``Pp, Pc, Rp``: the rows of ``P(.|s,a)`` padded to ``K`` columns (probabilities, next states,
+    transition rewards or None); ``state``: their alias tables (two-stage sampling, built on first
+    use); ``rho``: inversion table of the initial state; ``rewards``: ``r(s, a)`` flat.
+    """
+
+    def __init__(self, mdp: FiniteMDP):
+        S, A = mdp.n_states, mdp.n_actions
+        P = mdp.P_matrix
+        R = mdp.R
+        if sp.issparse(P):
+            self.Pp, self.Pc, self.Rp = _csr_rows_padded(P, R)
+        else:
+            self.Pp = np.asarray(P)
+            self.Pc = np.broadcast_to(np.arange(S, dtype=_INTP), (S * A, S))
+            self.Rp = None if R is None else np.asarray(R, dtype=np.float64).reshape(S * A, S)
+        self.rewards = np.ascontiguousarray(mdp.r, dtype=np.float64).ravel()
+        self.rho = np.asarray(mdp.rho, dtype=np.float64)
+        self.rho_cdf = _CdfSampler(self.rho)
+        self._state = None
+
+    @property
+    def state(self) -> _AliasSampler:
+        if self._state is None:
+            self._state = _AliasSampler(self.Pp, self.Pc, self.Rp)
+        return self._state
+
+
+_TABLES: "weakref.WeakKeyDictionary[FiniteMDP, _KernelTables]" = weakref.WeakKeyDictionary()
+
+
+def kernel_tables(mdp: FiniteMDP) -> _KernelTables:
+    """The policy-independent sampling tables of ``mdp``, cached for the MDP's lifetime.
+
+    A :class:`TrajectorySampler` for a new policy on the same MDP rebuilds only the policy's tables
+    (PG runs build one sampler per iterate).
+    """
+    tab = _TABLES.get(mdp)
+    if tab is None:
+        tab = _TABLES[mdp] = _KernelTables(mdp)
+    return tab
+
+
+# ----------------------------------------------------------------------------- the engine
 class TrajectorySampler:
     r"""Draws many trajectories of ``policy`` on ``mdp`` at once and returns their weight tables.
 
     Parameters
     ----------
     mdp : FiniteMDP
-        Dense or sparse kernel.
+        Dense or sparse kernel; rewards on pairs or on transitions.
     policy : SoftmaxPolicy or LogLinearPolicy
         Real parameters.
     method : {"auto", "joint", "two_stage"}
@@ -458,63 +567,53 @@ class TrajectorySampler:
 
     Notes
     -----
-    Random numbers of one trajectory (``u`` per state-action pair, one or two per pair): the
-    initial pair ``(s_0, a_0)`` by inversion of ``rho(s) pi(a|s)`` (joint) or of ``rho`` and then
-    ``pi(.|s_0)`` (two-stage); then one draw per transition. A block draws ``horizons`` first, then
-    all its uniforms, trajectory after trajectory.
+    The tables of ``P`` come from :func:`kernel_tables` (built once per MDP); only the policy's
+    tables are built here.
+
+    Random numbers of a block (the stream it draws from its own generator, after its horizons).
+    The block's trajectories are ranked by decreasing length ``L`` (ties in block order), so the
+    trajectories alive at step ``t`` are the ranks ``0 .. m_t - 1``, ``m_t = #{L > t}``. The block
+    draws one array of ``d`` rows of ``nu`` uniforms (``nu = 1`` joint, ``2`` two-stage: the state's
+    uniform, then the action's), laid out time-major: first the initial draws of ranks
+    ``0 .. nb-1``, then for ``t = 0, 1, ...`` the draws of the transitions out of step ``t`` of
+    ranks ``0 .. d_t - 1``, where ``d_t = m_{t+1}`` (rewards on pairs) or ``d_t = m_t`` (rewards on
+    transitions: the last pair's next state is drawn too, for its reward
+    :math:`R(s_{L-1}, a_{L-1}, s_L)`). The initial pair is drawn by inversion of ``rho(s) pi(a|s)``
+    (joint) or of ``rho`` and then the alias table of ``pi(.|s_0)``.
+
+    Reward of step ``t``: ``r(s_t, a_t)`` (pairs), or, after drawing ``s_{t+1}`` from the row of
+    ``(s_t, a_t)``, ``R(s_t, a_t, s_{t+1})`` -- ``mdp.R.reshape(S*A, S)[x, s']`` for a dense kernel,
+    ``mdp.R.data[k]`` for the drawn nonzero ``k`` of ``P``'s CSR row.
     """
 
     def __init__(self, mdp: FiniteMDP, policy: LogLinearPolicy, method: str = "auto"):
         check_compatible(mdp, policy)
         if method not in ("auto", "joint", "two_stage"):
             raise ValueError(f"method is {method!r}, expected 'auto', 'joint' or 'two_stage'")
-        if mdp.has_transition_rewards:
-            raise NotImplementedError("sampling with rewards on transitions R(s, a, s') "
-                                      "is not implemented yet")
         pi = _real_probs(policy)
         S, A = mdp.n_states, mdp.n_actions
         self.n_states, self.n_actions, self.n_pairs = S, A, S * A
-        self.rewards = np.ascontiguousarray(mdp.r, dtype=np.float64).ravel()
-        P = mdp.P_matrix
-        if sp.issparse(P):
-            Pp, Pc = _csr_rows_padded(P)
-        else:
-            Pp, Pc = np.asarray(P), np.broadcast_to(np.arange(S, dtype=_INTP), (S * A, S))
-        joint_entries = S * A * Pp.shape[1] * A
+        tab = kernel_tables(mdp)
+        self.tables = tab
+        self.rewards = tab.rewards
+        self.transition_rewards = mdp.has_transition_rewards
+        Kp = tab.Pp.shape[1]
         if method == "auto":
-            method = "joint" if joint_entries <= JOINT_MAX_ENTRIES else "two_stage"
+            method = "joint" if S * A * Kp * A <= JOINT_MAX_ENTRIES else "two_stage"
         self.method = method
         pairs = np.arange(S * A, dtype=_INTP).reshape(S, A)
         if method == "joint":
             # K[(s,a), (k, a')] = P(c_k|s,a) pi(a'|c_k), column value c_k*A + a'
-            probs = (Pp[:, :, None] * pi[Pc]).reshape(S * A, -1)
-            values = pairs[Pc].reshape(S * A, -1)
-            self._next = _AliasSampler(probs, values)
-            self._init = _CdfSampler((mdp.rho[:, None] * pi).ravel())
+            probs = (tab.Pp[:, :, None] * pi[tab.Pc]).reshape(S * A, -1)
+            values = pairs[tab.Pc].reshape(S * A, -1)
+            rew = None if tab.Rp is None else np.repeat(tab.Rp, A, axis=1)
+            self._next = _AliasSampler(probs, values, rew)
+            self._init = _CdfSampler((tab.rho[:, None] * pi).ravel())
             self.n_uniforms = 1
         else:
-            self._state = _AliasSampler(Pp, Pc)
+            self._state = tab.state
             self._action = _AliasSampler(pi, pairs)
-            self._init_state = _CdfSampler(mdp.rho)
             self.n_uniforms = 2
-
-    # --------------------------------------------------------------- one draw for many
-    def _draw_initial(self, U: np.ndarray, ptr: np.ndarray) -> np.ndarray:
-        if self.n_uniforms == 1:
-            return self._init.draw(U.take(ptr))
-        s = self._init_state.draw(U.take(ptr))
-        return self._action.draw(s, U.take(ptr + 1))
-
-    def _draw_next(self, x: np.ndarray, U: np.ndarray, ptr: np.ndarray) -> np.ndarray:
-        """Next pairs of the trajectories now at pairs ``x``; advances the pointers ``ptr``."""
-        if self.n_uniforms == 1:
-            u = U.take(ptr)
-            ptr += 1
-            return self._next.draw(x, u)
-        u1 = U.take(ptr)
-        u2 = U.take(ptr + 1)
-        ptr += 2
-        return self._action.draw(self._state.draw(x, u1), u2)
 
     # --------------------------------------------------------------- public API
     def run(self, rule: TrajectoryRule, n: int, rng=None, *, chunk_size: int | None = None,
@@ -538,191 +637,328 @@ class TrajectorySampler:
         """
         n = _check_count(n, "n")
         block_size = _check_count(block_size, "block_size")
+        per_chunk = None
         if chunk_size is not None:
-            chunk_size = _check_count(chunk_size, "chunk_size")
-            per_chunk = max(1, -(-chunk_size // block_size))
-        else:
-            per_chunk = None
+            per_chunk = max(1, -(-_check_count(chunk_size, "chunk_size") // block_size))
         root = root_seed_sequence(rng)
-        n_blocks = -(-n // block_size)
-        pending = []  # blocks drawn but not yet simulated: (horizons, uniforms)
-        pend_traj = pend_T = 0
-        for b in range(n_blocks):
-            nb = min(block_size, n - b * block_size)
+        dense = self.n_pairs <= DENSE_W_MAX_PAIRS
+        cap = CHUNK_ELEMENTS if dense else CSR_CHUNK_ELEMENTS  # transitions per chunk
+        nu = self.n_uniforms
+        buf = np.empty(0)
+        pending, pend_traj, pend_T, used = [], 0, 0, 0
+        for b in range(-(-n // block_size)):
             gen = np.random.default_rng(root.spawn(1)[0])
-            H = rule.horizons.draw(gen, nb)
-            L = rule.horizons.lengths(H)
-            if np.any(L < 1):
-                raise ValueError("horizon law produced a trajectory with no state-action pair")
-            T = int(L.sum())
-            U = gen.random(self.n_uniforms * T)
-            if per_chunk is None:
-                dense_cells = (pend_traj + nb) * self.n_pairs if self.n_pairs <= DENSE_W_MAX_PAIRS else 0
-                if pending and (dense_cells > CHUNK_ELEMENTS
-                                or self.n_uniforms * (pend_T + T) > CHUNK_ELEMENTS):
-                    yield from self._run_chunk(rule, pending, record_paths)
-                    pending, pend_traj, pend_T = [], 0, 0
-            pending.append((H, U))
-            pend_traj += nb
-            pend_T += T
+            blk = self._draw_horizons(rule, gen, min(block_size, n - b * block_size))
+            if per_chunk is None and pending:
+                cells = (pend_traj + blk.n) * self.n_pairs if dense else 0
+                if cells > DENSE_W_CELLS or pend_T + blk.T > cap:
+                    yield from self._run_chunk(rule, pending, buf, record_paths)
+                    pending, pend_traj, pend_T, used = [], 0, 0, 0
+            need = (used + blk.n_draws) * nu
+            if need > buf.shape[0]:  # a larger buffer; the pending blocks' uniforms move with it
+                size = need if per_chunk is not None else max(need, (cap + 2 * blk.n) * nu)
+                grown = np.empty(size)
+                grown[:used * nu] = buf[:used * nu]
+                buf = grown
+            # the block's stream: its uniforms, drawn after its horizons (class Notes)
+            gen.random(out=buf[used * nu:need])
+            blk.row0 = used
+            used += blk.n_draws
+            pending.append(blk)
+            pend_traj += blk.n
+            pend_T += blk.T
             if per_chunk is not None and len(pending) == per_chunk:
-                yield from self._run_chunk(rule, pending, record_paths)
-                pending, pend_traj, pend_T = [], 0, 0
+                yield from self._run_chunk(rule, pending, buf, record_paths)
+                pending, pend_traj, pend_T, used = [], 0, 0, 0
         if pending:
-            yield from self._run_chunk(rule, pending, record_paths)
+            yield from self._run_chunk(rule, pending, buf, record_paths)
 
-    def _run_chunk(self, rule, pending, record_paths) -> Iterator[Block]:
-        Hs = [h for h, _ in pending]
-        H = np.concatenate(Hs) if len(Hs) > 1 else Hs[0]
-        U = np.concatenate([u for _, u in pending]) if len(pending) > 1 else pending[0][1]
+    # --------------------------------------------------------------- one block's random numbers
+    def _draw_horizons(self, rule: TrajectoryRule, gen: np.random.Generator, nb: int) -> "_BlockDraw":
+        """Horizons, ranks by decreasing length and number of draws of one block (class Notes)."""
         law = rule.horizons
+        H = law.draw(gen, nb)
         L = np.ascontiguousarray(law.lengths(H), dtype=_INTP)
         tau = np.ascontiguousarray(law.starts(H), dtype=_INTP)
+        if np.any(L < 1):
+            raise ValueError("horizon law produced a trajectory with no state-action pair")
         if np.any(tau < 0) or np.any(tau >= L):
             raise ValueError("horizon law produced a reward start outside its trajectory")
-        W, paths = self._simulate(rule, L, tau, H, U, record_paths)
+        order = np.argsort(-L, kind="stable")  # rank -> trajectory of the block
+        L_sorted = L[order]
+        alive = np.searchsorted(-L_sorted, -np.arange(int(L_sorted[0]) + 1), side="left")
+        T = int(alive.sum())
+        n_draws = nb + (T if self.transition_rewards else T - nb)
+        return _BlockDraw(H=H, L=L, tau=tau, order=order, alive=alive, T=T, n_draws=n_draws)
+
+    # --------------------------------------------------------------- one chunk of blocks
+    def _run_chunk(self, rule, blocks, buf, record_paths) -> Iterator[Block]:
+        lay = _ChunkLayout(blocks, buf, self.n_uniforms, self.transition_rewards)
+        X, Rw = self._forward(lay)
+        paths = self._paths(lay, X, Rw, blocks) if record_paths else None
+        kind = rule.kind
+        if kind == "tail":
+            W = self._tail_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
+        elif kind == "total":
+            W = self._total_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
+        else:
+            W = self._q_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
         start = 0
-        for h in Hs:
-            nb = h.shape[0]
-            stop = start + nb
-            yield Block(W=W[start:stop], lengths=L[start:stop].astype(np.int64), horizons=h,
-                        paths=None if paths is None else paths[start:stop])
+        for i, blk in enumerate(blocks):
+            stop = start + blk.n
+            yield Block(W=W[start:stop], lengths=blk.L.astype(np.int64), horizons=blk.H,
+                        paths=None if paths is None else paths[i])
             start = stop
 
-    def _simulate(self, rule: TrajectoryRule, L, tau, H, U, record):
-        """Step all trajectories of one chunk together (alive ones form a prefix when sorted by L)."""
-        n_c = L.shape[0]
-        SA = self.n_pairs
-        nu = self.n_uniforms
-        kind = rule.kind
-        beta = float(rule.discount)
-        off = np.zeros(n_c, dtype=_INTP)
-        np.cumsum(nu * L[:-1], out=off[1:])
-        order = np.argsort(-L, kind="stable")  # rank -> chunk-local trajectory
-        L_sorted = L[order]
-        L_max = int(L_sorted[0])
-        alive = np.searchsorted(-L_sorted, -np.arange(L_max + 1), side="left")  # #{L > t}
-        ptr = off[order]
-        x = self._draw_initial(U, ptr)
-        ptr += nu
-        T = int(L.sum())
-        rewards = self.rewards
-        keep_keys = kind != "q" or record
-        keys = np.empty(T, dtype=_INTP) if keep_keys else None
-        key_base = order * SA
-        acc = np.zeros(n_c)  # discounted reward sum so far (tail/total) or Q-hat (q)
-        discounted = beta != 1.0
-        if kind == "tail":
-            prefix = np.empty(T)
-            rank = np.empty(T, dtype=_INTP)
-            ranks = np.arange(n_c, dtype=_INTP)
-        if kind == "q":
-            tau_sorted = tau[order]
-            by_start = np.argsort(tau_sorted, kind="stable")
-            start_ptr = np.zeros(L_max + 1, dtype=_INTP)
-            np.cumsum(np.bincount(tau_sorted, minlength=L_max), out=start_ptr[1:])
-            qdisc = np.zeros(n_c)
-            visited = np.empty(n_c, dtype=_INTP)
-        joint = self.n_uniforms == 1
-        if joint:  # the joint alias draw is inlined below, on preallocated work arrays
-            nxt = self._next
-            K, prob, out_tab = nxt.K, nxt.prob, nxt.out
-            ub, pb = np.empty(n_c), np.empty(n_c)
-            jb, ib = np.empty(n_c, dtype=_INTP), np.empty(n_c, dtype=_INTP)
-            kb = np.empty(n_c, dtype=bool)
-        rb = np.empty(n_c)
-        pos = 0
-        for t in range(L_max):
-            m = int(alive[t])
-            xa = x[:m]
-            if keep_keys:
-                np.add(key_base[:m], xa, out=keys[pos:pos + m])
-            r = rb[:m]
-            rewards.take(xa, out=r, mode="clip")  # indices are valid: clip skips buffering
-            if kind == "tail":
-                prefix[pos:pos + m] = acc[:m]
-                rank[pos:pos + m] = ranks[:m]
-                if discounted:
-                    r *= beta**t  # a Python float: the same for every chunk layout
-                acc[:m] += r
-            elif kind == "total":
-                if discounted:
-                    r *= beta**t
-                acc[:m] += r
-            else:
-                st = by_start[start_ptr[t]:start_ptr[t + 1]]
-                if st.size:
-                    qdisc[st] = 1.0
-                    visited[st] = x[st]
-                r *= qdisc[:m]
-                acc[:m] += r
-                if discounted:
-                    qdisc[:m] *= beta
-            pos += m
-            m2 = int(alive[t + 1])
-            if m2 == 0:
-                break
-            if not joint:
-                x[:m2] = self._draw_next(x[:m2], U, ptr[:m2])
-                continue
-            # one alias draw per trajectory from the row x of the state-action chain (see
-            # _AliasSampler.draw): column j = floor(u K), kept if frac(u K) < prob, else its alias
-            p_ = ptr[:m2]
-            u = ub[:m2]
-            U.take(p_, out=u, mode="clip")
-            p_ += 1
-            u *= K
-            j = jb[:m2]
-            np.copyto(j, u, casting="unsafe")  # truncation = floor for u >= 0
-            idx = ib[:m2]
-            np.multiply(x[:m2], K, out=idx)
-            idx += j
-            u -= j
-            pr = pb[:m2]
-            prob.take(idx, out=pr, mode="clip")
-            keep = kb[:m2]
-            np.less(u, pr, out=keep)
-            idx <<= 1
-            idx += keep
-            out_tab.take(idx, out=x[:m2], mode="clip")
-        scale = float(rule.scale)
-        if kind == "tail":
-            c = acc.take(rank)
-            c -= prefix  # c_t = R - P_t = sum_{t' >= t} beta^t' r_t'
-            if scale != 1.0:
-                c *= scale
-            W = self._weights(keys, c, n_c)
-        elif kind == "total":
-            R = np.empty(n_c)
-            R[order] = acc * scale
-            ids = keys // SA
-            W = self._weights(keys, R.take(ids), n_c)
-        else:
-            W = self._weights(key_base + visited, acc * scale, n_c)
-        paths = self._paths(keys, L, H) if record else None
-        return W, paths
+    def _uniforms(self, lay: "_ChunkLayout", seg: int, d: int, w: _Work, col: int = 0):
+        """The uniforms of draw segment ``seg`` (0: initial; ``t + 1``: out of step ``t``) of the
+        chunk's ranks ``0 .. d-1``, read from their blocks' streams (a view for one block)."""
+        nu = lay.nu
+        if lay.single:
+            p = (lay.row0 + int(lay.seg_off[0][seg])) * nu + col
+            return lay.U[p:p + d * nu:nu]
+        src = w.src[:d]
+        lay.seg_base[seg].take(lay.blk_of_rank[:d], out=src, mode="clip")
+        src += lay.local_rank[:d]
+        if col:
+            src += col
+        u = w.u[:d]
+        lay.U.take(src, out=u, mode="clip")
+        return u
 
-    def _weights(self, keys, c, n_c):
-        """Scatter-add the weights ``c`` on flat keys ``trajectory * S*A + pair``."""
+    def _forward(self, lay: "_ChunkLayout"):
+        """Step all trajectories of the chunk: pairs ``X`` and rewards ``Rw``, time-major (rank
+        order within a step); the arrays have ``m_0`` slack entries at the end."""
+        T, M = lay.T, lay.alive
+        n_c = int(M[0])
+        X = np.empty(T + n_c, dtype=_INTP)
+        Rw = np.empty(T + n_c)
+        w = _Work(n_c)
+        self._initial(lay, X[:n_c], w)
+        trans = self.transition_rewards
+        joint = self.n_uniforms == 1
+        pos = 0
+        for t in range(lay.L_max):
+            m = int(M[t])
+            m2 = int(M[t + 1])
+            xa = X[pos:pos + m]
+            d = m if trans else m2
+            if not trans:
+                self.rewards.take(xa, out=Rw[pos:pos + m], mode="clip")
+            if d:
+                xn = X[pos + m:pos + m + d]  # beyond m2: scratch, overwritten by the next step
+                if joint:
+                    idx = _alias_draw(self._next, xa[:d], self._uniforms(lay, t + 1, d, w), xn, w, d)
+                    rew_tab = self._next.extra_out
+                else:
+                    s = w.s[:d]
+                    idx = _alias_draw(self._state, xa[:d], self._uniforms(lay, t + 1, d, w), s, w, d)
+                    if trans:
+                        self._state.extra_out.take(idx, out=Rw[pos:pos + m], mode="clip")
+                    _alias_draw(self._action, s, self._uniforms(lay, t + 1, d, w, 1), xn, w, d)
+                    rew_tab = None
+                if trans and joint:
+                    rew_tab.take(idx, out=Rw[pos:pos + m], mode="clip")
+            pos += m
+        return X, Rw
+
+    def _initial(self, lay, x0, w):
+        n_c = x0.shape[0]
+        if self.n_uniforms == 1:
+            x0[:] = self._init.draw(self._uniforms(lay, 0, n_c, w))
+            return
+        s = self.tables.rho_cdf.draw(self._uniforms(lay, 0, n_c, w))
+        _alias_draw(self._action, s, self._uniforms(lay, 0, n_c, w, 1), x0, w, n_c)
+
+    # --------------------------------------------------------------- accumulators, one per kind
+    def _tail_weights(self, lay, X, Rw, beta, scale):
+        r"""``kind="tail"``: :math:`c_t = \sum_{t'\ge t}\beta^{t'} r_{t'}` by one backward pass."""
+        M, SA = lay.alive, self.n_pairs
+        G = np.zeros(int(M[0]))
+        key_base = lay.traj_of_rank * SA
+        pos = lay.T
+        for t in range(lay.L_max - 1, -1, -1):
+            m = int(M[t])
+            pos -= m
+            r = Rw[pos:pos + m]
+            f = scale * beta**t  # a Python float: the same for every chunk layout
+            if f != 1.0:
+                r *= f
+            g = G[:m]
+            g += r
+            np.copyto(r, g)  # c_t, in place of the reward
+            xa = X[pos:pos + m]
+            xa += key_base[:m]  # flat key trajectory * S*A + pair, in place of the pair
+        return self._weights(X[:lay.T], Rw[:lay.T], lay.n)
+
+    def _total_weights(self, lay, X, Rw, beta, scale):
+        r"""``kind="total"``: :math:`W = R\,N(s,a)`, :math:`R = \sum_t\beta^t r_t` (forward sum)."""
+        M, SA = lay.alive, self.n_pairs
+        G = np.zeros(int(M[0]))
+        key_base = lay.traj_of_rank * SA
+        pos = 0
+        for t in range(lay.L_max):
+            m = int(M[t])
+            r = Rw[pos:pos + m]
+            if beta != 1.0:
+                r *= beta**t
+            G[:m] += r
+            xa = X[pos:pos + m]
+            xa += key_base[:m]
+            pos += m
+        R = np.empty(lay.n)
+        R[lay.traj_of_rank] = G * scale
+        return self._weights(X[:lay.T], None, lay.n, row_scale=R)
+
+    def _q_weights(self, lay, X, Rw, beta, scale):
+        r"""``kind="q"``: weight :math:`\sum_{t\ge\tau}\beta^{t-\tau}r_t` on the pair at :math:`\tau`
+        (backward recursion :math:`Q_t = r_t + \beta Q_{t+1}`, read at :math:`t = \tau`)."""
+        M, SA = lay.alive, self.n_pairs
+        n_c = int(M[0])
+        tau_r = lay.tau_of_rank
+        by_start = np.argsort(tau_r, kind="stable")
+        start_ptr = np.zeros(lay.L_max + 1, dtype=_INTP)
+        np.cumsum(np.bincount(tau_r, minlength=lay.L_max), out=start_ptr[1:])
+        G = np.zeros(n_c)
+        Qhat = np.empty(n_c)
+        x_tau = np.empty(n_c, dtype=_INTP)
+        pos = lay.T
+        for t in range(lay.L_max - 1, -1, -1):
+            m = int(M[t])
+            pos -= m
+            g = G[:m]
+            if beta != 1.0:
+                g *= beta
+            g += Rw[pos:pos + m]
+            st = by_start[start_ptr[t]:start_ptr[t + 1]]
+            if st.size:
+                Qhat[st] = G[st]
+                x_tau[st] = X[pos + st]
+        keys = lay.traj_of_rank * SA + x_tau
+        return self._weights(keys, Qhat * scale, n_c)
+
+    def _weights(self, keys, c, n_c, row_scale=None):
+        """Sum the weights ``c`` (None: counts, times ``row_scale`` per trajectory) on flat keys
+        ``trajectory * S*A + pair``; additions to one cell happen in time order (any chunking)."""
         SA = self.n_pairs
         if SA <= DENSE_W_MAX_PAIRS:
-            W = np.bincount(keys, weights=c, minlength=n_c * SA)
+            W = np.bincount(keys, weights=c, minlength=n_c * SA).reshape(n_c, SA)
+            if row_scale is not None:
+                W = W * row_scale[:, None]  # counts (int) times the trajectory's return
             return W.reshape(n_c, self.n_states, self.n_actions)
-        ids = keys // SA
-        return sp.csr_matrix((c, (ids, keys - ids * SA)), shape=(n_c, SA))
+        return _csr_from_keys(keys, c, n_c, SA, row_scale)
 
-    def _paths(self, keys, L, H):
-        SA, A = self.n_pairs, self.n_actions
-        ids = keys // SA
-        o = np.argsort(ids, kind="stable")  # entries are time-major: stable sort keeps time order
-        sa = (keys - ids * SA)[o]
-        bounds = np.concatenate([[0], np.cumsum(L)])
-        out = []
-        for i in range(L.shape[0]):
-            x = sa[bounds[i]:bounds[i + 1]]
-            out.append(Path(states=x // A, actions=x % A, rewards=self.rewards[x],
-                            horizons=tuple(int(h) for h in H[i])))
+    def _paths(self, lay, X, Rw, blocks):
+        """The recorded trajectories of each block (before the accumulators overwrite X, Rw)."""
+        A = self.n_actions
+        rank = np.empty(lay.n, dtype=_INTP)
+        rank[lay.traj_of_rank] = np.arange(lay.n)
+        off = np.concatenate([[0], np.cumsum(lay.alive[:-1])])
+        out, start = [], 0
+        for blk in blocks:
+            paths = []
+            for i in range(blk.n):
+                where = off[:blk.L[i]] + rank[start + i]
+                x = X[where]
+                paths.append(Path(states=x // A, actions=x % A, rewards=Rw[where].copy(),
+                                  horizons=tuple(int(h) for h in blk.H[i])))
+            out.append(paths)
+            start += blk.n
         return out
+
+
+def _csr_from_keys(keys, c, n_c, SA, row_scale=None) -> sp.csr_matrix:
+    """CSR weights (n_c, S*A) from flat keys: one sort of ``key * 2^b + entry`` (unique, so the
+    fast unstable sort is deterministic and equal keys stay in time order), then ``reduceat``."""
+    T = keys.shape[0]
+    bits = max(1, int(T - 1).bit_length())
+    if (n_c * SA) << bits < 2**62:
+        z = keys << bits
+        z += np.arange(T, dtype=_INTP)
+        z.sort()
+        entry = z & ((1 << bits) - 1)
+        z >>= bits
+        ks = z
+    else:  # keys too wide to pack: a stable sort keeps equal keys in time order
+        entry = np.argsort(keys, kind="stable")
+        ks = keys[entry]
+    first = np.empty(T, dtype=bool)
+    first[0] = True
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    uk = ks[starts]
+    if c is None:
+        data = np.diff(np.append(starts, T)).astype(np.float64)
+    else:
+        data = np.add.reduceat(c.take(entry), starts)
+    rows = uk // SA
+    cols = uk - rows * SA
+    if row_scale is not None:
+        data *= row_scale.take(rows)
+    indptr = np.zeros(n_c + 1, dtype=_INTP)
+    np.cumsum(np.bincount(rows, minlength=n_c), out=indptr[1:])
+    W = sp.csr_matrix((data, cols, indptr), shape=(n_c, SA))
+    W.has_sorted_indices = True
+    return W
+
+
+@dataclass(eq=False)
+class _BlockDraw:
+    """One block's horizons, ranks (``order``: rank -> trajectory), alive counts, number of draws
+    and the row of its first draw in the chunk's uniform buffer."""
+
+    H: np.ndarray
+    L: np.ndarray
+    tau: np.ndarray
+    order: np.ndarray
+    alive: np.ndarray
+    T: int
+    n_draws: int
+    row0: int = 0
+
+    @property
+    def n(self) -> int:
+        return int(self.L.shape[0])
+
+
+class _ChunkLayout:
+    """Blocks stepped together: chunk ranks by decreasing length (ties by block, then block rank),
+    so the alive trajectories of every step are a prefix; each rank keeps reading its own block's
+    uniforms (``seg_base[seg][block] + local rank``), so paths do not depend on the grouping."""
+
+    def __init__(self, blocks: list, U: np.ndarray, nu: int, transition_rewards: bool):
+        self.single = len(blocks) == 1
+        self.U, self.nu, self.row0 = U, nu, blocks[0].row0
+        starts = np.cumsum([0] + [b.n for b in blocks])
+        self.n = int(starts[-1])
+        self.L_max = max(b.alive.shape[0] - 1 for b in blocks)
+        alive = np.zeros(self.L_max + 1, dtype=_INTP)
+        for b in blocks:
+            alive[:b.alive.shape[0]] += b.alive
+        self.alive = alive
+        self.T = int(alive.sum())
+        traj = np.concatenate([s + b.order for s, b in zip(starts, blocks)])  # block-major ranks
+        tau = np.concatenate([b.tau for b in blocks])
+        # offsets of each block's draw segments (0: initial, t + 1: out of step t) in its stream
+        seg_off = []
+        for b in blocks:
+            d = b.alive[:-1] if transition_rewards else b.alive[1:]
+            seg_off.append(np.concatenate([[0], np.cumsum(np.concatenate([[b.n], d]))]))
+        self.seg_off = seg_off
+        if self.single:
+            self.traj_of_rank = traj
+        else:
+            L_cat = np.concatenate([b.L[b.order] for b in blocks])
+            g = np.argsort(-L_cat, kind="stable")  # chunk rank -> block-major position
+            blk = np.repeat(np.arange(len(blocks)), [b.n for b in blocks])
+            self.blk_of_rank = blk[g]
+            self.local_rank = (g - starts[self.blk_of_rank]) * nu
+            self.traj_of_rank = traj[g]
+            base = np.zeros((self.L_max + 1, len(blocks)), dtype=_INTP)
+            for k, (b, so) in enumerate(zip(blocks, seg_off)):
+                base[:so.shape[0] - 1, k] = (b.row0 + so[:-1]) * nu
+            self.seg_base = base
+        self.tau_of_rank = tau[self.traj_of_rank]
 
 
 def _check_count(n, name: str) -> int:
