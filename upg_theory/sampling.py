@@ -382,9 +382,15 @@ class _AliasSampler:
         m, K = tab.prob.shape
         self.K = K
         self.prob = np.ascontiguousarray(tab.prob.ravel())
-        self.out = _with_alias(np.asarray(values, dtype=_INTP).reshape(m, K), tab.alias)
+        vals = np.asarray(values, dtype=_INTP).reshape(m, K)
+        self.out = _with_alias(vals, tab.alias)
         self.extra_out = (None if extra is None else
                           _with_alias(np.asarray(extra, dtype=np.float64).reshape(m, K), tab.alias))
+        # column j kept iff u K < j + prob (the fractional part of u K below prob)
+        self.threshold = np.ascontiguousarray((tab.prob + np.arange(K)).ravel())
+        # the column's value is the column itself (dense joint tables): only aliases are looked up
+        self.direct = bool(np.array_equal(vals, np.broadcast_to(np.arange(K), (m, K))))
+        self.alias_values = np.ascontiguousarray(np.take_along_axis(vals, tab.alias, axis=1).ravel())
 
     def draw(self, rows: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Draw one column per entry of ``rows`` from uniforms ``u`` (``u`` is overwritten)."""
@@ -737,6 +743,9 @@ class TrajectorySampler:
         self._initial(lay, X[:n_c], w)
         trans = self.transition_rewards
         joint = self.n_uniforms == 1
+        if joint and not trans:
+            self._forward_joint(lay, X, Rw, w)
+            return X, Rw
         pos = 0
         for t in range(lay.L_max):
             m = int(M[t])
@@ -761,6 +770,61 @@ class TrajectorySampler:
                     rew_tab.take(idx, out=Rw[pos:pos + m], mode="clip")
             pos += m
         return X, Rw
+
+    def _forward_joint(self, lay, X, Rw, w: _Work):
+        """:meth:`_forward` for the joint sampler with rewards on pairs, with the alias draw inlined.
+
+        Draw: ``v = u K``, column ``j = floor(v)``, kept iff ``v < j + prob`` (Marsaglia's square
+        histogram, the threshold ``j + prob`` stored), else its alias; for a dense kernel the
+        column's value is ``j`` itself, so only the alias values are looked up.
+        """
+        M = lay.alive
+        nxt = self._next
+        K, thr, rewards = nxt.K, nxt.threshold, self.rewards
+        direct = nxt.direct
+        alias_vals = nxt.alias_values if direct else nxt.out
+        single = lay.single
+        if single:
+            U, u0 = lay.U, lay.row0
+            seg_off = lay.seg_off[0]
+        else:
+            U, seg_base, blk, local = lay.U, lay.seg_base, lay.blk_of_rank, lay.local_rank
+        pos = 0
+        for t in range(lay.L_max):
+            m = int(M[t])
+            m2 = int(M[t + 1])
+            xa = X[pos:pos + m]
+            rewards.take(xa, out=Rw[pos:pos + m], mode="clip")  # valid indices: clip skips checks
+            if m2 == 0:
+                break
+            if single:
+                p = u0 + int(seg_off[t + 1])
+                u = U[p:p + m2]
+            else:
+                u = w.src[:m2]
+                seg_base[t + 1].take(blk[:m2], out=u, mode="clip")
+                u += local[:m2]
+                u = U.take(u, out=w.u[:m2], mode="clip")
+            v = w.v[:m2]
+            np.multiply(u, K, out=v)
+            j = w.j[:m2]
+            np.copyto(j, v, casting="unsafe")  # truncation = floor for v >= 0
+            idx = w.i[:m2]
+            np.multiply(xa[:m2], K, out=idx)
+            idx += j
+            pr = w.p[:m2]
+            thr.take(idx, out=pr, mode="clip")
+            keep = w.k[:m2]
+            np.less(v, pr, out=keep)
+            xn = X[pos + m:pos + m + m2]
+            if direct:
+                alias_vals.take(idx, out=xn, mode="clip")
+                np.copyto(xn, j, where=keep)
+            else:
+                idx <<= 1
+                idx += keep
+                alias_vals.take(idx, out=xn, mode="clip")
+            pos += m
 
     def _initial(self, lay, x0, w):
         n_c = x0.shape[0]
