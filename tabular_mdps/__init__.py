@@ -7,7 +7,7 @@ The public API contract (DESIGN.md)::
 """
 
 from .classic import GRID_ACTIONS, chain, from_gymnasium, grid_cells, gridworld
-from .evaluation import (Evaluation, evaluate, policy_gradient, policy_hessian, state_action_kernel,
+from .evaluation import (Evaluation, PolicyEvaluation, evaluate, policy_gradient, policy_hessian, state_action_kernel,
                          state_kernel)
 from .generators import random_mdp, random_policy_logits
 from .io import MDPFileError, load_mdp, load_theta, save_mdp, save_theta
@@ -19,7 +19,7 @@ from .policies import LogLinearPolicy, SoftmaxPolicy, els_constants, uniform_pol
 __all__ = [
     "FiniteMDP", "MDPValidationError", "ROW_SUM_TOL", "random_mdp", "random_policy_logits",
     "SoftmaxPolicy", "LogLinearPolicy", "els_constants", "uniform_policy",
-    "Evaluation", "evaluate", "policy_gradient", "policy_hessian", "state_kernel",
+    "Evaluation", "PolicyEvaluation", "evaluate", "policy_gradient", "policy_hessian", "state_kernel",
     "state_action_kernel", "Resolvent", "resolvent",
     "chain", "gridworld", "grid_cells", "from_gymnasium", "GRID_ACTIONS",
     "MDPFileError", "load_mdp", "save_mdp", "load_theta", "save_theta",

@@ -20,6 +20,7 @@ cancellation, unlike finite differences).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,8 +29,8 @@ from .linalg import Resolvent, resolvent
 from .model import FiniteMDP
 from .policies import LogLinearPolicy
 
-__all__ = ["Evaluation", "evaluate", "policy_gradient", "policy_hessian", "state_kernel",
-           "state_action_kernel", "check_compatible"]
+__all__ = ["Evaluation", "PolicyEvaluation", "evaluate", "policy_gradient", "policy_hessian",
+           "state_kernel", "state_action_kernel", "check_compatible"]
 
 
 def check_compatible(mdp: FiniteMDP, policy: LogLinearPolicy) -> None:
@@ -92,15 +93,72 @@ class Evaluation:
     occupancy: np.ndarray
 
 
-def _evaluate(mdp: FiniteMDP, pi: np.ndarray, res: Resolvent | None = None):
-    g = mdp.gamma
-    if res is None:
-        res = resolvent(state_kernel(mdp, pi), g)
-    r_pi = np.sum(pi * mdp.r, axis=1)
-    V = res.solve(r_pi)
-    Q = mdp.r + g * (mdp.P_matrix @ V).reshape(mdp.n_states, mdp.n_actions)
-    d = (1.0 - g) * res.solve(mdp.rho, transpose=True)
-    return V, Q, d
+class PolicyEvaluation:
+    """Exact quantities of one policy on one MDP, computed on first use from one factorisation.
+
+    ``I - gamma P_pi`` is factored once (:attr:`resolvent`); V, Q, d_rho, J and the gradient of
+    eq. (5) all reuse it, so asking for the value and the gradient of an iterate costs one
+    factorisation and two solves (``evaluate`` followed by ``policy_gradient`` costs two
+    factorisations).
+
+    Parameters
+    ----------
+    mdp : FiniteMDP
+    policy : SoftmaxPolicy or LogLinearPolicy
+        Real or complex parameters (complex-step differentiation).
+
+    Attributes (lazy, cached)
+    -------------------------
+    resolvent : Resolvent of ``I - gamma P_pi``.
+    V, Q, advantage, J, state_visitation, occupancy : as in :class:`Evaluation`.
+    gradient : (d,) ``grad J``, eq. (5), in the centred form.
+    """
+
+    def __init__(self, mdp: FiniteMDP, policy: LogLinearPolicy):
+        check_compatible(mdp, policy)
+        self.mdp = mdp
+        self.policy = policy
+        self.pi = policy.probs
+
+    @cached_property
+    def resolvent(self) -> Resolvent:
+        return resolvent(state_kernel(self.mdp, self.pi), self.mdp.gamma)
+
+    @cached_property
+    def V(self) -> np.ndarray:
+        return self.resolvent.solve(np.sum(self.pi * self.mdp.r, axis=1))
+
+    @cached_property
+    def Q(self) -> np.ndarray:
+        mdp = self.mdp
+        return mdp.r + mdp.gamma * (mdp.P_matrix @ self.V).reshape(mdp.n_states, mdp.n_actions)
+
+    @cached_property
+    def state_visitation(self) -> np.ndarray:
+        return (1.0 - self.mdp.gamma) * self.resolvent.solve(self.mdp.rho, transpose=True)
+
+    @property
+    def advantage(self) -> np.ndarray:
+        return self.Q - self.V[:, None]
+
+    @property
+    def occupancy(self) -> np.ndarray:
+        return self.state_visitation[:, None] * self.pi
+
+    @cached_property
+    def J(self):
+        J = self.mdp.rho @ self.V
+        return J.real if np.isrealobj(J) else J
+
+    @cached_property
+    def gradient(self) -> np.ndarray:
+        # = score_sum(d pi Q) / (1-gamma), evaluated in the cancellation-free centred form
+        return self.policy.expected_score(self.state_visitation, self.Q) / (1.0 - self.mdp.gamma)
+
+    def evaluation(self) -> Evaluation:
+        """The frozen :class:`Evaluation` record of these quantities."""
+        return Evaluation(V=self.V, Q=self.Q, advantage=self.advantage, J=self.J,
+                          state_visitation=self.state_visitation, occupancy=self.occupancy)
 
 
 def evaluate(mdp: FiniteMDP, policy: LogLinearPolicy) -> Evaluation:
@@ -114,13 +172,10 @@ def evaluate(mdp: FiniteMDP, policy: LogLinearPolicy) -> Evaluation:
     Returns
     -------
     Evaluation
+        (:class:`PolicyEvaluation` gives the same quantities and the gradient from one
+        factorisation.)
     """
-    check_compatible(mdp, policy)
-    pi = policy.probs
-    V, Q, d = _evaluate(mdp, pi)
-    J = mdp.rho @ V
-    return Evaluation(V=V, Q=Q, advantage=Q - V[:, None], J=J.real if np.isrealobj(J) else J,
-                      state_visitation=d, occupancy=d[:, None] * pi)
+    return PolicyEvaluation(mdp, policy).evaluation()
 
 
 def policy_gradient(mdp: FiniteMDP, policy: LogLinearPolicy) -> np.ndarray:
@@ -130,11 +185,7 @@ def policy_gradient(mdp: FiniteMDP, policy: LogLinearPolicy) -> np.ndarray:
 
     Works for complex parameters (complex-step differentiation).
     """
-    check_compatible(mdp, policy)
-    pi = policy.probs
-    V, Q, d = _evaluate(mdp, pi)
-    # = score_sum(d pi Q) / (1-gamma), evaluated in the cancellation-free centred form
-    return policy.expected_score(d, Q) / (1.0 - mdp.gamma)
+    return PolicyEvaluation(mdp, policy).gradient
 
 
 def policy_hessian(mdp: FiniteMDP, policy: LogLinearPolicy, step: float = 1e-30) -> np.ndarray:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tabular_mdps import SoftmaxPolicy, evaluate, policy_gradient
+from tabular_mdps import PolicyEvaluation, SoftmaxPolicy
 
 __all__ = ["PGRun", "run_pg", "run_pg_many", "resolve_estimator"]
 
@@ -80,9 +80,10 @@ def _check_int(value, name, low):
 
 
 def _exact_point(mdp, pol):
-    J = float(evaluate(mdp, pol).J)
-    G = policy_gradient(mdp, pol)
-    return J, float(G @ G)
+    """Exact J and ||grad J||^2 of one iterate, from one factorisation of I - gamma P_pi."""
+    ev = PolicyEvaluation(mdp, pol)
+    G = ev.gradient
+    return float(ev.J), float(G @ G)
 
 
 def run_pg(mdp, theta0, estimator, eta: float, K: int, m: int = 1, rng=None, **params) -> PGRun:

@@ -60,7 +60,7 @@ from scipy import optimize
 from tabular_mdps import FiniteMDP, SoftmaxPolicy, els_constants, save_mdp, save_theta
 
 from .. import bounds
-from ._exact import moments_function
+from ._exact import moments_function, second_moment_dense, softmax_scores
 from .bound_check import DEFAULT_RTOL, bound_value
 from .instances import deterministic_mdp, self_loop_mdp, single_state_mdp
 from .result import COUNTEREXAMPLE, NO_COUNTEREXAMPLE, CheckResult
@@ -312,9 +312,47 @@ def _vertex_polish(mdp, theta, estimator, alpha, form, est, rng, bound_scale=1.0
     nu1 = bound_value(estimator, mdp.gamma, alpha, G2, 1.0, form) * bound_scale
     if nu1 <= 0:
         return mdp, 0.0
-    M = reward_quadratic_form(mdp, pol, estimator, alpha, moments=est)
+    M = _dense_quadratic_form(mdp, theta, estimator, alpha)
     r, val = best_reward_vertex(M, rng=rng)
     return mdp.with_rewards(r.reshape(mdp.n_states, mdp.n_actions)), val / nu1
+
+
+def _dense_quadratic_form(mdp, theta, estimator, alpha) -> np.ndarray:
+    """:func:`reward_quadratic_form` by polarisation of the closed form
+    :func:`~upg_theory.checks._exact.second_moment_dense` (no MDP built per reward vector)."""
+    S, A = mdp.n_states, mdp.n_actions
+    n = S * A
+    P, rho, g = np.asarray(mdp.to_dense().P), np.asarray(mdp.rho), mdp.gamma
+
+    def E(rvec):
+        return float(np.real(second_moment_dense(P, rvec.reshape(S, A), rho, theta, g, estimator, alpha)))
+
+    eye = np.eye(n)
+    diag = np.array([E(eye[i]) for i in range(n)])
+    M = np.diag(diag)
+    for i, j in itertools.combinations(range(n), 2):
+        M[i, j] = M[j, i] = 0.5 * (E(eye[i] + eye[j]) - diag[i] - diag[j])
+    return M
+
+
+def _dense_ratio(x, S, A, gamma, estimator, alpha, nu1):
+    r"""The search objective :math:`\rho(x)` in closed form, complex-step safe.
+
+    ``nu`` of eq. (29) is :math:`\nu_1 G^2 r_{\max}^2` (``nu1`` at :math:`G^2 = r_{\max} = 1`);
+    :math:`G^2 = \max_s E_a\|\psi\|^2` and :math:`r_{\max} = \max|r|` are taken at the real
+    parts' maximisers, so their complex-step derivatives are the one-sided derivatives there.
+    """
+    r, theta, P, rho = _unpack(x, S, A)
+    rv = r.ravel()
+    k = int(np.argmax(np.abs(rv.real)))
+    r_max = rv[k] * np.sign(rv[k].real)
+    if r_max.real == 0.0:
+        return 0.0 * x[0]
+    pi, Psi = softmax_scores(theta)
+    es = np.sum(pi * np.diagonal(Psi).reshape(S, A), axis=1)
+    G2 = es[int(np.argmax(es.real))]
+    E = second_moment_dense(P, r, rho, theta, gamma, estimator, alpha)
+    return E / (nu1 * G2 * r_max * r_max)
 
 
 class _OutOfTime(Exception):
@@ -322,14 +360,14 @@ class _OutOfTime(Exception):
 
 
 def _softmax(z):
-    z = z - np.max(z, axis=-1, keepdims=True)
+    z = z - np.max(z.real, axis=-1, keepdims=True)
     e = np.exp(z)
     return e / e.sum(axis=-1, keepdims=True)
 
 
 def _unpack(x, S, A):
     n = S * A
-    r = np.clip(x[:n], -1.0, 1.0).reshape(S, A)
+    r = x[:n].reshape(S, A)  # within [-1, 1]: the optimisers keep x inside its bounds
     theta = x[n:2 * n].reshape(S, A)
     P = _softmax(x[2 * n:2 * n + n * S].reshape(S, A, S))
     rho = _softmax(x[2 * n + n * S:])
@@ -354,29 +392,46 @@ def _numerical_search(estimator, alpha, form, est, gamma, S, A, deadline, rng, m
         r, theta, P, rho = _unpack(x, S, A)
         return FiniteMDP(P, r, rho, gamma), theta
 
-    def objective(x):
+    nu1 = bound_value(estimator, gamma, alpha, 1.0, 1.0, form) * bound_scale
+    h = 1e-30  # complex step: exact derivatives to rounding (no subtractive cancellation)
+
+    def value(x):
         if time.perf_counter() > deadline:
             raise _OutOfTime
         try:
-            mdp, theta = build(x)
-            if mdp.r_max == 0:
-                return 0.0
-            v = ratio(mdp, SoftmaxPolicy(theta), estimator, alpha, form, moments=est, bound_scale=bound_scale)
+            v = float(np.real(_dense_ratio(x, S, A, gamma, estimator, alpha, nu1)))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return 0.0
         if not np.isfinite(v):
             return 0.0
         if v > best["value"]:
             best["value"], best["x"] = v, np.array(x)
-        return -v
+        return v
+
+    def objective(x):
+        return -value(x)
+
+    def objective_and_gradient(x):
+        v = value(x)
+        grad = np.zeros_like(x)
+        if v != 0.0:
+            xc = x.astype(np.complex128)
+            for j in range(x.size):
+                xc[j] += 1j * h
+                try:
+                    grad[j] = np.imag(_dense_ratio(xc, S, A, gamma, estimator, alpha, nu1)) / h
+                except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+                    grad[j] = 0.0
+                xc[j] = x[j]
+        return -v, -grad
 
     try:
         if method == "Nelder-Mead":
             optimize.minimize(objective, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
                               options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-10})
         else:
-            optimize.minimize(objective, x0, method="L-BFGS-B", bounds=list(zip(lo, hi)),
-                              options={"maxiter": maxiter})
+            optimize.minimize(objective_and_gradient, x0, jac=True, method="L-BFGS-B",
+                              bounds=list(zip(lo, hi)), options={"maxiter": maxiter})
     except _OutOfTime:
         pass
     mdp, theta = build(best["x"])
