@@ -32,8 +32,9 @@ def test_closed_form_second_moment_equals_the_exact_moment_recursions(inst, k):
     expect = exact_moments(name, mdp, pol, alpha).second_moment
     got = second_moment_dense(mdp.to_dense().P, mdp.r, mdp.rho, pol.params.reshape(mdp.n_states, -1),
                               mdp.gamma, name, alpha)
-    # both are a handful of solves of size S*A <= 9 with condition number <= (1+g)/(1-g) <= 40
-    # (g <= 0.95 in the strategies): agreement to 1e-10 relative is ~1e5 ulps of slack
+    # both are a handful of solves of size S*A <= 9 with condition number <= (1+g)/(1-g) <= 200
+    # (g <= 0.99 in the strategies): rounding ~200 * 1e-16 per solve; 1e-10 relative leaves a
+    # factor > 1e3 of slack, while a wrong term of either formula changes the value by O(1)
     assert got == pytest.approx(expect, rel=1e-10, abs=1e-300)
 
 
