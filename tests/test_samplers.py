@@ -459,3 +459,58 @@ def test_register_a_custom_estimator_and_use_it_through_make():
     finally:
         estimators._REGISTRY.pop("two_step_reinforce_test", None)
         estimators._PARAMS.pop("two_step_reinforce_test", None)
+
+
+# ----------------------------------------------------------------------------- transition rewards
+def _transition_reward_mdps():
+    from tabular_mdps import FiniteMDP
+
+    rng = np.random.default_rng(31)
+    dense = random_mdp(4, 3, gamma=0.8, rng=31)
+    dense = FiniteMDP(dense.P, rng.standard_normal((4, 3, 4)), dense.rho, 0.8)
+    base = _mdp_sparse_large()
+    Pm = base.P_matrix
+    R = sp.csr_matrix((rng.standard_normal(Pm.nnz), Pm.indices, Pm.indptr), shape=Pm.shape)
+    return dense, FiniteMDP(Pm, R, base.rho, base.gamma)
+
+
+@pytest.mark.parametrize("which", ["dense", "sparse"])
+@pytest.mark.parametrize("method", ["joint", "two_stage"])
+def test_transition_rewards_are_drawn_with_the_next_state(which, method):
+    mdp = _transition_reward_mdps()[which == "sparse"]
+    S, A = mdp.n_states, mdp.n_actions
+    R = mdp.R.toarray() if sp.issparse(mdp.R) else mdp.R.reshape(S * A, S)
+    P = mdp.P_matrix.toarray() if sp.issparse(mdp.P_matrix) else mdp.P_matrix
+    pol = _policy(S, A, seed=4)
+    for name in ("ugpomdp", "qpgt", "reinforce"):
+        est = estimators.TrajectoryEstimator(name, estimators.make(name).rule, method=method)
+        sim = est.simulate(mdp, pol, 80, rng=6, record_paths=True)
+        for g, path in zip(sim.sample.grads, sim.paths):
+            x = path.states * A + path.actions
+            # r_t = R(s_t, a_t, s_{t+1}) on every recorded transition, exactly
+            np.testing.assert_array_equal(path.rewards[:-1], R[x[:-1], path.states[1:]])
+            # the last pair's reward is R(s, a, s') for a successor s' with P(s'|s, a) > 0
+            assert np.any((P[x[-1]] > 0) & (R[x[-1]] == path.rewards[-1]))
+            for ref in _references(name, {}, mdp.gamma):
+                _assert_same_estimate(g, ref(path, pol))
+
+
+def test_transition_rewards_keep_unbiased_estimators_unbiased_and_the_test_can_say_no():
+    """Unbiased estimators (Lemmas 1-2) with rewards on transitions: the Monte Carlo mean equals the
+    exact gradient (which depends on the expected rewards only). Bonferroni family of 3 x 12
+    two-sided z-tests at FWER 1e-3 (seeded, deterministic); power: the same test rejects GPOMDP
+    with horizon 2 (biased, Theorem 1) at the same n."""
+    from scipy.stats import norm
+
+    from tabular_mdps import policy_gradient
+
+    mdp = _transition_reward_mdps()[0]
+    pol = _policy(4, 3, seed=9)
+    G = policy_gradient(mdp, pol)
+    crit = norm.isf(1e-3 / (2 * 3 * G.size))
+    for k, (name, params) in enumerate([("ugpomdp", {}), ("alpha_qpgt", {"alpha": 0.4}),
+                                        ("rpg", {})]):
+        mc = estimators.make(name, **params).monte_carlo(mdp, pol, 200_000, rng=70 + k)
+        assert np.max(np.abs(mc.mean - G) / mc.mean_se) < crit, name
+    biased = estimators.make("gpomdp", horizon=2).monte_carlo(mdp, pol, 200_000, rng=80)
+    assert np.max(np.abs(biased.mean - G) / biased.mean_se) > crit
