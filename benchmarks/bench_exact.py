@@ -47,10 +47,11 @@ if __name__ == "__main__":  # must happen before numpy loads its BLAS
 
 import numpy as np  # noqa: E402
 
-from tabular_mdps import (SoftmaxPolicy, evaluate, policy_gradient, random_mdp,  # noqa: E402
-                          resolvent, state_kernel)
+from tabular_mdps import (PolicyEvaluation, SoftmaxPolicy, evaluate, policy_gradient,  # noqa: E402
+                          random_mdp, resolvent, state_kernel)
 
-__all__ = ["naive_evaluate_and_gradient", "fast_evaluate_and_gradient", "main"]
+__all__ = ["naive_evaluate_and_gradient", "fast_evaluate_and_gradient", "separate_factorisations",
+           "shared_factorisation", "main"]
 
 
 def naive_evaluate_and_gradient(mdp, pol):
@@ -69,17 +70,38 @@ def naive_evaluate_and_gradient(mdp, pol):
 
 
 def fast_evaluate_and_gradient(mdp, pol):
-    """The library path: ``evaluate`` then ``policy_gradient`` (each factors/solves once)."""
-    ev = evaluate(mdp, pol)
-    return ev.J, policy_gradient(mdp, pol)
+    """The library path: one :class:`~tabular_mdps.PolicyEvaluation` (one factorisation)."""
+    ev = PolicyEvaluation(mdp, pol)
+    return ev.J, ev.gradient
 
 
-def _timed(fn, *args, repeat: int = 1):
+def separate_factorisations(mdp, pol):
+    """``evaluate`` then ``policy_gradient``: each factors ``I - gamma P_pi`` on its own."""
+    return evaluate(mdp, pol).J, policy_gradient(mdp, pol)
+
+
+shared_factorisation = fast_evaluate_and_gradient
+
+
+def shared_vs_separate(sizes, A=10, gamma=0.9, repeat=3):
+    """Print the time of V, Q, d_rho, J and grad J from one factorisation vs. two (CPU s)."""
+    print("\nshared vs separate factorisation of I - gamma P_pi (J and grad J of one policy, "
+          "process CPU s, best of %d)" % repeat)
+    for S in sizes:
+        mdp, pol, _ = _make(S, A, None, gamma, 0)
+        t_sep, (J1, G1) = _timed(separate_factorisations, mdp, pol, repeat=repeat, clock=time.process_time)
+        t_sh, (J2, G2) = _timed(shared_factorisation, mdp, pol, repeat=repeat, clock=time.process_time)
+        same = J1 == J2 and np.array_equal(G1, G2)
+        print(f"    S={S:5d} A={A}: separate {t_sep:7.3f} s, shared {t_sh:7.3f} s, "
+              f"speed-up x{t_sep / t_sh:.2f} (results {'identical' if same else 'DIFFER'})")
+
+
+def _timed(fn, *args, repeat: int = 1, clock=time.perf_counter):
     best, out = np.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         out = fn(*args)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best, out
 
 
@@ -159,6 +181,7 @@ def main(argv=None):
         cases = [("dense", 1000, 10, None, 1000), ("sparse", 20_000, 4, 5, 2500)]
     for name, S, A, k, start in cases:
         run_case(name, S, A, k, args.gamma, args.naive_budget, args.naive_memory, naive_start=start)
+    shared_vs_separate((300, 600) if args.quick else (1000, 2000, 3000), gamma=args.gamma)
 
 
 if __name__ == "__main__":

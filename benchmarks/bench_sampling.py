@@ -1,19 +1,23 @@
-"""Throughput of the vectorised trajectory engine against a per-step loop and the RNG ceiling.
+"""Throughput of the vectorised trajectory engine against the RNG ceiling and a per-step loop.
 
-Run: ``python benchmarks/bench_sampling.py [--n 100000] [--repeat 3]``
+Run: ``python benchmarks/bench_sampling.py [--scale 1.0] [--repeat 3]``
 
-Measures transitions (state-action pairs visited) per second of ``ugpomdp.monte_carlo`` on a random
-dense MDP with S = 50, A = 5, gamma = 0.99 (10^5 trajectories, gradient estimates and their
-streaming moments included), and prints it side by side with
+In one run, in process CPU seconds (the machine may be shared; ratios taken in one run are what
+count), it prints
 
-(a) a straightforward per-step Python loop in the style of typical RL code: ``rng.choice`` for every
-    state and action and the score vector of every step added to a running sum (Algorithm 2), timed
-    on fewer trajectories (the rate does not depend on their number);
-(b) the raw ``Generator.random`` rate: the number of float64 uniforms per second, i.e. the rate an
-    engine needing one uniform per transition could never exceed.
+* the raw random-number rate ``Generator.random(out=buf)`` (float64 uniforms per second): the
+  ceiling of an engine needing one uniform per transition;
+* the rate (transitions = state-action pairs visited, per second) of ``monte_carlo`` of every
+  registered estimator -- gradient estimates and their streaming moments included -- on a dense
+  50 x 5 MDP at gamma = 0.99 and on a dense 200 x 8 MDP at gamma = 0.9;
+* a straightforward per-step Python loop (``rng.choice`` for every state and action, the score of
+  every step added to a running sum: Algorithm 2) on the first MDP;
+* the two target ratios: UGPOMDP rate / RNG rate on 50 x 5 (target >= 0.06) and on 200 x 8
+  (target >= 0.02). Each ratio is the best over ``--repeat`` pairs of back-to-back measurements
+  (RNG, then engine), so a burst of load from other processes affects both sides of a pair.
 
-Times are the best of ``--repeat`` runs (the machine may be shared); the median is shown too.
-Targets: >= 1e7 transitions per second on one core and >= 100x the per-step loop.
+BLAS is limited to one thread before numpy loads (the engine uses no BLAS; the exact quantities of
+the setup do), unless ``OPENBLAS_NUM_THREADS`` is already set.
 """
 
 from __future__ import annotations
@@ -24,41 +28,58 @@ import platform
 import sys
 import time
 
-import numpy as np
+if __name__ == "__main__":  # before numpy loads its BLAS
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
-from tabular_mdps import SoftmaxPolicy, random_mdp
-from upg_theory import estimators
+import numpy as np  # noqa: E402
 
+from tabular_mdps import SoftmaxPolicy, random_mdp  # noqa: E402
+from upg_theory import estimators  # noqa: E402
 
-def _best(fn, repeat, clock=time.perf_counter):
-    times = []
-    out = None
-    for _ in range(repeat):
-        t0 = clock()
-        out = fn()
-        times.append(clock() - t0)
-    return min(times), float(np.median(times)), out
+__all__ = ["raw_random_rate", "engine_rate", "loop_rate", "main"]
 
+CLOCK = time.process_time
 
-def engine_rate(mdp, pol, n, repeat, name="ugpomdp", clock=time.perf_counter, **params):
-    est = estimators.make(name, **params)
-    est.monte_carlo(mdp, pol, min(n, 8192), rng=123)  # warm-up (allocator, tables)
-    best, med, mc = _best(lambda: est.monte_carlo(mdp, pol, n, rng=0), repeat, clock)
-    transitions = mc.mean_length * mc.n
-    return transitions / best, transitions / med, transitions, best
+#: (label, S, A, gamma, trajectories at --scale 1) of the two benchmark MDPs
+CASES = (("50x5 g0.99", 50, 5, 0.99, 60_000), ("200x8 g0.9", 200, 8, 0.9, 300_000))
+#: (registry name, parameters) of every estimator timed
+ESTIMATORS = (("ugpomdp", {}), ("alpha_ugpomdp", {"alpha": 0.5}), ("qpgt", {}),
+              ("alpha_qpgt", {"alpha": 0.5}), ("rpg", {}), ("gpomdp", {}), ("pgt", {}),
+              ("reinforce", {}))
+TARGETS = {"50x5 g0.99": 0.06, "200x8 g0.9": 0.02}
 
 
-def loop_rate(mdp, pol, n_traj, seed=0, clock=time.perf_counter):
+def raw_random_rate(size: int = 2**22, rounds: int = 2) -> float:
+    """Float64 uniforms per CPU second of ``Generator.random(out=buf)``."""
+    rng = np.random.default_rng(0)
+    buf = np.empty(size)
+    rng.random(out=buf)
+    t0 = CLOCK()
+    for _ in range(rounds):
+        rng.random(out=buf)
+    return rounds * size / (CLOCK() - t0)
+
+
+def engine_rate(est, mdp, pol, n: int) -> tuple[float, float]:
+    """(transitions per CPU second, transitions) of ``est.monte_carlo`` with ``n`` trajectories."""
+    t0 = CLOCK()
+    mc = est.monte_carlo(mdp, pol, n, rng=0)
+    dt = CLOCK() - t0
+    T = mc.mean_length * mc.n
+    return T / dt, T
+
+
+def loop_rate(mdp, pol, n_traj: int, seed: int = 0) -> float:
     """Per-step Python loop: rng.choice for s and a, dense score vectors, Algorithm 2."""
     rng = np.random.default_rng(seed)
     S, A = mdp.n_states, mdp.n_actions
     P, r, rho, pi = mdp.P, mdp.r, mdp.rho, pol.probs
-    scores = pol.scores  # (S, A, d)
-    gamma = mdp.gamma
+    scores = pol.scores
     steps = 0
-    t0 = clock()
+    t0 = CLOCK()
     for _ in range(n_traj):
-        H = rng.geometric(1.0 - gamma)
+        H = rng.geometric(1.0 - mdp.gamma)
         s = rng.choice(S, p=rho)
         a = rng.choice(A, p=pi[s])
         v = scores[s, a].copy()
@@ -69,62 +90,56 @@ def loop_rate(mdp, pol, n_traj, seed=0, clock=time.perf_counter):
             v += scores[s, a]
             G += r[s, a] * v
         steps += H
-    return steps / (clock() - t0), steps
+    return steps / (CLOCK() - t0)
 
 
-def raw_random_rate(repeat, size=2**22, clock=time.perf_counter):
-    rng = np.random.default_rng(0)
-    buf = np.empty(size)
-    rng.random(out=buf)
-    best, _, _ = _best(lambda: [rng.random(out=buf) for _ in range(8)], repeat, clock)
-    return 8 * size / best
+def _case(label, S, A, gamma, n, repeat):
+    mdp = random_mdp(S, A, gamma=gamma, rng=1)
+    pol = SoftmaxPolicy(np.random.default_rng(2).standard_normal((S, A)))
+    out = {}
+    for name, params in ESTIMATORS:
+        est = estimators.make(name, **params)
+        est.monte_carlo(mdp, pol, 4096, rng=123)  # warm-up: tables, allocator
+        best_ratio, best_rate, T = 0.0, 0.0, 0.0
+        for _ in range(repeat):
+            raw = raw_random_rate()
+            rate, T = engine_rate(est, mdp, pol, n)
+            best_ratio, best_rate = max(best_ratio, rate / raw), max(best_rate, rate)
+        out[name] = (best_rate, best_ratio, T)
+    return mdp, pol, out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=100_000, help="trajectories for the engine")
-    ap.add_argument("--loop-trajectories", type=int, default=300,
-                    help="trajectories for the per-step loop (its rate is scaled, not its count)")
+    ap.add_argument("--scale", type=float, default=1.0, help="multiplies the trajectory counts")
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--extra", action="store_true", help="also time other estimators and sizes")
+    ap.add_argument("--loop-trajectories", type=int, default=200)
     args = ap.parse_args(argv)
-
     load = f", load average {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else ""
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-          f"{os.cpu_count()} logical CPUs (one core used){load}")
-    mdp = random_mdp(50, 5, gamma=0.99, rng=1)
-    pol = SoftmaxPolicy(np.random.default_rng(2).standard_normal((50, 5)))
-    print(f"\nS = 50, A = 5, gamma = 0.99, ugpomdp.monte_carlo, n = {args.n}, best of {args.repeat}")
-    w = 46
-    results = {}
-    for label, clock in (("wall clock", time.perf_counter), ("process CPU time", time.process_time)):
-        eng, eng_med, T, secs = engine_rate(mdp, pol, args.n, args.repeat, clock=clock)
-        loop, loop_steps = loop_rate(mdp, pol, args.loop_trajectories, clock=clock)
-        raw = raw_random_rate(args.repeat, clock=clock)
-        results[label] = (eng, loop, raw)
-        print(f"\n[{label}]  ({T:.3g} transitions, best {secs:.2f} s)")
-        print(f"{'':{w}s} {'transitions / s':>16s}  {'engine / this':>13s}")
-        print(f"{'vectorised engine (best; median)':{w}s} {eng:16.3g}  {'1':>13s}   "
-              f"(median {eng_med:.3g})")
-        print(f"{'(a) per-step loop, rng.choice (' + str(loop_steps) + ' steps)':{w}s} {loop:16.3g}  "
-              f"{eng / loop:13.0f}x")
-        print(f"{'(b) Generator.random, uniforms / s (ceiling)':{w}s} {raw:16.3g}  {eng / raw:13.3f}")
-    eng, loop, _ = results["wall clock"]
-    print(f"\ntarget >= 1e7 transitions/s (wall clock): {'met' if eng >= 1e7 else 'NOT met'};  "
-          f"target >= 100x per-step loop: {'met' if eng / loop >= 100 else 'NOT met'}")
-
-    if args.extra:
-        print("\nother estimators / sizes (best of repeats):")
-        cases = [("gpomdp", {"horizon": 100}, mdp, pol), ("qpgt", {}, mdp, pol),
-                 ("alpha_ugpomdp", {"alpha": 0.5}, mdp, pol)]
-        big = random_mdp(20_000, 4, gamma=0.99, branching=5, rng=3, sparse=True)
-        big_pol = SoftmaxPolicy(np.random.default_rng(4).standard_normal((20_000, 4)))
-        cases.append(("ugpomdp", {}, big, big_pol))
-        for name, params, m, p in cases:
-            rate, _, T, secs = engine_rate(m, p, args.n // 4, args.repeat, name, **params)
-            print(f"  {name:14s} {str(params):18s} S={m.n_states:<7d} A={m.n_actions} "
-                  f"{'sparse' if m.is_sparse else 'dense '}  {rate:10.3g} transitions/s "
-                  f"({T:.3g} in {secs:.2f} s)")
+          f"{os.cpu_count()} logical CPUs{load}; process CPU time, best of {args.repeat}")
+    raw = max(raw_random_rate() for _ in range(args.repeat))
+    print(f"\nGenerator.random(out=buf): {raw:.3g} uniforms / CPU s (the ceiling)")
+    ratios, rates = {}, {}
+    first = None
+    for label, S, A, gamma, n in CASES:
+        n = max(4096, int(n * args.scale))
+        mdp, pol, res = _case(label, S, A, gamma, n, args.repeat)
+        first = first or (mdp, pol)
+        print(f"\n{label}: S = {S}, A = {A}, gamma = {gamma}, {n} trajectories per run")
+        print(f"  {'estimator':16s} {'transitions/s':>14s} {'/ RNG rate':>11s} {'transitions':>12s}")
+        for name, (rate, ratio, T) in res.items():
+            print(f"  {name:16s} {rate:14.3g} {ratio:11.4f} {T:12.3g}")
+        ratios[label] = res["ugpomdp"][1]
+        rates[label] = res["ugpomdp"][0]
+    loop = loop_rate(*first, args.loop_trajectories)
+    ug = CASES[0][0]
+    print(f"\nper-step Python loop (Algorithm 2, rng.choice), {CASES[0][0]}: {loop:.3g} transitions/s; "
+          f"engine (ugpomdp) / loop = {rates[ug] / loop:.0f}x")
+    print("\ntargets (ugpomdp rate / RNG rate, measured back to back):")
+    for label, target in TARGETS.items():
+        r = ratios[label]
+        print(f"  {label:12s} {r:.4f}  target >= {target:.2f}: {'met' if r >= target else 'NOT met'}")
     return 0
 
 
