@@ -357,6 +357,43 @@ def test_per_trajectory_estimates_do_not_depend_on_the_chunk_size():
             np.testing.assert_array_equal(base.horizons, other.horizons)
 
 
+def test_each_block_is_a_function_of_its_own_random_stream():
+    # block b draws from the b-th spawned generator only: the first block of a longer run is the
+    # whole of a one-block run, bitwise, for every kind of rule (tail, total, q)
+    mdp, pol = _mdp_dense(), _policy(4, 3)
+    bs = sampling.BLOCK_SIZE
+    for name, params in [("ugpomdp", {}), ("reinforce", {"horizon": 4}), ("rpg", {})]:
+        est = estimators.make(name, **params)
+        one = est.sample(mdp, pol, bs, rng=13)
+        three = est.sample(mdp, pol, 3 * bs, rng=13)
+        np.testing.assert_array_equal(one.grads, three.grads[:bs])
+        np.testing.assert_array_equal(one.lengths, three.lengths[:bs])
+        assert not np.array_equal(three.grads[:bs], three.grads[bs:2 * bs])
+
+
+@pytest.mark.parametrize("name, params", [("ugpomdp", {}), ("reinforce", {"horizon": 3}),
+                                          ("alpha_qpgt", {"alpha": 0.4})])
+def test_csr_weights_and_moments_do_not_depend_on_the_chunk_size(name, params):
+    # S*A = 1200 > DENSE_W_MAX_PAIRS: sorted-key CSR weights and the sparse softmax moments
+    mdp, pol = _mdp_sparse_large(), _policy(300, 4, seed=3)
+    est = estimators.make(name, **params)
+    n = 2 * sampling.BLOCK_SIZE + 5
+    ref = est.monte_carlo(mdp, pol, n, rng=21)
+    for chunk in (1, 10**7):
+        mc = est.monte_carlo(mdp, pol, n, rng=21, chunk_size=chunk)
+        np.testing.assert_array_equal(mc.mean, ref.mean)
+        assert mc.second_moment == ref.second_moment and mc.variance == ref.variance
+    # the CSR moments (no g formed) equal those of the explicit estimates to rounding: sums of
+    # ~1e4 terms of either sign, 1e-12 relative to the largest coordinate
+    from upg_theory.estimators import MonteCarlo
+
+    full = MonteCarlo.from_sample(est.sample(mdp, pol, n, rng=21))
+    scale = np.abs(full.mean).max()
+    np.testing.assert_allclose(ref.mean, full.mean, rtol=0, atol=1e-12 * scale)
+    assert ref.second_moment == pytest.approx(full.second_moment, rel=1e-12)
+    assert ref.variance == pytest.approx(full.variance, rel=1e-10)
+
+
 def test_custom_horizon_law_plugs_into_the_engine():
     class EveryThird(HorizonLaw):
         def draw(self, rng, n):

@@ -10,35 +10,45 @@ so a trajectory is summarised by the table of weights
 once and returns their tables ``W`` (never per-step score vectors):
 
 * ``kind="tail"`` — eqs. (7)/(8) (GPOMDP = PGT), (11)/(23) (UGPOMDP), (12) (:math:`\alpha`-UGPOMDP):
-  :math:`c_t = \sum_{t'=t}^{L-1} \beta^{t'} r_{t'}`. It is streamed forward as
-  :math:`c_t = R - P_t` with :math:`R = \sum_t \beta^t r_t` and the exclusive prefix
-  :math:`P_t = \sum_{t'<t} \beta^{t'} r_{t'}`: each step appends the scalars (flat index of
-  (trajectory, s_t, a_t), :math:`P_t`) and one scatter-add (``np.bincount``) forms ``W``; no score
-  vector is built and no path is walked backwards.
-* ``kind="total"`` — eq. (6) (REINFORCE): :math:`c_t = R`, i.e. :math:`W = R\,N(s,a)` with visit
-  counts :math:`N`.
+  :math:`c_t = \sum_{t'=t}^{L-1} \beta^{t'} r_{t'}`, the reward-to-go, by one backward pass over
+  the stored rewards;
+* ``kind="total"`` — eq. (6) (REINFORCE): :math:`c_t = R = \sum_t \beta^t r_t`;
 * ``kind="q"`` — eqs. (9)/(13), Algorithms 4 and 7 (Q-PGT, :math:`\alpha`-QPGT, RPG): one weight
   :math:`\widehat Q\,/(1-\gamma)` on the pair :math:`(s_\tau, a_\tau)`, :math:`\tau = H_1 - 1`, with
-  :math:`\widehat Q = \sum_{t\ge\tau} \beta^{t-\tau} r_t`.
+  :math:`\widehat Q = \sum_{t\ge\tau} \beta^{t-\tau} r_t` (backward recursion
+  :math:`Q_t = r_t + \beta Q_{t+1}`, read at :math:`t = \tau`).
 
-Sampling. Next state-action pairs come from Walker/Vose alias tables (O(1) per draw): for small
-problems one table of the state-action chain :math:`K[(s,a),(s',a')] = P(s'|s,a)\pi(a'|s')`
-(one uniform per transition), otherwise a table of :math:`P(\cdot|s,a)` (dense or CSR rows) followed
-by a table of :math:`\pi(\cdot|s')` (two uniforms). The initial pair is drawn by inversion of the
-cumulative distribution (``searchsorted``).
+Each kind has its own accumulator; ``W`` is one ``np.bincount`` over flat keys
+(trajectory, s, a) for S*A <= :data:`DENSE_W_MAX_PAIRS`, else one sort of the keys (packed with
+their entry index, so equal keys stay in time order) and ``np.add.reduceat`` into a CSR matrix.
+
+Layout. The horizons are drawn first, so every trajectory's length ``L`` is known before it is
+stepped. Trajectories are ranked by decreasing ``L``; the ones alive at step ``t`` are then the
+ranks ``0 .. m_t - 1`` and every step works on contiguous prefixes: pairs and rewards are stored
+time-major (step after step, rank order within a step). Next state-action pairs come from
+Walker/Vose alias tables (O(1) per draw): for small problems one table of the state-action chain
+:math:`K[(s,a),(s',a')] = P(s'|s,a)\pi(a'|s')` (one uniform per transition), otherwise a table of
+:math:`P(\cdot|s,a)` (dense or CSR rows; built once per MDP, :func:`kernel_tables`) followed by
+a table of :math:`\pi(\cdot|s')` (two uniforms). The initial pair is drawn by inversion of the
+cumulative distribution (``searchsorted``). With rewards on transitions, the reward of a step is
+read with the drawn next state (:class:`TrajectorySampler` Notes).
 
 Randomness and reproducibility (SPEC 7). Trajectories are grouped in fixed blocks of
-:data:`BLOCK_SIZE`; block ``b`` draws its horizons and then all its uniforms from its own generator,
-the ``b``-th child of one ``SeedSequence`` spawned from ``rng``. A trajectory's path is a fixed
-function of its block's random numbers, so results do not depend on how blocks are grouped into
-chunks for the vectorised stepping (the chunk only bounds memory), and every per-trajectory
-quantity is bitwise identical for any chunk size.
+:data:`BLOCK_SIZE`; block ``b`` draws its horizons and then its uniforms from its own generator,
+the ``b``-th child of one ``SeedSequence`` spawned from ``rng``; within a block the uniforms are
+laid out time-major in the block's own rank order (:class:`TrajectorySampler` Notes). Several
+blocks are stepped together (a chunk) for speed; each trajectory keeps reading its own block's
+uniforms, so a trajectory's path, its weights (additions in time order) and every
+per-trajectory quantity are bitwise identical for any chunk size. Results depend on the seed,
+``n`` and ``block_size`` only. (This layout replaced a trajectory-major one: the same seed gives
+other -- equally distributed -- trajectories than before.)
 
-Memory is bounded independently of the number of trajectories: a chunk holds a few float64 /
-index buffers of its number of transitions and, for S*A <= :data:`DENSE_W_MAX_PAIRS`, the dense
-``W`` of its trajectories, within :data:`CHUNK_ELEMENTS` elements each, except that one block is
-always simulated whole (``BLOCK_SIZE * E[L]`` transitions; for expected lengths in the thousands
-this is the dominant memory use).
+Memory is bounded independently of the number of trajectories: a chunk holds a few buffers of its
+number of transitions (at most :data:`CHUNK_ELEMENTS`, :data:`CSR_CHUNK_ELEMENTS` with sparse W)
+and, for S*A <= :data:`DENSE_W_MAX_PAIRS`, the dense ``W`` of its trajectories (at most
+:data:`DENSE_W_CELLS` cells), except that one block is always simulated whole
+(``BLOCK_SIZE * E[L]`` transitions; for expected lengths in the thousands this is the dominant
+memory use).
 
 Alongside the engine are the literal, one-trajectory implementations of the printed algorithms
 (eqs. (6)-(8), Algorithms 2, 3, 4, 6, 7), which replay a recorded :class:`Path`; they are the
@@ -856,10 +866,10 @@ class TrajectorySampler:
         return self._weights(X[:lay.T], Rw[:lay.T], lay.n)
 
     def _total_weights(self, lay, X, Rw, beta, scale):
-        r"""``kind="total"``: :math:`W = R\,N(s,a)`, :math:`R = \sum_t\beta^t r_t` (forward sum)."""
+        r"""``kind="total"``: :math:`c_t = R = \sum_{t'}\beta^{t'} r_{t'}` on every step (eq. 6):
+        one forward pass for ``R``, one pass writing it on every step of the trajectory."""
         M, SA = lay.alive, self.n_pairs
         G = np.zeros(int(M[0]))
-        key_base = lay.traj_of_rank * SA
         pos = 0
         for t in range(lay.L_max):
             m = int(M[t])
@@ -867,12 +877,18 @@ class TrajectorySampler:
             if beta != 1.0:
                 r *= beta**t
             G[:m] += r
+            pos += m
+        if scale != 1.0:
+            G *= scale
+        key_base = lay.traj_of_rank * SA
+        pos = 0
+        for t in range(lay.L_max):
+            m = int(M[t])
+            np.copyto(Rw[pos:pos + m], G[:m])
             xa = X[pos:pos + m]
             xa += key_base[:m]
             pos += m
-        R = np.empty(lay.n)
-        R[lay.traj_of_rank] = G * scale
-        return self._weights(X[:lay.T], None, lay.n, row_scale=R)
+        return self._weights(X[:lay.T], Rw[:lay.T], lay.n)
 
     def _q_weights(self, lay, X, Rw, beta, scale):
         r"""``kind="q"``: weight :math:`\sum_{t\ge\tau}\beta^{t-\tau}r_t` on the pair at :math:`\tau`
@@ -901,16 +917,14 @@ class TrajectorySampler:
         keys = lay.traj_of_rank * SA + x_tau
         return self._weights(keys, Qhat * scale, n_c)
 
-    def _weights(self, keys, c, n_c, row_scale=None):
-        """Sum the weights ``c`` (None: counts, times ``row_scale`` per trajectory) on flat keys
-        ``trajectory * S*A + pair``; additions to one cell happen in time order (any chunking)."""
+    def _weights(self, keys, c, n_c):
+        """Sum the weights ``c`` on flat keys ``trajectory * S*A + pair``; additions to one cell
+        happen in time order, whatever the chunking."""
         SA = self.n_pairs
         if SA <= DENSE_W_MAX_PAIRS:
-            W = np.bincount(keys, weights=c, minlength=n_c * SA).reshape(n_c, SA)
-            if row_scale is not None:
-                W = W * row_scale[:, None]  # counts (int) times the trajectory's return
+            W = np.bincount(keys, weights=c, minlength=n_c * SA)
             return W.reshape(n_c, self.n_states, self.n_actions)
-        return _csr_from_keys(keys, c, n_c, SA, row_scale)
+        return _csr_from_keys(keys, c, n_c, SA)
 
     def _paths(self, lay, X, Rw, blocks):
         """The recorded trajectories of each block (before the accumulators overwrite X, Rw)."""
@@ -931,7 +945,7 @@ class TrajectorySampler:
         return out
 
 
-def _csr_from_keys(keys, c, n_c, SA, row_scale=None) -> sp.csr_matrix:
+def _csr_from_keys(keys, c, n_c, SA) -> sp.csr_matrix:
     """CSR weights (n_c, S*A) from flat keys: one sort of ``key * 2^b + entry`` (unique, so the
     fast unstable sort is deterministic and equal keys stay in time order), then ``reduceat``."""
     T = keys.shape[0]
@@ -951,14 +965,9 @@ def _csr_from_keys(keys, c, n_c, SA, row_scale=None) -> sp.csr_matrix:
     np.not_equal(ks[1:], ks[:-1], out=first[1:])
     starts = np.flatnonzero(first)
     uk = ks[starts]
-    if c is None:
-        data = np.diff(np.append(starts, T)).astype(np.float64)
-    else:
-        data = np.add.reduceat(c.take(entry), starts)
+    data = np.add.reduceat(c.take(entry), starts)
     rows = uk // SA
     cols = uk - rows * SA
-    if row_scale is not None:
-        data *= row_scale.take(rows)
     indptr = np.zeros(n_c + 1, dtype=_INTP)
     np.cumsum(np.bincount(rows, minlength=n_c), out=indptr[1:])
     W = sp.csr_matrix((data, cols, indptr), shape=(n_c, SA))
