@@ -478,12 +478,12 @@ class TrajectoryEstimator(Estimator):
         return self._rule(mdp)
 
     def _blocks(self, mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE):
-        engine = TrajectorySampler(mdp, policy, method=self.method)
+        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size, block_size=block_size):
             yield grads_from_weights(policy, blk.W), blk.lengths
 
     def _stats_blocks(self, mdp, policy, n, rng, chunk_size):
-        engine = TrajectorySampler(mdp, policy, method=self.method)
+        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
         fast = isinstance(policy, SoftmaxPolicy) and engine.n_pairs > DENSE_W_MAX_PAIRS
         pi = np.asarray(policy.probs, dtype=np.float64)
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size):
@@ -496,7 +496,7 @@ class TrajectoryEstimator(Estimator):
                  chunk_size: int | None = None) -> Simulation:
         """Like :meth:`sample` (same seed, same estimates) and also the horizons and paths."""
         n = _check_count(n, "n")
-        engine = TrajectorySampler(mdp, policy, method=self.method)
+        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
         grads, lengths, hor, paths = [], [], [], []
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size,
                               record_paths=record_paths):

@@ -61,6 +61,7 @@ import math
 import weakref
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Iterator
 
 import numpy as np
@@ -85,6 +86,10 @@ BLOCK_SIZE = 4096
 #: next state and the next action from two separate tables instead of one state-action table.
 JOINT_MAX_ENTRIES = 2**20
 
+#: With fewer trajectories than this, ``method="auto"`` samples in two stages (PG steps: the joint
+#: table would be rebuilt for a few transitions).
+JOINT_MIN_TRAJECTORIES = 256
+
 #: Up to this many state-action pairs the weight tables W are dense arrays (block x S x A);
 #: above it they are CSR matrices (one row per trajectory).
 DENSE_W_MAX_PAIRS = 1024
@@ -98,7 +103,10 @@ CHUNK_ELEMENTS = 2**22
 #: the sort that forms W stay small enough to be cache-resident.
 CSR_CHUNK_ELEMENTS = 2**19
 
-#: Memory budget of the dense weight table W of one chunk (trajectories times S*A, float64).
+#: Largest dense weight table W of one chunk (trajectories times S*A, float64). The budget of a
+#: chunk is ``clip(2^16 E[L], 2^19, DENSE_W_CELLS)`` cells: short trajectories need few steps per
+#: chunk, so a cache-sized W wins; long ones need many steps, whose fixed cost a larger chunk
+#: spreads over more trajectories.
 DENSE_W_CELLS = 2**23
 
 _INTP = np.intp
@@ -396,11 +404,23 @@ class _AliasSampler:
         self.out = _with_alias(vals, tab.alias)
         self.extra_out = (None if extra is None else
                           _with_alias(np.asarray(extra, dtype=np.float64).reshape(m, K), tab.alias))
-        # column j kept iff u K < j + prob (the fractional part of u K below prob)
-        self.threshold = np.ascontiguousarray((tab.prob + np.arange(K)).ravel())
-        # the column's value is the column itself (dense joint tables): only aliases are looked up
-        self.direct = bool(np.array_equal(vals, np.broadcast_to(np.arange(K), (m, K))))
-        self.alias_values = np.ascontiguousarray(np.take_along_axis(vals, tab.alias, axis=1).ravel())
+        self._tab, self._vals = tab, vals
+
+    @cached_property
+    def threshold(self) -> np.ndarray:
+        """Column ``j`` is kept iff ``u K < j + prob`` (the fractional part of ``u K`` below prob)."""
+        return np.ascontiguousarray((self._tab.prob + np.arange(self.K)).ravel())
+
+    @cached_property
+    def direct(self) -> bool:
+        """Whether each column's value is the column itself (dense joint tables)."""
+        m, K = self._vals.shape
+        return bool(np.array_equal(self._vals, np.broadcast_to(np.arange(K), (m, K))))
+
+    @cached_property
+    def alias_values(self) -> np.ndarray:
+        """The value of each column's alias (flat): all a direct table needs to look up."""
+        return np.ascontiguousarray(np.take_along_axis(self._vals, self._tab.alias, axis=1).ravel())
 
     def draw(self, rows: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Draw one column per entry of ``rows`` from uniforms ``u`` (``u`` is overwritten)."""
@@ -579,7 +599,12 @@ class TrajectorySampler:
     method : {"auto", "joint", "two_stage"}
         ``joint``: one alias table of the state-action chain ``P(s'|s,a) pi(a'|s')`` (one uniform
         per transition); ``two_stage``: next state then next action (two uniforms). ``auto`` picks
-        ``joint`` when its table has at most :data:`JOINT_MAX_ENTRIES` entries.
+        ``joint`` when its table has at most :data:`JOINT_MAX_ENTRIES` entries and ``n`` is not
+        below :data:`JOINT_MIN_TRAJECTORIES`.
+    n : int, optional
+        Number of trajectories the sampler is built for (a hint for ``auto``): for a handful of
+        trajectories, as in a PG step, building the joint table costs more than it saves, and
+        ``two_stage`` rebuilds only the policy's table (the kernel's is cached per MDP).
 
     Notes
     -----
@@ -602,7 +627,8 @@ class TrajectorySampler:
     ``mdp.R.data[k]`` for the drawn nonzero ``k`` of ``P``'s CSR row.
     """
 
-    def __init__(self, mdp: FiniteMDP, policy: LogLinearPolicy, method: str = "auto"):
+    def __init__(self, mdp: FiniteMDP, policy: LogLinearPolicy, method: str = "auto",
+                 n: int | None = None):
         check_compatible(mdp, policy)
         if method not in ("auto", "joint", "two_stage"):
             raise ValueError(f"method is {method!r}, expected 'auto', 'joint' or 'two_stage'")
@@ -615,7 +641,8 @@ class TrajectorySampler:
         self.transition_rewards = mdp.has_transition_rewards
         Kp = tab.Pp.shape[1]
         if method == "auto":
-            method = "joint" if S * A * Kp * A <= JOINT_MAX_ENTRIES else "two_stage"
+            small = n is not None and n < JOINT_MIN_TRAJECTORIES
+            method = "joint" if S * A * Kp * A <= JOINT_MAX_ENTRIES and not small else "two_stage"
         self.method = method
         pairs = np.arange(S * A, dtype=_INTP).reshape(S, A)
         if method == "joint":
@@ -659,6 +686,8 @@ class TrajectorySampler:
         root = root_seed_sequence(rng)
         dense = self.n_pairs <= DENSE_W_MAX_PAIRS
         cap = CHUNK_ELEMENTS if dense else CSR_CHUNK_ELEMENTS  # transitions per chunk
+        mean_L = float(rule.horizons.mean_length())
+        w_cap = int(min(max(2**16 * mean_L, 2**19), DENSE_W_CELLS)) if np.isfinite(mean_L) else 2**19
         nu = self.n_uniforms
         buf = np.empty(0)
         pending, pend_traj, pend_T, used = [], 0, 0, 0
@@ -667,7 +696,7 @@ class TrajectorySampler:
             blk = self._draw_horizons(rule, gen, min(block_size, n - b * block_size))
             if per_chunk is None and pending:
                 cells = (pend_traj + blk.n) * self.n_pairs if dense else 0
-                if cells > DENSE_W_CELLS or pend_T + blk.T > cap:
+                if cells > w_cap or pend_T + blk.T > cap:
                     yield from self._run_chunk(rule, pending, buf, record_paths)
                     pending, pend_traj, pend_T, used = [], 0, 0, 0
             need = (used + blk.n_draws) * nu
