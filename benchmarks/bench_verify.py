@@ -5,8 +5,8 @@ Run: ``python benchmarks/bench_verify.py [--quick] [--jobs 2] [--out DIR]``
 The command runs in a child process; its CPU seconds (user + system, all worker processes
 included) come from ``resource.getrusage(RUSAGE_CHILDREN)``. ``timings.json`` gives the seconds of
 every case; they are summed by kind (the part of the case id before the first dot: estimator,
-bounds, smoothness, mse_budget, convergence, tightness, proofs). The rest of the wall time --
-building the suite, figures, report -- is shown as "figures, report, setup".
+bounds, smoothness, mse_budget, convergence, tightness, proofs); ``total_seconds`` spans the cases,
+the figures and the report, and the rest of the wall time is start-up (imports, the MDP suite).
 
 Targets (CPU seconds on 2 cores): ``verify`` <= 45, ``verify --quick`` <= 15.
 """
@@ -63,8 +63,8 @@ def main(argv=None) -> int:
     print(f"upg-theory {label} --jobs {args.jobs}: wall {res['wall']:.1f} s, "
           f"CPU {res['cpu']:.1f} s (target <= {TARGETS[args.quick]:.0f} CPU s: "
           f"{'met' if res['cpu'] <= TARGETS[args.quick] else 'NOT met'})")
-    print(f"  cases (wall, from timings.json)     {res['cases_wall']:7.1f} s")
-    print(f"  figures, report, setup (wall)       {res['wall'] - res['cases_wall']:7.1f} s")
+    print(f"  cases + figures + report (wall)     {res['cases_wall']:7.1f} s  (timings.json total)")
+    print(f"  start-up (wall)                     {res['wall'] - res['cases_wall']:7.1f} s")
     print("  case seconds by kind (summed over cases; run in parallel with --jobs):")
     for kind, sec in res["by_kind"].items():
         print(f"    {kind:14s} {sec:7.1f} s")

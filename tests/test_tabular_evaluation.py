@@ -407,3 +407,31 @@ def test_near_one_discount_is_stable():
     assert abs((1 - mdp.gamma) * ev.J - avg) <= 1e-6      # O(1-gamma) bias + rounding
     # this test covers discounts beyond the range of the property tests (gamma <= GAMMA_MAX)
     assert GAMMA_MAX < mdp.gamma < 1
+
+
+# ------------------------------------------------------------------ one factorisation per policy
+@pytest.mark.parametrize("sparse", [False, True])
+def test_policy_evaluation_factors_once_and_equals_evaluate_and_policy_gradient(sparse, monkeypatch):
+    import tabular_mdps.evaluation as ev_mod
+    from tabular_mdps import PolicyEvaluation
+
+    mdp = random_mdp(30, 4, gamma=0.9, branching=3 if sparse else None, rng=5, sparse=sparse)
+    pol = SoftmaxPolicy(np.random.default_rng(6).standard_normal((30, 4)))
+    ref = evaluate(mdp, pol)
+    ref_grad = policy_gradient(mdp, pol)
+    calls = []
+    real = ev_mod.resolvent
+    monkeypatch.setattr(ev_mod, "resolvent", lambda *a, **k: calls.append(1) or real(*a, **k))
+    pe = PolicyEvaluation(mdp, pol)
+    got = (pe.J, pe.V, pe.Q, pe.state_visitation, pe.occupancy, pe.advantage, pe.gradient)
+    assert len(calls) == 1  # V, Q, d_rho, J and grad J share one factorisation
+    # the same solves in the same order: bitwise equal to the separate functions
+    assert got[0] == ref.J
+    for a, b in zip(got[1:6], (ref.V, ref.Q, ref.state_visitation, ref.occupancy, ref.advantage)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(got[6], ref_grad)
+    # and the separate path factors twice (what the shared object saves)
+    calls.clear()
+    evaluate(mdp, pol)
+    policy_gradient(mdp, pol)
+    assert len(calls) == 2

@@ -73,7 +73,7 @@ from tabular_mdps.evaluation import check_compatible
 __all__ = [
     "BLOCK_SIZE", "continuation", "AliasTable", "alias_table",
     "HorizonLaw", "FixedHorizon", "GeometricHorizon", "TwoPhaseGeometricHorizon",
-    "TrajectoryRule", "Path", "Block", "TrajectorySampler", "root_seed_sequence",
+    "TrajectoryRule", "Path", "Block", "TrajectorySampler", "kernel_tables", "root_seed_sequence",
     "reinforce_estimate", "gpomdp_estimate", "pgt_estimate",
     "algorithm2_ugpomdp", "algorithm3_ugpomdp", "algorithm6_alpha_ugpomdp",
     "algorithm4_qpgt", "algorithm7_alpha_qpgt",
