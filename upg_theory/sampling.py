@@ -97,17 +97,18 @@ DENSE_W_MAX_PAIRS = 1024
 #: Memory budget per chunk: transitions stepped together (each per-transition buffer -- pairs,
 #: rewards, uniforms -- has this many elements at most, except that one block is always simulated
 #: whole).
-CHUNK_ELEMENTS = 2**22
+CHUNK_ELEMENTS = 2**20
 
 #: Transitions per chunk when W is sparse (S*A > DENSE_W_MAX_PAIRS): the per-transition buffers of
 #: the sort that forms W stay small enough to be cache-resident.
 CSR_CHUNK_ELEMENTS = 2**19
 
-#: Largest dense weight table W of one chunk (trajectories times S*A, float64). The budget of a
+#: Largest dense weight table W of one chunk (trajectories times S*A, float64; 16 MiB, below glibc's
+#: mmap threshold, so it is not page-faulted in afresh for every chunk). The budget of a
 #: chunk is ``clip(2^16 E[L], 2^19, DENSE_W_CELLS)`` cells: short trajectories need few steps per
 #: chunk, so a cache-sized W wins; long ones need many steps, whose fixed cost a larger chunk
 #: spreads over more trajectories.
-DENSE_W_CELLS = 2**23
+DENSE_W_CELLS = 2**21
 
 _INTP = np.intp
 
