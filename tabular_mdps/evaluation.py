@@ -152,8 +152,10 @@ class PolicyEvaluation:
 
     @cached_property
     def gradient(self) -> np.ndarray:
-        # = score_sum(d pi Q) / (1-gamma), evaluated in the cancellation-free centred form
-        return self.policy.expected_score(self.state_visitation, self.Q) / (1.0 - self.mdp.gamma)
+        # = score_sum(d pi Q) / (1-gamma), evaluated in the cancellation-free centred form;
+        # V and Q before d_rho, the order of the solves of evaluate
+        Q = self.Q
+        return self.policy.expected_score(self.state_visitation, Q) / (1.0 - self.mdp.gamma)
 
     def evaluation(self) -> Evaluation:
         """The frozen :class:`Evaluation` record of these quantities."""

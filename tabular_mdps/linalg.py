@@ -22,16 +22,13 @@ for sparse kernels whose reverse Cuthill-McKee bandwidth ``b`` has ``n b^2 <= LU
 
 from __future__ import annotations
 
-import contextlib
-
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-__all__ = ["Resolvent", "resolvent", "single_threaded_blas", "LU_DIRECT_MAX", "LU_FLOP_BUDGET",
-           "KRYLOV_RTOL"]
+__all__ = ["Resolvent", "resolvent", "LU_DIRECT_MAX", "LU_FLOP_BUDGET", "KRYLOV_RTOL"]
 
 #: Sparse systems with at most this many unknowns are always factored (SuperLU takes ~1 s at
 #: n = 2000 even when the factors fill in completely).
@@ -182,17 +179,3 @@ def resolvent(K, c: float, method: str = "auto") -> Resolvent:
     """Prepare ``I - c K`` once for repeated solves; see :class:`Resolvent`."""
     return Resolvent(K, c, method=method)
 
-
-def single_threaded_blas():
-    """A context manager limiting BLAS/LAPACK to one thread (no-op without ``threadpoolctl``).
-
-    Loops of many small solves (PG runs, the tightness search: systems of size S*A < 100 with
-    wide right-hand sides) are 10-100x slower with a multi-threaded OpenBLAS on a busy machine,
-    where every call hands work to threads that are not running; one thread is what such loops
-    need. Results do not change (LAPACK's one-thread and many-thread paths round alike).
-    """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # optional: without it, the environment's BLAS settings apply
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")

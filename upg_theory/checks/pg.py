@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from tabular_mdps import PolicyEvaluation, SoftmaxPolicy
-from tabular_mdps.linalg import single_threaded_blas
 
 __all__ = ["PGRun", "run_pg", "run_pg_many", "resolve_estimator"]
 
@@ -124,15 +123,14 @@ def run_pg(mdp, theta0, estimator, eta: float, K: int, m: int = 1, rng=None, **p
     J = np.empty(K + 1)
     g2 = np.empty(K + 1)
     n_transitions = 0
-    with single_threaded_blas():  # K + 1 small factorisations: threads only cost here
-        for k in range(K + 1):
-            pol = SoftmaxPolicy(theta)
-            J[k], g2[k] = _exact_point(mdp, pol)
-            if k == K:
-                break
-            s = est.sample(mdp, pol, m, rng=rng)
-            n_transitions += int(np.sum(s.lengths))
-            theta = theta + eta * np.mean(s.grads, axis=0).reshape(theta.shape)
+    for k in range(K + 1):
+        pol = SoftmaxPolicy(theta)
+        J[k], g2[k] = _exact_point(mdp, pol)
+        if k == K:
+            break
+        s = est.sample(mdp, pol, m, rng=rng)
+        n_transitions += int(np.sum(s.lengths))
+        theta = theta + eta * np.mean(s.grads, axis=0).reshape(theta.shape)
     return PGRun(J=J, grad_norm_sq=g2, theta_final=theta, n_transitions=n_transitions, eta=float(eta),
                  K=K, m=m, estimator=getattr(est, "name", str(estimator)),
                  params=dict(getattr(est, "params", {})))

@@ -40,7 +40,10 @@ def hessian_spectral_norm(mdp, policy) -> float:
     H = policy_hessian(mdp, policy)
     if H.size == 0:
         return 0.0
-    return float(np.max(np.abs(np.linalg.eigvalsh(H))))
+    # LAPACK's eigenvalues move in the last ulp with the memory alignment of its work arrays (which
+    # depends on what the process allocated before): 12 significant digits keep results.json the
+    # same for every --jobs, far finer than the 1e-9 tolerance of the comparison with L
+    return float(f"{np.max(np.abs(np.linalg.eigvalsh(H))):.12g}")
 
 
 def _constants(policy, constants):

@@ -58,7 +58,6 @@ import numpy as np
 from scipy import optimize
 
 from tabular_mdps import FiniteMDP, SoftmaxPolicy, els_constants, save_mdp, save_theta
-from tabular_mdps.linalg import single_threaded_blas
 
 from .. import bounds
 from ._exact import moments_function, second_moment_dense, softmax_scores
@@ -522,9 +521,8 @@ def tightness_search(estimator: str, alpha=None, *, gammas=DEFAULT_GAMMAS, budge
     """
     if method not in ("L-BFGS-B", "Nelder-Mead"):
         raise ValueError(f"method must be 'L-BFGS-B' or 'Nelder-Mead'; got {method!r}")
-    with single_threaded_blas():  # thousands of solves of size S*A <= 9
-        return _tightness_search(estimator, alpha, gammas, budget_seconds, sizes, form, method,
-                                 maxiter, rng, out_dir, rtol, bound_scale, max_searches)
+    return _tightness_search(estimator, alpha, gammas, budget_seconds, sizes, form, method,
+                             maxiter, rng, out_dir, rtol, bound_scale, max_searches)
 
 
 def _tightness_search(estimator, alpha, gammas, budget_seconds, sizes, form, method, maxiter, rng,
