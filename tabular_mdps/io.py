@@ -5,11 +5,20 @@ File formats
 ``.npz`` (``numpy.savez_compressed``; always read with ``allow_pickle=False``)
     ``P`` (S, A, S), ``r`` (S, A), ``rho`` (S,), ``gamma`` (scalar). A sparse kernel is stored
     instead as CSR arrays ``P_data``, ``P_indices``, ``P_indptr`` and ``P_shape = (S*A, S)``.
+    Rewards on transitions: ``r`` of shape (S, A, S), or, with a sparse kernel, ``r_data`` in place
+    of ``r``: ``R(s, a, s')`` at the nonzeros of P, aligned with ``P_data`` (canonical CSR).
 ``.json``
     An object with keys ``"P"`` (nested lists S x A x S), ``"r"``, ``"rho"``, ``"gamma"``; instead
     of ``"P"`` a sparse kernel may be given as ``"P_sparse": {"shape": [S*A, S], "data": [...],
-    "indices": [...], "indptr": [...]}`` (CSR, row ``s*A + a`` holds ``P(.|s, a)``). Floats are
-    written with 17 significant digits (``repr``), so a round trip is exact.
+    "indices": [...], "indptr": [...]}`` (CSR, row ``s*A + a`` holds ``P(.|s, a)``). Rewards on
+    transitions: ``"r"`` nested S x A x S, or with ``"P_sparse"`` a list ``"r_data"`` (in place of
+    ``"r"``) aligned with ``"P_sparse"["data"]``. Floats are written with 17 significant digits
+    (``repr``), so a round trip is exact.
+
+Reading is bounded: a ``.json`` file is read up to :data:`MAX_JSON_BYTES` (a larger file, or an
+endless one such as ``/dev/zero``, is refused), an ``.npz`` archive whose members would inflate
+beyond :data:`MAX_NPZ_BYTES` is refused before anything is decompressed, an integer literal beyond
+the float64 range and JSON nested deeper than Python's parser allows are errors, not tracebacks.
 
 Loading always validates through :class:`~tabular_mdps.model.FiniteMDP`. Every problem raises
 :class:`MDPFileError` (a ``ValueError``) with one line naming the file and the problem. Writes go to
@@ -20,6 +29,7 @@ an interrupted write never leaves a half-written file under the target name.
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 import zipfile
@@ -30,7 +40,18 @@ import scipy.sparse as sp
 
 from .model import FiniteMDP, MDPValidationError
 
-__all__ = ["MDPFileError", "save_mdp", "load_mdp", "load_theta", "save_theta", "atomic_write"]
+__all__ = ["MDPFileError", "save_mdp", "load_mdp", "load_theta", "save_theta", "atomic_write",
+           "MAX_JSON_BYTES", "MAX_NPZ_BYTES"]
+
+#: Largest ``.json`` MDP file read (a dense 100 x 10 x 100 kernel written by :func:`save_mdp` is
+#: about 2 MB; larger MDPs belong in ``.npz``).
+MAX_JSON_BYTES = 64 << 20
+
+#: Largest total uncompressed size of the members of an ``.npz`` MDP or parameter archive.
+MAX_NPZ_BYTES = 8 << 30
+
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")   # a zip file's first record, or an empty archive
+_NPY_MAGIC = b"\x93NUMPY"
 
 _DENSE_KEYS = ("P", "r", "rho", "gamma")
 _SPARSE_NPZ_KEYS = ("P_data", "P_indices", "P_indptr", "P_shape")
@@ -66,7 +87,10 @@ def atomic_write(path, write) -> None:
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write {os.fspath(path)}: {exc.strerror or exc}") from exc
     try:
         os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as fh:
@@ -74,11 +98,14 @@ def atomic_write(path, write) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError) and exc.errno is not None:
+            # e.g. ENOSPC from write/fsync carries no file name: name the target
+            raise OSError(exc.errno, f"cannot write {os.fspath(path)}: {exc.strerror or exc}") from exc
         raise
 
 
@@ -96,7 +123,7 @@ def save_mdp(mdp: FiniteMDP, path) -> None:
                       "P_shape": np.array(Pm.shape, dtype=np.int64)}
         else:
             arrays = {"P": mdp.P}
-        arrays.update(r=mdp.r, rho=mdp.rho, gamma=np.array(mdp.gamma))
+        arrays.update(_reward_fields(mdp, tolist=False), rho=mdp.rho, gamma=np.array(mdp.gamma))
         atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
         return
     doc: dict = {}
@@ -106,12 +133,48 @@ def save_mdp(mdp: FiniteMDP, path) -> None:
                            "indices": Pm.indices.tolist(), "indptr": Pm.indptr.tolist()}
     else:
         doc["P"] = mdp.P.tolist()
-    doc.update(r=mdp.r.tolist(), rho=mdp.rho.tolist(), gamma=mdp.gamma)
+    doc.update(_reward_fields(mdp, tolist=True), rho=mdp.rho.tolist(), gamma=mdp.gamma)
     text = json.dumps(doc, allow_nan=False)
     atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 
+def _reward_fields(mdp: FiniteMDP, tolist: bool) -> dict:
+    """``{"r": ...}`` (S, A) or (S, A, S), or ``{"r_data": ...}`` aligned with a sparse P's data."""
+    if mdp.R is None:
+        value, key = mdp.r, "r"
+    elif sp.issparse(mdp.R):
+        value, key = mdp.R.data, "r_data"
+    else:
+        value, key = mdp.R, "r"
+    return {key: value.tolist() if tolist else value}
+
+
 # ---------------------------------------------------------------------- loading
+def _reward_key(path, keys, sparse: bool) -> str:
+    """``"r_data"`` (transition rewards on a sparse P's pattern) or ``"r"``; never both."""
+    if "r_data" not in keys:
+        return "r"
+    if "r" in keys:
+        raise _err(path, "has both 'r' and 'r_data', expected one of them")
+    if not sparse:
+        raise _err(path, "'r_data' (rewards aligned with P_data) needs a sparse P, found a dense P")
+    return "r_data"
+
+
+def _aligned_rewards(path, r_data, P: sp.csr_matrix) -> sp.csr_matrix:
+    """Transition rewards ``r_data`` on the pattern of the file's CSR ``P`` (same order)."""
+    try:
+        data = np.asarray(r_data, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise _err(path, f"'r_data' is not a numeric array ({exc})") from None
+    if data.shape != P.data.shape:
+        raise _err(path, f"'r_data' has shape {data.shape}, expected {P.data.shape} (one reward "
+                         "per stored entry of P)")
+    if not P.has_canonical_format:
+        raise _err(path, "'r_data' needs P in canonical CSR form (sorted indices, no duplicates)")
+    return sp.csr_matrix((data, P.indices, P.indptr), shape=P.shape)
+
+
 def _build(path, P, r, rho, gamma) -> FiniteMDP:
     try:
         return FiniteMDP(P, r, rho, gamma)
@@ -119,21 +182,66 @@ def _build(path, P, r, rho, gamma) -> FiniteMDP:
         raise _err(path, f"invalid MDP: {exc}") from None
 
 
+def _integers(name: str, value) -> np.ndarray:
+    """``value`` as int64, refusing non-integers (``0.7`` is not silently truncated to 0)."""
+    arr = np.asarray(value)
+    if arr.dtype == object or arr.dtype.kind not in "biuf":
+        raise ValueError(f"{name} is not an array of integers (dtype {arr.dtype})")
+    if arr.dtype.kind == "f":
+        bad = np.flatnonzero(~np.isfinite(arr) | (arr != np.round(arr)))
+        if bad.size:
+            k = int(bad[0])
+            raise ValueError(f"{name}[{k}] is {arr.ravel()[k].item()!r}, expected an integer")
+        if arr.size and np.max(np.abs(arr)) >= 2.0 ** 63:
+            raise ValueError(f"{name} has entries beyond the int64 range")
+    return arr.astype(np.int64)
+
+
 def _csr(path, data, indices, indptr, shape) -> sp.csr_matrix:
     try:
-        shape = tuple(int(x) for x in np.asarray(shape).ravel())
+        shape = tuple(int(x) for x in _integers("shape", shape).ravel())
         if len(shape) != 2:
             raise ValueError(f"shape has {len(shape)} entries, expected 2")
         m = sp.csr_matrix((np.asarray(data, dtype=np.float64),
-                           np.asarray(indices, dtype=np.int64),
-                           np.asarray(indptr, dtype=np.int64)), shape=shape)
+                           _integers("indices", indices),
+                           _integers("indptr", indptr)), shape=shape)
         m.check_format(full_check=True)
         return m
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise _err(path, f"malformed sparse P (CSR data/indices/indptr/shape): {exc}") from None
 
 
+def _check_archive(path, suffix: str) -> None:
+    """Refuse a file that is not a zip (``.npz``) / npy file, or whose members inflate too much.
+
+    ``np.load`` treats any unrecognised file as a pickle, so random bytes would be reported as
+    "pickled data"; the signature check names the real problem instead.
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except FileNotFoundError:
+        raise _err(path, "no such file") from None
+    except OSError as exc:
+        raise _err(path, f"cannot be read: {exc.strerror or exc}") from None
+    if suffix == ".npy":
+        if not head.startswith(_NPY_MAGIC):
+            raise _err(path, "not a readable .npy file (it does not start with the NumPy signature)")
+        return
+    if not head.startswith(_ZIP_MAGIC):
+        raise _err(path, "not a readable .npz archive (it does not start with the zip signature)")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            total = sum(info.file_size for info in zf.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise _err(path, f"not a readable .npz archive (truncated or corrupt?): {exc}") from None
+    if total > MAX_NPZ_BYTES:
+        raise _err(path, f"members inflate to {total / 1e9:.3g} GB, more than the "
+                         f"{MAX_NPZ_BYTES / 1e9:.3g} GB accepted")
+
+
 def _load_npz(path) -> FiniteMDP:
+    _check_archive(path, ".npz")
     try:
         archive = np.load(path, allow_pickle=False)
     except FileNotFoundError:
@@ -145,7 +253,8 @@ def _load_npz(path) -> FiniteMDP:
     with archive:
         keys = set(archive.files)
         sparse = "P" not in keys and any(k in keys for k in _SPARSE_NPZ_KEYS)
-        needed = (_SPARSE_NPZ_KEYS if sparse else ("P",)) + ("r", "rho", "gamma")
+        r_key = _reward_key(path, keys, sparse)
+        needed = (_SPARSE_NPZ_KEYS if sparse else ("P",)) + (r_key, "rho", "gamma")
         missing = [k for k in needed if k not in keys]
         if missing:
             raise _err(path, f"missing key(s) {', '.join(missing)} (found: "
@@ -172,30 +281,60 @@ def _load_npz(path) -> FiniteMDP:
         raise _err(path, f"gamma has shape {gamma.shape}, expected a scalar")
     P = (_csr(path, arrays["P_data"], arrays["P_indices"], arrays["P_indptr"], arrays["P_shape"])
          if sparse else arrays["P"])
-    return _build(path, P, arrays["r"], arrays["rho"], float(gamma.ravel()[0]))
+    r = arrays["r"] if r_key == "r" else _aligned_rewards(path, arrays["r_data"], P)
+    return _build(path, P, r, arrays["rho"], float(gamma.ravel()[0]))
 
 
-def _load_json(path) -> FiniteMDP:
+class _NumberError(ValueError):
+    pass
+
+
+def _parse_int(text: str):
+    """JSON integers: exact when short, refused when beyond the float64 range (400 digits...)."""
+    if len(text) <= 18:
+        return int(text)
+    x = float(text)
+    if not math.isfinite(x):
+        digits = len(text.lstrip("-"))
+        raise _NumberError(f"an integer with {digits} digits is beyond the float64 range")
+    return int(text)
+
+
+def _read_bounded(path, limit: int) -> bytes:
+    """The bytes of ``path``, refusing more than ``limit`` (also for endless files: /dev/zero)."""
     try:
         with open(path, "rb") as fh:
-            raw = fh.read()
+            raw = fh.read(limit + 1)
     except FileNotFoundError:
         raise _err(path, "no such file") from None
     except OSError as exc:
-        raise _err(path, f"cannot be read: {exc}") from None
+        raise _err(path, f"cannot be read: {exc.strerror or exc}") from None
+    if len(raw) > limit:
+        raise _err(path, f"is larger than {limit >> 20} MiB, the most read from a .json MDP "
+                         "(use .npz for large MDPs)")
+    return raw
+
+
+def _load_json(path) -> FiniteMDP:
+    raw = _read_bounded(path, MAX_JSON_BYTES)
     try:
-        doc = json.loads(raw.decode("utf-8"))
+        doc = json.loads(raw.decode("utf-8"), parse_int=_parse_int)
     except UnicodeDecodeError as exc:
         raise _err(path, f"is not UTF-8 text: {exc}") from None
     except json.JSONDecodeError as exc:
         raise _err(path, f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise _err(path, "JSON is nested too deeply (an MDP needs 3 levels)") from None
+    except ValueError as exc:   # _NumberError; int() beyond sys.get_int_max_str_digits
+        raise _err(path, f"invalid JSON number: {exc}") from None
     if not isinstance(doc, dict):
         raise _err(path, f"top-level JSON value is a {type(doc).__name__}, expected an object with "
                          "keys P, r, rho, gamma")
     if "P" in doc and "P_sparse" in doc:
         raise _err(path, "has both 'P' and 'P_sparse', expected one of them")
     sparse = "P_sparse" in doc
-    needed = ("P_sparse" if sparse else "P", "r", "rho", "gamma")
+    r_key = _reward_key(path, doc, sparse)
+    needed = ("P_sparse" if sparse else "P", r_key, "rho", "gamma")
     missing = [k for k in needed if k not in doc]
     if missing:
         raise _err(path, f"missing key(s) {', '.join(missing)} (found: "
@@ -213,7 +352,8 @@ def _load_json(path) -> FiniteMDP:
     gamma = doc["gamma"]
     if isinstance(gamma, bool) or not isinstance(gamma, (int, float)):
         raise _err(path, f"gamma is {gamma!r}, expected a number")
-    return _build(path, P, doc["r"], doc["rho"], gamma)
+    r = doc["r"] if r_key == "r" else _aligned_rewards(path, doc["r_data"], P)
+    return _build(path, P, r, doc["rho"], gamma)
 
 
 def load_mdp(path) -> FiniteMDP:
@@ -237,6 +377,7 @@ def load_theta(path, n_states: int, n_actions: int) -> np.ndarray:
     is accepted; the result is a float64 (S, A) array with finite entries.
     """
     suf = _suffix(path, (".npy", ".npz"), "parameter")
+    _check_archive(path, suf)
     try:
         obj = np.load(path, allow_pickle=False)
     except FileNotFoundError:
