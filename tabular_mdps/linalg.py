@@ -178,3 +178,4 @@ class Resolvent:
 def resolvent(K, c: float, method: str = "auto") -> Resolvent:
     """Prepare ``I - c K`` once for repeated solves; see :class:`Resolvent`."""
     return Resolvent(K, c, method=method)
+
