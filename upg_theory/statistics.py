@@ -40,10 +40,18 @@ import numpy as np
 from scipy import stats as _st
 
 __all__ = ["ZTest", "ExactComparison", "compare_to_exact", "GoodnessOfFit", "geometric_gof",
-           "DEFAULT_ALPHA_FW"]
+           "DEFAULT_ALPHA_FW", "MIN_EXPECTED_CONTRIBUTIONS"]
 
 #: Default family-wise error rate of :func:`compare_to_exact`.
 DEFAULT_ALPHA_FW = 1e-3
+
+#: A mean coordinate is z-tested only if ``n`` times its exact expected number of contributing
+#: trajectories (:func:`upg_theory.score_visits.expected_score_visits`) is at least this. Below it
+#: the coordinate's sample mean is a compound-Poisson sum of N terms whose standardised skewness
+#: falls only like 1/sqrt(N); with rewards of size 100 against a mean of 1e-5 (CliffWalking) a few
+#: hundred terms leave the Bonferroni tail (|z| ~ 4.7) far from normal, while 1000 keeps the
+#: first-order Edgeworth term of a skewness-10 summand below ~5% of the tail.
+MIN_EXPECTED_CONTRIBUTIONS = 1000.0
 
 
 @dataclass(frozen=True)
@@ -163,8 +171,19 @@ def _as_mc(mc):
     raise ValueError(f"expected a MonteCarlo result or a Sample, got {type(mc).__name__}")
 
 
+def _rare_coordinates(contributions, n: int, d: int, min_contributions: float) -> set:
+    """Coordinates whose exact expected number of contributing trajectories is below the floor."""
+    if contributions is None:
+        return set()
+    v = np.asarray(contributions, dtype=np.float64)
+    if v.shape != (d,):
+        raise ValueError(f"contributions has shape {v.shape}, expected ({d},)")
+    return set(np.flatnonzero(n * v < float(min_contributions)).tolist())
+
+
 def compare_to_exact(mc, moments, alpha_fw: float = DEFAULT_ALPHA_FW, *, mean=None,
-                     check=("mean", "second_moment", "length")) -> ExactComparison:
+                     check=("mean", "second_moment", "length"), contributions=None,
+                     min_contributions: float = MIN_EXPECTED_CONTRIBUTIONS) -> ExactComparison:
     """Test a Monte Carlo result against exact moments at family-wise error rate ``alpha_fw``.
 
     Parameters
@@ -179,6 +198,14 @@ def compare_to_exact(mc, moments, alpha_fw: float = DEFAULT_ALPHA_FW, *, mean=No
         Hypothesised mean instead of ``moments.mean`` (e.g. the exact policy gradient, to test
         a biased estimator *as if* it were unbiased).
     check : iterable of {"mean", "second_moment", "length"}
+    contributions : array_like, shape (d,), optional
+        Exact expected number of trajectories per sample draw whose estimate touches each
+        coordinate (:func:`upg_theory.score_visits.expected_score_visits`). A coordinate with
+        ``n * contributions[j] < min_contributions`` is untestable at this ``n`` (``z = p = nan``):
+        the central limit theorem does not cover a mean of so few terms. The Bonferroni divisor
+        still counts it, so the level stays conservative.
+    min_contributions : float
+        The floor, :data:`MIN_EXPECTED_CONTRIBUTIONS` by default.
 
     Returns
     -------
@@ -201,7 +228,9 @@ def compare_to_exact(mc, moments, alpha_fw: float = DEFAULT_ALPHA_FW, *, mean=No
         if m.shape != est.shape:
             raise ValueError(f"exact mean has shape {m.shape}, Monte Carlo mean {est.shape}")
         se = np.asarray(mc.mean_se, dtype=np.float64)
-        tests += [_ztest(f"mean[{j}]", est[j], m[j], se[j], n, degenerate="untestable")
+        rare = _rare_coordinates(contributions, n, m.size, min_contributions)
+        tests += [ZTest(f"mean[{j}]", float(est[j]), float(m[j]), float(se[j]), math.nan, math.nan)
+                  if j in rare else _ztest(f"mean[{j}]", est[j], m[j], se[j], n, degenerate="untestable")
                   for j in range(m.size)]
     if "second_moment" in check:
         tests.append(_ztest("second_moment", mc.second_moment, moments.second_moment,

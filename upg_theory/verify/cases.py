@@ -20,7 +20,8 @@ def _estimator_case(params, payload, seed):
     """Exact moments vs Monte Carlo for one estimator (Lemmas 1-2, eqs. 6-13)."""
     from tabular_mdps import policy_gradient
     from upg_theory import bounds, estimators
-    from upg_theory.statistics import compare_to_exact
+    from upg_theory.score_visits import expected_score_visits
+    from upg_theory.statistics import MIN_EXPECTED_CONTRIBUTIONS, compare_to_exact
 
     mdp, pol = from_payload(payload)
     est = estimators.make(params["estimator"], **params["params"])
@@ -29,7 +30,10 @@ def _estimator_case(params, payload, seed):
     gnorm = float(np.linalg.norm(grad))
     bias = np.asarray(exact.mean) - grad
     mc = est.monte_carlo(mdp, pol, n=int(params["n"]), rng=np.random.default_rng(seed))
-    cmp = compare_to_exact(mc, exact, alpha_fw=float(params["alpha_fw"]))
+    # coordinates whose scores are reached by fewer than MIN_EXPECTED_CONTRIBUTIONS trajectories of
+    # the sample (exact law, not the sample's) are untestable by the CLT: see upg_theory.score_visits
+    visits = expected_score_visits(est, mdp, pol)
+    cmp = compare_to_exact(mc, exact, alpha_fw=float(params["alpha_fw"]), contributions=visits)
     verdict = cmp.verdict
     # The z-test of E||g||^2 is anti-conservative when ||g||^2 is very skewed (geometric horizons,
     # see upg_theory.statistics): a rejection of that test alone, at a sample size where the
@@ -39,7 +43,9 @@ def _estimator_case(params, payload, seed):
                       and cmp.edgeworth_one_sided > cmp.per_test_alpha / 2)
     if cmp.rejected == ("second_moment",) and heavy_tail:
         verdict = "inconclusive"
-    elif cmp.untestable and not cmp.rejected:
+    rare = [] if visits is None else [f"mean[{j}]" for j in np.flatnonzero(
+        mc.n * visits < MIN_EXPECTED_CONTRIBUTIONS)]
+    if set(cmp.untestable) - set(rare) and not cmp.rejected:
         verdict = "inconclusive"  # rare events never drawn at this n: see statistics._ztest
     # the expected length stated by the lemmas, beside the exact expected length of the algorithm
     name = params["estimator"]
@@ -63,7 +69,8 @@ def _estimator_case(params, payload, seed):
                  "critical_z": cmp.critical_z, "max_abs_z": cmp.max_abs_z,
                  "rejected": list(cmp.rejected), "verdict": verdict,
                  "edgeworth_one_sided": cmp.edgeworth_one_sided, "heavy_tail_warning": heavy_tail,
-                 "untestable": list(cmp.untestable),
+                 "untestable": [t for t in cmp.untestable if t not in rare],
+                 "rare_coordinates": rare, "min_expected_contributions": MIN_EXPECTED_CONTRIBUTIONS,
                  "second_moment_z": cmp.test("second_moment").z, "length_z": cmp.test("length").z},
     }
 

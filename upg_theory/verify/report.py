@@ -91,6 +91,11 @@ def _estimator_rows(results: dict) -> list[dict]:
             nums += (f"; Monte Carlo inconclusive on {len(shaky)} MDP(s) ("
                      + (f"{rare} with rare events never sampled, " if rare else "")
                      + "heavy tails: the z-test is not trustworthy at this n)")
+        n_rare = sum(len(r["test"].get("rare_coordinates", ())) for r in rs)
+        if n_rare:
+            nums += (f"; {n_rare} mean coordinate(s) not z-tested: fewer than "
+                     f"{_num(rs[0]['test']['min_expected_contributions']):g} trajectories of the "
+                     "sample are expected to reach them (exact state law)")
         if not consistent:
             verdict = INCONSISTENT
             nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
