@@ -17,7 +17,8 @@ Three back ends:
 
 ``method="auto"`` takes LU for dense kernels, for sparse kernels up to :data:`LU_DIRECT_MAX` rows and
 for sparse kernels whose reverse Cuthill-McKee bandwidth ``b`` has ``n b^2 <= LU_FLOP_BUDGET``
-(chains, grids), and the Krylov solver otherwise.
+(chains, grids) or whose strongly connected components have at most :data:`LU_DIRECT_MAX` states
+(block-triangular kernels such as time-augmented MDPs), and the Krylov solver otherwise.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse.csgraph import reverse_cuthill_mckee
+from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
 
 __all__ = ["Resolvent", "resolvent", "LU_DIRECT_MAX", "LU_FLOP_BUDGET", "KRYLOV_RTOL"]
 
@@ -55,12 +56,22 @@ def _rcm_bandwidth(M: sp.spmatrix) -> int:
     return int(np.max(np.abs(inv[coo.row] - inv[coo.col])))
 
 
+def _largest_strong_component(M: sp.spmatrix) -> int:
+    """Size of the largest strongly connected component of the graph of ``M`` (cost O(nnz))."""
+    _, labels = connected_components(M, directed=True, connection="strong")
+    return int(np.bincount(labels).max())
+
+
 def _choose_sparse_method(M: sp.spmatrix) -> str:
     n = M.shape[0]
     if n <= LU_DIRECT_MAX:
         return "lu"
     bw = _rcm_bandwidth(M)
-    return "lu" if n * float(bw) ** 2 <= LU_FLOP_BUDGET else "krylov"
+    if n * float(bw) ** 2 <= LU_FLOP_BUDGET:
+        return "lu"
+    # block-triangular systems (time-augmented MDPs: (s, t) -> (s', t + 1)) factor with fill only
+    # inside their strongly connected blocks, however large the bandwidth
+    return "lu" if _largest_strong_component(M) <= LU_DIRECT_MAX else "krylov"
 
 
 def _krylov_real(M: sp.csr_matrix, b: np.ndarray) -> np.ndarray:

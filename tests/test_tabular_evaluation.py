@@ -435,3 +435,24 @@ def test_policy_evaluation_factors_once_and_equals_evaluate_and_policy_gradient(
     evaluate(mdp, pol)
     policy_gradient(mdp, pol)
     assert len(calls) == 2
+
+
+def test_block_triangular_sparse_systems_are_factored_directly():
+    """A time-augmented-like kernel (a random DAG i -> j > i plus an absorbing last state) has a
+    large bandwidth but only one-state strong components: auto picks LU, and the solution solves
+    the system (residual at rounding of O(1/(1-c)) values)."""
+    import scipy.sparse as sp
+
+    from tabular_mdps.linalg import resolvent
+
+    rng = np.random.default_rng(0)
+    n = 6000
+    rows = np.repeat(np.arange(n - 1), 3)
+    cols = np.minimum(rows + rng.integers(1, n, rows.size), n - 1)
+    K = sp.csr_matrix((np.full(rows.size, 1 / 3), (rows, cols)), shape=(n, n))
+    K = (K + sp.csr_matrix(([1.0], ([n - 1], [n - 1])), shape=(n, n))).tocsr()
+    res = resolvent(K, 0.95)
+    assert res.method == "lu"
+    b = rng.standard_normal(n)
+    x = res.solve(b)
+    assert np.max(np.abs(x - 0.95 * (K @ x) - b)) < 1e-10
