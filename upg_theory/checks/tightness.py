@@ -49,8 +49,6 @@ Analysis of the supremum (:func:`ratio_analysis`; :math:`x=\gamma^\alpha`, :math
 from __future__ import annotations
 
 import itertools
-import os
-import tempfile
 import time
 from pathlib import Path
 
@@ -446,9 +444,8 @@ def save_instance(record: dict, folder, stem: str) -> Path:
 
     Uses :func:`tabular_mdps.save_mdp` / :func:`tabular_mdps.save_theta` (atomic; readable with
     :func:`tabular_mdps.load_mdp` / :func:`tabular_mdps.load_theta` and the ``--mdp`` / ``--theta``
-    options of the command line).  Without them, one ``np.savez`` archive with keys P, r, rho,
-    gamma, theta, ratio is written through a temporary file and ``os.replace``; both forms hold
-    plain float arrays only (``allow_pickle=False`` suffices).
+    options of the command line); both hold plain float arrays only (``allow_pickle=False``
+    suffices).
 
     Returns
     -------
@@ -460,17 +457,6 @@ def save_instance(record: dict, folder, stem: str) -> Path:
     path = folder / f"{stem}.npz"
     save_mdp(FiniteMDP(record["P"], record["r"], record["rho"], record["gamma"]), path)
     save_theta(record["theta"], folder / f"{stem}.theta.npy")
-    return path
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=".tmp.npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, P=record["P"], r=record["r"], rho=record["rho"], gamma=np.float64(record["gamma"]),
-                 theta=record["theta"], ratio=np.float64(record["ratio"]))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
