@@ -56,7 +56,7 @@ def test_score_visits_bound_the_empirical_frequency_of_nonzero_coordinates():
     the sampler's own draws at FWER 1e-3 over all coordinates (binomial z, Bonferroni)."""
     mdp = random_mdp(5, 2, gamma=0.8, branching=2, rng=7)
     pol = SoftmaxPolicy(np.random.default_rng(8).standard_normal((5, 2)))
-    n, d = 40_000, 10
+    n = 40_000
     z = 4.06                                  # two-sided Bonferroni at 1e-3 over 2 d = 20 tests
     for name, exact in (("qpgt", True), ("gpomdp", False)):
         est = estimators.make(name)
@@ -69,7 +69,6 @@ def test_score_visits_bound_the_empirical_frequency_of_nonzero_coordinates():
 
 
 def _fake_mc(mean, se, n):
-    d = mean.size
     return MonteCarlo(mean=mean, mean_se=se, second_moment=1.0, second_moment_se=0.1,
                       mean_length=1.0, mean_length_se=0.1, n=n)
 
