@@ -52,3 +52,13 @@ def test_readme_custom_estimator_is_rejected_as_biased(capsys):
     finally:
         estimators._REGISTRY.pop("double_discount", None)
         estimators._PARAMS.pop("double_discount", None)
+
+
+def test_findings_table_cells_are_shortened_at_word_boundaries():
+    from upg_theory.verify.readme import _cell
+
+    text = "alpha beta gamma delta epsilon | zeta"
+    short = _cell(text, 20)
+    assert short == "alpha beta gamma …"          # never "delt…"
+    assert len(short) <= 20
+    assert _cell(text, 100) == text.replace("|", "\\|")

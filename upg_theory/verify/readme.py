@@ -23,8 +23,12 @@ START, END = "<!-- findings:start -->", "<!-- findings:end -->"
 
 
 def _cell(text: str, limit: int) -> str:
-    t = " ".join(str(text).split()).replace("|", "\\|")
-    return t if len(t) <= limit else t[: limit - 1] + "…"
+    """One table cell of at most ``limit`` characters, shortened at a word boundary."""
+    t = " ".join(str(text).split())
+    if len(t) > limit:
+        cut = t.rfind(" ", 0, limit)
+        t = t[: cut if cut > 0 else limit - 1].rstrip(" ,;:") + " …"
+    return t.replace("|", "\\|")
 
 
 def findings_table(doc: dict, limit: int = 220) -> str:
