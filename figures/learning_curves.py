@@ -1,0 +1,77 @@
+"""Learning curves of exact J, drawn like Figs. 3-5 and 8-12 of the paper.
+
+One panel per instance (MDP at one γ); per estimator the mean over runs and a shaded 95 %
+confidence band, against the iteration or against the number of sampled transitions
+(environment interactions). The data come from :mod:`upg_theory.experiments` (this module only
+draws); no pyplot state is used (Agg canvas).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = ["learning_curves_figure", "COLORS"]
+
+#: A fixed colour per estimator label (the same in every figure).
+COLORS = {
+    "gpomdp_H": "#d62728", "gpomdp_2H": "#ff7f0e", "ugpomdp": "#1f77b4",
+    "alpha_ugpomdp_0.25": "#17becf", "alpha_ugpomdp_0.5": "#2ca02c",
+    "alpha_ugpomdp_0.75": "#9467bd", "qpgt": "#8c564b", "rpg": "#e377c2",
+}
+
+
+def learning_curves_figure(panels, labels, display=None, xlabel="iteration",
+                           ylabel="exact J(θ_k)", title=None, ncols=None) -> Figure:
+    """A figure of learning curves.
+
+    Parameters
+    ----------
+    panels : list of dict
+        Each with ``"title"``, ``"x"`` (G,), ``"curves"``: ``{label: {"mean", "low", "high"}}``
+        (arrays (G,); NaN points are not drawn) and optionally ``"J_star"`` (a dotted line).
+    labels : sequence of str
+        Which curves to draw, in legend order.
+    display : dict, optional
+        Legend text per label.
+    xlabel, ylabel, title : str
+    ncols : int, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    display = display or {}
+    n = max(1, len(panels))
+    ncols = ncols or min(n, 3)
+    nrows = math.ceil(n / ncols)
+    fig = Figure(figsize=(4.0 * ncols, 3.0 * nrows + 0.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    for ax, panel in zip(axes.ravel(), panels):
+        x = np.asarray(panel["x"], dtype=float)
+        for lab in labels:
+            c = panel["curves"].get(lab)
+            if c is None:
+                continue
+            color = COLORS.get(lab)
+            ax.plot(x, c["mean"], color=color, lw=1.4, label=display.get(lab, lab))
+            ax.fill_between(x, c["low"], c["high"], color=color, alpha=0.2, lw=0)
+        if panel.get("J_star") is not None:
+            ax.axhline(panel["J_star"], color="0.4", ls=":", lw=1.0, label="J*")
+        ax.set_title(panel.get("title", ""), fontsize=10)
+        ax.set_xlabel(xlabel, fontsize=9)
+        ax.set_ylabel(ylabel, fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    handles, names = axes.ravel()[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, names, loc="outside lower center", ncols=min(len(names), 5), fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return fig

@@ -1,0 +1,147 @@
+"""Running the training runs: tasks, per-run files, resume, a process pool, progress on stderr.
+
+Each task is one (instance, estimator, run) and depends only on its inputs and its seed
+(``SeedSequence(seed).spawn(R)[run]``), so results are identical for every ``--jobs`` and every
+order of completion. Finished runs are written one by one (:mod:`.store`); reruns reuse them.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import store
+
+__all__ = ["RunTask", "plan", "execute", "run_task"]
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One training run to do (picklable: the MDP travels with it)."""
+
+    instance: str
+    label: str
+    run: int
+    mdp: object
+    theta0: np.ndarray
+    estimator_name: str
+    estimator_params: dict
+    eta: float
+    K: int
+    m: int
+    seed: np.random.SeedSequence
+    spec_hash: str
+    path: str
+
+
+def plan(instances, protocol, seed: int, folder: Path) -> list[RunTask]:
+    """Every run of the experiment, in a fixed order."""
+    children = np.random.SeedSequence(seed).spawn(protocol.runs)
+    tasks = []
+    for inst in instances:
+        digest = store.mdp_digest(inst.mdp)
+        for cfg in protocol.estimators:
+            params = cfg.params(inst.gamma)
+            for i, child in enumerate(children):
+                spec = {"mdp": digest, "gamma": inst.gamma, "estimator": cfg.name, "params": params,
+                        "theta0": inst.theta0.tolist(), "eta": repr(inst.eta),
+                        "K": protocol.iterations, "m": protocol.batch_size,
+                        "seed": [child.entropy, list(child.spawn_key)]}
+                tasks.append(RunTask(inst.key, cfg.label, i, inst.mdp, inst.theta0, cfg.name, params,
+                                     inst.eta, protocol.iterations, protocol.batch_size, child,
+                                     store.spec_hash(spec),
+                                     str(store.run_path(folder, inst.key, cfg.label, i))))
+    return tasks
+
+
+def run_task(task: RunTask):
+    """Train one run; returns ``(J, interactions)``. Module level so process pools can pickle it."""
+    from .. import estimators
+    from .training import train
+
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        threadpool_limits = None
+    est = estimators.make(task.estimator_name, **task.estimator_params)
+    if threadpool_limits is None:  # pragma: no cover
+        tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, task.seed)
+    else:
+        with threadpool_limits(1):  # one BLAS thread: the same rounding in every process
+            tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, task.seed)
+    return tr.J, tr.interactions
+
+
+class _Progress:
+    """``experiments: done/total`` on stderr (overwritten on a terminal, every 10 % otherwise)."""
+
+    def __init__(self, total: int, quiet: bool):
+        self.total, self.done, self.quiet = total, 0, quiet or total == 0
+        self.tty = sys.stderr.isatty()
+        self._last = -1
+
+    def step(self, task: RunTask | None = None) -> None:
+        self.done += 1
+        if self.quiet:
+            return
+        pct = 100 * self.done // self.total
+        if self.tty:
+            what = f" {task.instance} {task.label} r{task.run}" if task else ""
+            print(f"\rexperiments: {self.done}/{self.total} runs{what}\033[K", end="",
+                  file=sys.stderr, flush=True)
+        elif pct // 10 != self._last // 10 or self.done == self.total:
+            print(f"experiments: {self.done}/{self.total} runs ({pct}%)", file=sys.stderr, flush=True)
+        self._last = pct
+
+    def close(self) -> None:
+        if not self.quiet and self.tty:
+            print(file=sys.stderr, flush=True)
+
+
+def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
+            stop_after: int | None = None) -> tuple[dict, dict]:
+    """Run (or reuse) every task; returns ``(results, counts)``.
+
+    ``results[(instance, label, run)] = (J, interactions)``; ``counts = {"computed", "reused"}``.
+    ``stop_after`` (testing aid) raises ``KeyboardInterrupt`` after that many computed runs.
+    """
+    results, todo = {}, []
+    for t in tasks:
+        got = store.load_run(Path(t.path), t.spec_hash)
+        if got is None:
+            todo.append(t)
+        else:
+            results[(t.instance, t.label, t.run)] = got
+    counts = {"computed": 0, "reused": len(results)}
+    if todo:
+        Path(todo[0].path).parent.mkdir(parents=True, exist_ok=True)
+    bar = _Progress(len(todo), quiet)
+
+    def finish(t, value):
+        store.save_run(Path(t.path), t.spec_hash, *value)
+        results[(t.instance, t.label, t.run)] = value
+        counts["computed"] += 1
+        bar.step(t)
+        if stop_after is not None and counts["computed"] >= stop_after:
+            raise KeyboardInterrupt
+
+    try:
+        if jobs <= 1:
+            for t in todo:
+                finish(t, run_task(t))
+        else:
+            with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
+                futures = {pool.submit(run_task, t): t for t in todo}
+                try:
+                    for fut in cf.as_completed(futures):
+                        finish(futures[fut], fut.result())
+                finally:
+                    for fut in futures:
+                        fut.cancel()
+    finally:
+        bar.close()
+    return results, counts

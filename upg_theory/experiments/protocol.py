@@ -1,0 +1,151 @@
+r"""The training protocol: estimators, batch size, iterations, runs, step size (Section 5, App. H).
+
+What transfers from Appendix H and what does not
+------------------------------------------------
+* **Estimators** (Section 5, App. H.2/H.3): GPOMDP truncated at the effective horizon
+  :math:`H = 1/(1-\gamma)` (Table 1) and at :math:`2/(1-\gamma)` (Table 2), UGPOMDP, α-UGPOMDP
+  for α ∈ {0.25, 0.5, 0.75} (Fig. 4), Q-PGT and RPG (Fig. 5 / 10).
+* **Discount factors**: the paper's γ = 0.99 (CartPole, LunarLander, Acrobot) and γ = 0.95
+  (Pendulum); every MDP is run at both.
+* **Runs**: 10 independent runs (App. H.1: "the same 10 randomly sampled seeds"); run ``i`` of
+  every estimator uses the same child ``SeedSequence(seed).spawn(R)[i]`` (paired by seed).
+* **Evaluation**: the paper estimates the discounted return every 25 episodes with 128 test
+  episodes; here :math:`J(\theta^{(k)})` is computed exactly at *every* iterate (no evaluation noise).
+* **Optimiser**: the paper uses Adam (lr 1e-3) on an MLP policy, outside its own theory (Section
+  A); here it is plain PG, eq. (10), :math:`\theta^{(k+1)} = \theta^{(k)} + \eta\,\widehat G`, on a
+  tabular softmax policy started at uniform logits :math:`\theta^{(0)} = 0` -- the setting of the
+  theorems.
+* **Step size** (does not transfer: lr 1e-3 of Adam has no meaning for plain PG on a tabular
+  policy): one η per MDP and γ, *shared by all estimators* (as the paper shares its lr),
+  :math:`\eta = 1/\|\nabla^2 J(\theta^{(0)})\|_2`, the inverse of the exact local smoothness
+  constant at the start (Lemma 3's L is a global bound, orders of magnitude larger, so the
+  admissible steps of Corollary 2, :math:`\eta < 2/(L(1-1/m))`, would not move the policy in any
+  affordable number of iterations). It is computed from the MDP alone (no sampling, no tuning on
+  any estimator's runs), so it favours none of them and is invariant to the reward scale.
+* **Batch size**: the paper's 64 trajectories per iteration is cut to :data:`BATCH_SIZE` = 16 and
+  the paper's 501-10001 iterations to :data:`ITERATIONS` = 100 so that 8 estimators x 2 γ x 10
+  runs on the whole suite fit the CPU budget (10 CPU-minutes); ``--quick`` uses fewer iterations
+  and MDPs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["EstimatorConfig", "ESTIMATORS", "Protocol", "DEFAULT", "QUICK", "TINY", "GAMMAS",
+           "BATCH_SIZE", "ITERATIONS", "RUNS", "effective_horizon"]
+
+#: The paper's discount factors (App. H.1, Table 1).
+GAMMAS = (0.99, 0.95)
+BATCH_SIZE = 16
+ITERATIONS = 100
+RUNS = 10
+
+
+def effective_horizon(gamma: float, factor: int = 1) -> int:
+    r"""``round(factor / (1 - gamma))`` (at least 1): the truncation horizon of GPOMDP (App. H)."""
+    return max(1, int(round(factor / (1.0 - float(gamma)))))
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """One estimator of the comparison.
+
+    Attributes
+    ----------
+    label : str
+        File-name safe label, e.g. ``"alpha_ugpomdp_0.5"``.
+    name : str
+        Registry name of :func:`upg_theory.estimators.make`.
+    alpha : float or None
+    horizon_factor : int or None
+        For GPOMDP: the horizon is ``round(horizon_factor / (1 - gamma))``.
+    display : str
+        Legend text.
+    """
+
+    label: str
+    name: str
+    alpha: float | None = None
+    horizon_factor: int | None = None
+    display: str = ""
+
+    def params(self, gamma: float) -> dict:
+        """The keyword arguments of :func:`upg_theory.estimators.make` at this γ."""
+        if self.horizon_factor is not None:
+            return {"horizon": effective_horizon(gamma, self.horizon_factor)}
+        return {} if self.alpha is None else {"alpha": self.alpha}
+
+    def make(self, gamma: float):
+        """The estimator object at this γ."""
+        from .. import estimators
+
+        return estimators.make(self.name, **self.params(gamma))
+
+
+#: Every estimator of Section 5 and Appendix H, in legend order.
+ESTIMATORS = (
+    EstimatorConfig("gpomdp_H", "gpomdp", horizon_factor=1, display="GPOMDP, H = 1/(1-γ)"),
+    EstimatorConfig("gpomdp_2H", "gpomdp", horizon_factor=2, display="GPOMDP, H = 2/(1-γ)"),
+    EstimatorConfig("ugpomdp", "ugpomdp", display="UGPOMDP"),
+    EstimatorConfig("alpha_ugpomdp_0.25", "alpha_ugpomdp", alpha=0.25, display="0.25-UGPOMDP"),
+    EstimatorConfig("alpha_ugpomdp_0.5", "alpha_ugpomdp", alpha=0.5, display="0.5-UGPOMDP"),
+    EstimatorConfig("alpha_ugpomdp_0.75", "alpha_ugpomdp", alpha=0.75, display="0.75-UGPOMDP"),
+    EstimatorConfig("qpgt", "qpgt", display="Q-PGT"),
+    EstimatorConfig("rpg", "rpg", display="RPG"),
+)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Sizes of one experiment.
+
+    Attributes
+    ----------
+    iterations : int
+        K, the number of PG updates (iterates 0..K are evaluated exactly).
+    batch_size : int
+        m, trajectories per update.
+    runs : int
+        Independent runs per estimator (>= 10 for the findings).
+    gammas : tuple of float
+    estimators : tuple of EstimatorConfig
+    alpha_fw : float
+        Family-wise error rate of each claim (Holm over the claim's comparisons).
+    margin : float
+        Equivalence / non-inferiority margin in units of the normalised statistic.
+    grid : int
+        Points of the interaction axis of the curves.
+    """
+
+    iterations: int = ITERATIONS
+    batch_size: int = BATCH_SIZE
+    runs: int = RUNS
+    gammas: tuple = GAMMAS
+    estimators: tuple = ESTIMATORS
+    alpha_fw: float = 0.05
+    margin: float = 0.05
+    grid: int = 201
+
+    def labels(self) -> tuple[str, ...]:
+        return tuple(e.label for e in self.estimators)
+
+    def config(self, label: str) -> EstimatorConfig:
+        for e in self.estimators:
+            if e.label == label:
+                return e
+        raise KeyError(label)
+
+    def to_dict(self) -> dict:
+        return {"iterations": self.iterations, "batch_size": self.batch_size, "runs": self.runs,
+                "gammas": list(self.gammas), "estimators": list(self.labels()),
+                "alpha_fw": self.alpha_fw, "margin": self.margin, "grid": self.grid}
+
+
+DEFAULT = Protocol()
+#: ``--quick``: the same estimators, γ and runs; fewer iterations (and a smaller suite).
+QUICK = Protocol(iterations=40)
+#: The stage of ``upg-theory verify``: the claims of Fig. 3 only, few iterations.
+TINY = Protocol(iterations=25, gammas=(0.95,),
+                estimators=tuple(e for e in ESTIMATORS
+                                 if e.label in ("gpomdp_H", "ugpomdp", "alpha_ugpomdp_0.5")))

@@ -1,0 +1,123 @@
+"""Markdown of the experiments: protocol, findings with effect sizes, the three-way ranking table."""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["SHORT", "findings_table", "ranking_table", "render_markdown", "summary_rows"]
+
+#: Short estimator names of the ranking table.
+SHORT = {"gpomdp_H": "G(H)", "gpomdp_2H": "G(2H)", "ugpomdp": "U", "alpha_ugpomdp_0.25": "U.25",
+         "alpha_ugpomdp_0.5": "U.5", "alpha_ugpomdp_0.75": "U.75", "qpgt": "Q", "rpg": "RPG"}
+
+
+def _f(x, spec=".3f") -> str:
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    return "–" if math.isnan(x) else format(x, spec)
+
+
+def findings_table(findings) -> str:
+    """One line per claim: verdict overall and per instance."""
+    lines = ["| claim | source | overall | per instance |", "|---|---|---|---|"]
+    for f in findings:
+        d = f.to_dict() if hasattr(f, "to_dict") else f
+        inst = d["numbers"].get("instances", {})
+        per = ", ".join(f"{k}: {v}" for k, v in inst.items()) or "–"
+        lines.append(f"| {d['inputs']['statement']} | {d['inputs']['source']} | **{d['verdict']}** "
+                     f"| {per} |")
+    return "\n".join(lines)
+
+
+def _comparison_table(d) -> str:
+    lines = ["| instance | A vs B | mean A | mean B | mean diff [95 % CI] | rank-biserial | "
+             "p (Holm) | verdict |", "|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        if not r.get("checkable", True):
+            lines.append(f"| {r['instance']} | {r['a']} vs {r['b']} | – | – | – | – | – | {r['verdict']} |")
+            continue
+        lines.append(f"| {r['instance']} | {SHORT.get(r['a'], r['a'])} vs {SHORT.get(r['b'], r['b'])} "
+                     f"| {_f(r['mean_a'])} | {_f(r['mean_b'])} | {_f(r['mean_diff'])} "
+                     f"[{_f(r['ci95_low'])}, {_f(r['ci95_high'])}] | {_f(r['rank_biserial'], '.2f')} "
+                     f"| {_f(r['p_holm'], '.3g')} | {r['verdict']} |")
+    return "\n".join(lines)
+
+
+def ranking_table(tables) -> str:
+    """The three-way comparison: orders (best first) and Kendall τ per instance."""
+    lines = ["| MDP | γ | by bound ν·E[H] | by exact E‖g−∇J‖²·E[ℓ] | by training | τ(bound, train) "
+             "| τ(moments, train) | τ(bound, moments) |", "|---|---|---|---|---|---|---|---|"]
+    for t in tables:
+        o = {k: " > ".join(SHORT.get(x, x) for x in t[k])
+             for k in ("order_bound", "order_moments", "order_training")}
+        lines.append(f"| {t['mdp']} | {t['gamma']:g} | {o['order_bound']} | {o['order_moments']} "
+                     f"| {o['order_training']} | {_f(t['tau_bound_training']['tau'], '.2f')} "
+                     f"| {_f(t['tau_moments_training']['tau'], '.2f')} "
+                     f"| {_f(t['tau_bound_moments']['tau'], '.2f')} |")
+    return "\n".join(lines)
+
+
+def _disagreements(tables) -> list[str]:
+    out = []
+    for t in tables:
+        disc = t["tau_moments_training"]["discordant"]
+        if disc:
+            pairs = ", ".join(f"{SHORT.get(a, a)}/{SHORT.get(b, b)}" for a, b in disc)
+            out.append(f"- {t['instance']}: exact-moment order and training disagree on {pairs}")
+    return out
+
+
+def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
+    """``EXPERIMENTS.md``."""
+    p = meta["protocol"]
+    lines = [
+        "# Training experiments with exact J", "",
+        f"Command: `{meta['command']}` (seed {meta['seed']}). PG, eq. (10), on tabular softmax "
+        f"policies from uniform logits; K = {p['iterations']} iterations, batches of m = "
+        f"{p['batch_size']} trajectories, {p['runs']} runs per estimator (run i of every estimator "
+        "uses the same child of SeedSequence(seed)), one step size per instance shared by all "
+        "estimators: η = 1/‖∇²J(θ0)‖₂. J of every iterate is exact (linear solves).", "",
+        "Statistic: area under the normalised exact-J curve (J − J0)/(J* − J0), per iteration or "
+        "per sampled transition up to the smallest budget of the runs compared. Paired tests across "
+        f"seeds, Holm's correction per claim at family-wise level {p['alpha_fw']}; equivalence and "
+        f"non-inferiority margin {p['margin']}. *not significant* (`inconclusive`) means no "
+        "significant difference at that level — not a refutation.", "",
+        "## Instances", "", "| instance | description | J0 | J* | η | ‖∇²J(θ0)‖ |", "|---|---|---|---|---|---|"]
+    for i in instances:
+        lines.append(f"| {i.key} | {i.description} | {i.J0:.4g} | {i.J_star:.4g} | {i.eta:.3g} "
+                     f"| {i.smoothness0:.3g} |")
+    lines += ["", "## Findings", "", findings_table(findings), ""]
+    for f in findings:
+        d = f.to_dict()
+        lines += [f"### {d['name']}: {d['verdict']}", "", d["detail"], "",
+                  f"Test: {d['inputs'].get('test', '')}.", ""]
+        if d["name"].startswith("sec4.2"):
+            continue
+        lines += [_comparison_table(d), ""]
+    lines += ["## Three-way comparison: bound vs exact moments vs training", "",
+              "Orders best first. Bound: ν of eq. (29) as printed × E[H] of Lemmas 1-2 (unbiased "
+              "estimators only). Moments: exact E‖g − ∇J‖²·E[ℓ] of one trajectory at θ0 (includes "
+              "GPOMDP's squared bias). Training: mean per-interaction area at the budget of the "
+              "cheapest estimator. τ is Kendall's tau-b on the estimators both orders contain.", "",
+              ranking_table(tables), ""]
+    dis = _disagreements(tables)
+    if dis:
+        lines += ["Where the exact moments and training disagree:", ""] + dis + [""]
+    if figures:
+        lines += ["## Figures", ""] + [f"- [{f}](figures/{f})" for f in figures] + [""]
+    return "\n".join(lines)
+
+
+def summary_rows(findings) -> list[dict]:
+    """Rows in the shape of :func:`upg_theory.verify.report.summarise` (one per finding)."""
+    out = []
+    for f in findings:
+        d = f.to_dict() if hasattr(f, "to_dict") else f
+        inst = d["numbers"].get("instances", {})
+        out.append({"id": f"experiments.{d['name']}", "claim": d["inputs"]["statement"],
+                    "source": d["inputs"]["source"], "verdict": d["verdict"],
+                    "numbers": "; ".join(f"{k}: {v}" for k, v in inst.items()) or d["detail"],
+                    "consistent": True})
+    return out

@@ -1,0 +1,129 @@
+"""``upg-theory experiments``: plan, run (resuming), aggregate, test, draw, write.
+
+Output folder::
+
+    runs/          one .npz per (instance, estimator, run), reused by a rerun (resume)
+    data/          curves_<instance>.npz, curves_<instance>_{iterations,interactions}.csv,
+                   statistics.csv
+    figures/       learning_<fig>_g<gamma>.png (cf. Figs. 3, 4, 5, 9, 11, 12)
+    findings.json  one CheckResult per claim + the ranking finding
+    ranking.json   the three-way comparison per instance
+    instances.json J0, J*, step size per instance
+    EXPERIMENTS.md the report
+
+Everything but the figures is byte-identical for the same ``--seed`` (whatever ``--jobs``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import claims as claims_mod
+from . import execution, outputs, protocol as protocol_mod, ranking, report, suite
+from .training import prepare_instance
+
+__all__ = ["run_experiments", "build_instances", "collect", "analyse"]
+
+
+def build_instances(mdps, protocol) -> list:
+    """Every (MDP, γ) of the experiment as a prepared :class:`~.training.Instance`."""
+    return [prepare_instance(m.name, m.mdp, g, m.description) for m in mdps for g in protocol.gammas]
+
+
+def collect(tasks, results, protocol) -> dict:
+    """``{instance: {label: (J (R, K+1), interactions (R, K+1))}}`` from the per-run results."""
+    out: dict = {}
+    for t in tasks:
+        out.setdefault(t.instance, {}).setdefault(t.label, [None] * protocol.runs)
+        out[t.instance][t.label][t.run] = results[(t.instance, t.label, t.run)]
+    return {k: {lab: (np.stack([r[0] for r in rs]), np.stack([r[1] for r in rs]))
+                for lab, rs in v.items()} for k, v in out.items()}
+
+
+def analyse(instances, data, protocol, with_ranking: bool = True):
+    """``(findings, ranking tables)`` of collected data."""
+    found = claims_mod.evaluate_claims(instances, data, alpha_fw=protocol.alpha_fw,
+                                       margin=protocol.margin, runs=protocol.runs)
+    tables = []
+    if with_ranking:
+        tables = [ranking.three_way(i, data[i.key], protocol) for i in instances if i.key in data]
+        found.append(ranking.ranking_finding(tables, alpha_fw=protocol.alpha_fw))
+    return found, tables
+
+
+def _check_args(seed, jobs):
+    from ..errors import UserInputError
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise UserInputError(f"--jobs is {jobs}, expected at least 1")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise UserInputError(f"--seed is {seed}, expected a non-negative integer")
+
+
+def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_files=None, *,
+                    protocol=None, mdps=None, quiet: bool = False, figures: bool = True,
+                    command: str | None = None, stop_after: int | None = None) -> dict:
+    """Run the experiment into folder ``out``; returns a summary dict.
+
+    Parameters
+    ----------
+    out : path
+    seed : int
+    quick : bool
+        :data:`~.protocol.QUICK` on :func:`~.suite.quick_mdps`.
+    jobs : int
+        Worker processes (results do not depend on it).
+    mdp_files : list of path, optional
+        Replace the MDP list (``--mdp FILE ...``).
+    protocol : Protocol, optional
+        Overrides the preset.
+    mdps : list of ExperimentMDP, optional
+        Overrides the MDP list (ignored when ``mdp_files`` is given).
+    """
+    from ..jsonio import dumps, ensure_writable_dir
+
+    _check_args(seed, jobs)
+    protocol = protocol or (protocol_mod.QUICK if quick else protocol_mod.DEFAULT)
+    # inputs first: every bad-input error happens before anything is written
+    if mdp_files:
+        mdps = suite.mdps_from_files(mdp_files)
+    elif mdps is None:
+        mdps = suite.quick_mdps() if quick else suite.default_mdps()
+    out = ensure_writable_dir(out)
+    instances = build_instances(mdps, protocol)
+    tasks = execution.plan(instances, protocol, seed, out / "runs")
+    results, counts = execution.execute(tasks, jobs=jobs, quiet=quiet, stop_after=stop_after)
+    data = collect(tasks, results, protocol)
+    found, tables = analyse(instances, data, protocol)
+    all_curves = {i.key: outputs.instance_curves(i, data[i.key], protocol.labels(), protocol.grid)
+                  for i in instances}
+    (out / "data").mkdir(exist_ok=True)
+    for i in instances:
+        outputs.write_curve_data(out / "data", i, all_curves[i.key])
+    outputs.write_statistics(out / "data", instances, data)
+    figs = outputs.write_figures(out / "figures", instances, all_curves, protocol) if figures else []
+    meta = {"seed": seed, "quick": bool(quick), "protocol": protocol.to_dict(),
+            "command": command or f"upg-theory experiments --seed {seed}" + (" --quick" if quick else ""),
+            "instances": {i.key: {"mdp": i.name, "gamma": i.gamma, "description": i.description,
+                                  "J0": i.J0, "J_star": i.J_star, "eta": i.eta,
+                                  "smoothness0": i.smoothness0} for i in instances}}
+    outputs.write_text(out / "instances.json", dumps(meta))
+    outputs.write_text(out / "findings.json", dumps([f.to_dict() for f in found]))
+    outputs.write_text(out / "ranking.json", dumps(tables))
+    outputs.write_text(out / "EXPERIMENTS.md",
+                       report.render_markdown(meta, instances, found, tables, [p.name for p in figs]))
+    return {"out": out, "findings": found, "tables": tables, "counts": counts,
+            "figures": figs, "instances": instances}
+
+
+def print_summary(summary: dict, stream=None) -> None:
+    """The findings, one line each, on ``stream`` (stdout)."""
+    stream = stream or sys.stdout
+    for f in summary["findings"]:
+        print(f"{f.verdict:>14}  {f.name}", file=stream)
+    c = summary["counts"]
+    print(f"\n{c['computed']} runs computed, {c['reused']} reused; report: "
+          f"{Path(summary['out']) / 'EXPERIMENTS.md'}", file=stream)

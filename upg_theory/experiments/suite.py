@@ -1,0 +1,127 @@
+"""The MDPs of the training experiments (a parameter: any list of named MDPs works).
+
+The default list uses only what :mod:`tabular_mdps` builds without optional extras -- RiverSwim
+(:func:`tabular_mdps.classic.chain`, normalised rewards), a slippery 5x5 gridworld, a dense random
+MDP and a Garnet MDP (:func:`tabular_mdps.generators.random_mdp`) -- plus FrozenLake-v1 and
+CliffWalking-v1 when their tables can be read (:func:`tabular_mdps.from_gymnasium` with the
+optional ``gymnasium`` extra). ``--mdp FILE ...`` replaces the list. The discount factor of each
+MDP is replaced by each γ of the protocol.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ExperimentMDP", "default_mdps", "quick_mdps", "tiny_mdps", "mdps_from_files",
+           "SUITE_SEED", "expected_reward_form"]
+
+#: Seed of the random suite MDPs: the instances are fixed, whatever ``--seed`` is.
+SUITE_SEED = 20_240_531
+
+
+@dataclass(frozen=True)
+class ExperimentMDP:
+    """A named MDP of the experiments (its γ is replaced by the protocol's)."""
+
+    name: str
+    mdp: object
+    description: str
+
+
+def _random(name, S, A, branching, seed_index):
+    from tabular_mdps import random_mdp
+
+    rng = np.random.default_rng(np.random.SeedSequence(SUITE_SEED).spawn(seed_index + 1)[-1])
+    kind = f"Garnet MDP S={S} A={A} branching={branching}" if branching else f"random MDP S={S} A={A}"
+    return ExperimentMDP(name, random_mdp(S, A, gamma=0.9, branching=branching, rng=rng),
+                         kind + " (Dirichlet rows, rewards U[-1, 1))")
+
+
+def _chain(n=6):
+    from tabular_mdps import chain
+
+    return ExperimentMDP("riverswim", chain(n, gamma=0.9, small_reward=0.005, large_reward=1.0),
+                         f"RiverSwim S={n} (Strehl & Littman 2008, rewards 0.005 / 1)")
+
+
+def _grid():
+    from tabular_mdps import gridworld
+
+    return ExperimentMDP("gridworld", gridworld(5, slip=0.1, gamma=0.9),
+                         "gridworld 5x5, slip 0.1, goal reward 1 (bottom-right)")
+
+
+def expected_reward_form(mdp):
+    """``mdp`` itself, or -- if the sampler refuses its rewards on transitions -- the same MDP with
+    the expected rewards r̄(s, a) (same J, ∇J and J*; only the reward noise of a sample is lost)."""
+    if not getattr(mdp, "has_transition_rewards", False):
+        return mdp, False
+    from tabular_mdps import SoftmaxPolicy
+
+    from .. import estimators
+
+    try:
+        estimators.make("ugpomdp").sample(mdp, SoftmaxPolicy(np.zeros(mdp.shape)), 1, rng=0)
+    except NotImplementedError:
+        return mdp.with_rewards(mdp.r), True
+    return mdp, False
+
+
+def _toy_text(env_id: str, name: str):
+    """A Gymnasium toy-text MDP, or None when gymnasium is not installed."""
+    try:
+        import gymnasium as gym
+    except ImportError:
+        return None
+    from tabular_mdps import from_gymnasium
+
+    env = gym.make(env_id)
+    try:
+        mdp = from_gymnasium(env, gamma=0.9)
+    finally:
+        env.close()
+    mdp, replaced = expected_reward_form(mdp)
+    note = " (expected rewards)" if replaced else ""
+    return ExperimentMDP(name, mdp, f"Gymnasium {env_id}, terminal states absorbing{note}")
+
+
+def default_mdps() -> list[ExperimentMDP]:
+    """The default suite (see the module docstring), FrozenLake / CliffWalking when available."""
+    out = [_chain(), _grid(), _random("random_s10a3", 10, 3, None, 0),
+           _random("garnet_s20a4b3", 20, 4, 3, 1)]
+    for env_id, name in (("FrozenLake-v1", "frozenlake"), ("CliffWalking-v1", "cliffwalking")):
+        m = _toy_text(env_id, name)
+        if m is not None:
+            out.append(m)
+    return out
+
+
+def quick_mdps() -> list[ExperimentMDP]:
+    """``--quick``: RiverSwim and a small random MDP."""
+    return [_chain(), _random("random_s10a3", 10, 3, None, 0)]
+
+
+def tiny_mdps() -> list[ExperimentMDP]:
+    """The ``verify`` stage: one small random MDP."""
+    return [_random("random_s5a2", 5, 2, None, 2)]
+
+
+def mdps_from_files(files) -> list[ExperimentMDP]:
+    """MDPs loaded from ``.npz`` / ``.json`` files (:func:`tabular_mdps.load_mdp`), named after them.
+
+    Raises the loader's one-line ``ValueError`` for an unreadable or malformed file.
+    """
+    from tabular_mdps import load_mdp
+
+    out, seen = [], set()
+    for i, f in enumerate(files):
+        mdp, replaced = expected_reward_form(load_mdp(f))
+        stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in Path(f).stem) or "mdp"
+        name = stem if stem not in seen else f"{stem}_{i}"
+        seen.add(name)
+        out.append(ExperimentMDP(name, mdp, f"loaded from {f}"
+                                 + (" (expected rewards)" if replaced else "")))
+    return out
