@@ -187,6 +187,35 @@ def _cmd_verify(args) -> int:
     return run_verify(args)
 
 
+# ----------------------------------------------------------------------------- experiments
+def _cmd_experiments(args) -> int:
+    from .experiments import print_summary, run_experiments
+
+    cmd = " ".join(["upg-theory experiments", f"--seed {args.seed}"] + (["--quick"] if args.quick else [])
+                   + ([f"--mdp {' '.join(args.mdp)}"] if args.mdp else []))
+    try:
+        summary = run_experiments(args.out, seed=args.seed, quick=args.quick, jobs=args.jobs,
+                                  mdp_files=args.mdp, quiet=args.quiet, command=cmd)
+    except KeyboardInterrupt:
+        print(f"upg-theory: interrupted; finished runs are kept in {Path(args.out) / 'runs'} "
+              "(rerun the same command to resume)", file=sys.stderr)
+        return 130
+    print_summary(summary)
+    return EXIT_OK
+
+
+def _add_experiments_parser(sub) -> None:
+    p = sub.add_parser("experiments", help="PG training curves of every estimator with exact J "
+                                           "(Section 5 / App. H claims as tested findings)")
+    p.add_argument("--out", default="upg-experiments", help="output folder (default: ./upg-experiments)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of all randomness (default 0)")
+    p.add_argument("--quick", action="store_true", help="two MDPs, 30 iterations (under a CPU-minute)")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (results do not depend on it)")
+    p.add_argument("--mdp", nargs="+", metavar="FILE", help="MDP files to train on instead of the built-in list")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=_cmd_experiments)
+
+
 # ----------------------------------------------------------------------------- parser
 def _add_estimator_args(p) -> None:
     p.add_argument("--mdp", required=True, help="MDP file (.npz or .json with keys P, r, rho, gamma)")
@@ -255,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n", type=int, default=100_000, help="number of trajectories (default 1e5)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     p.set_defaults(func=_cmd_sample)
+
+    _add_experiments_parser(sub)
     return parser
 
 

@@ -33,7 +33,8 @@ class RunTask:
     eta: float
     K: int
     m: int
-    seed: np.random.SeedSequence
+    seed_entropy: int
+    seed_key: tuple
     spec_hash: str
     path: str
 
@@ -52,8 +53,8 @@ def plan(instances, protocol, seed: int, folder: Path) -> list[RunTask]:
                         "K": protocol.iterations, "m": protocol.batch_size,
                         "seed": [child.entropy, list(child.spawn_key)]}
                 tasks.append(RunTask(inst.key, cfg.label, i, inst.mdp, inst.theta0, cfg.name, params,
-                                     inst.eta, protocol.iterations, protocol.batch_size, child,
-                                     store.spec_hash(spec),
+                                     inst.eta, protocol.iterations, protocol.batch_size,
+                                     child.entropy, tuple(child.spawn_key), store.spec_hash(spec),
                                      str(store.run_path(folder, inst.key, cfg.label, i))))
     return tasks
 
@@ -68,11 +69,14 @@ def run_task(task: RunTask):
     except ImportError:  # pragma: no cover - optional
         threadpool_limits = None
     est = estimators.make(task.estimator_name, **task.estimator_params)
+    # a fresh SeedSequence per run: samplers may spawn from the run's stream, and a shared object
+    # would carry its spawn counter from one run to the next (results would depend on the order)
+    seed = np.random.SeedSequence(task.seed_entropy, spawn_key=task.seed_key)
     if threadpool_limits is None:  # pragma: no cover
-        tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, task.seed)
+        tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, seed)
     else:
         with threadpool_limits(1):  # one BLAS thread: the same rounding in every process
-            tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, task.seed)
+            tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, seed)
     return tr.J, tr.interactions
 
 

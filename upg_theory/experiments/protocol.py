@@ -17,11 +17,14 @@ What transfers from Appendix H and what does not
   theorems.
 * **Step size** (does not transfer: lr 1e-3 of Adam has no meaning for plain PG on a tabular
   policy): one η per MDP and γ, *shared by all estimators* (as the paper shares its lr),
-  :math:`\eta = 1/\|\nabla^2 J(\theta^{(0)})\|_2`, the inverse of the exact local smoothness
-  constant at the start (Lemma 3's L is a global bound, orders of magnitude larger, so the
-  admissible steps of Corollary 2, :math:`\eta < 2/(L(1-1/m))`, would not move the policy in any
-  affordable number of iterations). It is computed from the MDP alone (no sampling, no tuning on
-  any estimator's runs), so it favours none of them and is invariant to the reward scale.
+  :math:`\eta = c/\|\nabla^2 J(\theta^{(0)})\|_2` with :data:`STEP_FACTOR` c = 0.1: a tenth of
+  the classical step 1/L of exact gradient ascent, with L the exact local smoothness constant at
+  the start. Lemma 3's L is a global bound, orders of magnitude larger, so the admissible steps
+  of Corollary 2, :math:`\eta < 2/(L(1-1/m))`, would not move the policy in any affordable number
+  of iterations; c = 1 drives the noisy estimators into near-deterministic suboptimal policies
+  within a few iterations (softmax saturation), and the paper itself uses "a very small
+  step-size" (Section A). The rule uses the MDP alone (no sampling, no tuning on any estimator's
+  runs), so it favours none of them, and it is invariant to the reward scale.
 * **Batch size**: the paper's 64 trajectories per iteration is cut to :data:`BATCH_SIZE` = 16 and
   the paper's 501-10001 iterations to :data:`ITERATIONS` = 100 so that 8 estimators x 2 γ x 10
   runs on the whole suite fit the CPU budget (10 CPU-minutes); ``--quick`` uses fewer iterations
@@ -33,13 +36,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["EstimatorConfig", "ESTIMATORS", "Protocol", "DEFAULT", "QUICK", "TINY", "GAMMAS",
-           "BATCH_SIZE", "ITERATIONS", "RUNS", "effective_horizon"]
+           "BATCH_SIZE", "ITERATIONS", "RUNS", "STEP_FACTOR", "effective_horizon"]
 
 #: The paper's discount factors (App. H.1, Table 1).
 GAMMAS = (0.99, 0.95)
 BATCH_SIZE = 16
 ITERATIONS = 100
 RUNS = 10
+STEP_FACTOR = 0.1
 
 
 def effective_horizon(gamma: float, factor: int = 1) -> int:
@@ -60,6 +64,8 @@ class EstimatorConfig:
     alpha : float or None
     horizon_factor : int or None
         For GPOMDP: the horizon is ``round(horizon_factor / (1 - gamma))``.
+    horizon : int or None
+        For GPOMDP: a fixed horizon whatever γ (overrides ``horizon_factor``).
     display : str
         Legend text.
     """
@@ -69,9 +75,12 @@ class EstimatorConfig:
     alpha: float | None = None
     horizon_factor: int | None = None
     display: str = ""
+    horizon: int | None = None
 
     def params(self, gamma: float) -> dict:
         """The keyword arguments of :func:`upg_theory.estimators.make` at this γ."""
+        if self.horizon is not None:
+            return {"horizon": int(self.horizon)}
         if self.horizon_factor is not None:
             return {"horizon": effective_horizon(gamma, self.horizon_factor)}
         return {} if self.alpha is None else {"alpha": self.alpha}
@@ -116,6 +125,8 @@ class Protocol:
         Equivalence / non-inferiority margin in units of the normalised statistic.
     grid : int
         Points of the interaction axis of the curves.
+    step_factor : float
+        η = step_factor / ||∇²J(θ0)||₂.
     """
 
     iterations: int = ITERATIONS
@@ -126,6 +137,7 @@ class Protocol:
     alpha_fw: float = 0.05
     margin: float = 0.05
     grid: int = 201
+    step_factor: float = STEP_FACTOR
 
     def labels(self) -> tuple[str, ...]:
         return tuple(e.label for e in self.estimators)
@@ -139,12 +151,13 @@ class Protocol:
     def to_dict(self) -> dict:
         return {"iterations": self.iterations, "batch_size": self.batch_size, "runs": self.runs,
                 "gammas": list(self.gammas), "estimators": list(self.labels()),
-                "alpha_fw": self.alpha_fw, "margin": self.margin, "grid": self.grid}
+                "alpha_fw": self.alpha_fw, "margin": self.margin, "grid": self.grid,
+                "step_factor": self.step_factor}
 
 
 DEFAULT = Protocol()
 #: ``--quick``: the same estimators, γ and runs; fewer iterations (and a smaller suite).
-QUICK = Protocol(iterations=40)
+QUICK = Protocol(iterations=30)
 #: The stage of ``upg-theory verify``: the claims of Fig. 3 only, few iterations.
 TINY = Protocol(iterations=25, gammas=(0.95,),
                 estimators=tuple(e for e in ESTIMATORS

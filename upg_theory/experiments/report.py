@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from .verdicts import display
+
 __all__ = ["SHORT", "findings_table", "ranking_table", "render_markdown", "summary_rows"]
 
 #: Short estimator names of the ranking table.
@@ -25,8 +27,8 @@ def findings_table(findings) -> str:
     for f in findings:
         d = f.to_dict() if hasattr(f, "to_dict") else f
         inst = d["numbers"].get("instances", {})
-        per = ", ".join(f"{k}: {v}" for k, v in inst.items()) or "–"
-        lines.append(f"| {d['inputs']['statement']} | {d['inputs']['source']} | **{d['verdict']}** "
+        per = ", ".join(f"{k}: {display(v)}" for k, v in inst.items()) or "–"
+        lines.append(f"| {d['inputs']['statement']} | {d['inputs']['source']} | **{display(d['verdict'])}** "
                      f"| {per} |")
     return "\n".join(lines)
 
@@ -36,12 +38,12 @@ def _comparison_table(d) -> str:
              "p (Holm) | verdict |", "|---|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         if not r.get("checkable", True):
-            lines.append(f"| {r['instance']} | {r['a']} vs {r['b']} | – | – | – | – | – | {r['verdict']} |")
+            lines.append(f"| {r['instance']} | {r['a']} vs {r['b']} | – | – | – | – | – | {display(r['verdict'])} |")
             continue
         lines.append(f"| {r['instance']} | {SHORT.get(r['a'], r['a'])} vs {SHORT.get(r['b'], r['b'])} "
                      f"| {_f(r['mean_a'])} | {_f(r['mean_b'])} | {_f(r['mean_diff'])} "
                      f"[{_f(r['ci95_low'])}, {_f(r['ci95_high'])}] | {_f(r['rank_biserial'], '.2f')} "
-                     f"| {_f(r['p_holm'], '.3g')} | {r['verdict']} |")
+                     f"| {_f(r['p_holm'], '.3g')} | {display(r['verdict'])} |")
     return "\n".join(lines)
 
 
@@ -78,12 +80,13 @@ def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
         f"policies from uniform logits; K = {p['iterations']} iterations, batches of m = "
         f"{p['batch_size']} trajectories, {p['runs']} runs per estimator (run i of every estimator "
         "uses the same child of SeedSequence(seed)), one step size per instance shared by all "
-        "estimators: η = 1/‖∇²J(θ0)‖₂. J of every iterate is exact (linear solves).", "",
+        f"estimators: η = {p['step_factor']:g}/‖∇²J(θ0)‖₂. J of every iterate is exact (linear solves).", "",
         "Statistic: area under the normalised exact-J curve (J − J0)/(J* − J0), per iteration or "
         "per sampled transition up to the smallest budget of the runs compared. Paired tests across "
         f"seeds, Holm's correction per claim at family-wise level {p['alpha_fw']}; equivalence and "
-        f"non-inferiority margin {p['margin']}. *not significant* (`inconclusive`) means no "
-        "significant difference at that level — not a refutation.", "",
+        f"non-inferiority margin {p['margin']}. Verdicts: *holds* (significant in the claimed "
+        "direction), *refuted* (significant in the opposite direction), *no significant "
+        "difference* (neither, at that level — not a refutation), *not checkable*.", "",
         "## Instances", "", "| instance | description | J0 | J* | η | ‖∇²J(θ0)‖ |", "|---|---|---|---|---|---|"]
     for i in instances:
         lines.append(f"| {i.key} | {i.description} | {i.J0:.4g} | {i.J_star:.4g} | {i.eta:.3g} "
@@ -91,7 +94,7 @@ def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
     lines += ["", "## Findings", "", findings_table(findings), ""]
     for f in findings:
         d = f.to_dict()
-        lines += [f"### {d['name']}: {d['verdict']}", "", d["detail"], "",
+        lines += [f"### {d['name']}: {display(d['verdict'])}", "", d["detail"], "",
                   f"Test: {d['inputs'].get('test', '')}.", ""]
         if d["name"].startswith("sec4.2"):
             continue

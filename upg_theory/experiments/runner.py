@@ -24,13 +24,15 @@ import numpy as np
 from . import claims as claims_mod
 from . import execution, outputs, protocol as protocol_mod, ranking, report, suite
 from .training import prepare_instance
+from .verdicts import display
 
 __all__ = ["run_experiments", "build_instances", "collect", "analyse"]
 
 
 def build_instances(mdps, protocol) -> list:
     """Every (MDP, γ) of the experiment as a prepared :class:`~.training.Instance`."""
-    return [prepare_instance(m.name, m.mdp, g, m.description) for m in mdps for g in protocol.gammas]
+    return [prepare_instance(m.name, m.mdp, g, m.description, protocol.step_factor)
+            for m in mdps for g in protocol.gammas]
 
 
 def collect(tasks, results, protocol) -> dict:
@@ -123,7 +125,7 @@ def print_summary(summary: dict, stream=None) -> None:
     """The findings, one line each, on ``stream`` (stdout)."""
     stream = stream or sys.stdout
     for f in summary["findings"]:
-        print(f"{f.verdict:>14}  {f.name}", file=stream)
+        print(f"{display(f.verdict):>26}  {f.name}", file=stream)
     c = summary["counts"]
     print(f"\n{c['computed']} runs computed, {c['reused']} reused; report: "
           f"{Path(summary['out']) / 'EXPERIMENTS.md'}", file=stream)

@@ -37,7 +37,8 @@ def npz_bytes(arrays: dict) -> bytes:
                 raise ValueError(f"array {key!r} has object dtype")
             info = zipfile.ZipInfo(f"{key}.npy", date_time=_EPOCH)
             with zf.open(info, "w", force_zip64=True) as fh:
-                np.lib.format.write_array(fh, np.ascontiguousarray(arr), allow_pickle=False)
+                # np.ascontiguousarray would turn 0-d arrays into 1-d ones
+                np.lib.format.write_array(fh, np.array(arr, order="C"), allow_pickle=False)
     return buf.getvalue()
 
 
@@ -85,7 +86,8 @@ def load_run(path: Path, expected_hash: str):
     if not Path(path).exists():
         return None
     z = read_npz(path)
-    if z is None or "spec_hash" not in z or str(z["spec_hash"]) != expected_hash:
+    if z is None or "spec_hash" not in z or z["spec_hash"].shape != () \
+            or str(z["spec_hash"].item()) != expected_hash:
         return None
     if "J" not in z or "interactions" not in z:
         return None

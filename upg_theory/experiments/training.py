@@ -20,7 +20,7 @@ __all__ = ["Instance", "prepare_instance", "step_size", "RunTrace", "train"]
 
 @dataclass(frozen=True)
 class Instance:
-    """An MDP at one γ with everything the runs and the statistics need.
+    r"""An MDP at one γ with everything the runs and the statistics need.
 
     Attributes
     ----------
@@ -54,19 +54,20 @@ class Instance:
         return float(self.J_star - self.J0)
 
 
-def step_size(mdp, theta0) -> tuple[float, float]:
+def step_size(mdp, theta0, factor: float = 0.1) -> tuple[float, float]:
     r"""``(eta, L0)`` with :math:`L_0 = \|\nabla^2 J(\theta^{(0)})\|_2` (exact Hessian) and
-    :math:`\eta = 1/L_0` (see :mod:`upg_theory.experiments.protocol` for why).
+    :math:`\eta = c/L_0`, ``c = factor`` (see :mod:`upg_theory.experiments.protocol` for why).
 
-    A zero Hessian (a flat objective) gives ``eta = 1``.
+    A zero Hessian (a flat objective) gives ``eta = factor``.
     """
     from tabular_mdps import SoftmaxPolicy, policy_hessian
 
     L0 = float(np.linalg.norm(policy_hessian(mdp, SoftmaxPolicy(theta0)), 2))
-    return (1.0 / L0 if L0 > 0 else 1.0), L0
+    return (factor / L0 if L0 > 0 else factor), L0
 
 
-def prepare_instance(name: str, mdp, gamma: float, description: str = "") -> Instance:
+def prepare_instance(name: str, mdp, gamma: float, description: str = "",
+                     step_factor: float = 0.1) -> Instance:
     """The instance of ``mdp`` at discount ``gamma``: uniform start, J0, J*, step size."""
     from tabular_mdps import SoftmaxPolicy, evaluate, optimal_value
 
@@ -74,7 +75,7 @@ def prepare_instance(name: str, mdp, gamma: float, description: str = "") -> Ins
     theta0 = np.zeros((m.n_states, m.n_actions))
     J0 = float(evaluate(m, SoftmaxPolicy(theta0)).J)
     J_star = float(optimal_value(m, method="pi").J_star)
-    eta, L0 = step_size(m, theta0)
+    eta, L0 = step_size(m, theta0, step_factor)
     return Instance(key=f"{name}@g{gamma:g}", name=name, gamma=float(gamma), mdp=m, theta0=theta0,
                     eta=eta, J0=J0, J_star=J_star, smoothness0=L0, description=description)
 

@@ -16,13 +16,22 @@ from __future__ import annotations
 from ..checks.result import HOLDS, INCONCLUSIVE, NOT_APPLICABLE, VIOLATED
 
 __all__ = ["HOLDS", "REFUTED", "NOT_SIGNIFICANT", "NOT_CHECKABLE", "EXPERIMENT_VERDICTS",
-           "combine"]
+           "DISPLAY", "display", "combine"]
 
 REFUTED = VIOLATED
 NOT_SIGNIFICANT = INCONCLUSIVE
 NOT_CHECKABLE = NOT_APPLICABLE
 
 EXPERIMENT_VERDICTS = (HOLDS, REFUTED, NOT_SIGNIFICANT, NOT_CHECKABLE)
+
+#: How each verdict reads in the report and on the terminal.
+DISPLAY = {HOLDS: "holds", REFUTED: "refuted", NOT_SIGNIFICANT: "no significant difference",
+           NOT_CHECKABLE: "not checkable"}
+
+
+def display(verdict: str) -> str:
+    """The reader-facing words of a verdict."""
+    return DISPLAY.get(verdict, verdict)
 
 # worst first: one refutation decides; "no significant difference" beats "holds"
 _SEVERITY = (REFUTED, NOT_SIGNIFICANT, HOLDS, NOT_CHECKABLE)
