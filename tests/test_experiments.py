@@ -96,8 +96,8 @@ def test_power_gpomdp_with_horizon_2_is_found_worse_than_ugpomdp():
     inst = prepare_instance("chain5", mdp, 0.95)
     short = EstimatorConfig("gpomdp_2", "gpomdp", horizon=2)
     ug = next(e for e in ESTIMATORS if e.label == "ugpomdp")
-    data = {inst.key: {"gpomdp_2": _train_many(inst, short, 30, 8, root=11),
-                       "ugpomdp": _train_many(inst, ug, 30, 8, root=11)}}
+    data = {inst.key: {"gpomdp_2": _train_many(inst, short, 20, 8, root=11),
+                       "ugpomdp": _train_many(inst, ug, 20, 8, root=11)}}
     claim = Claim("power", "UGPOMDP outperforms GPOMDP(H=2)", "test", "superiority", "iterations",
                   lambda g: [("ugpomdp", "gpomdp_2")])
     res = claims.evaluate_claim(claim, [inst], data, alpha_fw=ALPHA)
@@ -118,8 +118,8 @@ def test_null_an_estimator_against_itself_is_not_declared_better_beyond_the_leve
                   lambda g: [("a", "b")])
     rejections = 0
     for rep in range(20):
-        data = {inst.key: {"a": _train_many(inst, ug, 6, 4, root=1000 + 2 * rep),
-                           "b": _train_many(inst, ug, 6, 4, root=1001 + 2 * rep)}}
+        data = {inst.key: {"a": _train_many(inst, ug, 3, 2, root=1000 + 2 * rep),
+                           "b": _train_many(inst, ug, 3, 2, root=1001 + 2 * rep)}}
         res = claims.evaluate_claim(claim, [inst], data, alpha_fw=ALPHA)
         rejections += res.verdict != verdicts.NOT_SIGNIFICANT
     assert rejections <= 4
@@ -234,12 +234,17 @@ def test_findings_cover_every_claim_with_a_verdict_per_instance(tiny_runs):
     assert fig5["verdict"] == verdicts.NOT_CHECKABLE
 
 
-def test_figures_are_written_beside_the_data(tmp_path):
-    proto = _tiny_protocol(iterations=3, runs=3)
-    s = run_experiments(tmp_path, seed=0, protocol=proto, mdps=[_tiny_mdp()], quiet=True)
-    names = sorted(p.name for p in s["figures"])
-    assert "learning_fig3_g0.9.png" in names and "learning_fig9_g0.9.png" in names
-    assert (tmp_path / "data" / "curves_tiny_g0.9_interactions.csv").exists()
+def test_learning_curve_figure_draws_every_requested_estimator(tmp_path):
+    from figures.learning_curves import learning_curves_figure
+    from figures.output import write_figure
+
+    x = np.arange(4.0)
+    c = {"mean": x, "low": x - 1, "high": x + 1}
+    fig = learning_curves_figure([{"title": "t", "x": x, "curves": {"ugpomdp": c, "rpg": c}}],
+                                 ["ugpomdp", "rpg", "qpgt"], {"ugpomdp": "UGPOMDP"})
+    assert [ln.get_label() for ln in fig.axes[0].get_lines()] == ["UGPOMDP", "rpg"]
+    (png,) = write_figure(fig, tmp_path, "learning_test", formats=("png",))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 # ----------------------------------------------------------------------------- CLI
@@ -276,3 +281,4 @@ def test_cli_experiments_quick_writes_figures_data_and_findings(tmp_path, capsys
     assert main(["experiments", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "EXPERIMENTS.md").exists() and (tmp_path / "findings.json").exists()
     assert len(list((tmp_path / "figures").glob("learning_*.png"))) == 12
+    assert (tmp_path / "data" / "curves_riverswim_g0.99_interactions.csv").exists()

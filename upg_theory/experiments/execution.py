@@ -16,7 +16,7 @@ import numpy as np
 
 from . import store
 
-__all__ = ["RunTask", "plan", "execute", "run_task"]
+__all__ = ["RunTask", "plan", "execute", "run_task", "root_seed"]
 
 
 @dataclass(frozen=True)
@@ -36,12 +36,19 @@ class RunTask:
     seed_entropy: int
     seed_key: tuple
     spec_hash: str
-    path: str
+    path: str | None
 
 
-def plan(instances, protocol, seed: int, folder: Path) -> list[RunTask]:
-    """Every run of the experiment, in a fixed order."""
-    children = np.random.SeedSequence(seed).spawn(protocol.runs)
+def root_seed(seed) -> np.random.SeedSequence:
+    """A fresh root: ``SeedSequence(seed)`` for an int, a copy for a SeedSequence."""
+    if isinstance(seed, np.random.SeedSequence):
+        return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key)
+    return np.random.SeedSequence(seed)
+
+
+def plan(instances, protocol, seed, folder: Path | None) -> list[RunTask]:
+    """Every run of the experiment, in a fixed order (``folder`` None: nothing is stored)."""
+    children = root_seed(seed).spawn(protocol.runs)
     tasks = []
     for inst in instances:
         digest = store.mdp_digest(inst.mdp)
@@ -55,7 +62,8 @@ def plan(instances, protocol, seed: int, folder: Path) -> list[RunTask]:
                 tasks.append(RunTask(inst.key, cfg.label, i, inst.mdp, inst.theta0, cfg.name, params,
                                      inst.eta, protocol.iterations, protocol.batch_size,
                                      child.entropy, tuple(child.spawn_key), store.spec_hash(spec),
-                                     str(store.run_path(folder, inst.key, cfg.label, i))))
+                                     None if folder is None
+                                     else str(store.run_path(folder, inst.key, cfg.label, i))))
     return tasks
 
 
@@ -115,18 +123,19 @@ def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
     """
     results, todo = {}, []
     for t in tasks:
-        got = store.load_run(Path(t.path), t.spec_hash)
+        got = None if t.path is None else store.load_run(Path(t.path), t.spec_hash)
         if got is None:
             todo.append(t)
         else:
             results[(t.instance, t.label, t.run)] = got
     counts = {"computed": 0, "reused": len(results)}
-    if todo:
+    if todo and todo[0].path is not None:
         Path(todo[0].path).parent.mkdir(parents=True, exist_ok=True)
     bar = _Progress(len(todo), quiet)
 
     def finish(t, value):
-        store.save_run(Path(t.path), t.spec_hash, *value)
+        if t.path is not None:
+            store.save_run(Path(t.path), t.spec_hash, *value)
         results[(t.instance, t.label, t.run)] = value
         counts["computed"] += 1
         bar.step(t)

@@ -120,7 +120,7 @@ def summary_rows(findings) -> list[dict]:
         d = f.to_dict() if hasattr(f, "to_dict") else f
         inst = d["numbers"].get("instances", {})
         out.append({"id": f"experiments.{d['name']}", "claim": d["inputs"]["statement"],
-                    "source": d["inputs"]["source"], "verdict": d["verdict"],
-                    "numbers": "; ".join(f"{k}: {v}" for k, v in inst.items()) or d["detail"],
+                    "source": d["inputs"]["source"], "verdict": display(d["verdict"]),
+                    "numbers": "; ".join(f"{k}: {display(v)}" for k, v in inst.items()) or d["detail"],
                     "consistent": True})
     return out

@@ -136,6 +136,13 @@ def _proofs_case(params, payload, seed):
     return {"findings": [to_jsonable(f) for f in proofs_check.run_all()]}
 
 
+def _experiments_case(params, payload, seed):
+    """A small training experiment with exact J (Section 5, Fig. 3 claims)."""
+    from ..experiments.stage import verify_case
+
+    return verify_case(params, payload, seed)
+
+
 #: kind -> case function ``f(params, payload, seed) -> JSON-ready dict``.
 CASE_KINDS = {
     "estimator": _estimator_case,
@@ -145,6 +152,7 @@ CASE_KINDS = {
     "convergence": _convergence_case,
     "tightness": _tightness_case,
     "proofs": _proofs_case,
+    "experiments": _experiments_case,
 }
 
 

@@ -246,8 +246,11 @@ def _first_sentence(text: str, limit: int = 160) -> str:
 
 def summarise(results: dict, mdps=None) -> list[dict]:
     """One row per claim of the paper: ``id, claim, source, verdict, numbers, consistent``."""
+    from ..experiments.stage import summary_rows as _experiment_rows
+
     return (_estimator_rows(results) + _bound_rows(results) + _smoothness_rows(results)
-            + _convergence_rows(results) + _mse_rows(results) + _proof_rows(results))
+            + _convergence_rows(results) + _mse_rows(results) + _proof_rows(results)
+            + _experiment_rows(results))
 
 
 def inconsistent(summary: list[dict]) -> bool:

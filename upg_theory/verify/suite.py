@@ -178,4 +178,5 @@ def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False, out_dir=None) ->
                       {"max_searches": 1 if quick else 6,
                        "out_dir": None if out_dir is None else str(out_dir)}))
     cases.append(Case("proofs", "proofs", {}))
+    cases.append(Case("experiments", "experiments", {"quick": bool(quick)}))  # upg_theory.experiments
     return cases
