@@ -274,11 +274,22 @@ def test_cli_experiments_output_path_that_is_a_file_is_bad_input(tmp_path, capsy
     assert code == 2 and len(err.strip().splitlines()) == 1 and str(f) in err
 
 
+def _md_table(text: str, header: str) -> str:
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith(header))
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    return "\n".join(lines[start:end])
+
+
 @pytest.mark.slow
-def test_cli_experiments_quick_writes_figures_data_and_findings(tmp_path, capsys):
+def test_cli_experiments_quick_writes_everything_and_the_readme_shows_its_tables(tmp_path, capsys):
     from upg_theory.cli import main
 
-    assert main(["experiments", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
+    assert main(["experiments", "--quick", "--quiet", "--jobs", "2", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "EXPERIMENTS.md").exists() and (tmp_path / "findings.json").exists()
     assert len(list((tmp_path / "figures").glob("learning_*.png"))) == 12
     assert (tmp_path / "data" / "curves_riverswim_g0.99_interactions.csv").exists()
+    md = (tmp_path / "EXPERIMENTS.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for header in ("| MDP | γ |", "| claim | source |"):
+        assert _md_table(md, header) in readme

@@ -113,7 +113,7 @@ def write_figures(folder: Path, instances, all_curves: dict, protocol, formats=(
             fig = learning_curves_figure(
                 panels, labels, display,
                 xlabel="iteration k" if axis == "iterations" else "transitions sampled",
-                title=f"{title}: exact J, mean and 95 % band over {protocol.runs} runs")
+                title=f"{title}\nexact J, mean and 95 % band over {protocol.runs} runs")
             written += write_figure(fig, folder, f"learning_{name}_g{gamma:g}", formats=formats,
                                     dpi=110)
     return written
