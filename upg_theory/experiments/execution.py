@@ -16,7 +16,7 @@ import numpy as np
 
 from . import store
 
-__all__ = ["RunTask", "plan", "execute", "run_task", "root_seed"]
+__all__ = ["RunTask", "plan", "execute", "run_task", "root_seed", "one_blas_thread"]
 
 
 @dataclass(frozen=True)
@@ -67,24 +67,29 @@ def plan(instances, protocol, seed, folder: Path | None) -> list[RunTask]:
     return tasks
 
 
+def one_blas_thread():
+    """A context with one BLAS thread (``threadpoolctl``, if installed): the same rounding of the
+    linear algebra in every process, whatever the machine's thread settings."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(1)
+
+
 def run_task(task: RunTask):
     """Train one run; returns ``(J, interactions)``. Module level so process pools can pickle it."""
     from .. import estimators
     from .training import train
 
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - optional
-        threadpool_limits = None
     est = estimators.make(task.estimator_name, **task.estimator_params)
     # a fresh SeedSequence per run: samplers may spawn from the run's stream, and a shared object
     # would carry its spawn counter from one run to the next (results would depend on the order)
     seed = np.random.SeedSequence(task.seed_entropy, spawn_key=task.seed_key)
-    if threadpool_limits is None:  # pragma: no cover
+    with one_blas_thread():
         tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, seed)
-    else:
-        with threadpool_limits(1):  # one BLAS thread: the same rounding in every process
-            tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, seed)
     return tr.J, tr.interactions
 
 

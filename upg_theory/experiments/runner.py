@@ -26,13 +26,14 @@ from . import execution, outputs, protocol as protocol_mod, ranking, report, sui
 from .training import prepare_instance
 from .verdicts import display
 
-__all__ = ["run_experiments", "build_instances", "collect", "analyse"]
+__all__ = ["run_experiments", "print_summary", "build_instances", "collect", "analyse"]
 
 
 def build_instances(mdps, protocol) -> list:
     """Every (MDP, γ) of the experiment as a prepared :class:`~.training.Instance`."""
-    return [prepare_instance(m.name, m.mdp, g, m.description, protocol.step_factor)
-            for m in mdps for g in protocol.gammas]
+    with execution.one_blas_thread():  # the step size comes from an SVD: fix its rounding
+        return [prepare_instance(m.name, m.mdp, g, m.description, protocol.step_factor)
+                for m in mdps for g in protocol.gammas]
 
 
 def collect(tasks, results, protocol) -> dict:
