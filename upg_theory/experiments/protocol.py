@@ -26,7 +26,7 @@ What transfers from Appendix H and what does not
   step-size" (Section A). The rule uses the MDP alone (no sampling, no tuning on any estimator's
   runs), so it favours none of them, and it is invariant to the reward scale.
 * **Batch size**: the paper's 64 trajectories per iteration is cut to :data:`BATCH_SIZE` = 16 and
-  the paper's 501-10001 iterations to :data:`ITERATIONS` = 100 so that 8 estimators x 2 γ x 10
+  the paper's 501-10001 iterations to :data:`ITERATIONS` = 75 so that 8 estimators x 2 γ x 10
   runs on the whole suite fit the CPU budget (10 CPU-minutes); ``--quick`` uses fewer iterations
   and MDPs.
 """
@@ -41,7 +41,7 @@ __all__ = ["EstimatorConfig", "ESTIMATORS", "Protocol", "DEFAULT", "QUICK", "TIN
 #: The paper's discount factors (App. H.1, Table 1).
 GAMMAS = (0.99, 0.95)
 BATCH_SIZE = 16
-ITERATIONS = 100
+ITERATIONS = 75
 RUNS = 10
 STEP_FACTOR = 0.1
 
