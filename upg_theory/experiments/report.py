@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from .verdicts import display
+from .verdicts import SUMMARY_WORDS, display
 
 __all__ = ["SHORT", "findings_table", "ranking_table", "render_markdown", "summary_rows"]
 
@@ -120,7 +120,8 @@ def summary_rows(findings) -> list[dict]:
         d = f.to_dict() if hasattr(f, "to_dict") else f
         inst = d["numbers"].get("instances", {})
         out.append({"id": f"experiments.{d['name']}", "claim": d["inputs"]["statement"],
-                    "source": d["inputs"]["source"], "verdict": display(d["verdict"]),
+                    "source": d["inputs"]["source"],
+                    "verdict": SUMMARY_WORDS.get(d["verdict"], d["verdict"]),
                     "numbers": "; ".join(f"{k}: {display(v)}" for k, v in inst.items()) or d["detail"],
                     "consistent": True})
     return out

@@ -16,7 +16,7 @@ from __future__ import annotations
 from ..checks.result import HOLDS, INCONCLUSIVE, NOT_APPLICABLE, VIOLATED
 
 __all__ = ["HOLDS", "REFUTED", "NOT_SIGNIFICANT", "NOT_CHECKABLE", "EXPERIMENT_VERDICTS",
-           "DISPLAY", "display", "combine"]
+           "DISPLAY", "SUMMARY_WORDS", "display", "combine"]
 
 REFUTED = VIOLATED
 NOT_SIGNIFICANT = INCONCLUSIVE
@@ -27,6 +27,11 @@ EXPERIMENT_VERDICTS = (HOLDS, REFUTED, NOT_SIGNIFICANT, NOT_CHECKABLE)
 #: How each verdict reads in the report and on the terminal.
 DISPLAY = {HOLDS: "holds", REFUTED: "refuted", NOT_SIGNIFICANT: "no significant difference",
            NOT_CHECKABLE: "not checkable"}
+
+
+#: The words of the ``verify`` summary (:mod:`upg_theory.verify.report`) for these verdicts.
+SUMMARY_WORDS = {HOLDS: "confirmed", REFUTED: "refuted", NOT_SIGNIFICANT: "no significant difference",
+                 NOT_CHECKABLE: "n/a"}
 
 
 def display(verdict: str) -> str:

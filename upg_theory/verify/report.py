@@ -363,6 +363,8 @@ VERDICT_LEGEND = (
         (PARTLY, "the claim holds with a caveat that the numbers state"),
         ("corrected", "a printed step is wrong as printed and holds after the correction shown"),
         (NOT_APPLICABLE, "the instances run cannot test the claim (e.g. every gradient is zero)"),
+        ("no significant difference", "a training comparison (upg-theory experiments) finds no "
+                                      "significant difference at its family-wise level: not a refutation"),
         (INCONSISTENT, "the toolkit's own exact and Monte Carlo answers disagree beyond the stated "
                        "error rate; `verify` then exits with code 1"),
     )),
