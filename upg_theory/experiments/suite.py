@@ -71,21 +71,28 @@ def expected_reward_form(mdp):
 
 
 def _toy_text(env_id: str, name: str):
-    """A Gymnasium toy-text MDP, or None when gymnasium is not installed."""
+    """A Gymnasium toy-text MDP: the table shipped with :mod:`tabular_mdps` if there is one, else
+    imported from an installed gymnasium, else None."""
+    mdp, source = None, ""
     try:
-        import gymnasium as gym
-    except ImportError:
-        return None
-    from tabular_mdps import from_gymnasium
+        from tabular_mdps import gym_table
 
-    env = gym.make(env_id)
-    try:
-        mdp = from_gymnasium(env, gamma=0.9)
-    finally:
-        env.close()
+        mdp, source = gym_table(env_id), "shipped table"
+    except (ImportError, ValueError):
+        try:
+            import gymnasium as gym
+        except ImportError:
+            return None
+        from tabular_mdps import from_gymnasium
+
+        env = gym.make(env_id)
+        try:
+            mdp, source = from_gymnasium(env, gamma=0.9), "imported from gymnasium"
+        finally:
+            env.close()
     mdp, replaced = expected_reward_form(mdp)
-    note = " (expected rewards)" if replaced else ""
-    return ExperimentMDP(name, mdp, f"Gymnasium {env_id}, terminal states absorbing{note}")
+    note = ", expected rewards" if replaced else ""
+    return ExperimentMDP(name, mdp, f"Gymnasium {env_id} ({source}{note})")
 
 
 def default_mdps() -> list[ExperimentMDP]:
