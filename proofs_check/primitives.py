@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import mpmath as mp
 import sympy as sp
 
+from .sites import active_plan, mutable
+
 __all__ = [
     "MP_DIGITS",
     "Verdict",
@@ -70,6 +72,8 @@ class Verdict:
     holds: bool | None
     method: str
     detail: str = ""
+    #: Number of instances (grid points) the verdict rests on when it is numeric; 0 for a proof.
+    instances: int = 0
 
 
 @dataclass(frozen=True)
@@ -183,7 +187,7 @@ def all_hold(*verdicts: Verdict, method: str | None = None) -> Verdict:
     meth = method or "; ".join(v.method for v in verdicts)
     detail = "; ".join(v.detail for v in verdicts if v.detail and (holds is not True or v.holds is not True)) \
         if holds is not True else "; ".join(v.detail for v in verdicts if v.detail)
-    return Verdict(holds, meth, detail)
+    return Verdict(holds, meth, detail, max((v.instances for v in verdicts), default=0))
 
 
 # ----------------------------------------------------------------------------------------
@@ -253,6 +257,21 @@ def canonical_zero(expr, extra=()) -> str | None:
     return None
 
 
+def _equal_counterexample(lhs, rhs, domain, n, limit=None):
+    """``(Verdict(False, ...) or None, points evaluated)``: the first grid point where lhs != rhs."""
+    count = 0
+    for pt, (lv, rv) in _evaluate([lhs, rhs], domain, n):
+        count += 1
+        scale = max(abs(lv), abs(rv), mp.mpf("1e-40"))
+        if abs(lv - rv) / scale > _ZERO_REL:
+            return Verdict(False, f"mpmath counterexample ({MP_DIGITS} digits)",
+                           f"{_fmt_point(pt)}lhs = {mp.nstr(lv, 12)}, rhs = {mp.nstr(rv, 12)}"), count
+        if limit is not None and count >= limit:
+            break
+    return None, count
+
+
+@mutable("rhs", "lhs")
 def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify: bool = True) -> Verdict:
     """Decide ``lhs == rhs`` on ``domain``.
 
@@ -277,16 +296,18 @@ def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify:
     """
     lhs, rhs = domain.prepare(lhs), domain.prepare(rhs)
     diff = lhs - rhs
+    if active_plan() is not None:
+        # a mutation run: most mutants are false, and a counterexample at the first grid points is
+        # found long before cancel() finishes on a large non-zero rational function (same verdict)
+        refuted = _equal_counterexample(lhs, rhs, domain, n, limit=3)[0]
+        if refuted is not None:
+            return refuted
     label = canonical_zero(diff, _STRATEGIES[:1])
     if label:
         return Verdict(True, f"{label} of lhs - rhs == 0")
-    count = 0
-    for pt, (lv, rv) in _evaluate([lhs, rhs], domain, n):
-        count += 1
-        scale = max(abs(lv), abs(rv), mp.mpf("1e-40"))
-        if abs(lv - rv) / scale > _ZERO_REL:
-            return Verdict(False, f"mpmath counterexample ({MP_DIGITS} digits)",
-                           f"{_fmt_point(pt)}lhs = {mp.nstr(lv, 12)}, rhs = {mp.nstr(rv, 12)}")
+    refuted, count = _equal_counterexample(lhs, rhs, domain, n)
+    if refuted is not None:
+        return refuted
     label = canonical_zero(diff, tuple(_STRATEGIES[1:]) + tuple(extra))
     if label:
         return Verdict(True, f"{label} of lhs - rhs == 0")
@@ -299,7 +320,7 @@ def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify:
     if count == 0:
         return Verdict(None, "no canonical form reached 0 and no grid point could be evaluated")
     return Verdict(True, f"mpmath agreement at {count} points ({MP_DIGITS} digits, relative difference "
-                         f"< 1e-30); symbolic canonical forms inconclusive")
+                         f"< 1e-30); symbolic canonical forms inconclusive", instances=count)
 
 
 # ----------------------------------------------------------------------------------------
@@ -347,6 +368,7 @@ def _positivity(diff, domain: Domain):
     return sn * sd, subs
 
 
+@mutable("greater", "lesser")
 def prove_inequality(lesser, greater, domain: Domain, *, strict: bool = False, n: int = 40) -> Verdict:
     """Decide ``lesser <= greater`` (``<`` if ``strict``) everywhere on ``domain``.
 
@@ -385,9 +407,11 @@ def prove_inequality(lesser, greater, domain: Domain, *, strict: bool = False, n
                            f"{_fmt_point(pt)}lesser = {mp.nstr(lv, 12)}, greater = {mp.nstr(gv, 12)}")
     if count == 0:
         return Verdict(None, "no grid point could be evaluated")
-    return Verdict(True, f"mpmath dense grid ({MP_DIGITS} digits, {count} points, clustered at the endpoints)")
+    return Verdict(True, f"mpmath dense grid ({MP_DIGITS} digits, {count} points, clustered at the endpoints)",
+                   instances=count)
 
 
+@mutable("conclusion", "premise")
 def prove_implication(premise, conclusion, domain: Domain, *, n: int = 12) -> Verdict:
     """Search the grid for a point where the relational ``premise`` holds and ``conclusion`` fails.
 
@@ -403,7 +427,7 @@ def prove_implication(premise, conclusion, domain: Domain, *, n: int = 12) -> Ve
                            f"{_fmt_point(pt)}premise {premise} holds, conclusion {conclusion} fails")
     if count == 0:
         return Verdict(None, "no grid point could be evaluated")
-    return Verdict(True, f"no counterexample on a grid of {count} points ({MP_DIGITS} digits)")
+    return Verdict(True, f"no counterexample on a grid of {count} points ({MP_DIGITS} digits)", instances=count)
 
 
 # ----------------------------------------------------------------------------------------
@@ -487,6 +511,7 @@ def power_series_sum(summand, var, lower=0):
     return total, bases
 
 
+@mutable("closed", "summand", "upper", "lower")
 def prove_series(summand, var, closed, domain: Domain, *, lower=0, upper=sp.oo,
                  engine: str = "sympy", extra=()) -> Verdict:
     r"""Decide :math:`\sum_{var=lower}^{upper} \mathrm{summand} = \mathrm{closed}` on ``domain``.
@@ -529,6 +554,7 @@ def prove_series(summand, var, closed, domain: Domain, *, lower=0, upper=sp.oo,
     return Verdict(v.holds, f"{label}; {v.method}", v.detail)
 
 
+@mutable("expected", "expr")
 def prove_limit(expr, var, point, expected, domain: Domain, *, direction: str = "-",
                 substitution=None, rational: bool = False) -> Verdict:
     """Decide ``limit(expr, var -> point) == expected`` with :func:`sympy.limit`.
@@ -583,6 +609,7 @@ def prove_limit(expr, var, point, expected, domain: Domain, *, direction: str = 
     return Verdict(v.holds, f"sympy limit; {v.method}", v.detail if v.holds else f"limit is {value}; {v.detail}")
 
 
+@mutable("scale", "expr")
 def prove_order(expr, scale, free_of, *, nonzero: bool = True) -> Verdict:
     """Decide ``expr = Theta(scale)`` in the variables ``free_of``: the ratio is free of them.
 

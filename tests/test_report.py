@@ -215,7 +215,7 @@ def test_tables_read_from_what_was_checked_to_the_verdict(rendered):
 
 
 def test_long_audit_table_lists_only_the_findings_that_do_not_pass(tmp_path):
-    findings = [{"id": f"a.ok{k}", "source": "s", "statement": "", "method": "m", "status": "verified",
+    findings = [{"id": f"a.ok{k}", "source": "s", "statement": "", "method": "m", "status": "holds",
                  "detail": "d"} for k in range(100)]
     findings += [{"id": f"a.bad{k}", "source": "s", "statement": "", "method": "m", "status": "refuted",
                   "detail": "fails at x = 1"} for k in range(3)]
@@ -225,7 +225,8 @@ def test_long_audit_table_lists_only_the_findings_that_do_not_pass(tmp_path):
     sec = _section(report.render_markdown(doc, tmp_path), "Symbolic audit")
     [(header, rows, _)] = _tables(sec)
     assert [r[header.index("id")] for r in rows] == ["a.bad0", "a.bad1", "a.bad2"]
-    assert "103 findings: 3 refuted, 100 verified" in sec and "findings.json" in sec
+    assert "103 claims: 100 holds, 0 holds_loosely, 0 misprint, 0 inconsistent, 3 refuted, 0 not_checkable" in sec
+    assert "findings.json" in sec
 
 
 def test_long_tables_show_the_worst_row_per_group_and_every_failing_row(rendered, monkeypatch):

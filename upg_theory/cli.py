@@ -243,13 +243,24 @@ def _cmd_proofs(args) -> int:
     from .jsonio import write_text_atomic
     import proofs_check
 
+    if args.mutants and args.markdown:
+        raise UserInputError("--markdown writes the findings table; it cannot be combined with --mutants")
     targets = [(flag, p) for flag, p in (("--json", args.json), ("--markdown", args.markdown))
                if p is not None]
     for flag, path in targets:          # every target checked before any work or any write
         _check_output_file(path, flag)
     if len(targets) == 2 and Path(args.json).resolve() == Path(args.markdown).resolve():
         raise UserInputError(f"--json and --markdown are the same file {args.json!r}")
-    findings = proofs_check.run_all()
+    if args.mutants:
+        from proofs_check.mutants import format_mutants, mutants_summary, mutants_to_json, run_mutants
+
+        scores = run_mutants(prefix=args.prefix)
+        print(format_mutants(scores), end="")
+        if args.json:
+            write_text_atomic(args.json, mutants_to_json(scores))
+        # a paper-claim check that no mutant kills cannot be shown to fail: the audit is not sound there
+        return EXIT_OK if not mutants_summary(scores)["unkilled"] else EXIT_INCONSISTENT
+    findings = proofs_check.run_all(prefix=args.prefix)
     print(proofs_check.format_table(findings))
     if args.json:
         write_text_atomic(args.json, proofs_check.to_json(findings))
@@ -385,8 +396,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_figures)
 
     p = sub.add_parser("proofs", formatter_class=_HelpFormatter, help="symbolic audit of the paper's derivations")
-    p.add_argument("--json", metavar="FILE", help="write the findings as JSON (default: not written)")
+    p.add_argument("--json", metavar="FILE",
+                   help="write the findings (with --mutants: the mutation scores) as JSON (default: not written)")
     p.add_argument("--markdown", metavar="FILE", help="write the findings as a Markdown table (default: not written)")
+    p.add_argument("--mutants", action="store_true",
+                   help="mutation testing of the audit: perturb each printed statement and count the checks "
+                        "whose verdict flips (slow, minutes; exit 1 if a paper-claim check is killed by no mutant)")
+    p.add_argument("--prefix", metavar="ID", help="only the checks whose finding id starts with ID (default: all)")
     p.set_defaults(func=_cmd_proofs)
 
     p = sub.add_parser("exact", formatter_class=_HelpFormatter, help="exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy")

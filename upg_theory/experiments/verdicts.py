@@ -13,6 +13,7 @@ project's verdict vocabulary (:mod:`upg_theory.checks.result`) is a change of th
 
 from __future__ import annotations
 
+from .. import verdicts as _claims
 from ..checks.result import HOLDS, INCONCLUSIVE, NOT_APPLICABLE, VIOLATED
 
 __all__ = ["HOLDS", "REFUTED", "NOT_SIGNIFICANT", "NOT_CHECKABLE", "EXPERIMENT_VERDICTS",
@@ -29,9 +30,10 @@ DISPLAY = {HOLDS: "holds", REFUTED: "refuted", NOT_SIGNIFICANT: "no significant 
            NOT_CHECKABLE: "not checkable"}
 
 
-#: The words of the ``verify`` summary (:mod:`upg_theory.verify.report`) for these verdicts.
-SUMMARY_WORDS = {HOLDS: "confirmed", REFUTED: "refuted", NOT_SIGNIFICANT: "no significant difference",
-                 NOT_CHECKABLE: "n/a"}
+#: The words of the ``verify`` summary (the graded claim vocabulary of :mod:`upg_theory.verdicts`)
+#: for these verdicts; "no significant difference" has a line of its own in the report's legend.
+SUMMARY_WORDS = {HOLDS: _claims.HOLDS, REFUTED: _claims.REFUTED,
+                 NOT_SIGNIFICANT: "no significant difference", NOT_CHECKABLE: _claims.NOT_CHECKABLE}
 
 
 def display(verdict: str) -> str:

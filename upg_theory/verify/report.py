@@ -1,11 +1,11 @@
 """Turn the case results of ``verify`` into claim verdicts, ``REPORT.md`` and a terminal table.
 
 :func:`summarise` produces one row per claim of the paper: the claim, where the paper makes it,
-the verdict and the numbers behind it. Verdicts: ``confirmed`` (the claim holds on every instance
-checked), ``refuted`` (an instance or a printed step contradicts it; see the numbers),
-``partly`` (holds with a caveat the numbers state), ``n/a`` (the instances run cannot test it,
-e.g. every gradient is zero), and ``INCONSISTENT``: the toolkit's own exact
-and Monte Carlo answers disagree beyond the stated error rate, which makes ``verify`` exit 1.
+the verdict and the numbers behind it, in the graded vocabulary of :mod:`upg_theory.verdicts`
+(``holds`` on every instance checked, ``holds_loosely`` with the caveat the numbers state,
+``misprint``, ``inconsistent``, ``refuted``, ``not_checkable`` when the instances run cannot test
+it, e.g. every gradient is zero), plus ``toolkit_error``: the toolkit's own exact and Monte Carlo
+answers disagree beyond the stated error rate, which makes ``verify`` exit 1.
 
 :func:`render_markdown` writes, in this order: the summary, the legend of every verdict word
 (:func:`_legend_section`, from :data:`VERDICT_LEGEND`), the Monte Carlo sample sizes, the MDPs,
@@ -22,12 +22,16 @@ from typing import Callable
 
 import numpy as np
 
+from .. import verdicts as _v
+from ..checks.result import claim_verdict
+
 __all__ = ["summarise", "inconsistent", "render_markdown", "render_terminal", "proof_findings",
            "VERDICT_LEGEND", "MAX_TABLE_ROWS"]
 
-CONFIRMED, REFUTED, PARTLY, INCONSISTENT = "confirmed", "refuted", "partly", "INCONSISTENT"
+# claim verdicts in the graded vocabulary of upg_theory.verdicts (its legend heads the legend section)
+CONFIRMED, REFUTED, PARTLY, INCONSISTENT = _v.HOLDS, _v.REFUTED, _v.HOLDS_LOOSELY, _v.TOOLKIT_ERROR
 #: The claim cannot be tested on the instances run (e.g. every gradient is zero).
-NOT_APPLICABLE = "n/a"
+NOT_APPLICABLE = _v.NOT_CHECKABLE
 
 #: Relative error below which an exact mean counts as equal to grad J. The exact moments come from
 #: linear solves with condition number ~ 1/(1-gamma) <= 100 on the suite; 1e-8 leaves 6 orders of
@@ -87,6 +91,11 @@ def _estimator_rows(results: dict) -> list[dict]:
             nums += (f"; Monte Carlo inconclusive on {len(shaky)} MDP(s) ("
                      + (f"{rare} with rare events never sampled, " if rare else "")
                      + "heavy tails: the z-test is not trustworthy at this n)")
+        n_rare = sum(len(r["test"].get("rare_coordinates", ())) for r in rs)
+        if n_rare:
+            nums += (f"; {n_rare} mean coordinate(s) not z-tested: fewer than "
+                     f"{_num(rs[0]['test']['min_expected_contributions']):g} trajectories of the "
+                     "sample are expected to reach them (exact state law)")
         if not consistent:
             verdict = INCONSISTENT
             nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
@@ -96,8 +105,9 @@ def _estimator_rows(results: dict) -> list[dict]:
         if name in ("ugpomdp", "alpha_ugpomdp", "qpgt", "alpha_qpgt", "rpg"):
             worst = max(gaps)
             ratio = max(r["exact"]["expected_length"] / r["stated_expected_horizon"] for r in rs)
-            v = CONFIRMED if worst < 1e-9 else PARTLY
-            txt = (f"exact E[length] / stated E[H]: up to {ratio:.3f}" if v == PARTLY
+            # the lemma's E[H] against the length the algorithm samples: lemma vs algorithm
+            v = CONFIRMED if worst < 1e-9 else _v.INCONSISTENT
+            txt = (f"exact E[length] / stated E[H]: up to {ratio:.3f}" if v != CONFIRMED
                    else f"exact E[length] = stated E[H] to {worst:.1e}")
             if name in ("qpgt", "alpha_qpgt", "rpg"):
                 txt += " (Alg. 4/7 visit H1 + H2 - 1 state-action pairs; the lemma counts H2 only)"
@@ -197,7 +207,7 @@ def _convergence_rows(results):
             bound = row.get("bound", row.get("rhs"))
             if est_val is not None and bound is not None:
                 per.append(f"{lab}: {float(est_val):.3g} <= {float(bound):.3g}")
-        verdict = {"holds": CONFIRMED, "violated": REFUTED, "not_applicable": NOT_APPLICABLE}.get(v, PARTLY)
+        verdict = claim_verdict(v)
         rows.append(_row("corollary2.eq20", "PG with an unbiased estimator: E||grad J(theta_U)||^2 <= rhs of (20)",
                          "Proposition 1, Corollary 2", verdict, "; ".join(per) or r.get("detail", "")))
     return rows
@@ -213,7 +223,7 @@ def _mse_rows(results):
     for r in m.values():
         verdicts.append(r["verdict"])
         parts.append(f"{r['mdp']}: {winner_summary(r.get('numbers') or {})}")
-    v = CONFIRMED if all(x == "holds" for x in verdicts) else PARTLY
+    v = max((claim_verdict(x) for x in verdicts), key=_v.VERDICTS.index)  # violated: GPOMDP(H) wins a budget
     return [_row("mse_budget", "Unbiased estimators beat truncated GPOMDP at a fixed budget of transitions "
                  "(exact MSE = bias^2 + Var E[len]/B)", "Sections 1, 5 (motivation; Fig. 9)", v,
                  " | ".join(parts))]
@@ -224,22 +234,34 @@ def proof_findings(results: dict) -> list[dict]:
     return results.get("proofs", {}).get("findings", [])
 
 
+def _mixed_readings(finding: dict) -> bool:
+    """Whether some reading of a finding has another verdict than its headline."""
+    return any(r.get("status") != finding["status"] for r in finding.get("readings") or [])
+
+
 def _proof_rows(results):
     f = proof_findings(results)
     if not f:
         return []
-    counts: dict[str, int] = {}
-    for x in f:
-        counts[x["status"]] = counts.get(x["status"], 0) + 1
-    bad = [x for x in f if x["status"] in ("refuted", "verified_after_correction")]
-    rows = [_row("proofs.audit", "Every displayed step of the derivations holds as printed",
+    paper = [x for x in f if x.get("scope", "paper") == "paper"]
+    status = [_v.LEGACY.get(x["status"], x["status"]) for x in paper]
+    bad = [(x, s) for x, s in zip(paper, status) if s != _v.HOLDS or _mixed_readings(x)]
+    decided = [s for s in status if s != _v.NOT_CHECKABLE]
+    rows = [_row("proofs.audit", "The paper's derivations and statements, audited symbolically: the worst verdict "
+                 "(each claim that does not simply hold, in some reading, has its own row)",
                  "Lemmas 1-2, 7; Theorem 8; Cor. 3; Remarks 9-10; Sec. 4.2/5",
-                 CONFIRMED if not bad else PARTLY,
-                 ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))]
-    for x in bad:
+                 max(decided, key=_v.VERDICTS.index) if decided else NOT_APPLICABLE, _v.tally_text(status))]
+    for x, s in bad:
         rows.append(_row(f"proofs.{x['id']}", _first_sentence(x["source"]), f"proofs_check {x['id']}",
-                         REFUTED if x["status"] == "refuted" else "corrected", _first_sentence(x["detail"], 300)))
+                         s, _first_sentence(_readings_text(x) or x["detail"], 300)))
     return rows
+
+
+def _readings_text(finding: dict) -> str:
+    """``"reading: verdict | reading: verdict"`` of a finding with several readings ("" if none)."""
+    return " | ".join(f"{r['label']}: {_v.LEGACY.get(r['status'], r['status'])}"
+                      + (f" (factor {r['factor']})" if r.get("factor") else "")
+                      for r in finding.get("readings") or [])
 
 
 def _first_sentence(text: str, limit: int = 160) -> str:
@@ -366,17 +388,11 @@ def _bounded(rows: list, group: Callable[[dict], object], score: Callable[[dict]
 # ----------------------------------------------------------------------------- header sections
 #: Verdict words of the report and what each means (the legend of REPORT.md).
 VERDICT_LEGEND = (
-    ("Summary (one verdict per claim of the paper)", (
-        (CONFIRMED, "the claim holds on every instance checked"),
-        (REFUTED, "an instance or a printed step contradicts the claim; the numbers say where"),
-        (PARTLY, "the claim holds with a caveat that the numbers state"),
-        ("corrected", "a printed step is wrong as printed and holds after the correction shown"),
-        (NOT_APPLICABLE, "the instances run cannot test the claim (e.g. every gradient is zero)"),
-        ("no significant difference", "a training comparison (upg-theory experiments) finds no "
-                                      "significant difference at its family-wise level: not a refutation"),
-        (INCONSISTENT, "the toolkit's own exact and Monte Carlo answers disagree beyond the stated "
-                       "error rate; `verify` then exits with code 1"),
-    )),
+    ("Summary and symbolic audit (one verdict per claim of the paper)",
+     tuple(_v.LEGEND.items()) + tuple(_v.TOOLKIT_LEGEND.items())
+     + (("no significant difference", "a training comparison (upg-theory experiments) finds no "
+                                      "significant difference at its family-wise level: not a "
+                                      "refutation"),)),
     ("Sections (one verdict per check)", (
         ("holds", "the inequality or claim holds (exactly, or at the stated confidence)"),
         ("violated", "the inequality or claim fails (exactly, or at the stated confidence)"),
@@ -388,12 +404,6 @@ VERDICT_LEGEND = (
         ("not_applicable", "the claim does not apply to this configuration"),
         ("consistent", "Monte Carlo agrees with the exact mean, E||g||^2 and length (z-tests)"),
         ("reject", "a z-test of Monte Carlo against the exact value rejects"),
-    )),
-    ("Symbolic audit (status of a finding)", (
-        ("verified", "the displayed step holds as printed"),
-        ("verified_after_correction", "the step fails as printed and holds after the stated correction"),
-        ("refuted", "the step or statement fails, with the numbers that show it"),
-        ("not_checkable", "the statement cannot be checked symbolically"),
     )),
 )
 
@@ -647,21 +657,23 @@ def _mse_section(cases: dict) -> list[str]:
 
 
 #: Statuses of the symbolic audit that count as passing (their findings are counted, not listed).
-_PROOF_PASSING_STATUSES = ("verified",)
+_PROOF_PASSING_STATUSES = (_v.HOLDS,)
 
 
 def _proofs_section(cases: dict) -> list[str]:
     f = proof_findings(cases)
     if not f:
         return []
-    counts: dict[str, int] = {}
-    for x in f:
-        counts[x["status"]] = counts.get(x["status"], 0) + 1
-    listed = [x for x in f if x["status"] not in _PROOF_PASSING_STATUSES]
+    f = [dict(x, status=_v.LEGACY.get(x["status"], x["status"])) for x in f]
+    paper = [x for x in f if x.get("scope", "paper") == "paper"]
+    toolkit = [x for x in f if x.get("scope", "paper") != "paper"]
+    listed = [x for x in f if x["status"] not in _PROOF_PASSING_STATUSES or _mixed_readings(x)]
     lines = ["## Symbolic audit of the derivations (proofs_check)", "",
-             f"{len(f)} findings: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
-             + f". The {len(listed)} not {' / '.join(_PROOF_PASSING_STATUSES)} are listed; every "
-             "finding, with its method and detail, is in `findings.json`.", ""]
+             f"{_v.tally_text(x['status'] for x in paper)}"
+             + (f"; toolkit consistency (upg_theory.bounds against the audit, not claims of the paper): "
+                f"{_v.tally(x['status'] for x in toolkit)[_v.HOLDS]}/{len(toolkit)} hold" if toolkit else "")
+             + f". The {len(listed)} that do not simply hold (in some reading) are listed; every "
+             "finding, with its method, readings and detail, is in `findings.json`.", ""]
     cols = [
         _Col("id", lambda x: x["id"]),
         _Col("source", lambda x: x["source"]),
