@@ -43,11 +43,11 @@ def bound_criterion(cfg, gamma: float) -> float | None:
 
 def moment_criterion(cfg, inst) -> dict:
     r"""Exact :math:`\mathbb{E}\|g-\nabla J\|^2`, :math:`\mathbb{E}[\ell]` and their product at θ0."""
-    from tabular_mdps import SoftmaxPolicy, policy_gradient
+    from tabular_mdps import PolicyEvaluation, SoftmaxPolicy
 
     pol = SoftmaxPolicy(inst.theta0)
     m = cfg.make(inst.gamma).moments(inst.mdp, pol)
-    G = policy_gradient(inst.mdp, pol)
+    G = PolicyEvaluation(inst.mdp, pol).gradient
     mean = np.asarray(m.mean)
     mse = max(float(m.second_moment - 2.0 * mean @ G + G @ G), 0.0)
     return {"mse": mse, "expected_length": float(m.expected_length),

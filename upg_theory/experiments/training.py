@@ -5,8 +5,8 @@ r"""One training run: policy gradient, eq. (10), with the exact :math:`J` of eve
     \qquad J^{(k)} = \rho^\top V^{\pi_{\theta^{(k)}}} \ \text{(a linear solve)}.
 
 The estimates come from the public ``estimator.sample`` of :mod:`upg_theory.estimators` and the
-exact values from :func:`tabular_mdps.evaluate`, so faster samplers and evaluations are used
-without change here.
+exact values from :class:`tabular_mdps.PolicyEvaluation` (one factorisation per iterate), so
+faster samplers and evaluations are used without change here.
 """
 
 from __future__ import annotations
@@ -69,11 +69,11 @@ def step_size(mdp, theta0, factor: float = 0.1) -> tuple[float, float]:
 def prepare_instance(name: str, mdp, gamma: float, description: str = "",
                      step_factor: float = 0.1) -> Instance:
     """The instance of ``mdp`` at discount ``gamma``: uniform start, J0, J*, step size."""
-    from tabular_mdps import SoftmaxPolicy, evaluate, optimal_value
+    from tabular_mdps import PolicyEvaluation, SoftmaxPolicy, optimal_value
 
     m = mdp.with_gamma(float(gamma))
     theta0 = np.zeros((m.n_states, m.n_actions))
-    J0 = float(evaluate(m, SoftmaxPolicy(theta0)).J)
+    J0 = float(PolicyEvaluation(m, SoftmaxPolicy(theta0)).J)
     J_star = float(optimal_value(m, method="pi").J_star)
     eta, L0 = step_size(m, theta0, step_factor)
     return Instance(key=f"{name}@g{gamma:g}", name=name, gamma=float(gamma), mdp=m, theta0=theta0,
@@ -109,7 +109,7 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed) -> RunTrace:
     -------
     RunTrace
     """
-    from tabular_mdps import SoftmaxPolicy, evaluate
+    from tabular_mdps import PolicyEvaluation, SoftmaxPolicy
 
     rng = np.random.default_rng(seed)
     theta = np.array(theta0, dtype=np.float64)
@@ -117,7 +117,7 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed) -> RunTrace:
     inter = np.zeros(K + 1, dtype=np.int64)
     for k in range(K + 1):
         pol = SoftmaxPolicy(theta)
-        J[k] = float(evaluate(mdp, pol).J)
+        J[k] = float(PolicyEvaluation(mdp, pol).J)
         if k == K:
             break
         s = estimator.sample(mdp, pol, m, rng=rng)
