@@ -157,7 +157,7 @@ class Protocol:
 
 DEFAULT = Protocol()
 #: ``--quick``: the same estimators, γ and runs; fewer iterations (and a smaller suite).
-QUICK = Protocol(iterations=25)
+QUICK = Protocol(iterations=20)
 #: The stage of ``upg-theory verify``: the claims of Fig. 3 only, few iterations.
 TINY = Protocol(iterations=25, gammas=(0.95,),
                 estimators=tuple(e for e in ESTIMATORS
