@@ -271,8 +271,11 @@ def _first_sentence(text: str, limit: int = 160) -> str:
 
 def summarise(results: dict, mdps=None) -> list[dict]:
     """One row per claim of the paper: ``id, claim, source, verdict, numbers, consistent``."""
+    from ..experiments.stage import summary_rows as _experiment_rows
+
     return (_estimator_rows(results) + _bound_rows(results) + _smoothness_rows(results)
-            + _stochastic_reward_rows(results) + _convergence_rows(results) + _mse_rows(results) + _proof_rows(results))
+            + _stochastic_reward_rows(results) + _convergence_rows(results) + _mse_rows(results)
+            + _proof_rows(results) + _experiment_rows(results))
 
 
 def inconsistent(summary: list[dict]) -> bool:
@@ -386,7 +389,10 @@ def _bounded(rows: list, group: Callable[[dict], object], score: Callable[[dict]
 #: Verdict words of the report and what each means (the legend of REPORT.md).
 VERDICT_LEGEND = (
     ("Summary and symbolic audit (one verdict per claim of the paper)",
-     tuple(_v.LEGEND.items()) + tuple(_v.TOOLKIT_LEGEND.items())),
+     tuple(_v.LEGEND.items()) + tuple(_v.TOOLKIT_LEGEND.items())
+     + (("no significant difference", "a training comparison (upg-theory experiments) finds no "
+                                      "significant difference at its family-wise level: not a "
+                                      "refutation"),)),
     ("Sections (one verdict per check)", (
         ("holds", "the inequality or claim holds (exactly, or at the stated confidence)"),
         ("violated", "the inequality or claim fails (exactly, or at the stated confidence)"),

@@ -180,4 +180,5 @@ def build_cases(mdps: dict[str, SuiteMDP], quick: bool = False, out_dir=None) ->
     # exact: the nu bounds of (29) with rewards on transitions; the small search fits either budget
     cases.append(Case("stochastic_rewards", "stochastic_rewards", {"quick": True}))
     cases.append(Case("proofs", "proofs", {}))
+    cases.append(Case("experiments", "experiments", {"quick": bool(quick)}))  # upg_theory.experiments
     return cases
