@@ -136,6 +136,12 @@ def reward_quadratic_form(mdp, policy, estimator: str, alpha=None, moments=None)
     def E(rvec):
         return float(moments(mdp.with_rewards(rvec.reshape(S, A)), policy).second_moment)
 
+    return _polarise(E, n)
+
+
+def _polarise(E, n: int) -> np.ndarray:
+    """The symmetric matrix ``M`` of a quadratic form ``E(r) = r^T M r`` on R^n, by polarisation:
+    ``M_ii = E(e_i)``, ``M_ij = (E(e_i + e_j) - E(e_i) - E(e_j)) / 2``."""
     eye = np.eye(n)
     diag = np.array([E(eye[i]) for i in range(n)])
     M = np.diag(diag)
@@ -325,12 +331,7 @@ def _dense_quadratic_form(mdp, theta, estimator, alpha) -> np.ndarray:
     def E(rvec):
         return float(np.real(second_moment_dense(P, rvec.reshape(S, A), rho, theta, g, estimator, alpha)))
 
-    eye = np.eye(n)
-    diag = np.array([E(eye[i]) for i in range(n)])
-    M = np.diag(diag)
-    for i, j in itertools.combinations(range(n), 2):
-        M[i, j] = M[j, i] = 0.5 * (E(eye[i] + eye[j]) - diag[i] - diag[j])
-    return M
+    return _polarise(E, n)
 
 
 def _dense_ratio(x, S, A, gamma, estimator, alpha, nu1):
