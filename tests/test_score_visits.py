@@ -13,7 +13,7 @@ from tabular_mdps import SoftmaxPolicy, evaluate, random_mdp
 from tabular_mdps.evaluation import state_kernel
 from upg_theory import estimators
 from upg_theory.estimators import MonteCarlo
-from upg_theory.score_visits import expected_score_visits, state_score_visits
+from upg_theory.score_visits import expected_score_visits, minority_mass, state_score_visits
 from upg_theory.statistics import MIN_EXPECTED_CONTRIBUTIONS, compare_to_exact
 
 
@@ -51,21 +51,46 @@ def test_q_rule_visits_are_the_discounted_state_visitation():
     np.testing.assert_allclose(v, evaluate(mdp, pol).state_visitation, rtol=0, atol=1e-13)
 
 
-def test_score_visits_bound_the_empirical_frequency_of_nonzero_coordinates():
-    """P(g_j != 0) <= v_j (union bound), with equality for the one-score Q rule; checked against
-    the sampler's own draws at FWER 1e-3 over all coordinates (binomial z, Bonferroni)."""
+def test_state_visits_bound_the_empirical_frequency_of_nonzero_coordinates():
+    """P(g_j != 0) <= v_s for the coordinates j of state s (union bound), with equality for the
+    one-score Q rule; checked against the sampler's own draws at FWER 1e-3 (binomial z,
+    Bonferroni over 2 d = 20 tests)."""
     mdp = random_mdp(5, 2, gamma=0.8, branching=2, rng=7)
     pol = SoftmaxPolicy(np.random.default_rng(8).standard_normal((5, 2)))
     n = 40_000
-    z = 4.06                                  # two-sided Bonferroni at 1e-3 over 2 d = 20 tests
+    z = 4.06
     for name, exact in (("qpgt", True), ("gpomdp", False)):
         est = estimators.make(name)
-        v = expected_score_visits(est, mdp, pol)
+        v = np.repeat(state_score_visits(est.rule(mdp), mdp, pol.probs), 2)
         freq = (est.sample(mdp, pol, n=n, rng=11).grads != 0).mean(axis=0)
         se = np.sqrt(np.clip(v, 1e-12, 1) * (1 - np.clip(v, 0, 1)) / n) + 1e-12
         assert np.all(freq <= np.minimum(v, 1.0) + z * se)
         if exact:
             assert np.all(np.abs(freq - v) <= z * se)
+
+
+def test_tabular_softmax_minority_mass_is_the_smaller_of_pi_and_one_minus_pi():
+    pol = SoftmaxPolicy(np.log(np.array([[0.7, 0.2, 0.1], [1e-4, 0.5, 0.5 - 1e-4]])))
+    m = minority_mass(pol.probs, pol.scores)
+    p = pol.probs
+    expected = np.zeros((2, 6))
+    expected[0, :3] = np.minimum(p[0], 1 - p[0])
+    expected[1, 3:] = np.minimum(p[1], 1 - p[1])
+    np.testing.assert_allclose(m, expected, rtol=1e-12, atol=1e-15)   # a few ulps of 1 - pi
+
+
+def test_a_rare_action_at_a_common_state_makes_its_coordinate_untestable():
+    """The garnet case of the suite: state 3 is reached by ~23,000 of 2e5 trajectories, but its
+    action 2 has pi = 6.9e-5, so ~1.6 draws carry coordinate (3, 2); the z-test rejected a correct
+    sampler there (|z| = 86). The rule sets it aside; the state's common actions stay tested."""
+    from upg_theory.verify import suite
+
+    mdps = suite.build_mdps(seed=0, quick=False)
+    sm = mdps["garnet_s12a3b3_g0.9"]
+    pol = SoftmaxPolicy(sm.theta)
+    est = estimators.make("alpha_qpgt", alpha=0.25)
+    n_v = 200_000 * expected_score_visits(est, sm.mdp, pol)
+    assert n_v[11] < MIN_EXPECTED_CONTRIBUTIONS <= min(n_v[9], n_v[10])
 
 
 def _fake_mc(mean, se, n):

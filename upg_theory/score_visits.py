@@ -1,9 +1,10 @@
 r"""How often a trajectory's score reaches each parameter: the exact law behind a testable mean.
 
-A Monte Carlo mean of coordinate :math:`j` of an estimator is a sum over the trajectories whose
-score terms :math:`\nabla_\theta \log\pi(a_t|s_t)` touch :math:`\theta_j`. When the exact expected
-number of such trajectories in a sample, :math:`n\,v_j`, is small, the sample mean of that
-coordinate is a compound-Poisson sum of a handful of (often large) terms: the central limit
+A Monte Carlo mean of coordinate :math:`j` of an estimator is driven by the trajectories whose
+score terms :math:`\nabla_\theta \log\pi(a_t|s_t)` give :math:`\theta_j` one of its rare values
+(e.g. the action of probability 7e-5 at a state visited by every trajectory). When the exact
+expected number of such draws in a sample, :math:`n\,v_j`, is small, the sample mean of that
+coordinate rests on a handful of (often large) terms: the central limit
 theorem behind a z-test does not hold, and the sample's own standard error is too small exactly
 when the rare terms are missing. :func:`expected_score_visits` gives :math:`v_j` from the exact
 state law, independently of any sample, so that a sampler that never visits a state it should visit
@@ -18,10 +19,14 @@ For the horizon laws of the estimators (Algorithms 2-7 and eqs. 6-8):
 * two phases, a single score at :math:`\tau = H_1 - 1` (Q-PGT, alpha-QPGT, RPG):
   :math:`P(s_\tau = s) = q_1\, \rho^\top (I - (1-q_1) P_\pi)^{-1}` (the discounted visitation).
 
-The state values are mapped to coordinates by a union bound: :math:`v_j = \sum_s v_s\,
-1[\exists a: \psi(s, a)_j \ne 0]`, an upper bound on the probability that the trajectory's
-estimate has a nonzero coordinate :math:`j` (equal to it for the tabular softmax, where only
-:math:`\theta_{s,\cdot}` is touched at state :math:`s`).
+The state values are mapped to coordinates through the score's own law at each state: at state
+:math:`s` coordinate :math:`j` receives :math:`\psi(s, a)_j` with probability :math:`\pi(a|s)`.
+What the central limit theorem needs is enough draws of the *minority* values: with
+:math:`m_{s,j} = 1 - \max_x \pi(\{a: \psi(s,a)_j = x\}|s)` (for the tabular softmax
+:math:`\min(\pi(a|s), 1 - \pi(a|s))` at :math:`j = (s, a)`: the rare event is drawing
+:math:`a` itself when :math:`\pi(a|s) \approx 0`), the expected number of such draws per
+trajectory is at most :math:`v_j = \sum_s v_s\, m_{s,j}`. A coordinate whose score is constant at
+a state (then zero, as :math:`E_\pi \psi = 0`) gets nothing from that state.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ from tabular_mdps.evaluation import state_kernel
 
 from .sampling import FixedHorizon, GeometricHorizon, TrajectoryRule, TwoPhaseGeometricHorizon
 
-__all__ = ["state_score_visits", "expected_score_visits"]
+__all__ = ["state_score_visits", "minority_mass", "expected_score_visits"]
 
 
 def _discounted_visits(mdp: FiniteMDP, pi: np.ndarray, c: float) -> np.ndarray:
@@ -74,8 +79,24 @@ def state_score_visits(rule: TrajectoryRule, mdp: FiniteMDP, pi: np.ndarray) -> 
     raise ValueError(f"no visit law for horizons {law!r}")
 
 
+def minority_mass(pi: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """``m[s, j] = 1 - max_x pi({a: psi(s, a)_j = x} | s)``, shape (S, d) (see the module notes).
+
+    Score values within 1e-12 relative (1e-15 absolute) count as equal: a rounding difference is
+    not a distinct outcome.
+    """
+    S, A, d = scores.shape
+    m = np.empty((S, d))
+    for s in range(S):
+        psi = scores[s]                                            # (A, d)
+        same = np.isclose(psi[:, None, :], psi[None, :, :], rtol=1e-12, atol=1e-15)   # (A, A, d)
+        mass = np.einsum("abj,b->aj", same, pi[s])                 # pi of the value of each a
+        m[s] = np.clip(1.0 - mass.max(axis=0), 0.0, 1.0)
+    return m
+
+
 def expected_score_visits(estimator, mdp: FiniteMDP, policy: LogLinearPolicy) -> np.ndarray | None:
-    """Upper bound per coordinate on P(the estimate's coordinate j is nonzero), shape (d,).
+    """Expected minority-value score draws per trajectory for each coordinate, shape (d,).
 
     None for an estimator without a trajectory rule. See the module notes for the laws.
     """
@@ -84,5 +105,4 @@ def expected_score_visits(estimator, mdp: FiniteMDP, policy: LogLinearPolicy) ->
         return None
     pi = np.asarray(policy.probs, dtype=np.float64)
     v = state_score_visits(rule_of(mdp), mdp, pi)
-    touched = np.any(np.asarray(policy.scores) != 0.0, axis=1)      # (S, d)
-    return np.asarray(touched.T.astype(np.float64) @ v)
+    return np.asarray(v @ minority_mass(pi, np.asarray(policy.scores, dtype=np.float64)))

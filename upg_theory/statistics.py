@@ -45,12 +45,13 @@ __all__ = ["ZTest", "ExactComparison", "compare_to_exact", "GoodnessOfFit", "geo
 #: Default family-wise error rate of :func:`compare_to_exact`.
 DEFAULT_ALPHA_FW = 1e-3
 
-#: A mean coordinate is z-tested only if ``n`` times its exact expected number of contributing
-#: trajectories (:func:`upg_theory.score_visits.expected_score_visits`) is at least this. Below it
-#: the coordinate's sample mean is a compound-Poisson sum of N terms whose standardised skewness
-#: falls only like 1/sqrt(N); with rewards of size 100 against a mean of 1e-5 (CliffWalking) a few
-#: hundred terms leave the Bonferroni tail (|z| ~ 4.7) far from normal, while 1000 keeps the
-#: first-order Edgeworth term of a skewness-10 summand below ~5% of the tail.
+#: A mean coordinate is z-tested only if ``n`` times its exact expected number of minority-value
+#: score draws (:func:`upg_theory.score_visits.expected_score_visits`: visits of far states, or
+#: draws of a rare action) is at least this. Below it the coordinate's sample mean rests on N rare
+#: terms whose standardised skewness falls only like 1/sqrt(N) (a Bernoulli(p) count has skewness
+#: 1/sqrt(np)); at the Bonferroni tail (|z| ~ 4.7) a few hundred leave the statistic far from
+#: normal (CliffWalking's cliff states, a garnet action of probability 7e-5 gave |z| of 14-86 for a
+#: correct sampler), while 1000 keeps the first-order Edgeworth term below ~5% of the tail.
 MIN_EXPECTED_CONTRIBUTIONS = 1000.0
 
 
@@ -199,8 +200,8 @@ def compare_to_exact(mc, moments, alpha_fw: float = DEFAULT_ALPHA_FW, *, mean=No
         a biased estimator *as if* it were unbiased).
     check : iterable of {"mean", "second_moment", "length"}
     contributions : array_like, shape (d,), optional
-        Exact expected number of trajectories per sample draw whose estimate touches each
-        coordinate (:func:`upg_theory.score_visits.expected_score_visits`). A coordinate with
+        Exact expected number of minority-value score draws per trajectory for each coordinate
+        (:func:`upg_theory.score_visits.expected_score_visits`). A coordinate with
         ``n * contributions[j] < min_contributions`` is untestable at this ``n`` (``z = p = nan``):
         the central limit theorem does not cover a mean of so few terms. The Bonferroni divisor
         still counts it, so the level stays conservative.

@@ -30,8 +30,8 @@ def _estimator_case(params, payload, seed):
     gnorm = float(np.linalg.norm(grad))
     bias = np.asarray(exact.mean) - grad
     mc = est.monte_carlo(mdp, pol, n=int(params["n"]), rng=np.random.default_rng(seed))
-    # coordinates whose scores are reached by fewer than MIN_EXPECTED_CONTRIBUTIONS trajectories of
-    # the sample (exact law, not the sample's) are untestable by the CLT: see upg_theory.score_visits
+    # coordinates with fewer than MIN_EXPECTED_CONTRIBUTIONS expected draws of their rare score
+    # values (exact law, not the sample's) are untestable by the CLT: see upg_theory.score_visits
     visits = expected_score_visits(est, mdp, pol)
     cmp = compare_to_exact(mc, exact, alpha_fw=float(params["alpha_fw"]), contributions=visits)
     verdict = cmp.verdict

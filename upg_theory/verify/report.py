@@ -92,10 +92,11 @@ def _estimator_rows(results: dict) -> list[dict]:
                      + (f"{rare} with rare events never sampled, " if rare else "")
                      + "heavy tails: the z-test is not trustworthy at this n)")
         n_rare = sum(len(r["test"].get("rare_coordinates", ())) for r in rs)
+        n_coord = sum(len(r["exact"]["mean"]) for r in rs)
         if n_rare:
-            nums += (f"; {n_rare} mean coordinate(s) not z-tested: fewer than "
-                     f"{_num(rs[0]['test']['min_expected_contributions']):g} trajectories of the "
-                     "sample are expected to reach them (exact state law)")
+            nums += (f"; {n_rare} of {n_coord} mean coordinates not z-tested: fewer than "
+                     f"{_num(rs[0]['test']['min_expected_contributions']):g} draws of their rare "
+                     "score values (far states, rare actions) are expected in the sample (exact law)")
         if not consistent:
             verdict = INCONSISTENT
             nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
