@@ -5,7 +5,16 @@ Select with ``HYPOTHESIS_PROFILE=thorough pytest``.
 
 import os
 
+import numpy  # noqa: F401  (loads numpy's BLAS so that the limit below reaches it)
+import scipy.linalg  # noqa: F401  (and scipy's)
 from hypothesis import HealthCheck, settings
+from threadpoolctl import threadpool_limits
+
+# One BLAS thread in the test process: the suite runs many tiny solves, which multi-threaded BLAS
+# slows down (the exact-moment and check tests: 31.7 -> 17.8 CPU-s on 2 cores). Results that must
+# not depend on the thread count are tested in subprocesses with their own settings
+# (tests/test_verify.py), and the verify pin is tested with this limit lifted.
+_ONE_BLAS_THREAD = threadpool_limits(limits=1)
 
 # No deadline: solve times vary with machine load, and a deadline would make the suite flaky.
 settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True,

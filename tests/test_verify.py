@@ -94,7 +94,7 @@ def test_verify_results_are_identical_for_the_same_seed_any_jobs_and_any_blas_th
 
 def test_cases_run_with_one_blas_thread_in_process(tmp_path, monkeypatch):
     """The pin that makes the bits independent of the environment is in force inside a case."""
-    from threadpoolctl import threadpool_info
+    from threadpoolctl import threadpool_info, threadpool_limits
 
     from upg_theory.verify import cases
     from upg_theory.verify.runner import Case, run_cases
@@ -103,7 +103,8 @@ def test_cases_run_with_one_blas_thread_in_process(tmp_path, monkeypatch):
         return {"threads": sorted({lib["num_threads"] for lib in threadpool_info()})}
 
     monkeypatch.setitem(cases.CASE_KINDS, "threads", threads)
-    res, _ = run_cases([Case("threads", "threads")], {}, seed=0, out=tmp_path)
+    with threadpool_limits(limits=2):     # lift the test session's own one-thread limit
+        res, _ = run_cases([Case("threads", "threads")], {}, seed=0, out=tmp_path)
     assert res["threads"]["threads"] in ([1], [])   # [] only if no BLAS is loaded at all
 
 
