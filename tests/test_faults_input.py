@@ -68,7 +68,7 @@ def test_an_endless_json_file_is_read_only_up_to_the_cap(capsys, tmp_path, monke
     import tabular_mdps.io as io_mod
 
     if not Path("/dev/zero").exists():
-        pytest.skip("no /dev/zero")
+        pytest.skip("no /dev/zero on this system: the endless-file case needs it")
     link = tmp_path / "zero.json"
     link.symlink_to("/dev/zero")
     reads = []
@@ -96,7 +96,7 @@ def test_an_endless_json_file_is_read_only_up_to_the_cap(capsys, tmp_path, monke
 
 def test_dev_zero_as_an_npz_is_not_a_zip_archive(capsys, tmp_path):
     if not Path("/dev/zero").exists():
-        pytest.skip("no /dev/zero")
+        pytest.skip("no /dev/zero on this system: the endless-file case needs it")
     link = tmp_path / "zero.npz"
     link.symlink_to("/dev/zero")
     code, _, err = _run(capsys, ["exact", "--mdp", link])

@@ -255,7 +255,7 @@ def test_resume_recomputes_an_invalid_case_file_with_a_note_naming_it(tmp_path, 
     content = _bad_case_contents(path)[kind]
     if content is None:
         if not os.path.exists("/dev/zero"):
-            pytest.skip("no /dev/zero")
+            pytest.skip("no /dev/zero on this system: the endless-file case needs it")
         path.unlink()
         path.symlink_to("/dev/zero")
     else:

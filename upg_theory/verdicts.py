@@ -26,7 +26,7 @@ from __future__ import annotations
 
 __all__ = ["HOLDS", "HOLDS_LOOSELY", "MISPRINT", "INCONSISTENT", "REFUTED", "NOT_CHECKABLE",
            "TOOLKIT_ERROR", "VERDICTS", "LEGACY", "LEGEND", "TOOLKIT_LEGEND", "kindest", "legend_text",
-           "legend_markdown", "tally", "tally_text"]
+           "legend_markdown", "tally", "tally_text", "first_in_order"]
 
 HOLDS = "holds"
 HOLDS_LOOSELY = "holds_loosely"
@@ -57,6 +57,18 @@ LEGEND = {
 #: The extra line of the ``verify`` legend.
 TOOLKIT_LEGEND = {TOOLKIT_ERROR: "not about the paper: the toolkit's own exact and Monte Carlo answers "
                                  "disagree beyond the stated error rate (verify exits 1)"}
+
+
+def first_in_order(verdicts, order, empty: str) -> str:
+    """The verdict of ``verdicts`` that comes first in ``order`` (a severity or kindness scale).
+
+    ``empty`` is returned for an empty input; a word outside ``order`` raises ``ValueError``.
+    """
+    vs = list(verdicts)
+    bad = [v for v in vs if v not in order]
+    if bad:
+        raise ValueError(f"verdicts must be among {', '.join(order)}; got {bad[0]!r}")
+    return min(vs, key=order.index) if vs else empty
 
 
 def kindest(statuses) -> str:

@@ -142,13 +142,7 @@ def combine_verdicts(verdicts) -> str:
     str
         :data:`NOT_APPLICABLE` for an empty input.
     """
-    vs = list(verdicts)
-    for v in vs:
-        if v not in VERDICTS:
-            raise ValueError(f"verdicts must be among {', '.join(VERDICTS)}; got {v!r}")
-    if not vs:
-        return NOT_APPLICABLE
-    return min(vs, key=_SEVERITY.index)
+    return _claims.first_in_order(verdicts, _SEVERITY, NOT_APPLICABLE)
 
 
 def interval_verdict(low: float, high: float, bound: float) -> str:

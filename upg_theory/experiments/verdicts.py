@@ -49,10 +49,4 @@ def combine(verdicts) -> str:
 
     An empty input, or one made only of :data:`NOT_CHECKABLE`, gives :data:`NOT_CHECKABLE`.
     """
-    vs = list(verdicts)
-    for v in vs:
-        if v not in EXPERIMENT_VERDICTS:
-            raise ValueError(f"verdict must be one of {', '.join(EXPERIMENT_VERDICTS)}; got {v!r}")
-    if not vs:
-        return NOT_CHECKABLE
-    return min(vs, key=_SEVERITY.index)
+    return _claims.first_in_order(verdicts, _SEVERITY, NOT_CHECKABLE)
