@@ -20,7 +20,7 @@ import sympy as sp
 
 from .notation import GAMMA, K, a_, eq_str, gamma, k, le_str, sstr, t
 from .primitives import (Domain, all_hold, power_series_sum, prove_equal, prove_inequality, prove_limit,
-                         prove_series, strip_convergence_conditions)
+                         prove_series, sympy_sum)
 from .registry import Registry, outcome
 
 __all__ = ["registry", "EQ57_RHS", "EQ58_RHS", "EQ59_RHS", "EQ60_RHS"]
@@ -46,7 +46,7 @@ def _sum(summand, var, lo, hi):
     """Closed form of a sum: generating-function rule for series, sympy summation for finite sums."""
     if hi == oo:
         return power_series_sum(summand, var, lo)[0]
-    return strip_convergence_conditions(sp.summation(summand, (var, lo, hi)), GAMMA_K)
+    return sympy_sum(summand, var, lo, hi, GAMMA_K)
 
 
 def _series_check(summand, var, lo, hi, closed, domain=GAMMA):

@@ -19,7 +19,7 @@ import sympy as sp
 from .notation import (GAMMA, LAMBDA_GAMMA, LAMBDA_XP, XP, alpha, b_, eq_str, gamma, k, lam, lt_str,
                        p, t, x)
 from .primitives import (Domain, Verdict, all_hold, power_series_sum, prove_equal, prove_inequality, prove_limit,
-                         prove_series, strip_convergence_conditions)
+                         prove_series, sympy_sum)
 from .registry import Registry, outcome
 from .sites import declare
 
@@ -87,7 +87,7 @@ def lemma1_tail_weight():
 
 @registry.check("lemma1.unbiased", "Lemma 1, E[G^UGPOMDP] = G (eq. 3), proof in Appendix E.1")
 def lemma1_unbiased():
-    inner = strip_convergence_conditions(sp.summation(lam**t, (t, 0, k)), LAMBDA_GAMMA)
+    inner = sympy_sum(lam**t, t, 0, k, LAMBDA_GAMMA)
     lhs, _ = power_series_sum((1 - g) * g**k * inner, k)
     rhs = 1 / (1 - g * lam)
     st = eq_str((1 - g) * sp.Sum(g**k * sp.Sum(lam**t, (t, 0, k)), (k, 0, oo)),
@@ -218,7 +218,7 @@ def lemma2_exchange():
 
 
 def _alpha_chain_verdict():
-    inner = strip_convergence_conditions(sp.summation((x * lam) ** t, (t, 0, k)), LAMBDA_XP)
+    inner = sympy_sum((x * lam) ** t, t, 0, k, LAMBDA_XP)
     lhs, _ = power_series_sum((1 - p) * p**k * inner, k)
     rhs, _ = power_series_sum((x * p * lam) ** t, t)
     return prove_equal(lhs, rhs, LAMBDA_XP)

@@ -45,6 +45,7 @@ __all__ = [
     "power_series_sum",
     "mp_callable",
     "strip_convergence_conditions",
+    "sympy_sum",
 ]
 
 #: Working precision (decimal digits) of every numeric evaluation.
@@ -461,6 +462,28 @@ def strip_convergence_conditions(expr, domain: Domain):
     return out.replace(vanishing_power, lambda e: sp.Integer(0))
 
 
+def _unsummed(value) -> bool:
+    """Whether a summation result is unevaluated, infinite or undefined."""
+    return value.has(sp.Sum, sp.oo, -sp.oo, sp.zoo, sp.nan)
+
+
+def sympy_sum(summand, var, lower, upper, domain: Domain):
+    r"""Closed form of :math:`\sum_{var=lower}^{upper}` summand by :func:`sympy.summation`, on ``domain``.
+
+    The expanded summand is summed term by term (linearity, valid when every term's series
+    converges; much faster than summing the whole, where sympy first tries telescoping); if any
+    term's sum is unevaluated, infinite or undefined on the domain, the whole summand is summed
+    instead.  Convergence conditions are resolved by :func:`strip_convergence_conditions`.
+    """
+    expanded = sp.expand(summand)
+    terms = sp.Add.make_args(expanded)
+    if len(terms) > 1:
+        parts = [strip_convergence_conditions(sp.summation(term, (var, lower, upper)), domain) for term in terms]
+        if not any(_unsummed(part) for part in parts):
+            return sp.Add(*parts)
+    return strip_convergence_conditions(sp.summation(expanded, (var, lower, upper)), domain)
+
+
 def power_series_sum(summand, var, lower=0):
     r"""Closed form of :math:`\sum_{k\ge \mathrm{lower}}` of a sum of terms :math:`c\,k^j b^k`.
 
@@ -545,8 +568,7 @@ def prove_series(summand, var, closed, domain: Domain, *, lower=0, upper=sp.oo,
                                f"the series diverges: base {b} = {bv} is not in (0, 1) at {pt}")
         label = "generating function sum_k k^j b^k = (b d/db)^j 1/(1-b)"
     else:
-        value = sp.summation(sp.expand(summand), (var, lower, upper))
-        value = strip_convergence_conditions(value, domain)
+        value = sympy_sum(summand, var, lower, upper, domain)
         if value.has(sp.Sum):
             return Verdict(None, "sympy summation left the series unevaluated")
         label = "sympy summation"

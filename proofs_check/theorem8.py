@@ -26,7 +26,7 @@ import sympy as sp
 from .notation import (GAMMA, XP, Y, alpha, eq_str, f1_closed, f1_printed, f2_closed, f2_printed, gamma, k,
                        le_str, p, r_max, t, x, y)
 from .primitives import (Domain, Verdict, all_hold, power_series_sum, prove_equal, prove_inequality,
-                         prove_series, strip_convergence_conditions)
+                         prove_series, sympy_sum)
 from .registry import Registry, outcome, outcome_loosely, outcome_with_correction
 
 __all__ = ["registry", "STAR_LINE3", "UPPER_BOUND_DISPLAY"]
@@ -77,7 +77,7 @@ UPPER_BOUND_DISPLAY = (
 @functools.lru_cache(maxsize=None)
 def _s57_k():
     """sum_(t=0)^k (t+1) x^t by sympy summation (computed on first use, not at import)."""
-    return strip_convergence_conditions(sp.summation((t + 1) * x**t, (t, 0, k)), _XPK)
+    return sympy_sum((t + 1) * x**t, t, 0, k, _XPK)
 
 
 def _star_summand():
