@@ -343,30 +343,51 @@ def _coefficient_sign(poly_expr, gens):
     return None
 
 
+def _fraction_sign(num, den, allowed):
+    """``(sign, constant)`` of ``num/den`` by the coefficient argument, or ``(None, False)``.
+
+    ``sign`` is +1 / -1 / 0 when the polynomials ``num`` and ``den`` in the positive symbols
+    ``allowed`` have coefficients of one sign each; ``constant`` tells a ratio free of symbols.
+    """
+    free = num.free_symbols | den.free_symbols
+    if not free <= allowed or not all(s.is_positive for s in free):
+        return None, False
+    gens = sorted(free, key=str)
+    if not gens:
+        value = sp.nsimplify(num / den)
+        return (1 if value > 0 else (-1 if value < 0 else 0)), True
+    try:
+        sn = _coefficient_sign(num, gens)
+        sd = _coefficient_sign(den, gens)
+    except (sp.PolynomialError, sp.GeneratorsNeeded):
+        return None, False
+    if sn is None or sd is None or sd == 0:
+        return None, False
+    return sn * sd, False
+
+
 def _positivity(diff, domain: Domain):
-    """Sign of ``diff`` on the domain by the positive-coefficient argument: +1, -1, 0 or None."""
+    """Sign of ``diff`` on the domain by the positive-coefficient argument: +1, -1, 0 or None.
+
+    The argument is tried on ``together(.)`` first (any numerator/denominator pair with
+    one-signed coefficients decides; usually this one does, and cheaply), then on its
+    cancelled form (common factors of mixed sign removed).
+    """
     if not domain.to_positive:
         return None, ""
     e = diff.subs(domain.to_positive)
     new_syms = set().union(*(sp.sympify(v).free_symbols for v in domain.to_positive.values()))
     allowed = new_syms | set(domain.positive_parameters)
-    num, den = sp.fraction(sp.cancel(sp.together(e)))
-    free = num.free_symbols | den.free_symbols
-    if not free <= allowed or not all(s.is_positive for s in free):
+    combined = sp.together(e)
+    sign, constant = _fraction_sign(*combined.as_numer_denom(), allowed)
+    if sign is None:
+        sign, constant = _fraction_sign(*sp.fraction(sp.cancel(combined)), allowed)
+    if sign is None:
         return None, ""
-    gens = sorted(free, key=str)
-    if not gens:
-        value = sp.nsimplify(num / den)
-        return (1 if value > 0 else (-1 if value < 0 else 0)), ""
-    try:
-        sn = _coefficient_sign(num, gens)
-        sd = _coefficient_sign(den, gens)
-    except (sp.PolynomialError, sp.GeneratorsNeeded):
-        return None, ""
-    if sn is None or sd is None or sd == 0:
-        return None, ""
+    if constant:
+        return sign, ""
     subs = ", ".join(f"{k} = {v}" for k, v in domain.to_positive.items())
-    return sn * sd, subs
+    return sign, subs
 
 
 @mutable("greater", "lesser")
