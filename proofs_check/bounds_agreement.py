@@ -14,6 +14,7 @@ logarithmic scale towards 1, plus edge points (:math:`\alpha = 0` exactly, :math
 
 from __future__ import annotations
 
+import functools
 import importlib
 
 import mpmath as mp
@@ -40,15 +41,16 @@ _EDGE = ((0.5, 0.0), (0.99, 0.0), (1 - 1e-6, 0.0), (0.9, 1e-8), (1 - 1e-6, 1e-6)
 _SCALES = ((1.0, 1.0), (0.5, 3.0), (2.0, 0.25))  # (G2, r_max)
 
 
+@functools.lru_cache(maxsize=None)
 def sample_points():
-    """Deterministic (gamma, alpha) pairs of Python floats (see the module docstring)."""
+    """Deterministic (gamma, alpha) pairs of Python floats (see the module docstring), as a tuple."""
     pts = []
     with mp.workdps(30):
         t1, t2 = mp.mpf(1) / mp.phi, mp.sqrt(2) - 1
         for i in range(1, _N_POINTS + 1):
             u, v = mp.frac(i * t1), mp.frac(i * t2)
             pts.append((float(1 - mp.mpf(10) ** (-6 * u)), float(v)))
-    return pts + list(_EDGE)
+    return tuple(pts) + _EDGE
 
 
 def _load():

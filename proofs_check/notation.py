@@ -12,6 +12,8 @@ For RPG (:math:`\alpha = 1/2`) the variable is :math:`y = \sqrt\gamma`, :math:`\
 
 from __future__ import annotations
 
+import functools
+
 import sympy as sp
 
 from .primitives import Domain
@@ -102,6 +104,15 @@ def in_paper_notation(expr):
 
 def sstr(expr, paper: bool = True) -> str:
     """Sympy string of ``expr`` (in paper notation unless ``paper=False``)."""
+    try:
+        return _sstr(expr, paper)
+    except TypeError:  # an unhashable argument (e.g. a mutable matrix) is printed without the memo
+        return _sstr.__wrapped__(expr, paper)
+
+
+@functools.lru_cache(maxsize=None)
+def _sstr(expr, paper):
+    """:func:`sstr`, memoised (printing in paper notation rewrites and re-simplifies powers)."""
     return sp.sstr(in_paper_notation(expr) if paper else expr)
 
 

@@ -22,12 +22,14 @@ Decision order
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass, field
 
 import mpmath as mp
 import sympy as sp
 
+from .memo import memoised
 from .sites import active_plan, mutable
 
 __all__ = [
@@ -107,6 +109,11 @@ class Domain:
     to_positive: dict = field(default_factory=dict)
     dependent: dict = field(default_factory=dict)
     positive_parameters: tuple = ()
+
+    def memo_key(self) -> tuple:
+        """Hashable identity of the domain (dict fields in their order: the grid follows it)."""
+        return (self.description, tuple(self.box.items()), tuple(self.integers.items()),
+                tuple(self.to_positive.items()), tuple(self.dependent.items()), tuple(self.positive_parameters))
 
     def prepare(self, expr):
         """Sympify ``expr`` and apply :attr:`dependent`."""
@@ -273,6 +280,7 @@ def _equal_counterexample(lhs, rhs, domain, n, limit=None):
 
 
 @mutable("rhs", "lhs")
+@memoised
 def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify: bool = True) -> Verdict:
     """Decide ``lhs == rhs`` on ``domain``.
 
@@ -391,6 +399,7 @@ def _positivity(diff, domain: Domain):
 
 
 @mutable("greater", "lesser")
+@memoised
 def prove_inequality(lesser, greater, domain: Domain, *, strict: bool = False, n: int = 40) -> Verdict:
     """Decide ``lesser <= greater`` (``<`` if ``strict``) everywhere on ``domain``.
 
@@ -434,6 +443,7 @@ def prove_inequality(lesser, greater, domain: Domain, *, strict: bool = False, n
 
 
 @mutable("conclusion", "premise")
+@memoised
 def prove_implication(premise, conclusion, domain: Domain, *, n: int = 12) -> Verdict:
     """Search the grid for a point where the relational ``premise`` holds and ``conclusion`` fails.
 
@@ -499,10 +509,19 @@ def sympy_sum(summand, var, lower, upper, domain: Domain):
     expanded = sp.expand(summand)
     terms = sp.Add.make_args(expanded)
     if len(terms) > 1:
-        parts = [strip_convergence_conditions(sp.summation(term, (var, lower, upper)), domain) for term in terms]
+        parts = []
+        for term in terms:
+            coeff, rest = term.as_coeff_Mul()
+            parts.append(coeff * strip_convergence_conditions(_summation(rest, var, lower, upper), domain))
         if not any(_unsummed(part) for part in parts):
             return sp.Add(*parts)
-    return strip_convergence_conditions(sp.summation(expanded, (var, lower, upper)), domain)
+    return strip_convergence_conditions(_summation(expanded, var, lower, upper), domain)
+
+
+@functools.lru_cache(maxsize=None)
+def _summation(summand, var, lower, upper):
+    """:func:`sympy.summation`, memoised (the audit sums the same few terms many times)."""
+    return sp.summation(summand, (var, lower, upper))
 
 
 def power_series_sum(summand, var, lower=0):
@@ -515,14 +534,20 @@ def power_series_sum(summand, var, lower=0):
 
     Returns
     -------
-    (closed_form, bases) : (sympy expression, list of sympy expressions)
+    (closed_form, bases) : (sympy expression, tuple of sympy expressions)
 
     Raises
     ------
     ValueError
         If a term is not of the form :math:`c\,k^j b^k`.
     """
-    s = sp.expand(sp.expand_power_exp(sp.expand_power_base(sp.sympify(summand).subs(var, var + lower),
+    return _power_series_sum(sp.sympify(summand), var, lower)
+
+
+@functools.lru_cache(maxsize=None)
+def _power_series_sum(summand, var, lower):
+    """:func:`power_series_sum` on a sympified summand, memoised (pure; the bases come back as a tuple)."""
+    s = sp.expand(sp.expand_power_exp(sp.expand_power_base(summand.subs(var, var + lower),
                                                             force=True)))
     z = sp.Dummy("z")
     total = sp.Integer(0)
@@ -552,10 +577,11 @@ def power_series_sum(summand, var, lower=0):
             for _ in range(j):
                 g = z * sp.diff(g, z)
             total += c * g.subs(z, b)
-    return total, bases
+    return total, tuple(bases)
 
 
 @mutable("closed", "summand", "upper", "lower")
+@memoised
 def prove_series(summand, var, closed, domain: Domain, *, lower=0, upper=sp.oo,
                  engine: str = "sympy", extra=()) -> Verdict:
     r"""Decide :math:`\sum_{var=lower}^{upper} \mathrm{summand} = \mathrm{closed}` on ``domain``.
@@ -598,6 +624,7 @@ def prove_series(summand, var, closed, domain: Domain, *, lower=0, upper=sp.oo,
 
 
 @mutable("expected", "expr")
+@memoised
 def prove_limit(expr, var, point, expected, domain: Domain, *, direction: str = "-",
                 substitution=None, rational: bool = False) -> Verdict:
     """Decide ``limit(expr, var -> point) == expected`` with :func:`sympy.limit`.
@@ -653,6 +680,7 @@ def prove_limit(expr, var, point, expected, domain: Domain, *, direction: str = 
 
 
 @mutable("scale", "expr")
+@memoised
 def prove_order(expr, scale, free_of, *, nonzero: bool = True) -> Verdict:
     """Decide ``expr = Theta(scale)`` in the variables ``free_of``: the ratio is free of them.
 
