@@ -6,10 +6,11 @@ disproof) or ``None`` (undecided) -- with a ``method`` string saying what decide
 
 Decision order
 --------------
-* Identities: a canonical form of ``lhs - rhs`` (``cancel(together(.))``, then
-  ``cancel(expand_power_exp(expand(.)))`` for symbolic exponents, then caller-supplied
-  substitutions) is ``0``; else a 50-digit mpmath evaluation on the domain looks for a
-  counterexample; else ``simplify``; else agreement on the numeric grid is reported as such.
+* Identities: a canonical form of ``lhs - rhs`` is ``0``: the numerator of ``together(.)``
+  expanded in a polynomial ring (``numerator(together(.))``); else a 50-digit mpmath evaluation
+  on the domain looks for a counterexample; else ``cancel(together(.))``,
+  ``cancel(expand_power_exp(expand(.)))`` for symbolic exponents, caller-supplied substitutions,
+  ``simplify``; else agreement on the numeric grid is reported as such.
 * Inequalities ``lesser <= greater``: after a substitution mapping positive variables onto the
   domain (e.g. :math:`\gamma = 1/(1+a)`, :math:`a>0`), the numerator and denominator of
   ``greater - lesser`` are polynomials with coefficients of one sign (a sum of positive terms);
@@ -28,6 +29,7 @@ from dataclasses import dataclass, field
 
 import mpmath as mp
 import sympy as sp
+from sympy.polys.rings import sring
 
 from .memo import memoised
 from .sites import active_plan, mutable
@@ -240,7 +242,30 @@ def _evaluate(exprs, domain: Domain, n: int):
 # ----------------------------------------------------------------------------------------
 # identities
 # ----------------------------------------------------------------------------------------
+def _together_numerator(expr):
+    """The numerator of ``together(expr)`` if it is a non-zero polynomial in its atoms, else 0.
+
+    The numerator is expanded in a sparse polynomial ring over its generators (symbols and
+    non-polynomial atoms such as ``gamma**alpha``), which is exact and several times cheaper than
+    :func:`sympy.cancel`: deciding that a rational function is 0 needs no gcd of numerator and
+    denominator.
+
+    Raises
+    ------
+    ValueError
+        If the denominator vanishes identically (``expr`` is not a rational function).
+    """
+    num, den = sp.fraction(sp.together(expr))
+    if den == 0:
+        raise ValueError("together(.) has denominator 0")
+    if num.is_number:
+        return num
+    _, poly = sring(num)
+    return sp.Integer(0) if not poly else num
+
+
 _STRATEGIES = (
+    ("numerator(together(.))", _together_numerator),
     ("cancel(together(.))", lambda e: sp.cancel(sp.together(e))),
     ("cancel(expand_power_exp(expand(.)))",
      lambda e: sp.cancel(sp.expand_power_exp(sp.expand(sp.expand_power_base(e, force=True))))),
@@ -284,8 +309,9 @@ def _equal_counterexample(lhs, rhs, domain, n, limit=None):
 def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify: bool = True) -> Verdict:
     """Decide ``lhs == rhs`` on ``domain``.
 
-    Order: ``cancel(together(lhs - rhs))``; a 50-digit numeric search for a counterexample (a
-    relative difference above 1e-30 refutes); the heavier canonical forms and ``extra``;
+    Order: the numerator of ``together(lhs - rhs)`` is 0; a 50-digit numeric search for a
+    counterexample (a relative difference above 1e-30 refutes); the heavier canonical forms
+    (``cancel``) and ``extra``;
     :func:`sympy.simplify`; finally agreement on the grid is reported as numeric confirmation.
 
     Parameters
