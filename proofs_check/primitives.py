@@ -362,7 +362,28 @@ def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify:
 # inequalities
 # ----------------------------------------------------------------------------------------
 def _coefficient_sign(poly_expr, gens):
-    """+1 / -1 if all coefficients of the expanded polynomial share that sign, 0 if it is 0, else None."""
+    """+1 / -1 if all coefficients of the expanded polynomial share that sign, 0 if it is 0, else None.
+
+    A product is decided factor by factor when every factor is one-signed (a product of
+    polynomials whose coefficients share a sign has coefficients of one sign: no term can cancel),
+    which avoids expanding it; otherwise the product is expanded.
+    """
+    factors = sp.Mul.make_args(poly_expr)
+    if len(factors) > 1 or poly_expr.is_Pow:
+        sign = 1
+        for f in factors:
+            base, e = f.as_base_exp()
+            s = _expanded_sign(base, gens) if e.is_Integer and e > 0 else None
+            if s is None:
+                break
+            sign *= s**int(e)
+        else:
+            return sign
+    return _expanded_sign(poly_expr, gens)
+
+
+def _expanded_sign(poly_expr, gens):
+    """:func:`_coefficient_sign` of the expanded polynomial."""
     e = sp.expand(poly_expr)
     if e == 0:
         return 0
