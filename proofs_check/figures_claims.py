@@ -17,6 +17,7 @@ particular :math:`\gamma` and the optimal :math:`\alpha` by 50-digit mpmath eval
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import mpmath as mp
 import sympy as sp
@@ -47,7 +48,13 @@ _EVAL = f"mpmath evaluation ({MP_DIGITS} digits) of the closed forms"
 # ----------------------------------------------------------------------------------------
 def _one_minus_pow(gg, c):
     """1 - gamma^c without cancellation."""
-    return -mp.expm1(c * mp.log(gg))
+    return -mp.expm1(c * _log(gg, mp.mp.prec))
+
+
+@functools.lru_cache(maxsize=4096)
+def _log(gg, prec):
+    """log(gamma) at the working precision ``prec`` (memoised: the minimisations over alpha reuse it)."""
+    return mp.log(gg)
 
 
 def nu1(a, gg):
@@ -358,11 +365,16 @@ def psi_limit_profile():
     The limit is taken by sympy (gamma = exp(-s), s -> 0+) and compared with psi.
     """
     psi = (3 + alpha) / ((1 + alpha) ** 2 * (1 - alpha))
+    return psi, prove_equal(_psi_limit(), psi, _alpha_domain())
+
+
+@functools.lru_cache(maxsize=None)
+def _psi_limit():
+    """lim_(s->0+) (1-gamma)^4 nu1 E[H] at gamma = exp(-s), by sympy (pure; shared by two checks)."""
     s = sp.Symbol("s", positive=True)
     gg = sp.exp(-s)
-    lim = sp.limit((1 + gg - gg**2 - gg ** (2 + alpha)) / ((1 - gg) ** 2 * (1 - gg ** (1 + alpha)) ** 2)
-                   / (1 - gg ** (1 - alpha)) * (1 - gg) ** 4, s, 0, "+")
-    return psi, prove_equal(lim, psi, _alpha_domain())
+    return sp.limit((1 + gg - gg**2 - gg ** (2 + alpha)) / ((1 - gg) ** 2 * (1 - gg ** (1 + alpha)) ** 2)
+                    / (1 - gg ** (1 - alpha)) * (1 - gg) ** 4, s, 0, "+")
 
 
 def _psi_argmin():
