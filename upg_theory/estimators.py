@@ -27,6 +27,7 @@ second moment with standard errors, memory independent of ``n``), ``.moments`` (
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -39,7 +40,8 @@ from tabular_mdps import SoftmaxPolicy
 from .exact_moments import check_alpha
 
 from .sampling import (BLOCK_SIZE, DENSE_W_MAX_PAIRS, FixedHorizon, GeometricHorizon, Path, TrajectoryRule,
-                       TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation)
+                       TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation,
+                       resolve_backend)
 
 __all__ = [
     "Sample", "MonteCarlo", "Simulation", "Estimator", "TrajectoryEstimator", "BatchEstimator",
@@ -143,10 +145,46 @@ def _block_stats(g, lengths) -> _Stats:
         s1 = np.bincount(g.indices, weights=g.data, minlength=d)
         s2 = np.bincount(g.indices, weights=sq, minlength=d)
         return _stats_from_sums(nb, x, s1, s2, lengths)
-    x = np.einsum("ij,ij->i", g, g)
-    mean_g = g.mean(axis=0)
+    g = np.ascontiguousarray(g, dtype=np.float64)
+    mean_g = _sum_rows(g) / nb
     dev = g - mean_g
-    m2_g = np.einsum("ij,ij->j", dev, dev)
+    dev *= dev
+    return _stats_from(nb, _sum_columns_sq(g), mean_g, _sum_rows(dev), lengths)
+
+
+def _sum_rows(a: np.ndarray) -> np.ndarray:
+    """Column sums of a C-contiguous (nb, d) array, adding the rows in order (numpy's axis-0
+    reduction does exactly that for d > 1; a single column would be summed pairwise)."""
+    if a.shape[1] > 1:
+        return a.sum(axis=0)
+    return np.add.accumulate(a, axis=0)[-1]
+
+
+def _sum_columns_sq(g: np.ndarray) -> np.ndarray:
+    """``||g_i||^2`` per row, adding the squares column by column, left to right."""
+    x = g[:, 0] * g[:, 0]
+    sq = np.empty_like(x)
+    for j in range(1, g.shape[1]):
+        np.multiply(g[:, j], g[:, j], out=sq)
+        x += sq
+    return x
+
+
+def _softmax_dense_stats(W: np.ndarray, pi: np.ndarray, lengths) -> _Stats:
+    r"""Block moments of the tabular-softmax estimates ``g_i = score_sum(W_i)`` from dense weights
+    by the compiled kernels, in two passes without forming ``g``: bitwise equal to
+    ``_block_stats(_softmax_score_sum(W, pi), lengths)`` (same operations, same order)."""
+    from ._engine_numba import as_kernel_array, softmax_block_m2, softmax_block_sums
+
+    nb, S, A = W.shape
+    Wf = as_kernel_array(W.reshape(nb, S * A), np.float64)
+    pif = as_kernel_array(pi.reshape(S * A), np.float64)
+    x = np.empty(nb)
+    s1 = np.empty(S * A)
+    softmax_block_sums(Wf, pif, A, x, s1)
+    mean_g = s1 / nb
+    m2_g = np.empty(S * A)
+    softmax_block_m2(Wf, pif, A, mean_g, m2_g)
     return _stats_from(nb, x, mean_g, m2_g, lengths)
 
 
@@ -445,6 +483,12 @@ class Estimator(ABC):
         """The estimator averaging ``m`` independent trajectories (its moments follow eq. 32)."""
         return BatchEstimator(self, m)
 
+    def with_backend(self, backend: str) -> "Estimator":
+        """A copy drawing its trajectories with the engine backend ``backend`` ("auto", "numpy"
+        or "numba", :func:`upg_theory.sampling.resolve_backend`); estimates are bitwise the same.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no engine backend to choose")
+
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.params.items())
         return f"{type(self).__name__}({self.name!r}{', ' if args else ''}{args})"
@@ -462,33 +506,53 @@ class TrajectoryEstimator(Estimator):
     params : dict, optional
     method : {"auto", "joint", "two_stage"}
         Transition sampler of :class:`~upg_theory.sampling.TrajectorySampler`.
+    backend : {"auto", "numpy", "numba"}
+        Engine backend of :class:`~upg_theory.sampling.TrajectorySampler` (results are bitwise
+        the same with either).
     """
 
     def __init__(self, name: str, rule: Callable, moments: Callable | None = None, *,
-                 unbiased: bool = False, params: dict | None = None, method: str = "auto"):
+                 unbiased: bool = False, params: dict | None = None, method: str = "auto",
+                 backend: str = "auto"):
         self.name = name
         self._rule = rule
         self._moments = moments
         self.unbiased = bool(unbiased)
         self.params = dict(params or {})
         self.method = method
+        resolve_backend(backend)
+        self.backend = backend
+
+    def with_backend(self, backend: str) -> "TrajectoryEstimator":
+        resolve_backend(backend)
+        out = copy.copy(self)
+        out.backend = backend
+        return out
+
+    def _engine(self, mdp, policy, n) -> TrajectorySampler:
+        return TrajectorySampler(mdp, policy, method=self.method, n=n, backend=self.backend)
 
     def rule(self, mdp) -> TrajectoryRule:
         """The trajectory rule on this MDP (resolves gamma-dependent horizons and discounts)."""
         return self._rule(mdp)
 
     def _blocks(self, mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE):
-        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
+        engine = self._engine(mdp, policy, n)
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size, block_size=block_size):
             yield grads_from_weights(policy, blk.W), blk.lengths
 
     def _stats_blocks(self, mdp, policy, n, rng, chunk_size):
-        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
-        fast = isinstance(policy, SoftmaxPolicy) and engine.n_pairs > DENSE_W_MAX_PAIRS
-        pi = np.asarray(policy.probs, dtype=np.float64)
+        engine = self._engine(mdp, policy, n)
+        tabular = isinstance(policy, SoftmaxPolicy) and np.isrealobj(policy.probs)
+        fast = tabular and engine.n_pairs > DENSE_W_MAX_PAIRS
+        compiled = (tabular and not fast and engine.backend == "numba"
+                    and type(policy).score_sum is SoftmaxPolicy.score_sum)
+        pi = np.asarray(policy.probs, dtype=np.float64) if tabular else None
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size):
             if fast:
                 yield _softmax_csr_stats(blk.W, pi, blk.lengths)
+            elif compiled:
+                yield _softmax_dense_stats(blk.W, pi, blk.lengths)
             else:
                 yield _block_stats(grads_from_weights(policy, blk.W), blk.lengths)
 
@@ -496,7 +560,7 @@ class TrajectoryEstimator(Estimator):
                  chunk_size: int | None = None) -> Simulation:
         """Like :meth:`sample` (same seed, same estimates) and also the horizons and paths."""
         n = _check_count(n, "n")
-        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
+        engine = self._engine(mdp, policy, n)
         grads, lengths, hor, paths = [], [], [], []
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size,
                               record_paths=record_paths):
@@ -532,6 +596,13 @@ class BatchEstimator(Estimator):
         self.name = base.name
         self.params = {**base.params, "m": self.m}
         self.unbiased = base.unbiased
+
+    @property
+    def backend(self) -> str:
+        return getattr(self.base, "backend", "auto")
+
+    def with_backend(self, backend: str) -> "BatchEstimator":
+        return BatchEstimator(self.base.with_backend(backend), self.m)
 
     def _blocks(self, mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE):
         m = self.m
@@ -696,15 +767,21 @@ def available() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def make(name: str, **params) -> Estimator:
+def make(name: str, *, backend: str = "auto", **params) -> Estimator:
     """The estimator registered as ``name`` with ``params`` (e.g. ``alpha``, ``horizon``).
+
+    ``backend`` ("auto", "numpy" or "numba") selects the trajectory engine's backend
+    (:meth:`Estimator.with_backend`; estimates are bitwise the same with either).
 
     Raises
     ------
     ValueError
         Unknown name (the message lists the valid ones), unknown parameter, or a parameter out of
-        range (``alpha`` outside [0, 1), ``horizon`` < 1).
+        range (``alpha`` outside [0, 1), ``horizon`` < 1), or an unknown backend.
+    ImportError
+        ``backend="numba"`` without numba installed.
     """
+    resolve_backend(backend)
     if name not in _REGISTRY:
         raise ValueError(f"unknown estimator {name!r}; valid names: {', '.join(_REGISTRY)}")
     allowed = _PARAMS[name]
@@ -713,7 +790,8 @@ def make(name: str, **params) -> Estimator:
         if extra:
             acc = ", ".join(allowed) if allowed else "none"
             raise ValueError(f"unknown parameter {extra[0]!r} for estimator {name!r} (accepted: {acc})")
-    return _REGISTRY[name](**params)
+    est = _REGISTRY[name](**params)
+    return est if backend == "auto" else est.with_backend(backend)
 
 
 for _name, _factory, _params in [

@@ -76,7 +76,7 @@ __all__ = [
     "TrajectoryRule", "Path", "Block", "TrajectorySampler", "kernel_tables", "root_seed_sequence",
     "reinforce_estimate", "gpomdp_estimate", "pgt_estimate",
     "algorithm2_ugpomdp", "algorithm3_ugpomdp", "algorithm6_alpha_ugpomdp",
-    "algorithm4_qpgt", "algorithm7_alpha_qpgt",
+    "algorithm4_qpgt", "algorithm7_alpha_qpgt", "BACKENDS", "resolve_backend",
 ]
 
 #: Trajectories per random-number block; each block has its own spawned generator.
@@ -111,6 +111,50 @@ CSR_CHUNK_ELEMENTS = 2**19
 DENSE_W_CELLS = 2**21
 
 _INTP = np.intp
+
+#: Engine backends: ``"numba"`` (compiled kernels, needs the optional numba package: the ``fast``
+#: extra), ``"numpy"`` (array passes only) and ``"auto"`` (numba when it can be imported).
+BACKENDS = ("auto", "numpy", "numba")
+
+#: With the numba backend and S*A > DENSE_W_MAX_PAIRS, build the CSR weights with the compiled
+#: per-trajectory counting sort (True) or with numpy's global sort and ``reduceat`` (False);
+#: both give the same matrices bitwise.
+COMPILED_CSR = True
+
+_COMPILED: list = []
+
+
+def _compiled_kernels():
+    """The kernel module, imported (and numba with it) on first request; None without numba."""
+    if not _COMPILED:
+        try:
+            from . import _engine_numba
+        except ImportError:
+            _engine_numba = None
+        _COMPILED.append(_engine_numba)
+    return _COMPILED[0]
+
+
+def resolve_backend(backend: str = "auto") -> str:
+    """The engine backend that ``backend`` selects: ``"numba"`` or ``"numpy"``.
+
+    Raises
+    ------
+    ValueError
+        ``backend`` is not one of :data:`BACKENDS`.
+    ImportError
+        ``backend="numba"`` but numba cannot be imported.
+    """
+    if not isinstance(backend, str) or backend not in BACKENDS:
+        raise ValueError(f"backend is {backend!r}, expected one of {', '.join(map(repr, BACKENDS))}")
+    if backend == "numpy":
+        return "numpy"
+    if _compiled_kernels() is not None:
+        return "numba"
+    if backend == "numba":
+        raise ImportError("backend 'numba' needs the optional numba package "
+                          "(pip install numba, or the extra: pip install 'upg-theory[fast]')")
+    return "numpy"
 
 
 # ----------------------------------------------------------------------------- horizon laws
@@ -629,10 +673,11 @@ class TrajectorySampler:
     """
 
     def __init__(self, mdp: FiniteMDP, policy: LogLinearPolicy, method: str = "auto",
-                 n: int | None = None):
+                 n: int | None = None, *, backend: str = "auto"):
         check_compatible(mdp, policy)
         if method not in ("auto", "joint", "two_stage"):
             raise ValueError(f"method is {method!r}, expected 'auto', 'joint' or 'two_stage'")
+        self.backend = resolve_backend(backend)
         pi = _real_probs(policy)
         S, A = mdp.n_states, mdp.n_actions
         self.n_states, self.n_actions, self.n_pairs = S, A, S * A
@@ -658,6 +703,30 @@ class TrajectorySampler:
             self._state = tab.state
             self._action = _AliasSampler(pi, pairs)
             self.n_uniforms = 2
+        self._kernel_args = self._compiled_tables() if self.backend == "numba" else None
+
+    def _compiled_tables(self) -> tuple:
+        """The sampling tables as the arguments of ``_engine_numba.forward`` (fixed dtypes)."""
+        E = _compiled_kernels()
+        f64, i64 = np.float64, np.int64
+        none_f, none_i = np.empty(0), np.empty(0, dtype=i64)
+        trans = bool(self.transition_rewards)
+        K2, prob2, out2 = 0, none_f, none_i
+        if self.n_uniforms == 1:
+            t1 = self._next
+            mode = E.JOINT_TRANSITIONS if trans else E.JOINT_PAIRS
+        else:
+            t1, t2 = self._state, self._action
+            mode = E.TWO_STAGE
+            K2, prob2, out2 = t2.K, t2.prob, t2.out
+        direct = mode == E.JOINT_PAIRS and t1.direct
+        thr = t1.threshold if mode == E.JOINT_PAIRS else none_f
+        alias = t1.alias_values if direct else none_i
+        extra = t1.extra_out if trans else none_f
+        a = E.as_kernel_array
+        return (int(mode), trans, int(t1.K), a(thr, f64), a(t1.prob, f64), a(t1.out, i64),
+                a(alias, i64), bool(direct), a(extra, f64), int(K2), a(prob2, f64), a(out2, i64),
+                a(self.rewards, f64))
 
     # --------------------------------------------------------------- public API
     def run(self, rule: TrajectoryRule, n: int, rng=None, *, chunk_size: int | None = None,
@@ -740,10 +809,13 @@ class TrajectorySampler:
     # --------------------------------------------------------------- one chunk of blocks
     def _run_chunk(self, rule, blocks, buf, record_paths) -> Iterator[Block]:
         lay = _ChunkLayout(blocks, buf, self.n_uniforms, self.transition_rewards)
-        X, Rw = self._forward(lay)
+        compiled = self.backend == "numba"
+        X, Rw = self._forward_compiled(lay) if compiled else self._forward(lay)
         paths = self._paths(lay, X, Rw, blocks) if record_paths else None
         kind = rule.kind
-        if kind == "tail":
+        if compiled:
+            W = self._weights_compiled(kind, lay, X, Rw, float(rule.discount), float(rule.scale))
+        elif kind == "tail":
             W = self._tail_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
         elif kind == "total":
             W = self._total_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
@@ -865,6 +937,55 @@ class TrajectorySampler:
                 idx += keep
                 alias_vals.take(idx, out=xn, mode="clip")
             pos += m
+
+    # --------------------------------------------------------------- compiled backend
+    def _forward_compiled(self, lay: "_ChunkLayout"):
+        """:meth:`_forward` by the compiled kernel: the same uniforms, the same pairs and rewards."""
+        E = _compiled_kernels()
+        T, M = lay.T, lay.alive
+        n_c = int(M[0])
+        X = np.empty(T + n_c, dtype=_INTP)
+        Rw = np.empty(T + n_c)
+        self._initial(lay, X[:n_c], _Work(n_c))
+        if lay.single:  # one block: rank i reads row (row0 + seg_off[t + 1]) * nu + i * nu
+            seg_base = ((lay.row0 + lay.seg_off[0][:lay.L_max + 1]) * lay.nu).reshape(-1, 1)
+            blk = np.zeros(n_c, dtype=_INTP)
+            local = np.arange(0, n_c * lay.nu, lay.nu, dtype=_INTP)
+        else:
+            seg_base, blk, local = lay.seg_base, lay.blk_of_rank, lay.local_rank
+        a = E.as_kernel_array
+        E.forward(X, Rw, a(M, np.int64), lay.U, a(seg_base, np.int64), a(blk, np.int64),
+                  a(local, np.int64), *self._kernel_args)
+        return X, Rw
+
+    def _weights_compiled(self, kind, lay, X, Rw, beta, scale):
+        """The accumulators of :meth:`_tail_weights`, :meth:`_total_weights`, :meth:`_q_weights`
+        by compiled kernels, with the same operations in the same order."""
+        E = _compiled_kernels()
+        M, SA, n_c, L_max = lay.alive, self.n_pairs, lay.n, lay.L_max
+        traj = E.as_kernel_array(lay.traj_of_rank, np.int64)
+        if kind == "q":
+            Qhat = np.empty(n_c)
+            x_tau = np.empty(n_c, dtype=np.int64)
+            E.q_pass(X, Rw, M, beta, E.as_kernel_array(lay.tau_of_rank, np.int64), Qhat, x_tau)
+            return self._weights(traj * SA + x_tau, Qhat * scale, n_c)
+        if kind == "tail":  # Python floats, as the numpy passes compute them
+            E.tail_costs(Rw, M, np.array([scale * beta**t for t in range(L_max)]))
+        else:
+            E.total_costs(Rw, M, np.array([beta**t for t in range(L_max)]), scale)
+        if SA <= DENSE_W_MAX_PAIRS:
+            W = np.zeros(n_c * SA)
+            E.scatter_dense(W, X, Rw, M, traj * SA)
+            return W.reshape(n_c, self.n_states, self.n_actions)
+        if COMPILED_CSR:
+            rank = np.empty(n_c, dtype=np.int64)
+            rank[traj] = np.arange(n_c)
+            data, cols, indptr = E.csr_from_time_major(X, Rw, M, rank, SA)
+            W = sp.csr_matrix((data, cols, indptr), shape=(n_c, SA))
+            W.has_sorted_indices = True
+            return W
+        E.add_key_base(X, M, traj * SA)
+        return _csr_from_keys(X[:lay.T], Rw[:lay.T], n_c, SA)
 
     def _initial(self, lay, x0, w):
         n_c = x0.shape[0]

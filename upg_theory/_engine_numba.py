@@ -1,0 +1,330 @@
+r"""Compiled (numba) kernels of the trajectory engine and of the dense softmax statistics.
+
+The optional ``backend="numba"`` of :class:`upg_theory.sampling.TrajectorySampler` runs these
+loops instead of the numpy array passes. Each kernel reads exactly the uniforms the numpy engine
+reads and performs the same floating-point operations in the same order (no fast-math, no
+threads, no fused multiply-add: numba leaves contraction off), so every output is bitwise equal
+to the numpy backend's. The module is imported only when the backend is used; the kernels are
+compiled on first call and cached on disk (``cache=True``).
+
+Type signatures are fixed -- C-contiguous, writable int64 / float64 arrays, Python ints, floats
+and bools -- so each kernel compiles once (:func:`as_kernel_array` normalises the inputs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["as_kernel_array", "forward", "tail_costs", "total_costs", "q_pass", "scatter_dense",
+           "add_key_base", "softmax_block_sums", "softmax_block_m2", "csr_from_time_major",
+           "warm_up"]
+
+#: forward-pass modes: joint table with rewards on pairs (threshold test), joint table with
+#: rewards on transitions, two stages (state table, then action table)
+JOINT_PAIRS, JOINT_TRANSITIONS, TWO_STAGE = 0, 1, 2
+
+
+def as_kernel_array(a, dtype) -> np.ndarray:
+    """``a`` as a C-contiguous, writable array of ``dtype`` (a copy only if needed): one compiled
+    signature per kernel whatever the caller passes (read-only MDP arrays, views)."""
+    a = np.asarray(a)
+    if a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=dtype, order="C")
+
+
+@njit(cache=True)
+def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out1, alias1,
+            direct1, extra1, K2, prob2, out2, rewards):  # pragma: no cover - compiled
+    """Step every trajectory of a chunk (``TrajectorySampler._forward``, after the initial pairs).
+
+    ``X`` (flat pairs) and ``Rw`` (rewards) are time-major, rank order within a step; rank ``i``
+    reads uniform ``seg_base[t + 1, blk[i]] + local[i] (+ 1)`` for its transition out of step
+    ``t`` (``+ 1``: the action's uniform of a two-stage draw). Alias draw as
+    ``sampling._alias_draw``: ``v = u K``, ``j = floor(v)``, kept iff ``v - j < prob``; in mode
+    ``JOINT_PAIRS`` kept iff ``v < j + prob`` (``thr1``), as ``_forward_joint``.
+    """
+    L_max = M.shape[0] - 1
+    pos = 0
+    fK1 = float(K1)
+    fK2 = float(K2)
+    for t in range(L_max):
+        m = M[t]
+        m2 = M[t + 1]
+        d = m if trans else m2
+        if not trans:
+            for i in range(m):
+                Rw[pos + i] = rewards[X[pos + i]]
+        nxt = pos + m
+        for i in range(d):
+            x = X[pos + i]
+            p = seg_base[t + 1, blk[i]] + local[i]
+            v = U[p] * fK1
+            j = np.int64(v)  # truncation = floor for v >= 0
+            idx = x * K1 + j
+            if mode == 0:
+                if v < thr1[idx]:
+                    xn = j if direct1 else out1[2 * idx + 1]
+                else:
+                    xn = alias1[idx] if direct1 else out1[2 * idx]
+                X[nxt + i] = xn
+                continue
+            fr = v - float(j)
+            k = 2 * idx + (1 if fr < prob1[idx] else 0)
+            y = out1[k]
+            if trans:
+                Rw[pos + i] = extra1[k]
+            if mode == 1:
+                X[nxt + i] = y
+                continue
+            v = U[p + 1] * fK2
+            j = np.int64(v)
+            idx = y * K2 + j
+            fr = v - float(j)
+            X[nxt + i] = out2[2 * idx + (1 if fr < prob2[idx] else 0)]
+        pos += m
+
+
+@njit(cache=True)
+def tail_costs(Rw, M, f):  # pragma: no cover - compiled
+    r"""``kind="tail"`` in place: ``Rw[t] <- c_t = sum_{t' >= t} f_{t'} r_{t'}`` (``f_t = scale
+    beta^t``), one backward pass as ``TrajectorySampler._tail_weights``."""
+    L_max = M.shape[0] - 1
+    G = np.zeros(M[0])
+    pos = 0
+    for t in range(L_max):
+        pos += M[t]
+    for t in range(L_max - 1, -1, -1):
+        m = M[t]
+        pos -= m
+        ft = f[t]
+        for i in range(m):
+            r = Rw[pos + i]
+            if ft != 1.0:
+                r = r * ft
+            g = G[i] + r
+            G[i] = g
+            Rw[pos + i] = g
+
+
+@njit(cache=True)
+def total_costs(Rw, M, fb, scale):  # pragma: no cover - compiled
+    r"""``kind="total"`` in place: every step's ``Rw`` becomes ``scale sum_t fb_t r_t``
+    (``fb_t = beta^t``), as ``TrajectorySampler._total_weights``."""
+    L_max = M.shape[0] - 1
+    G = np.zeros(M[0])
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        ft = fb[t]
+        for i in range(m):
+            r = Rw[pos + i]
+            if ft != 1.0:
+                r = r * ft
+                Rw[pos + i] = r
+            G[i] = G[i] + r
+        pos += m
+    if scale != 1.0:
+        for i in range(G.shape[0]):
+            G[i] = G[i] * scale
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        for i in range(m):
+            Rw[pos + i] = G[i]
+        pos += m
+
+
+@njit(cache=True)
+def q_pass(X, Rw, M, beta, tau_of_rank, Qhat, x_tau):  # pragma: no cover - compiled
+    r"""``kind="q"``: :math:`Q_t = r_t + \beta Q_{t+1}` backwards, read at ``t = tau`` into
+    ``Qhat`` and ``x_tau`` (the pair at ``tau``), as ``TrajectorySampler._q_weights``."""
+    L_max = M.shape[0] - 1
+    G = np.zeros(M[0])
+    pos = 0
+    for t in range(L_max):
+        pos += M[t]
+    for t in range(L_max - 1, -1, -1):
+        m = M[t]
+        pos -= m
+        for i in range(m):
+            g = G[i]
+            if beta != 1.0:
+                g = g * beta
+            g = g + Rw[pos + i]
+            G[i] = g
+            if tau_of_rank[i] == t:
+                Qhat[i] = g
+                x_tau[i] = X[pos + i]
+
+
+@njit(cache=True)
+def scatter_dense(W, X, Rw, M, key_base):  # pragma: no cover - compiled
+    """``W[key_base[i] + X] += Rw`` over the time-major entries in storage order: the additions
+    of ``np.bincount`` on the flat keys (each cell receives its trajectory's steps in time order)."""
+    L_max = M.shape[0] - 1
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        for i in range(m):
+            k = key_base[i] + X[pos + i]
+            W[k] = W[k] + Rw[pos + i]
+        pos += m
+
+
+@njit(cache=True)
+def add_key_base(X, M, key_base):  # pragma: no cover - compiled
+    """``X <- key_base[rank] + X`` (flat keys trajectory * S*A + pair) over the time-major entries."""
+    L_max = M.shape[0] - 1
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        for i in range(m):
+            X[pos + i] = X[pos + i] + key_base[i]
+        pos += m
+
+
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
+    """numpy's pairwise summation of ``a[lo:lo+n]`` (``pairwise_sum_DOUBLE``, unroll 8, blocks 128)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res = res + a[lo + i]
+        return res
+    if n <= 128:
+        r0 = a[lo]
+        r1 = a[lo + 1]
+        r2 = a[lo + 2]
+        r3 = a[lo + 3]
+        r4 = a[lo + 4]
+        r5 = a[lo + 5]
+        r6 = a[lo + 6]
+        r7 = a[lo + 7]
+        i = 8
+        stop = n - n % 8
+        while i < stop:
+            r0 = r0 + a[lo + i]
+            r1 = r1 + a[lo + i + 1]
+            r2 = r2 + a[lo + i + 2]
+            r3 = r3 + a[lo + i + 3]
+            r4 = r4 + a[lo + i + 4]
+            r5 = r5 + a[lo + i + 5]
+            r6 = r6 + a[lo + i + 6]
+            r7 = r7 + a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res = res + a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+
+
+@njit(cache=True)
+def csr_from_time_major(X, Rw, M, rank_of_traj, SA):  # pragma: no cover - compiled
+    """CSR weights (one row per trajectory, sorted columns) from the time-major pairs and costs.
+
+    Each cell's entries (its trajectory's steps in time order) are summed as ``np.add.reduceat``
+    sums a segment: the first entry plus numpy's pairwise sum of the rest, so the result equals
+    ``sampling._csr_from_keys`` bitwise. Returns ``(data, indices, indptr)``.
+    """
+    n_c = M[0]
+    L_max = M.shape[0] - 1
+    off = np.zeros(L_max + 1, dtype=np.int64)
+    for t in range(L_max):
+        off[t + 1] = off[t] + M[t]
+    T = off[L_max]
+    data = np.empty(T)
+    indices = np.empty(T, dtype=np.int64)
+    indptr = np.zeros(n_c + 1, dtype=np.int64)
+    cnt = np.zeros(SA, dtype=np.int64)
+    start = np.zeros(SA, dtype=np.int64)
+    cells = np.empty(L_max, dtype=np.int64)
+    vals = np.empty(L_max)
+    touched = np.empty(L_max, dtype=np.int64)
+    nnz = 0
+    for row in range(n_c):
+        r = rank_of_traj[row]
+        L = 0
+        while L < L_max and M[L] > r:
+            L += 1
+        nt = 0
+        for t in range(L):
+            c = X[off[t] + r]
+            cells[t] = c
+            if cnt[c] == 0:
+                touched[nt] = c
+                nt += 1
+            cnt[c] += 1
+        tc = np.sort(touched[:nt])
+        acc = 0
+        for k in range(nt):
+            c = tc[k]
+            start[c] = acc
+            acc += cnt[c]
+        for t in range(L):  # counting sort by cell, time order kept
+            c = cells[t]
+            vals[start[c]] = Rw[off[t] + r]
+            start[c] += 1
+        acc = 0
+        for k in range(nt):
+            c = tc[k]
+            n = cnt[c]
+            s = vals[acc]
+            if n > 1:
+                s = s + _pairwise_sum(vals, acc + 1, n - 1)
+            data[nnz] = s
+            indices[nnz] = c
+            nnz += 1
+            acc += n
+            cnt[c] = 0
+        indptr[row + 1] = nnz
+    return data[:nnz], indices[:nnz], indptr
+
+
+@njit(cache=True)
+def softmax_block_sums(W, pi, A, x, s1):  # pragma: no cover - compiled
+    r"""First pass of the dense tabular-softmax block statistics, without forming ``g``.
+
+    ``g_i[s, a] = W_i[s, a] - (sum_b W_i[s, b]) pi(a|s)`` (row sums left to right, as
+    ``estimators._softmax_score_sum``); ``x[i] = ||g_i||^2`` summed over the columns left to
+    right, ``s1 = sum_i g_i`` summed over the rows in order (as ``estimators._block_stats``).
+    """
+    nb, d = W.shape
+    S = d // A
+    for i in range(nb):
+        xi = 0.0
+        for s in range(S):
+            k0 = s * A
+            ws = W[i, k0]
+            for a in range(1, A):
+                ws = ws + W[i, k0 + a]
+            for a in range(A):
+                k = k0 + a
+                g = W[i, k] - ws * pi[k]
+                sq = g * g
+                xi = sq if k == 0 else xi + sq
+                s1[k] = g if i == 0 else s1[k] + g
+        x[i] = xi
+
+
+@njit(cache=True)
+def softmax_block_m2(W, pi, A, mean, m2):  # pragma: no cover - compiled
+    """Second pass: ``m2 = sum_i (g_i - mean)^2`` per column, summed over the rows in order."""
+    nb, d = W.shape
+    S = d // A
+    for i in range(nb):
+        for s in range(S):
+            k0 = s * A
+            ws = W[i, k0]
+            for a in range(1, A):
+                ws = ws + W[i, k0 + a]
+            for a in range(A):
+                k = k0 + a
+                dev = (W[i, k] - ws * pi[k]) - mean[k]
+                sq = dev * dev
+                m2[k] = sq if i == 0 else m2[k] + sq
