@@ -35,54 +35,50 @@ def as_kernel_array(a, dtype) -> np.ndarray:
 
 
 @njit(cache=True)
-def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out1, alias1,
-            direct1, extra1, K2, prob2, out2, rewards):  # pragma: no cover - compiled
+def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out1, extra1, K2,
+            prob2, out2, rewards):  # pragma: no cover - compiled
     """Step every trajectory of a chunk (``TrajectorySampler._forward``, after the initial pairs).
 
     ``X`` (flat pairs) and ``Rw`` (rewards) are time-major, rank order within a step; rank ``i``
     reads uniform ``seg_base[t + 1, blk[i]] + local[i] (+ 1)`` for its transition out of step
-    ``t`` (``+ 1``: the action's uniform of a two-stage draw). Alias draw as
-    ``sampling._alias_draw``: ``v = u K``, ``j = floor(v)``, kept iff ``v - j < prob``; in mode
-    ``JOINT_PAIRS`` kept iff ``v < j + prob`` (``thr1``), as ``_forward_joint``.
+    ``t`` (``+ 1``: the action's uniform of a two-stage draw; one block: ``blk = 0`` and
+    ``local[i] = i nu``). Alias draw as ``sampling._alias_draw``: ``v = u K``, ``j = floor(v)``,
+    kept iff ``v - j < prob``; in mode ``JOINT_PAIRS`` kept iff ``v < j + prob`` (``thr1``), as
+    ``_forward_joint``. The value is read as ``out[2 idx + kept]`` (no branch on the coin).
     """
     L_max = M.shape[0] - 1
+    single = seg_base.shape[1] == 1
+    nu = 2 if mode == TWO_STAGE else 1
     pos = 0
-    fK1 = float(K1)
-    fK2 = float(K2)
     for t in range(L_max):
         m = M[t]
-        m2 = M[t + 1]
-        d = m if trans else m2
+        d = m if trans else M[t + 1]
         if not trans:
             for i in range(m):
                 Rw[pos + i] = rewards[X[pos + i]]
+        base = seg_base[t + 1, 0]
         nxt = pos + m
         for i in range(d):
-            x = X[pos + i]
-            p = seg_base[t + 1, blk[i]] + local[i]
-            v = U[p] * fK1
+            if single:
+                p = base + i * nu
+            else:
+                p = seg_base[t + 1, blk[i]] + local[i]
+            v = U[p] * K1
             j = np.int64(v)  # truncation = floor for v >= 0
-            idx = x * K1 + j
-            if mode == 0:
-                if v < thr1[idx]:
-                    xn = j if direct1 else out1[2 * idx + 1]
-                else:
-                    xn = alias1[idx] if direct1 else out1[2 * idx]
-                X[nxt + i] = xn
+            idx = X[pos + i] * K1 + j
+            if mode == JOINT_PAIRS:
+                X[nxt + i] = out1[2 * idx + np.int64(v < thr1[idx])]
                 continue
-            fr = v - float(j)
-            k = 2 * idx + (1 if fr < prob1[idx] else 0)
+            k = 2 * idx + np.int64(v - j < prob1[idx])
             y = out1[k]
             if trans:
                 Rw[pos + i] = extra1[k]
-            if mode == 1:
-                X[nxt + i] = y
-                continue
-            v = U[p + 1] * fK2
-            j = np.int64(v)
-            idx = y * K2 + j
-            fr = v - float(j)
-            X[nxt + i] = out2[2 * idx + (1 if fr < prob2[idx] else 0)]
+            if mode == TWO_STAGE:
+                v = U[p + 1] * K2
+                j = np.int64(v)
+                idx = y * K2 + j
+                y = out2[2 * idx + np.int64(v - j < prob2[idx])]
+            X[nxt + i] = y
         pos += m
 
 
@@ -160,17 +156,29 @@ def q_pass(X, Rw, M, beta, tau_of_rank, Qhat, x_tau):  # pragma: no cover - comp
 
 
 @njit(cache=True)
-def scatter_dense(W, X, Rw, M, key_base):  # pragma: no cover - compiled
-    """``W[key_base[i] + X] += Rw`` over the time-major entries in storage order: the additions
-    of ``np.bincount`` on the flat keys (each cell receives its trajectory's steps in time order)."""
+def scatter_dense(W, X, Rw, M, traj_of_rank):  # pragma: no cover - compiled
+    """Dense weights ``W[traj, pair] = sum of Rw`` over each trajectory's steps, in time order:
+    the additions of ``np.bincount`` on the flat keys. ``W`` (n_c, S*A) need not be zeroed.
+
+    Rank by rank (a trajectory's row stays in cache; neighbouring ranks share the cache lines of
+    ``X`` and ``Rw``)."""
     L_max = M.shape[0] - 1
-    pos = 0
+    n_c = M[0]
+    SA = W.shape[1]
+    off = np.zeros(L_max + 1, dtype=np.int64)
     for t in range(L_max):
-        m = M[t]
-        for i in range(m):
-            k = key_base[i] + X[pos + i]
-            W[k] = W[k] + Rw[pos + i]
-        pos += m
+        off[t + 1] = off[t] + M[t]
+    L = L_max
+    for r in range(n_c):
+        while M[L - 1] <= r:
+            L -= 1
+        row = W[traj_of_rank[r]]
+        for k in range(SA):
+            row[k] = 0.0
+        for t in range(L):
+            q = off[t] + r
+            c = X[q]
+            row[c] = row[c] + Rw[q]
 
 
 @njit(cache=True)
@@ -286,45 +294,77 @@ def csr_from_time_major(X, Rw, M, rank_of_traj, SA):  # pragma: no cover - compi
     return data[:nnz], indices[:nnz], indptr
 
 
+@njit(cache=True, inline="always")
+def _row_sums(W, i, A, wsr):  # pragma: no cover - compiled
+    """``wsr[s A + a] = sum_b W[i, s A + b]`` (left to right, as ``_softmax_score_sum``)."""
+    d = W.shape[1]
+    for k0 in range(0, d, A):
+        ws = W[i, k0]
+        for a in range(1, A):
+            ws = ws + W[i, k0 + a]
+        for a in range(A):
+            wsr[k0 + a] = ws
+
+
 @njit(cache=True)
 def softmax_block_sums(W, pi, A, x, s1):  # pragma: no cover - compiled
-    r"""First pass of the dense tabular-softmax block statistics, without forming ``g``.
+    r"""First pass of the dense tabular-softmax block statistics, without storing ``g``.
 
-    ``g_i[s, a] = W_i[s, a] - (sum_b W_i[s, b]) pi(a|s)`` (row sums left to right, as
-    ``estimators._softmax_score_sum``); ``x[i] = ||g_i||^2`` summed over the columns left to
-    right, ``s1 = sum_i g_i`` summed over the rows in order (as ``estimators._block_stats``).
+    ``g_i[s, a] = W_i[s, a] - (sum_b W_i[s, b]) pi(a|s)`` (as ``estimators._softmax_score_sum``);
+    ``x[i] = ||g_i||^2`` summed over the columns left to right, ``s1 = sum_i g_i`` summed over the
+    rows in order (as ``estimators._block_stats``). Four rows at a time, so that the four
+    sequential sums of squares run side by side.
     """
     nb, d = W.shape
-    S = d // A
-    for i in range(nb):
-        xi = 0.0
-        for s in range(S):
-            k0 = s * A
-            ws = W[i, k0]
-            for a in range(1, A):
-                ws = ws + W[i, k0 + a]
-            for a in range(A):
-                k = k0 + a
-                g = W[i, k] - ws * pi[k]
-                sq = g * g
-                xi = sq if k == 0 else xi + sq
-                s1[k] = g if i == 0 else s1[k] + g
-        x[i] = xi
+    G = np.empty((4, d))
+    wsr = np.empty(d)
+    for i0 in range(0, nb, 4):
+        nr = min(4, nb - i0)
+        for r in range(nr):
+            _row_sums(W, i0 + r, A, wsr)
+            for k in range(d):
+                G[r, k] = W[i0 + r, k] - wsr[k] * pi[k]
+        if nr == 4:
+            x0 = G[0, 0] * G[0, 0]
+            x1 = G[1, 0] * G[1, 0]
+            x2 = G[2, 0] * G[2, 0]
+            x3 = G[3, 0] * G[3, 0]
+            for k in range(1, d):
+                x0 = x0 + G[0, k] * G[0, k]
+                x1 = x1 + G[1, k] * G[1, k]
+                x2 = x2 + G[2, k] * G[2, k]
+                x3 = x3 + G[3, k] * G[3, k]
+            x[i0] = x0
+            x[i0 + 1] = x1
+            x[i0 + 2] = x2
+            x[i0 + 3] = x3
+        else:
+            for r in range(nr):
+                xr = G[r, 0] * G[r, 0]
+                for k in range(1, d):
+                    xr = xr + G[r, k] * G[r, k]
+                x[i0 + r] = xr
+        for r in range(nr):
+            if i0 + r == 0:
+                for k in range(d):
+                    s1[k] = G[0, k]
+            else:
+                for k in range(d):
+                    s1[k] = s1[k] + G[r, k]
 
 
 @njit(cache=True)
 def softmax_block_m2(W, pi, A, mean, m2):  # pragma: no cover - compiled
     """Second pass: ``m2 = sum_i (g_i - mean)^2`` per column, summed over the rows in order."""
     nb, d = W.shape
-    S = d // A
+    wsr = np.empty(d)
     for i in range(nb):
-        for s in range(S):
-            k0 = s * A
-            ws = W[i, k0]
-            for a in range(1, A):
-                ws = ws + W[i, k0 + a]
-            for a in range(A):
-                k = k0 + a
-                dev = (W[i, k] - ws * pi[k]) - mean[k]
-                sq = dev * dev
-                m2[k] = sq if i == 0 else m2[k] + sq
+        _row_sums(W, i, A, wsr)
+        if i == 0:
+            for k in range(d):
+                dev = (W[0, k] - wsr[k] * pi[k]) - mean[k]
+                m2[k] = dev * dev
+        else:
+            for k in range(d):
+                dev = (W[i, k] - wsr[k] * pi[k]) - mean[k]
+                m2[k] = m2[k] + dev * dev

@@ -719,14 +719,11 @@ class TrajectorySampler:
             t1, t2 = self._state, self._action
             mode = E.TWO_STAGE
             K2, prob2, out2 = t2.K, t2.prob, t2.out
-        direct = mode == E.JOINT_PAIRS and t1.direct
         thr = t1.threshold if mode == E.JOINT_PAIRS else none_f
-        alias = t1.alias_values if direct else none_i
         extra = t1.extra_out if trans else none_f
         a = E.as_kernel_array
         return (int(mode), trans, int(t1.K), a(thr, f64), a(t1.prob, f64), a(t1.out, i64),
-                a(alias, i64), bool(direct), a(extra, f64), int(K2), a(prob2, f64), a(out2, i64),
-                a(self.rewards, f64))
+                a(extra, f64), int(K2), a(prob2, f64), a(out2, i64), a(self.rewards, f64))
 
     # --------------------------------------------------------------- public API
     def run(self, rule: TrajectoryRule, n: int, rng=None, *, chunk_size: int | None = None,
@@ -974,8 +971,8 @@ class TrajectorySampler:
         else:
             E.total_costs(Rw, M, np.array([beta**t for t in range(L_max)]), scale)
         if SA <= DENSE_W_MAX_PAIRS:
-            W = np.zeros(n_c * SA)
-            E.scatter_dense(W, X, Rw, M, traj * SA)
+            W = np.empty((n_c, SA))
+            E.scatter_dense(W, X, Rw, M, traj)
             return W.reshape(n_c, self.n_states, self.n_actions)
         if COMPILED_CSR:
             rank = np.empty(n_c, dtype=np.int64)
