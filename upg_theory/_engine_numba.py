@@ -233,12 +233,29 @@ def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def csr_from_time_major(X, Rw, M, rank_of_traj, SA):  # pragma: no cover - compiled
+def _sort_small(a, n):  # pragma: no cover - compiled
+    """Sort ``a[:n]`` in place (insertion sort for short runs)."""
+    if n > 24:
+        a[:n].sort()
+        return
+    for i in range(1, n):
+        v = a[i]
+        k = i - 1
+        while k >= 0 and a[k] > v:
+            a[k + 1] = a[k]
+            k -= 1
+        a[k + 1] = v
+
+
+@njit(cache=True)
+def csr_from_time_major(X, Rw, M, traj_of_rank, SA):  # pragma: no cover - compiled
     """CSR weights (one row per trajectory, sorted columns) from the time-major pairs and costs.
 
     Each cell's entries (its trajectory's steps in time order) are summed as ``np.add.reduceat``
     sums a segment: the first entry plus numpy's pairwise sum of the rest, so the result equals
-    ``sampling._csr_from_keys`` bitwise. Returns ``(data, indices, indptr)``.
+    ``sampling._csr_from_keys`` bitwise. Ranks are processed in order (neighbouring ranks share
+    cache lines), each trajectory by a counting sort of its cells; the rows are then laid out in
+    trajectory order. Returns ``(data, indices, indptr)``.
     """
     n_c = M[0]
     L_max = M.shape[0] - 1
@@ -246,20 +263,19 @@ def csr_from_time_major(X, Rw, M, rank_of_traj, SA):  # pragma: no cover - compi
     for t in range(L_max):
         off[t + 1] = off[t] + M[t]
     T = off[L_max]
-    data = np.empty(T)
-    indices = np.empty(T, dtype=np.int64)
-    indptr = np.zeros(n_c + 1, dtype=np.int64)
+    tdata = np.empty(T)
+    tidx = np.empty(T, dtype=np.int64)
+    tptr = np.zeros(n_c + 1, dtype=np.int64)
     cnt = np.zeros(SA, dtype=np.int64)
     start = np.zeros(SA, dtype=np.int64)
     cells = np.empty(L_max, dtype=np.int64)
     vals = np.empty(L_max)
     touched = np.empty(L_max, dtype=np.int64)
     nnz = 0
-    for row in range(n_c):
-        r = rank_of_traj[row]
-        L = 0
-        while L < L_max and M[L] > r:
-            L += 1
+    L = L_max
+    for r in range(n_c):
+        while M[L - 1] <= r:
+            L -= 1
         nt = 0
         for t in range(L):
             c = X[off[t] + r]
@@ -268,10 +284,10 @@ def csr_from_time_major(X, Rw, M, rank_of_traj, SA):  # pragma: no cover - compi
                 touched[nt] = c
                 nt += 1
             cnt[c] += 1
-        tc = np.sort(touched[:nt])
+        _sort_small(touched, nt)
         acc = 0
         for k in range(nt):
-            c = tc[k]
+            c = touched[k]
             start[c] = acc
             acc += cnt[c]
         for t in range(L):  # counting sort by cell, time order kept
@@ -280,18 +296,31 @@ def csr_from_time_major(X, Rw, M, rank_of_traj, SA):  # pragma: no cover - compi
             start[c] += 1
         acc = 0
         for k in range(nt):
-            c = tc[k]
+            c = touched[k]
             n = cnt[c]
-            s = vals[acc]
+            v = vals[acc]
             if n > 1:
-                s = s + _pairwise_sum(vals, acc + 1, n - 1)
-            data[nnz] = s
-            indices[nnz] = c
+                v = v + _pairwise_sum(vals, acc + 1, n - 1)
+            tdata[nnz] = v
+            tidx[nnz] = c
             nnz += 1
             acc += n
             cnt[c] = 0
-        indptr[row + 1] = nnz
-    return data[:nnz], indices[:nnz], indptr
+        tptr[r + 1] = nnz
+    indptr = np.zeros(n_c + 1, dtype=np.int64)
+    for r in range(n_c):
+        indptr[traj_of_rank[r] + 1] = tptr[r + 1] - tptr[r]
+    for i in range(n_c):
+        indptr[i + 1] += indptr[i]
+    data = np.empty(nnz)
+    indices = np.empty(nnz, dtype=np.int64)
+    for r in range(n_c):
+        o = indptr[traj_of_rank[r]]
+        for q in range(tptr[r], tptr[r + 1]):
+            data[o] = tdata[q]
+            indices[o] = tidx[q]
+            o += 1
+    return data, indices, indptr
 
 
 @njit(cache=True, inline="always")
@@ -368,3 +397,57 @@ def softmax_block_m2(W, pi, A, mean, m2):  # pragma: no cover - compiled
             for k in range(d):
                 dev = (W[i, k] - wsr[k] * pi[k]) - mean[k]
                 m2[k] = m2[k] + dev * dev
+
+
+@njit(cache=True)
+def softmax_csr_sums(data, indices, indptr, pif, pi2, off2, A):  # pragma: no cover - compiled
+    """The sums of ``estimators._softmax_csr_sums`` in one pass over the CSR entries, each added
+    in the order of its ``np.bincount`` (storage order); a group's row sum ``w_s`` as
+    ``np.add.reduceat`` (first entry plus the pairwise sum of the rest)."""
+    nb = indptr.shape[0] - 1
+    SA = pif.shape[0]
+    S = SA // A
+    xa = np.zeros(nb)
+    xb = np.zeros(nb)
+    s1a = np.zeros(SA)
+    s2a = np.zeros(SA)
+    s3a = np.zeros(SA)
+    ws_s = np.zeros(S)
+    ws2_s = np.zeros(S)
+    vis = np.zeros(A, dtype=np.bool_)
+    for i in range(nb):
+        e = indptr[i]
+        stop = indptr[i + 1]
+        while e < stop:
+            s = indices[e] // A
+            g1 = e + 1
+            while g1 < stop and indices[g1] // A == s:
+                g1 += 1
+            n = g1 - e
+            ws = data[e]
+            if n > 1:
+                ws = ws + _pairwise_sum(data, e + 1, n - 1)
+            wse2 = ws * ws
+            for q in range(e, g1):
+                p = indices[q]
+                ge = data[q] - ws * pif[p]
+                ge2 = ge * ge
+                xa[i] = xa[i] + ge2
+                s1a[p] = s1a[p] + data[q]
+                s2a[p] = s2a[p] + ge2
+                s3a[p] = s3a[p] + wse2
+            if n == 1:
+                u2 = off2[indices[e]]
+            else:
+                for b in range(A):
+                    vis[b] = False
+                for q in range(e, g1):
+                    vis[indices[q] - s * A] = True
+                u2 = 0.0 if vis[0] else pi2[s * A]
+                for b in range(1, A):
+                    u2 = u2 + (0.0 if vis[b] else pi2[s * A + b])
+            xb[i] = xb[i] + wse2 * u2
+            ws_s[s] = ws_s[s] + ws
+            ws2_s[s] = ws2_s[s] + wse2
+            e = g1
+    return xa, xb, s1a, s2a, s3a, ws_s, ws2_s

@@ -208,7 +208,7 @@ def _stats_from(nb, x, mean_g, m2_g, lengths) -> _Stats:
                   m3_x=float(np.sum(dx2 * dx)), mean_l=mean_l, m2_l=float(np.sum(dl * dl)))
 
 
-def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
+def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths, compiled: bool = False) -> _Stats:
     r"""Block moments of the tabular-softmax estimates ``g_i = score_sum(W_i)`` from CSR weights,
     without forming ``g`` on all ``A`` actions of every visited state.
 
@@ -216,12 +216,34 @@ def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
     :math:`g_{isa} = W_{isa} - w_s\pi(a|s)`; on the actions not visited in the group it is
     :math:`-w_s\pi(a|s)`, whose squares sum to :math:`w_s^2\sum_{b\notin\text{visited}}\pi(b|s)^2`
     (read from a table of :math:`\sum_{b\ne a}\pi(b|s)^2` when one action was visited, summed
-    directly otherwise: no cancellation in ``||g_i||^2``). Column sums of ``g`` and ``g^2`` follow
-    by ``bincount`` over entries and groups.
+    directly, left to right, otherwise: no cancellation in ``||g_i||^2``). Column sums of ``g`` and
+    ``g^2`` follow by ``bincount`` over entries and groups. ``compiled=True`` forms the same sums
+    (bitwise) with the compiled kernel :func:`upg_theory._engine_numba.softmax_csr_sums`.
     """
     nb = W.shape[0]
     S, A = pi.shape
     W.sum_duplicates()
+    if compiled:
+        from ._engine_numba import as_kernel_array as a, softmax_csr_sums
+
+        pif = a(pi.reshape(S * A), np.float64)
+        sums = softmax_csr_sums(a(W.data, np.float64), a(W.indices, np.int64),
+                                a(W.indptr, np.int64), pif, pif * pif, _others_sq(pi), A)
+    else:
+        sums = _softmax_csr_sums(W, pi)
+    xa, xb, s1a, s2a, s3a, ws_s, ws2_s = sums
+    pif = pi.ravel()
+    x = xa + xb
+    s1 = s1a - pif * np.repeat(ws_s, A)
+    s2 = s2a + (pif * pif) * np.maximum(np.repeat(ws2_s, A) - s3a, 0.0)
+    return _stats_from_sums(nb, x, s1, s2, lengths)
+
+
+def _softmax_csr_sums(W: sp.csr_matrix, pi: np.ndarray) -> tuple:
+    """The bincount sums of :func:`_softmax_csr_stats`: per row ``sum ge^2`` and ``sum w_s^2 u_s``;
+    per pair ``sum w``, ``sum ge^2``, ``sum w_s^2``; per state ``sum w_s``, ``sum w_s^2``."""
+    nb = W.shape[0]
+    S, A = pi.shape
     nnz = W.data.shape[0]
     rows = np.repeat(np.arange(nb), np.diff(W.indptr))
     p, w = W.indices.astype(np.intp, copy=False), W.data
@@ -235,7 +257,6 @@ def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
     ws = np.add.reduceat(w, starts) if nnz else np.zeros(0)
     gs, grows = s[starts], rows[starts]
     pif = pi.ravel()
-    pi2 = pif * pif
     wse = ws.take(gid)
     ge = w - wse * pif.take(p)
     ge2 = ge * ge
@@ -251,16 +272,18 @@ def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
         local[many] = np.arange(many.size)
         e = np.flatnonzero(local.take(gid) >= 0)
         sub[local.take(gid.take(e)), p.take(e) - s.take(e) * A] = 0.0
-        u2[many] = sub.sum(axis=1)
+        u = sub[:, 0].copy()  # left to right over the actions (the compiled kernel's order)
+        for b in range(1, A):
+            u += sub[:, b]
+        u2[many] = u
     ws2 = ws * ws
-    x = np.bincount(rows, weights=ge2, minlength=nb) + np.bincount(grows, weights=ws2 * u2,
-                                                                   minlength=nb)
-    ws_by_state = np.repeat(np.bincount(gs, weights=ws, minlength=S), A)
-    ws2_by_state = np.repeat(np.bincount(gs, weights=ws2, minlength=S), A)
-    s1 = np.bincount(p, weights=w, minlength=S * A) - pif * ws_by_state
-    s2 = np.bincount(p, weights=ge2, minlength=S * A) + pi2 * np.maximum(
-        ws2_by_state - np.bincount(p, weights=wse * wse, minlength=S * A), 0.0)
-    return _stats_from_sums(nb, x, s1, s2, lengths)
+    return (np.bincount(rows, weights=ge2, minlength=nb),
+            np.bincount(grows, weights=ws2 * u2, minlength=nb),
+            np.bincount(p, weights=w, minlength=S * A),
+            np.bincount(p, weights=ge2, minlength=S * A),
+            np.bincount(p, weights=wse * wse, minlength=S * A),
+            np.bincount(gs, weights=ws, minlength=S),
+            np.bincount(gs, weights=ws2, minlength=S))
 
 
 def _others_sq(pi: np.ndarray) -> np.ndarray:
@@ -550,7 +573,7 @@ class TrajectoryEstimator(Estimator):
         pi = np.asarray(policy.probs, dtype=np.float64) if tabular else None
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size):
             if fast:
-                yield _softmax_csr_stats(blk.W, pi, blk.lengths)
+                yield _softmax_csr_stats(blk.W, pi, blk.lengths, engine.backend == "numba")
             elif compiled:
                 yield _softmax_dense_stats(blk.W, pi, blk.lengths)
             else:

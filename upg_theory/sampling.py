@@ -975,9 +975,7 @@ class TrajectorySampler:
             E.scatter_dense(W, X, Rw, M, traj)
             return W.reshape(n_c, self.n_states, self.n_actions)
         if COMPILED_CSR:
-            rank = np.empty(n_c, dtype=np.int64)
-            rank[traj] = np.arange(n_c)
-            data, cols, indptr = E.csr_from_time_major(X, Rw, M, rank, SA)
+            data, cols, indptr = E.csr_from_time_major(X, Rw, M, traj, SA)
             W = sp.csr_matrix((data, cols, indptr), shape=(n_c, SA))
             W.has_sorted_indices = True
             return W
