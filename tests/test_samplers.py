@@ -114,13 +114,24 @@ def test_fast_score_contraction_equals_policy_score_sum_dense_and_csr(policy_kin
 
 
 # ----------------------------------------------------------------------------- engine vs printed
+try:
+    import numba  # noqa: F401
+    _HAVE_NUMBA = True
+except ImportError:
+    _HAVE_NUMBA = False
+#: both engine backends; the compiled one is skipped (with its reason) where numba is absent
+BACKEND_PARAMS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
+    not _HAVE_NUMBA, reason="numba is not installed (the optional 'fast' extra)"))]
+
+
 @pytest.mark.parametrize("name, params", CONFIGS)
 @pytest.mark.parametrize("method", ["joint", "two_stage"])
-def test_engine_reproduces_the_printed_algorithm_on_each_recorded_path(name, params, method):
+@pytest.mark.parametrize("backend", BACKEND_PARAMS)
+def test_engine_reproduces_the_printed_algorithm_on_each_recorded_path(name, params, method, backend):
     mdp = _mdp_dense()
     pol = _policy(4, 3)
     est = estimators.make(name, **params)
-    est = estimators.TrajectoryEstimator(name, est.rule, method=method)
+    est = estimators.TrajectoryEstimator(name, est.rule, method=method, backend=backend)
     sim = est.simulate(mdp, pol, 300, rng=11, record_paths=True)
     assert len(sim.paths) == 300
     for g, path, L in zip(sim.sample.grads, sim.paths, sim.sample.lengths):
@@ -133,10 +144,13 @@ def test_engine_reproduces_the_printed_algorithm_on_each_recorded_path(name, par
 @pytest.mark.parametrize("name, params", [("ugpomdp", {}), ("alpha_qpgt", {"alpha": 0.4}),
                                           ("reinforce", {"horizon": 3})])
 @pytest.mark.parametrize("method", ["joint", "two_stage"])
-def test_engine_on_sparse_kernel_and_csr_weights_reproduces_the_printed_algorithm(name, params, method):
+@pytest.mark.parametrize("backend", BACKEND_PARAMS)
+def test_engine_on_sparse_kernel_and_csr_weights_reproduces_the_printed_algorithm(name, params, method,
+                                                                                  backend):
     mdp = _mdp_sparse_large()
     pol = _policy(300, 4, seed=3)
-    est = estimators.TrajectoryEstimator(name, estimators.make(name, **params).rule, method=method)
+    est = estimators.TrajectoryEstimator(name, estimators.make(name, **params).rule, method=method,
+                                         backend=backend)
     sim = est.simulate(mdp, pol, 60, rng=5, record_paths=True)
     P = mdp.P_matrix.toarray()
     for g, path in zip(sim.sample.grads, sim.paths):
