@@ -35,20 +35,20 @@ def as_kernel_array(a, dtype) -> np.ndarray:
 
 
 @njit(cache=True)
-def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out1, extra1, K2,
-            prob2, out2, rewards):  # pragma: no cover - compiled
+def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out1, alias1,
+            direct1, extra1, K2, prob2, out2, rewards):  # pragma: no cover - compiled
     """Step every trajectory of a chunk (``TrajectorySampler._forward``, after the initial pairs).
 
     ``X`` (flat pairs) and ``Rw`` (rewards) are time-major, rank order within a step; rank ``i``
     reads uniform ``seg_base[t + 1, blk[i]] + local[i] (+ 1)`` for its transition out of step
-    ``t`` (``+ 1``: the action's uniform of a two-stage draw; one block: ``blk = 0`` and
+    ``t`` (``+ 1``: the action's uniform of a two-stage draw; one block: ``blk = 0``,
     ``local[i] = i nu``). Alias draw as ``sampling._alias_draw``: ``v = u K``, ``j = floor(v)``,
     kept iff ``v - j < prob``; in mode ``JOINT_PAIRS`` kept iff ``v < j + prob`` (``thr1``), as
-    ``_forward_joint``. The value is read as ``out[2 idx + kept]`` (no branch on the coin).
+    ``_forward_joint``. The drawn value is ``out1[2 idx + kept]``, or, for a table whose kept
+    value is the column itself (``direct1``), ``j`` or the int32 alias ``alias1[idx]`` chosen by a
+    mask (no branch on the coin either way).
     """
     L_max = M.shape[0] - 1
-    single = seg_base.shape[1] == 1
-    nu = 2 if mode == TWO_STAGE else 1
     pos = 0
     for t in range(L_max):
         m = M[t]
@@ -56,29 +56,59 @@ def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out
         if not trans:
             for i in range(m):
                 Rw[pos + i] = rewards[X[pos + i]]
-        base = seg_base[t + 1, 0]
-        nxt = pos + m
-        for i in range(d):
-            if single:
-                p = base + i * nu
+        sb = seg_base[t + 1]
+        xa = X[pos:pos + d]
+        xn = X[pos + m:pos + m + d]
+        if mode == JOINT_PAIRS:
+            if direct1:
+                for i in range(d):
+                    v = U[sb[blk[i]] + local[i]] * K1
+                    j = np.int64(v)  # truncation = floor for v >= 0
+                    idx = xa[i] * K1 + j
+                    a = np.int64(alias1[idx])
+                    xn[i] = a ^ ((a ^ j) & -np.int64(v < thr1[idx]))
             else:
-                p = seg_base[t + 1, blk[i]] + local[i]
-            v = U[p] * K1
-            j = np.int64(v)  # truncation = floor for v >= 0
-            idx = X[pos + i] * K1 + j
-            if mode == JOINT_PAIRS:
-                X[nxt + i] = out1[2 * idx + np.int64(v < thr1[idx])]
-                continue
-            k = 2 * idx + np.int64(v - j < prob1[idx])
-            y = out1[k]
-            if trans:
-                Rw[pos + i] = extra1[k]
-            if mode == TWO_STAGE:
+                for i in range(d):
+                    v = U[sb[blk[i]] + local[i]] * K1
+                    j = np.int64(v)
+                    idx = xa[i] * K1 + j
+                    xn[i] = out1[2 * idx + np.int64(v < thr1[idx])]
+        elif mode == JOINT_TRANSITIONS:
+            rw = Rw[pos:pos + d]
+            for i in range(d):
+                v = U[sb[blk[i]] + local[i]] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                k = 2 * idx + np.int64(v - j < prob1[idx])
+                xn[i] = out1[k]
+                rw[i] = extra1[k]
+        elif direct1 and not trans:
+            for i in range(d):
+                p = sb[blk[i]] + local[i]
+                v = U[p] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                a = np.int64(alias1[idx])
+                y = a ^ ((a ^ j) & -np.int64(v - j < prob1[idx]))
                 v = U[p + 1] * K2
                 j = np.int64(v)
                 idx = y * K2 + j
-                y = out2[2 * idx + np.int64(v - j < prob2[idx])]
-            X[nxt + i] = y
+                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
+        else:
+            rw = Rw[pos:pos + d]
+            for i in range(d):
+                p = sb[blk[i]] + local[i]
+                v = U[p] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                k = 2 * idx + np.int64(v - j < prob1[idx])
+                y = out1[k]
+                if trans:
+                    rw[i] = extra1[k]
+                v = U[p + 1] * K2
+                j = np.int64(v)
+                idx = y * K2 + j
+                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
         pos += m
 
 

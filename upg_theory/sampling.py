@@ -121,6 +121,10 @@ BACKENDS = ("auto", "numpy", "numba")
 #: both give the same matrices bitwise.
 COMPILED_CSR = True
 
+#: Blocks per chunk of the numba backend when ``chunk_size`` is not given (its per-step cost is
+#: negligible, and one block's uniforms are read contiguously); None: the numpy budget.
+COMPILED_BLOCKS_PER_CHUNK = 1
+
 _COMPILED: list = []
 
 
@@ -721,9 +725,14 @@ class TrajectorySampler:
             K2, prob2, out2 = t2.K, t2.prob, t2.out
         thr = t1.threshold if mode == E.JOINT_PAIRS else none_f
         extra = t1.extra_out if trans else none_f
+        # tables whose kept value is the column itself: only the aliases (int32) are looked up
+        direct = mode != E.JOINT_TRANSITIONS and not trans and t1.direct and t1.K < 2**31
+        alias = (t1.out.reshape(-1, 2)[:, 0].astype(np.int32) if direct
+                 else np.empty(0, dtype=np.int32))
         a = E.as_kernel_array
         return (int(mode), trans, int(t1.K), a(thr, f64), a(t1.prob, f64), a(t1.out, i64),
-                a(extra, f64), int(K2), a(prob2, f64), a(out2, i64), a(self.rewards, f64))
+                a(alias, np.int32), bool(direct), a(extra, f64), int(K2), a(prob2, f64),
+                a(out2, i64), a(self.rewards, f64))
 
     # --------------------------------------------------------------- public API
     def run(self, rule: TrajectoryRule, n: int, rng=None, *, chunk_size: int | None = None,
@@ -747,7 +756,7 @@ class TrajectorySampler:
         """
         n = _check_count(n, "n")
         block_size = _check_count(block_size, "block_size")
-        per_chunk = None
+        per_chunk = COMPILED_BLOCKS_PER_CHUNK if self.backend == "numba" else None
         if chunk_size is not None:
             per_chunk = max(1, -(-_check_count(chunk_size, "chunk_size") // block_size))
         root = root_seed_sequence(rng)
