@@ -298,14 +298,40 @@ def csr_from_time_major(X, Rw, M, traj_of_rank, SA):  # pragma: no cover - compi
     tptr = np.zeros(n_c + 1, dtype=np.int64)
     cnt = np.zeros(SA, dtype=np.int64)
     start = np.zeros(SA, dtype=np.int64)
-    cells = np.empty(L_max, dtype=np.int64)
-    vals = np.empty(L_max)
+    cells = np.empty(max(L_max, 32), dtype=np.int64)
+    vals = np.empty(max(L_max, 32))
     touched = np.empty(L_max, dtype=np.int64)
     nnz = 0
     L = L_max
     for r in range(n_c):
         while M[L - 1] <= r:
             L -= 1
+        if L <= 32:  # short trajectory: a stable insertion sort of its (cell, cost) entries
+            for t in range(L):
+                q = off[t] + r
+                c = X[q]
+                v = Rw[q]
+                k = t - 1
+                while k >= 0 and cells[k] > c:
+                    cells[k + 1] = cells[k]
+                    vals[k + 1] = vals[k]
+                    k -= 1
+                cells[k + 1] = c
+                vals[k + 1] = v
+            a = 0
+            while a < L:
+                b = a + 1
+                while b < L and cells[b] == cells[a]:
+                    b += 1
+                v = vals[a]
+                if b - a > 1:
+                    v = v + _pairwise_sum(vals, a + 1, b - a - 1)
+                tdata[nnz] = v
+                tidx[nnz] = cells[a]
+                nnz += 1
+                a = b
+            tptr[r + 1] = nnz
+            continue
         nt = 0
         for t in range(L):
             c = X[off[t] + r]
