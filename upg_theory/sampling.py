@@ -43,6 +43,20 @@ per-trajectory quantity are bitwise identical for any chunk size. Results depend
 ``n`` and ``block_size`` only. (This layout replaced a trajectory-major one: the same seed gives
 other -- equally distributed -- trajectories than before.)
 
+Backends. The engine has two implementations of its inner loops, chosen by the ``backend``
+keyword of :class:`TrajectorySampler` (and of :func:`upg_theory.estimators.make`):
+``"numpy"`` (array passes over contiguous prefixes, as described above), ``"numba"`` (compiled
+loops, :mod:`upg_theory._engine_numba`; needs the optional numba package, ``pip install
+'upg-theory[fast]'``) and ``"auto"`` (the default: numba when it can be imported, else numpy);
+an unknown name is a ValueError and ``"numba"`` without numba an ImportError. The compiled kernels
+read exactly the uniforms the numpy passes read and perform the same floating-point operations in
+the same order (no fast-math, no threads), so **every output -- W (dense and CSR), lengths,
+horizons, paths, and every Monte Carlo statistic of** :mod:`upg_theory.estimators` **-- is bitwise
+identical between the backends** for every seed, ``n``, chunk size and block size
+(``tests/test_engine_backends.py``). numba is imported on first use, not with the package; the
+kernels compile on their first call (about 7 CPU seconds with an empty cache) and are cached on
+disk. With the numba backend a chunk is one block unless ``chunk_size`` says otherwise.
+
 Memory is bounded independently of the number of trajectories: a chunk holds a few buffers of its
 number of transitions (at most :data:`CHUNK_ELEMENTS`, :data:`CSR_CHUNK_ELEMENTS` with sparse W)
 and, for S*A <= :data:`DENSE_W_MAX_PAIRS`, the dense ``W`` of its trajectories (at most
@@ -654,6 +668,9 @@ class TrajectorySampler:
         Number of trajectories the sampler is built for (a hint for ``auto``): for a handful of
         trajectories, as in a PG step, building the joint table costs more than it saves, and
         ``two_stage`` rebuilds only the policy's table (the kernel's is cached per MDP).
+    backend : {"auto", "numpy", "numba"}
+        Implementation of the inner loops (module doc, *Backends*); results are bitwise the same.
+        The resolved name is the attribute ``backend``.
 
     Notes
     -----
