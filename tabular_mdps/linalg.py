@@ -24,9 +24,9 @@ for sparse kernels whose reverse Cuthill-McKee bandwidth ``b`` has ``n b^2 <= LU
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg.lapack import get_lapack_funcs
 from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
 
 __all__ = ["Resolvent", "resolvent", "LU_DIRECT_MAX", "LU_FLOP_BUDGET", "KRYLOV_RTOL"]
@@ -95,6 +95,34 @@ def _krylov_real(M: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
     return x
 
 
+def _dense_lu(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """LU factors ``(lu, piv)`` of a dense matrix by LAPACK ``getrf``.
+
+    The routine ``scipy.linalg.lu_factor`` calls, without its argument checks and dispatch
+    (tens of microseconds per call, which dominate for the small matrices of a PG run): results
+    are bitwise those of ``lu_factor(M, check_finite=False)``.
+    """
+    getrf, = get_lapack_funcs(("getrf",), (M,))
+    lu, piv, info = getrf(M, overwrite_a=True)
+    if info < 0:
+        raise ValueError(f"illegal value in argument {-info} of LAPACK getrf")
+    if info > 0:
+        raise np.linalg.LinAlgError(f"I - cK is singular (zero pivot {info}): is c < 1?")
+    return lu, piv
+
+
+def _dense_lu_solve(lu: np.ndarray, piv: np.ndarray, b: np.ndarray, trans: int) -> np.ndarray:
+    """``M^{-1} b`` (``trans=0``) or ``M^{-T} b`` (``trans=1``) from :func:`_dense_lu` by ``getrs``
+    (bitwise ``scipy.linalg.lu_solve(..., check_finite=False)``)."""
+    if b.size == 0:
+        return np.zeros(b.shape, dtype=np.result_type(lu, b))
+    getrs, = get_lapack_funcs(("getrs",), (lu, b))
+    x, info = getrs(lu, piv, b, trans=trans)
+    if info != 0:
+        raise ValueError(f"illegal value in argument {-info} of LAPACK getrs")
+    return x
+
+
 class Resolvent:
     """A prepared ``M = I - c K``; ``solve(b)`` returns ``M^{-1} b`` without forming the inverse.
 
@@ -132,7 +160,7 @@ class Resolvent:
             M = np.eye(n, dtype=np.result_type(K, np.float64)) - c * np.asarray(K)
             self.complex = np.iscomplexobj(M)
             self.method = "lu"
-            self._lu = sla.lu_factor(M, check_finite=False)
+            self._lu = _dense_lu(M)
 
     # ------------------------------------------------------------------ back ends
     def _solve_lu_sparse(self, b: np.ndarray, transpose: bool) -> np.ndarray:
@@ -176,7 +204,7 @@ class Resolvent:
         if b.shape[0] != self.n:
             raise ValueError(f"b has {b.shape[0]} rows, expected n = {self.n}")
         if not self.sparse:
-            return sla.lu_solve(self._lu, b, trans=1 if transpose else 0, check_finite=False)
+            return _dense_lu_solve(*self._lu, b, 1 if transpose else 0)
         if self.method == "lu":
             return self._solve_lu_sparse(b, transpose)
         if b.ndim == 1:

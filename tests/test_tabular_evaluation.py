@@ -456,3 +456,27 @@ def test_block_triangular_sparse_systems_are_factored_directly():
     b = rng.standard_normal(n)
     x = res.solve(b)
     assert np.max(np.abs(x - 0.95 * (K @ x) - b)) < 1e-10
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.complex128])
+@pytest.mark.parametrize("transpose", [False, True])
+def test_dense_resolvent_solves_bitwise_as_scipy_lu_factor_and_lu_solve(dtype, transpose):
+    # the dense back end calls LAPACK getrf/getrs directly (no wrapper overhead): the same routines
+    # scipy.linalg.lu_factor/lu_solve call, so every exact quantity is unchanged bit for bit
+    import scipy.linalg as sla
+
+    rng = np.random.default_rng(3)
+    K = rng.random((7, 7))
+    K /= K.sum(axis=1, keepdims=True)
+    if dtype is np.complex128:
+        K = K + 1e-30j * rng.standard_normal((7, 7))  # a complex step, as policy_hessian uses
+    M = np.eye(7, dtype=dtype) - 0.9 * K
+    lu = sla.lu_factor(M, check_finite=False)
+    res = linalg_mod.resolvent(K, 0.9)
+    for b in (rng.standard_normal(7), rng.standard_normal((7, 3)),
+              rng.standard_normal(7) + 1j * rng.standard_normal(7)):
+        want = sla.lu_solve(lu, b, trans=1 if transpose else 0, check_finite=False)
+        np.testing.assert_array_equal(res.solve(b, transpose=transpose), want)
+        # and it is a solution (not merely a copy of scipy's): residual at rounding level
+        x = res.solve(b, transpose=transpose)
+        assert np.max(np.abs((M.T if transpose else M) @ x - b)) < 1e-13  # cond(M) <= 19

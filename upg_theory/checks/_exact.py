@@ -64,30 +64,43 @@ def exact_moments(name: str, mdp, policy, alpha=None, horizon=None):
 def softmax_scores(theta) -> tuple:
     r"""``(pi, Psi)`` of a tabular softmax policy, complex-step safe (no conjugation, no ``abs``).
 
-    ``pi`` is (S, A); ``Psi[x, y] = psi_x . psi_y`` (SA x SA) is the Gram matrix of the scores
-    :math:`\psi_{(s,a)} = e_{(s,a)} - \sum_b \pi(b|s) e_{(s,b)}`: nonzero only within a state,
-    where it is :math:`\delta_{ab} - \pi_a - \pi_b + \|\pi_s\|^2`.
+    ``pi`` is (..., S, A); ``Psi[..., x, y] = psi_x . psi_y`` (..., SA, SA) is the Gram matrix of the
+    scores :math:`\psi_{(s,a)} = e_{(s,a)} - \sum_b \pi(b|s) e_{(s,b)}`: nonzero only within a
+    state, where it is :math:`\delta_{ab} - \pi_a - \pi_b + \|\pi_s\|^2`. Leading axes of
+    ``theta`` are a batch (each slice is computed with exactly the operations of one instance).
     """
     theta = np.asarray(theta)
-    S, A = theta.shape
-    z = theta - np.max(theta.real, axis=1, keepdims=True)
+    *lead, S, A = theta.shape
+    z = theta - np.max(theta.real, axis=-1, keepdims=True)
     e = np.exp(z)
-    pi = e / e.sum(axis=1, keepdims=True)
-    sq = np.sum(pi * pi, axis=1)
-    blocks = np.eye(A) - pi[:, :, None] - pi[:, None, :] + sq[:, None, None]
-    Psi = np.zeros((S * A, S * A), dtype=blocks.dtype)
+    pi = e / e.sum(axis=-1, keepdims=True)
+    sq = np.sum(pi * pi, axis=-1)
+    blocks = np.eye(A) - pi[..., :, :, None] - pi[..., :, None, :] + sq[..., None, None]
+    Psi = np.zeros((*lead, S * A, S * A), dtype=blocks.dtype)
     for s in range(S):
-        Psi[s * A:(s + 1) * A, s * A:(s + 1) * A] = blocks[s]
+        Psi[..., s * A:(s + 1) * A, s * A:(s + 1) * A] = blocks[..., s, :, :]
     return pi, Psi
 
 
+def _solve(M, b):
+    """``M^{-1} b`` for stacked matrices ``M`` (..., n, n) and vectors ``b`` (..., n)."""
+    return np.linalg.solve(M, b[..., None])[..., 0]
+
+
+def _mT(M):
+    return np.swapaxes(M, -1, -2)
+
+
+def _diag(M):
+    return np.diagonal(M, axis1=-2, axis2=-1)
+
+
 def _return_moments_dense(K, r, beta, p):
-    """``m1, M2``: mean and second moment of :math:`\\sum_{u<H}\\beta^u r(x_u)` from each pair,
+    """``m1, M2``: mean and second moment of :math:`\sum_{u<H}\beta^u r(x_u)` from each pair,
     :math:`P(H > u) = p^u` (``m1 = r + beta p K m1``, ``M2 = r^2 + 2 beta p r K m1 + beta^2 p K M2``)."""
-    n = K.shape[0]
-    eye = np.eye(n)
-    m1 = np.linalg.solve(eye - beta * p * K, r)
-    M2 = np.linalg.solve(eye - beta * beta * p * K, r * r + 2.0 * beta * p * r * (K @ m1))
+    eye = np.eye(K.shape[-1])
+    m1 = _solve(eye - beta * p * K, r)
+    M2 = _solve(eye - beta * beta * p * K, r * r + 2.0 * beta * p * r * (K @ m1[..., None])[..., 0])
     return m1, M2
 
 
@@ -96,9 +109,11 @@ def second_moment_dense(P, r, rho, theta, gamma: float, name: str, alpha=None):
     closed form and complex-step safe (for exact gradients of the tightness objective).
 
     Pair rewards ``r`` (S, A), kernel ``P`` (S, A, S), initial ``rho``, softmax logits ``theta``;
-    dense solves of size S*A. With :math:`p` the continuation probability, :math:`\beta` the reward
-    discount, :math:`K` the state-action chain, :math:`\mu_0 = \rho\otimes\pi`,
-    :math:`R_c = (I - cK)^{-1}` (applied by solves) and ``m1, M2`` of :func:`_return_moments_dense`:
+    dense solves of size S*A. Leading axes of the arguments (the same on all four) are a batch of
+    instances, e.g. the complex-step directions of one gradient. With :math:`p` the continuation
+    probability, :math:`\beta` the reward discount, :math:`K` the state-action chain,
+    :math:`\mu_0 = \rho\otimes\pi`, :math:`R_c = (I - cK)^{-1}` (applied by solves) and
+    ``m1, M2`` of :func:`_return_moments_dense`:
 
     * ``qpgt`` family, eq. (13): :math:`\mathbb{E}\|g\|^2 = (1-\gamma)^{-2}\sum_x o(x)\Psi_{xx}M_2(x)`
       with the occupancy :math:`o = (1-\gamma)\mu_0 R_\gamma` (``p = gamma^(1-alpha)`` for ``H_2``);
@@ -115,28 +130,28 @@ def second_moment_dense(P, r, rho, theta, gamma: float, name: str, alpha=None):
     from ..sampling import continuation
 
     P = np.asarray(P)
-    S, A, _ = P.shape
+    *lead, S, A, _ = P.shape
     a = 0.5 if name == "rpg" else (check_alpha(alpha) if name.startswith("alpha_") else 0.0)
     g = float(gamma)
     p, _ = continuation(g, a)
     beta = 1.0 if a == 0.0 else (0.0 if g == 0.0 else float(np.exp(a * np.log(g))))
     pi, Psi = softmax_scores(theta)
-    K = np.einsum("sat,tb->satb", P, pi).reshape(S * A, S * A)
-    mu0 = (np.asarray(rho)[:, None] * pi).ravel()
-    rv = np.asarray(r).ravel()
+    K = np.einsum("...sat,...tb->...satb", P, pi).reshape(*lead, S * A, S * A)
+    mu0 = (np.asarray(rho)[..., :, None] * pi).reshape(*lead, S * A)
+    rv = np.asarray(r).reshape(*lead, S * A)
     m1, M2 = _return_moments_dense(K, rv, beta, p)
     eye = np.eye(S * A)
-    dPsi = np.diagonal(Psi)
+    dPsi = _diag(Psi)
     if name in ("qpgt", "alpha_qpgt", "rpg"):
-        occ = (1.0 - g) * np.linalg.solve((eye - g * K).T, mu0)
-        return np.sum(occ * dPsi * M2) / (1.0 - g) ** 2
+        occ = (1.0 - g) * _solve(_mT(eye - g * K), mu0)
+        return np.sum(occ * dPsi * M2, axis=-1) / (1.0 - g) ** 2
     if name not in ("ugpomdp", "alpha_ugpomdp"):
         raise ValueError(f"estimator must be a geometric-horizon one; got {name!r}")
     M_2 = eye - beta * beta * p * K
-    D = np.linalg.solve(M_2.T, mu0)
-    C2 = Psi * M2[None, :]
-    B = np.diagonal(np.linalg.solve(M_2, C2.T)) - np.diagonal(C2)
-    C1 = Psi * m1[None, :]
-    Q = np.linalg.solve(eye - beta * p * K, C1.T) - C1.T
-    Adiag = np.diagonal(np.linalg.solve(M_2, rv[:, None] * Q))
-    return np.sum(D * dPsi * M2) + 2.0 * np.sum(D * (Adiag + B))
+    D = _solve(_mT(M_2), mu0)
+    C2 = Psi * M2[..., None, :]
+    B = _diag(np.linalg.solve(M_2, _mT(C2))) - _diag(C2)
+    C1 = Psi * m1[..., None, :]
+    Q = np.linalg.solve(eye - beta * p * K, _mT(C1)) - _mT(C1)
+    Adiag = _diag(np.linalg.solve(M_2, rv[..., :, None] * Q))
+    return np.sum(D * dPsi * M2, axis=-1) + 2.0 * np.sum(D * (Adiag + B), axis=-1)

@@ -340,18 +340,43 @@ def _dense_ratio(x, S, A, gamma, estimator, alpha, nu1):
     ``nu`` of eq. (29) is :math:`\nu_1 G^2 r_{\max}^2` (``nu1`` at :math:`G^2 = r_{\max} = 1`);
     :math:`G^2 = \max_s E_a\|\psi\|^2` and :math:`r_{\max} = \max|r|` are taken at the real
     parts' maximisers, so their complex-step derivatives are the one-sided derivatives there.
+    ``x`` may be a batch (m, n_x) of points (e.g. the complex-step directions of one gradient);
+    each row gets exactly the value it would get alone.
     """
+    x = np.asarray(x)
     r, theta, P, rho = _unpack(x, S, A)
-    rv = r.ravel()
-    k = int(np.argmax(np.abs(rv.real)))
-    r_max = rv[k] * np.sign(rv[k].real)
-    if r_max.real == 0.0:
-        return 0.0 * x[0]
+    rv = r.reshape(*x.shape[:-1], S * A)
+    k = np.argmax(np.abs(rv.real), axis=-1)[..., None]
+    r_max = np.take_along_axis(rv, k, axis=-1)[..., 0]
+    r_max = r_max * np.sign(r_max.real)
     pi, Psi = softmax_scores(theta)
-    es = np.sum(pi * np.diagonal(Psi).reshape(S, A), axis=1)
-    G2 = es[int(np.argmax(es.real))]
+    es = np.sum(pi * np.diagonal(Psi, axis1=-2, axis2=-1).reshape(pi.shape), axis=-1)
+    G2 = np.take_along_axis(es, np.argmax(es.real, axis=-1)[..., None], axis=-1)[..., 0]
+    zero = r_max.real == 0.0
+    if np.all(zero):
+        return 0.0 * x[..., 0]
     E = second_moment_dense(P, r, rho, theta, gamma, estimator, alpha)
-    return E / (nu1 * G2 * r_max * r_max)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = E / (nu1 * G2 * r_max * r_max)
+    return np.where(zero, 0.0 * x[..., 0], out)
+
+
+def _complex_step_gradient(x, S, A, gamma, estimator, alpha, nu1, h):
+    """``grad rho(x)`` by complex steps ``Im rho(x + i h e_j) / h``, all directions in one batch
+    (one direction at a time if the batch fails: a direction that fails has derivative 0)."""
+    xc = np.tile(x.astype(np.complex128), (x.size, 1))
+    xc[np.arange(x.size), np.arange(x.size)] += 1j * h
+    try:
+        return np.imag(_dense_ratio(xc, S, A, gamma, estimator, alpha, nu1)) / h
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        pass
+    grad = np.zeros(x.size)
+    for j in range(x.size):
+        try:
+            grad[j] = np.imag(_dense_ratio(xc[j], S, A, gamma, estimator, alpha, nu1)) / h
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            grad[j] = 0.0
+    return grad
 
 
 class _OutOfTime(Exception):
@@ -365,11 +390,13 @@ def _softmax(z):
 
 
 def _unpack(x, S, A):
+    """``(r, theta, P, rho)`` of a point ``x`` (or of a batch of points, leading axes kept)."""
     n = S * A
-    r = x[:n].reshape(S, A)  # within [-1, 1]: the optimisers keep x inside its bounds
-    theta = x[n:2 * n].reshape(S, A)
-    P = _softmax(x[2 * n:2 * n + n * S].reshape(S, A, S))
-    rho = _softmax(x[2 * n + n * S:])
+    lead = x.shape[:-1]
+    r = x[..., :n].reshape(*lead, S, A)  # within [-1, 1]: the optimisers keep x inside its bounds
+    theta = x[..., n:2 * n].reshape(*lead, S, A)
+    P = _softmax(x[..., 2 * n:2 * n + n * S].reshape(*lead, S, A, S))
+    rho = _softmax(x[..., 2 * n + n * S:])
     return r, theta, P, rho
 
 
@@ -414,14 +441,7 @@ def _numerical_search(estimator, alpha, form, est, gamma, S, A, deadline, rng, m
         v = value(x)
         grad = np.zeros_like(x)
         if v != 0.0:
-            xc = x.astype(np.complex128)
-            for j in range(x.size):
-                xc[j] += 1j * h
-                try:
-                    grad[j] = np.imag(_dense_ratio(xc, S, A, gamma, estimator, alpha, nu1)) / h
-                except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-                    grad[j] = 0.0
-                xc[j] = x[j]
+            grad = _complex_step_gradient(x, S, A, gamma, estimator, alpha, nu1, h)
         return -v, -grad
 
     try:
