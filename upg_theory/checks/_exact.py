@@ -96,7 +96,7 @@ def _diag(M):
 
 
 def _return_moments_dense(K, r, beta, p):
-    """``m1, M2``: mean and second moment of :math:`\sum_{u<H}\beta^u r(x_u)` from each pair,
+    r"""``m1, M2``: mean and second moment of :math:`\sum_{u<H}\beta^u r(x_u)` from each pair,
     :math:`P(H > u) = p^u` (``m1 = r + beta p K m1``, ``M2 = r^2 + 2 beta p r K m1 + beta^2 p K M2``)."""
     eye = np.eye(K.shape[-1])
     m1 = _solve(eye - beta * p * K, r)
