@@ -365,10 +365,12 @@ def alias_table(p) -> AliasTable:
         raise ValueError(f"row {int(np.argmin(tot[:, 0]))} of p has no positive entry")
     q = p * (K / tot)
     order = np.argsort(q, axis=1, kind="stable")
-    qs = np.take_along_axis(q, order, axis=1)
-    prob_s = np.ones((m, K))
-    alias_s = np.broadcast_to(np.arange(K, dtype=_INTP), (m, K)).copy()
     rows = np.arange(m)
+    rows2 = rows[:, None]  # (plain fancy indexing: take/put_along_axis cost more than the draws
+    qs = q[rows2, order]   # for the small tables of a PG step)
+    prob_s = np.ones((m, K))
+    alias_s = np.empty((m, K), dtype=_INTP)
+    alias_s[:] = np.arange(K, dtype=_INTP)
     i = np.zeros(m, dtype=_INTP)
     j = np.full(m, K - 1, dtype=_INTP)
     res = qs[:, K - 1].copy()
@@ -384,8 +386,8 @@ def alias_table(p) -> AliasTable:
         j -= ~left
     prob = np.empty_like(prob_s)
     alias = np.empty_like(alias_s)
-    np.put_along_axis(prob, order, prob_s, axis=1)
-    np.put_along_axis(alias, order, np.take_along_axis(order, alias_s, axis=1), axis=1)
+    prob[rows2, order] = prob_s
+    alias[rows2, order] = order[rows2, alias_s]
     return AliasTable(prob=prob, alias=alias)
 
 

@@ -228,7 +228,11 @@ def _versions() -> dict:
 
 
 def _figures_stage(out: Path, mdps: dict, args) -> list[Path]:
-    """Regenerate the paper's heatmaps and the exact-data figures into ``out/figures``."""
+    """Regenerate the paper's heatmaps and the exact-data figures into ``out/figures``.
+
+    PNG only: the report shows the PNGs; print-quality PDFs (and other formats) come from
+    ``upg-theory figures --formats pdf``, which draws the same figures.
+    """
     from figures.runner import figure_names, run_figures
 
     first = next(iter(mdps))
@@ -240,7 +244,7 @@ def _figures_stage(out: Path, mdps: dict, args) -> list[Path]:
     try:
         for name in names:
             written += run_figures(out=out / "figures", only=[name],
-                                   formats="png" if args.quick else "png,pdf",
+                                   formats="png",
                                    grid=60 if args.quick else 200,
                                    mdp_path=str(out / "mdps" / f"{first}.npz"), seed=args.seed)
             bar.update(1)
