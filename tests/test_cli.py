@@ -213,3 +213,26 @@ def test_alpha_default_is_said_not_silent(capsys, mdp_file, command):
     assert code == 0 and "alpha 0.5 is the default" in out
     code, out, _ = _run(capsys, base + ["--alpha", "0.25"])
     assert code == 0 and "'alpha': 0.25" in out and "default" not in out
+
+
+@pytest.mark.parametrize("command", ["exact", "figures"])
+def test_every_command_runs_with_one_blas_thread_in_every_loaded_blas(monkeypatch, command):
+    """Reproducibility and no oversubscription: the CLI pins numpy's and scipy's BLAS to one thread
+    for the command's whole run, whatever the environment (the test session's own pin is lifted)."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import upg_theory.cli as cli
+
+    seen = []
+
+    def record(args):
+        seen.extend((i["filepath"], i["num_threads"]) for i in threadpool_info()
+                    if i["user_api"] == "blas")
+        return 0
+
+    monkeypatch.setattr(cli, f"_cmd_{command}", record)
+    argv = {"exact": ["exact", "--mdp", "unread.npz"], "figures": ["figures", "--list"]}[command]
+    with threadpool_limits(limits=2):
+        assert cli.main(argv) == 0
+    assert seen and {n for _, n in seen} == {1}, seen
+    assert len({p for p, _ in seen}) >= 2  # numpy's and scipy's OpenBLAS are both reached

@@ -431,7 +431,14 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        # one BLAS thread for every command: the same numbers whatever the core count, and no
+        # threads spinning on the small solves that make up most of the work (scipy's BLAS is
+        # loaded first: a limit reaches only the libraries already loaded)
+        import scipy.linalg  # noqa: F401
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1):
+            return int(args.func(args))
     except KeyboardInterrupt:
         print("upg-theory: interrupted", file=sys.stderr)
         return 130
