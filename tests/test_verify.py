@@ -169,9 +169,19 @@ def test_verify_cases_on_a_dask_cluster_equal_the_serial_results(tmp_path):
     assert remote == serial
 
 
-def test_verify_runs_on_degenerate_mdps(tmp_path):
+#: Case kinds that do not read the suite's MDPs (they audit the paper's formulas on their own
+#: instances); a test about the MDPs given with --mdp can leave them out.
+MDP_INDEPENDENT_KINDS = ("tightness", "stochastic_rewards", "proofs", "experiments")
+
+
+def test_verify_runs_on_degenerate_mdps(tmp_path, monkeypatch):
     """Zero rewards (grad J = 0, L = 0) and a one-state one-action MDP are valid input, not errors."""
     from tabular_mdps import FiniteMDP, random_mdp, save_mdp
+    from upg_theory.verify import suite
+
+    real = suite.build_cases
+    monkeypatch.setattr(suite, "build_cases", lambda *a, **k: [
+        c for c in real(*a, **k) if c.kind not in MDP_INDEPENDENT_KINDS])
 
     m = random_mdp(3, 2, gamma=0.9, rng=0)
     save_mdp(FiniteMDP(m.P, np.zeros((3, 2)), m.rho, 0.9), tmp_path / "zero.npz")
