@@ -278,14 +278,14 @@ def _sort_small(a, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def csr_from_time_major(X, Rw, M, traj_of_rank, SA):  # pragma: no cover - compiled
+def csr_from_time_major(X, Rw, M, rank_of_traj, L_of_traj, SA):  # pragma: no cover - compiled
     """CSR weights (one row per trajectory, sorted columns) from the time-major pairs and costs.
 
     Each cell's entries (its trajectory's steps in time order) are summed as ``np.add.reduceat``
     sums a segment: the first entry plus numpy's pairwise sum of the rest, so the result equals
-    ``sampling._csr_from_keys`` bitwise. Ranks are processed in order (neighbouring ranks share
-    cache lines), each trajectory by a counting sort of its cells; the rows are then laid out in
-    trajectory order. Returns ``(data, indices, indptr)``.
+    ``sampling._csr_from_keys`` bitwise. Trajectory by trajectory (rank ``rank_of_traj[i]``, length
+    ``L_of_traj[i]``): a stable insertion sort of its (cell, cost) entries when it is short, else a
+    counting sort over the cells it visits. Returns ``(data, indices, indptr)``.
     """
     n_c = M[0]
     L_max = M.shape[0] - 1
@@ -293,19 +293,18 @@ def csr_from_time_major(X, Rw, M, traj_of_rank, SA):  # pragma: no cover - compi
     for t in range(L_max):
         off[t + 1] = off[t] + M[t]
     T = off[L_max]
-    tdata = np.empty(T)
-    tidx = np.empty(T, dtype=np.int64)
-    tptr = np.zeros(n_c + 1, dtype=np.int64)
+    data = np.empty(T)
+    indices = np.empty(T, dtype=np.int64)
+    indptr = np.zeros(n_c + 1, dtype=np.int64)
     cnt = np.zeros(SA, dtype=np.int64)
     start = np.zeros(SA, dtype=np.int64)
     cells = np.empty(max(L_max, 32), dtype=np.int64)
     vals = np.empty(max(L_max, 32))
     touched = np.empty(L_max, dtype=np.int64)
     nnz = 0
-    L = L_max
-    for r in range(n_c):
-        while M[L - 1] <= r:
-            L -= 1
+    for row in range(n_c):
+        r = rank_of_traj[row]
+        L = L_of_traj[row]
         if L <= 32:  # short trajectory: a stable insertion sort of its (cell, cost) entries
             for t in range(L):
                 q = off[t] + r
@@ -326,11 +325,11 @@ def csr_from_time_major(X, Rw, M, traj_of_rank, SA):  # pragma: no cover - compi
                 v = vals[a]
                 if b - a > 1:
                     v = v + _pairwise_sum(vals, a + 1, b - a - 1)
-                tdata[nnz] = v
-                tidx[nnz] = cells[a]
+                data[nnz] = v
+                indices[nnz] = cells[a]
                 nnz += 1
                 a = b
-            tptr[r + 1] = nnz
+            indptr[row + 1] = nnz
             continue
         nt = 0
         for t in range(L):
@@ -357,26 +356,13 @@ def csr_from_time_major(X, Rw, M, traj_of_rank, SA):  # pragma: no cover - compi
             v = vals[acc]
             if n > 1:
                 v = v + _pairwise_sum(vals, acc + 1, n - 1)
-            tdata[nnz] = v
-            tidx[nnz] = c
+            data[nnz] = v
+            indices[nnz] = c
             nnz += 1
             acc += n
             cnt[c] = 0
-        tptr[r + 1] = nnz
-    indptr = np.zeros(n_c + 1, dtype=np.int64)
-    for r in range(n_c):
-        indptr[traj_of_rank[r] + 1] = tptr[r + 1] - tptr[r]
-    for i in range(n_c):
-        indptr[i + 1] += indptr[i]
-    data = np.empty(nnz)
-    indices = np.empty(nnz, dtype=np.int64)
-    for r in range(n_c):
-        o = indptr[traj_of_rank[r]]
-        for q in range(tptr[r], tptr[r + 1]):
-            data[o] = tdata[q]
-            indices[o] = tidx[q]
-            o += 1
-    return data, indices, indptr
+        indptr[row + 1] = nnz
+    return data[:nnz], indices[:nnz], indptr
 
 
 @njit(cache=True, inline="always")

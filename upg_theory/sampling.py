@@ -849,7 +849,8 @@ class TrajectorySampler:
         start = 0
         for i, blk in enumerate(blocks):
             stop = start + blk.n
-            yield Block(W=W[start:stop], lengths=blk.L.astype(np.int64), horizons=blk.H,
+            Wb = W if len(blocks) == 1 else W[start:stop]  # a CSR slice would copy
+            yield Block(W=Wb, lengths=blk.L.astype(np.int64), horizons=blk.H,
                         paths=None if paths is None else paths[i])
             start = stop
 
@@ -1003,7 +1004,9 @@ class TrajectorySampler:
             E.scatter_dense(W, X, Rw, M, traj)
             return W.reshape(n_c, self.n_states, self.n_actions)
         if COMPILED_CSR:
-            data, cols, indptr = E.csr_from_time_major(X, Rw, M, traj, SA)
+            rank = np.empty(n_c, dtype=np.int64)
+            rank[traj] = np.arange(n_c)
+            data, cols, indptr = E.csr_from_time_major(X, Rw, M, rank, lay.L_of_traj, SA)
             W = sp.csr_matrix((data, cols, indptr), shape=(n_c, SA))
             W.has_sorted_indices = True
             return W
@@ -1206,6 +1209,7 @@ class _ChunkLayout:
                 base[:so.shape[0] - 1, k] = (b.row0 + so[:-1]) * nu
             self.seg_base = base
         self.tau_of_rank = tau[self.traj_of_rank]
+        self.L_of_traj = np.concatenate([b.L for b in blocks]).astype(np.int64, copy=False)
 
 
 def _check_count(n, name: str) -> int:
