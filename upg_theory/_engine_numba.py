@@ -113,6 +113,50 @@ def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out
 
 
 @njit(cache=True)
+def initial(X, U, seg_base, blk, local, two_stage, cdf, total, last, K2, prob2, out2):
+    # pragma: no cover - compiled
+    """Initial pairs (``TrajectorySampler._initial``): inversion ``min(searchsorted(cdf, u total,
+    'right'), last)`` of the pair (joint) or state (two stages; then the alias table of
+    ``pi(.|s)`` with the second uniform)."""
+    n = cdf.shape[0]
+    sb = seg_base[0]
+    for i in range(X.shape[0]):
+        p = sb[blk[i]] + local[i]
+        x = U[p] * total
+        lo = 0
+        hi = n
+        while lo < hi:  # number of cdf entries <= x
+            mid = (lo + hi) // 2
+            if cdf[mid] <= x:
+                lo = mid + 1
+            else:
+                hi = mid
+        y = min(lo, last)
+        if two_stage:
+            v = U[p + 1] * K2
+            j = np.int64(v)
+            idx = y * K2 + j
+            y = out2[2 * idx + np.int64(v - j < prob2[idx])]
+        X[i] = y
+
+
+@njit(cache=True)
+def ranks_by_length(L, L_max):  # pragma: no cover - compiled
+    """``np.argsort(-L, kind="stable")`` (lengths 1..L_max) by a counting sort."""
+    cnt = np.zeros(L_max + 2, dtype=np.int64)
+    for i in range(L.shape[0]):
+        cnt[L_max - L[i] + 1] += 1
+    for k in range(1, L_max + 2):
+        cnt[k] += cnt[k - 1]
+    order = np.empty(L.shape[0], dtype=np.int64)
+    for i in range(L.shape[0]):
+        k = L_max - L[i]
+        order[cnt[k]] = i
+        cnt[k] += 1
+    return order
+
+
+@njit(cache=True)
 def tail_costs(Rw, M, f):  # pragma: no cover - compiled
     r"""``kind="tail"`` in place: ``Rw[t] <- c_t = sum_{t' >= t} f_{t'} r_{t'}`` (``f_t = scale
     beta^t``), one backward pass as ``TrajectorySampler._tail_weights``."""

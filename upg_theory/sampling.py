@@ -727,6 +727,14 @@ class TrajectorySampler:
             self._action = _AliasSampler(pi, pairs)
             self.n_uniforms = 2
         self._kernel_args = self._compiled_tables() if self.backend == "numba" else None
+        if self.backend == "numba":
+            a = _compiled_kernels().as_kernel_array
+            cdf = self._init if self.n_uniforms == 1 else tab.rho_cdf
+            act = (0, np.empty(0), np.empty(0, dtype=np.int64)) if self.n_uniforms == 1 else (
+                int(self._action.K), a(self._action.prob, np.float64),
+                a(self._action.out, np.int64))
+            self._initial_args = (self.n_uniforms == 2, a(cdf.cdf, np.float64), float(cdf.total),
+                                  int(cdf.last)) + act
 
     def _compiled_tables(self) -> tuple:
         """The sampling tables as the arguments of ``_engine_numba.forward`` (fixed dtypes)."""
@@ -824,7 +832,11 @@ class TrajectorySampler:
             raise ValueError("horizon law produced a trajectory with no state-action pair")
         if np.any(tau < 0) or np.any(tau >= L):
             raise ValueError("horizon law produced a reward start outside its trajectory")
-        order = np.argsort(-L, kind="stable")  # rank -> trajectory of the block
+        if self.backend == "numba":  # the same permutation by a compiled counting sort
+            order = _compiled_kernels().ranks_by_length(L.astype(np.int64, copy=False),
+                                                         int(L.max()))
+        else:
+            order = np.argsort(-L, kind="stable")  # rank -> trajectory of the block
         L_sorted = L[order]
         alive = np.searchsorted(-L_sorted, -np.arange(int(L_sorted[0]) + 1), side="left")
         T = int(alive.sum())
@@ -972,7 +984,6 @@ class TrajectorySampler:
         n_c = int(M[0])
         X = np.empty(T + n_c, dtype=_INTP)
         Rw = np.empty(T + n_c)
-        self._initial(lay, X[:n_c], _Work(n_c))
         if lay.single:  # one block: rank i reads row (row0 + seg_off[t + 1]) * nu + i * nu
             seg_base = ((lay.row0 + lay.seg_off[0][:lay.L_max + 1]) * lay.nu).reshape(-1, 1)
             blk = np.zeros(n_c, dtype=_INTP)
@@ -980,6 +991,8 @@ class TrajectorySampler:
         else:
             seg_base, blk, local = lay.seg_base, lay.blk_of_rank, lay.local_rank
         a = E.as_kernel_array
+        seg_base, blk, local = a(seg_base, np.int64), a(blk, np.int64), a(local, np.int64)
+        E.initial(X[:n_c], lay.U, seg_base, blk, local, *self._initial_args)
         E.forward(X, Rw, a(M, np.int64), lay.U, a(seg_base, np.int64), a(blk, np.int64),
                   a(local, np.int64), *self._kernel_args)
         return X, Rw
