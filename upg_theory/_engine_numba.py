@@ -308,17 +308,16 @@ def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _sort_small(a, n):  # pragma: no cover - compiled
-    """Sort ``a[:n]`` in place (insertion sort for short runs)."""
-    if n > 24:
-        a[:n].sort()
-        return
-    for i in range(1, n):
-        v = a[i]
-        k = i - 1
-        while k >= 0 and a[k] > v:
-            a[k + 1] = a[k]
-            k -= 1
-        a[k + 1] = v
+    """Sort the distinct values ``a[:n]`` in place: Shell's sort with Ciura's gaps (a few lines
+    that compile fast; the values are distinct, so stability does not matter)."""
+    for gap in (701, 301, 132, 57, 23, 10, 4, 1):
+        for i in range(gap, n):
+            v = a[i]
+            k = i
+            while k >= gap and a[k - gap] > v:
+                a[k] = a[k - gap]
+                k -= gap
+            a[k] = v
 
 
 @njit(cache=True)
