@@ -7,8 +7,12 @@ threads, no fused multiply-add: numba leaves contraction off), so every output i
 to the numpy backend's. The module is imported only when the backend is used; the kernels are
 compiled on first call and cached on disk (``cache=True``).
 
-Type signatures are fixed -- C-contiguous, writable int64 / float64 arrays, Python ints, floats
-and bools -- so each kernel compiles once (:func:`as_kernel_array` normalises the inputs).
+Type signatures are fixed -- C-contiguous, writable int64 / float64 (int32 aliases) arrays, Python
+ints, floats and bools -- so each kernel compiles once (:func:`as_kernel_array` normalises the
+inputs). The kernels are deliberately few and some are long (the forward pass, the CSR builder):
+every separately compiled function adds to the cold compile (measured: splitting these two into
+five helpers cost 1.3 CPU s more, with or without numba's IR inlining, at equal speed), which a
+fresh install pays once in its first run.
 """
 
 from __future__ import annotations
@@ -59,79 +63,57 @@ def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out
         sb = seg_base[t + 1]
         xa = X[pos:pos + d]
         xn = X[pos + m:pos + m + d]
-        rw = Rw[pos:pos + d]
         if mode == JOINT_PAIRS:
-            _step_joint(xa, xn, U, sb, blk, local, K1, thr1, out1, alias1, direct1)
+            if direct1:
+                for i in range(d):
+                    v = U[sb[blk[i]] + local[i]] * K1
+                    j = np.int64(v)  # truncation = floor for v >= 0
+                    idx = xa[i] * K1 + j
+                    a = np.int64(alias1[idx])
+                    xn[i] = a ^ ((a ^ j) & -np.int64(v < thr1[idx]))
+            else:
+                for i in range(d):
+                    v = U[sb[blk[i]] + local[i]] * K1
+                    j = np.int64(v)
+                    idx = xa[i] * K1 + j
+                    xn[i] = out1[2 * idx + np.int64(v < thr1[idx])]
         elif mode == JOINT_TRANSITIONS:
-            _step_joint_transitions(xa, xn, rw, U, sb, blk, local, K1, prob1, out1, extra1)
+            rw = Rw[pos:pos + d]
+            for i in range(d):
+                v = U[sb[blk[i]] + local[i]] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                k = 2 * idx + np.int64(v - j < prob1[idx])
+                xn[i] = out1[k]
+                rw[i] = extra1[k]
+        elif direct1 and not trans:
+            for i in range(d):
+                p = sb[blk[i]] + local[i]
+                v = U[p] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                a = np.int64(alias1[idx])
+                y = a ^ ((a ^ j) & -np.int64(v - j < prob1[idx]))
+                v = U[p + 1] * K2
+                j = np.int64(v)
+                idx = y * K2 + j
+                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
         else:
-            _step_two_stage(xa, xn, rw, U, sb, blk, local, trans, K1, prob1, out1, alias1,
-                            direct1, extra1, K2, prob2, out2)
+            rw = Rw[pos:pos + d]
+            for i in range(d):
+                p = sb[blk[i]] + local[i]
+                v = U[p] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                k = 2 * idx + np.int64(v - j < prob1[idx])
+                y = out1[k]
+                if trans:
+                    rw[i] = extra1[k]
+                v = U[p + 1] * K2
+                j = np.int64(v)
+                idx = y * K2 + j
+                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
         pos += m
-
-
-@njit(cache=True)
-def _step_joint(xa, xn, U, sb, blk, local, K1, thr1, out1, alias1, direct1):  # pragma: no cover
-    """One step of the joint sampler, rewards on pairs (``_forward_joint``)."""
-    if direct1:
-        for i in range(xn.shape[0]):
-            v = U[sb[blk[i]] + local[i]] * K1
-            j = np.int64(v)  # truncation = floor for v >= 0
-            idx = xa[i] * K1 + j
-            a = np.int64(alias1[idx])
-            xn[i] = a ^ ((a ^ j) & -np.int64(v < thr1[idx]))
-    else:
-        for i in range(xn.shape[0]):
-            v = U[sb[blk[i]] + local[i]] * K1
-            j = np.int64(v)
-            idx = xa[i] * K1 + j
-            xn[i] = out1[2 * idx + np.int64(v < thr1[idx])]
-
-
-@njit(cache=True)
-def _step_joint_transitions(xa, xn, rw, U, sb, blk, local, K1, prob1, out1, extra1):
-    # pragma: no cover - compiled
-    """One step of the joint sampler, rewards on transitions (read with the drawn entry)."""
-    for i in range(xn.shape[0]):
-        v = U[sb[blk[i]] + local[i]] * K1
-        j = np.int64(v)
-        idx = xa[i] * K1 + j
-        k = 2 * idx + np.int64(v - j < prob1[idx])
-        xn[i] = out1[k]
-        rw[i] = extra1[k]
-
-
-@njit(cache=True)
-def _step_two_stage(xa, xn, rw, U, sb, blk, local, trans, K1, prob1, out1, alias1, direct1,
-                    extra1, K2, prob2, out2):  # pragma: no cover - compiled
-    """One step of the two-stage sampler: the next state from the row of the pair, then the
-    action from the row of the state (second uniform)."""
-    if direct1 and not trans:
-        for i in range(xn.shape[0]):
-            p = sb[blk[i]] + local[i]
-            v = U[p] * K1
-            j = np.int64(v)
-            idx = xa[i] * K1 + j
-            a = np.int64(alias1[idx])
-            y = a ^ ((a ^ j) & -np.int64(v - j < prob1[idx]))
-            v = U[p + 1] * K2
-            j = np.int64(v)
-            idx = y * K2 + j
-            xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
-        return
-    for i in range(xn.shape[0]):
-        p = sb[blk[i]] + local[i]
-        v = U[p] * K1
-        j = np.int64(v)
-        idx = xa[i] * K1 + j
-        k = 2 * idx + np.int64(v - j < prob1[idx])
-        y = out1[k]
-        if trans:
-            rw[i] = extra1[k]
-        v = U[p + 1] * K2
-        j = np.int64(v)
-        idx = y * K2 + j
-        xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
 
 
 @njit(cache=True)
@@ -370,81 +352,64 @@ def csr_from_time_major(X, Rw, M, rank_of_traj, L_of_traj, SA):  # pragma: no co
     for row in range(n_c):
         r = rank_of_traj[row]
         L = L_of_traj[row]
+        if L <= 32:  # short trajectory: a stable insertion sort of its (cell, cost) entries
+            for t in range(L):
+                q = off[t] + r
+                c = X[q]
+                v = Rw[q]
+                k = t - 1
+                while k >= 0 and cells[k] > c:
+                    cells[k + 1] = cells[k]
+                    vals[k + 1] = vals[k]
+                    k -= 1
+                cells[k + 1] = c
+                vals[k + 1] = v
+            a = 0
+            while a < L:
+                b = a + 1
+                while b < L and cells[b] == cells[a]:
+                    b += 1
+                v = vals[a]
+                if b - a > 1:
+                    v = v + _pairwise_sum(vals, a + 1, b - a - 1)
+                data[nnz] = v
+                indices[nnz] = cells[a]
+                nnz += 1
+                a = b
+            indptr[row + 1] = nnz
+            continue
+        nt = 0
         for t in range(L):
-            cells[t] = X[off[t] + r]
-            vals[t] = Rw[off[t] + r]
-        if L <= 32:
-            nnz = _row_by_insertion(cells, vals, L, data, indices, nnz)
-        else:
-            nnz = _row_by_counting(cells, vals, L, cnt, start, touched, data, indices, nnz)
+            c = X[off[t] + r]
+            cells[t] = c
+            if cnt[c] == 0:
+                touched[nt] = c
+                nt += 1
+            cnt[c] += 1
+        _sort_small(touched, nt)
+        acc = 0
+        for k in range(nt):
+            c = touched[k]
+            start[c] = acc
+            acc += cnt[c]
+        for t in range(L):  # counting sort by cell, time order kept
+            c = cells[t]
+            vals[start[c]] = Rw[off[t] + r]
+            start[c] += 1
+        acc = 0
+        for k in range(nt):
+            c = touched[k]
+            n = cnt[c]
+            v = vals[acc]
+            if n > 1:
+                v = v + _pairwise_sum(vals, acc + 1, n - 1)
+            data[nnz] = v
+            indices[nnz] = c
+            nnz += 1
+            acc += n
+            cnt[c] = 0
         indptr[row + 1] = nnz
     return data[:nnz], indices[:nnz], indptr
-
-
-@njit(cache=True)
-def _row_by_insertion(cells, vals, L, data, indices, nnz):  # pragma: no cover - compiled
-    """A short row: stable insertion sort of its (cell, cost) entries, then one sum per cell."""
-    for t in range(1, L):
-        c = cells[t]
-        v = vals[t]
-        k = t - 1
-        while k >= 0 and cells[k] > c:
-            cells[k + 1] = cells[k]
-            vals[k + 1] = vals[k]
-            k -= 1
-        cells[k + 1] = c
-        vals[k + 1] = v
-    a = 0
-    while a < L:
-        b = a + 1
-        while b < L and cells[b] == cells[a]:
-            b += 1
-        v = vals[a]
-        if b - a > 1:
-            v = v + _pairwise_sum(vals, a + 1, b - a - 1)
-        data[nnz] = v
-        indices[nnz] = cells[a]
-        nnz += 1
-        a = b
-    return nnz
-
-
-@njit(cache=True)
-def _row_by_counting(cells, vals, L, cnt, start, touched, data, indices, nnz):
-    # pragma: no cover - compiled
-    """A long row: counting sort over the visited cells (time order kept), one sum per cell;
-    leaves ``cnt`` zero again."""
-    nt = 0
-    for t in range(L):
-        c = cells[t]
-        if cnt[c] == 0:
-            touched[nt] = c
-            nt += 1
-        cnt[c] += 1
-    _sort_small(touched, nt)
-    acc = 0
-    for k in range(nt):
-        c = touched[k]
-        start[c] = acc
-        acc += cnt[c]
-    tmp = np.empty(L)
-    for t in range(L):
-        c = cells[t]
-        tmp[start[c]] = vals[t]
-        start[c] += 1
-    acc = 0
-    for k in range(nt):
-        c = touched[k]
-        n = cnt[c]
-        v = tmp[acc]
-        if n > 1:
-            v = v + _pairwise_sum(tmp, acc + 1, n - 1)
-        data[nnz] = v
-        indices[nnz] = c
-        nnz += 1
-        acc += n
-        cnt[c] = 0
-    return nnz
 
 
 @njit(cache=True, inline="always")
