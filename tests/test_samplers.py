@@ -20,6 +20,16 @@ from upg_theory.statistics import geometric_gof
 
 EPS = np.finfo(float).eps
 
+try:
+    import numba  # noqa: F401
+    _HAVE_NUMBA = True
+except ImportError:
+    _HAVE_NUMBA = False
+#: both engine backends (bitwise the same results, tests/test_engine_backends.py); the compiled
+#: one is skipped, with its reason, where numba is absent
+BACKEND_PARAMS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
+    not _HAVE_NUMBA, reason="numba is not installed (the optional 'fast' extra)"))]
+
 
 # ----------------------------------------------------------------------------- fixtures
 def _mdp_dense():
@@ -114,16 +124,6 @@ def test_fast_score_contraction_equals_policy_score_sum_dense_and_csr(policy_kin
 
 
 # ----------------------------------------------------------------------------- engine vs printed
-try:
-    import numba  # noqa: F401
-    _HAVE_NUMBA = True
-except ImportError:
-    _HAVE_NUMBA = False
-#: both engine backends; the compiled one is skipped (with its reason) where numba is absent
-BACKEND_PARAMS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
-    not _HAVE_NUMBA, reason="numba is not installed (the optional 'fast' extra)"))]
-
-
 @pytest.mark.parametrize("name, params", CONFIGS)
 @pytest.mark.parametrize("method", ["joint", "two_stage"])
 @pytest.mark.parametrize("backend", BACKEND_PARAMS)

@@ -54,7 +54,7 @@ the same order (no fast-math, no threads), so **every output -- W (dense and CSR
 horizons, paths, and every Monte Carlo statistic of** :mod:`upg_theory.estimators` **-- is bitwise
 identical between the backends** for every seed, ``n``, chunk size and block size
 (``tests/test_engine_backends.py``). numba is imported on first use, not with the package; the
-kernels compile on their first call (about 7 CPU seconds with an empty cache) and are cached on
+kernels compile on their first call (5-6 CPU seconds with an empty cache) and are cached on
 disk. With the numba backend a chunk is one block unless ``chunk_size`` says otherwise.
 
 Memory is bounded independently of the number of trajectories: a chunk holds a few buffers of its
@@ -726,15 +726,22 @@ class TrajectorySampler:
             self._state = tab.state
             self._action = _AliasSampler(pi, pairs)
             self.n_uniforms = 2
-        self._kernel_args = self._compiled_tables() if self.backend == "numba" else None
+        self._kernel_args = self._initial_args = None
         if self.backend == "numba":
-            a = _compiled_kernels().as_kernel_array
-            cdf = self._init if self.n_uniforms == 1 else tab.rho_cdf
-            act = (0, np.empty(0), np.empty(0, dtype=np.int64)) if self.n_uniforms == 1 else (
-                int(self._action.K), a(self._action.prob, np.float64),
-                a(self._action.out, np.int64))
-            self._initial_args = (self.n_uniforms == 2, a(cdf.cdf, np.float64), float(cdf.total),
-                                  int(cdf.last)) + act
+            self._kernel_args = self._compiled_tables()
+            self._initial_args = self._compiled_initial_tables()
+
+    def _compiled_initial_tables(self) -> tuple:
+        """The initial-draw tables as the arguments of ``_engine_numba.initial``."""
+        a = _compiled_kernels().as_kernel_array
+        if self.n_uniforms == 1:
+            cdf, act = self._init, (0, np.empty(0), np.empty(0, dtype=np.int64))
+        else:
+            cdf = self.tables.rho_cdf
+            act = (int(self._action.K), a(self._action.prob, np.float64),
+                   a(self._action.out, np.int64))
+        return (self.n_uniforms == 2, a(cdf.cdf, np.float64), float(cdf.total),
+                int(cdf.last)) + act
 
     def _compiled_tables(self) -> tuple:
         """The sampling tables as the arguments of ``_engine_numba.forward`` (fixed dtypes)."""
@@ -993,8 +1000,7 @@ class TrajectorySampler:
         a = E.as_kernel_array
         seg_base, blk, local = a(seg_base, np.int64), a(blk, np.int64), a(local, np.int64)
         E.initial(X[:n_c], lay.U, seg_base, blk, local, *self._initial_args)
-        E.forward(X, Rw, a(M, np.int64), lay.U, a(seg_base, np.int64), a(blk, np.int64),
-                  a(local, np.int64), *self._kernel_args)
+        E.forward(X, Rw, a(M, np.int64), lay.U, seg_base, blk, local, *self._kernel_args)
         return X, Rw
 
     def _weights_compiled(self, kind, lay, X, Rw, beta, scale):
