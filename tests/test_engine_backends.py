@@ -49,16 +49,6 @@ def dense_w_limit(pairs: int):
         sampling.DENSE_W_MAX_PAIRS = estimators.DENSE_W_MAX_PAIRS = old
 
 
-@contextlib.contextmanager
-def compiled_csr(flag: bool):
-    old = sampling.COMPILED_CSR
-    sampling.COMPILED_CSR = flag
-    try:
-        yield
-    finally:
-        sampling.COMPILED_CSR = old
-
-
 def _blocks(mdp, pol, rule, n, seed, backend, method, chunk, block):
     eng = TrajectorySampler(mdp, pol, method=method, backend=backend)
     assert eng.backend == backend
@@ -99,10 +89,8 @@ def _check_engine_identity(mdp, pol, case):
     rule = estimators.make(name, **params).rule(mdp)
     with dense_w_limit(sampling.DENSE_W_MAX_PAIRS if pairs is None else pairs):
         ref = _blocks(mdp, pol, rule, n, seed, "numpy", method, chunk, block)
-        for flag in (True, False):  # compiled CSR builder and numpy's sort + reduceat
-            with compiled_csr(flag):
-                _assert_blocks_identical(ref, _blocks(mdp, pol, rule, n, seed, "numba", method,
-                                                      chunk, block))
+        _assert_blocks_identical(ref, _blocks(mdp, pol, rule, n, seed, "numba", method, chunk,
+                                              block))
 
 
 @needs_numba

@@ -9,10 +9,13 @@ compiled on first call and cached on disk (``cache=True``).
 
 Type signatures are fixed -- C-contiguous, writable int64 / float64 (int32 aliases) arrays, Python
 ints, floats and bools -- so each kernel compiles once (:func:`as_kernel_array` normalises the
-inputs). The kernels are deliberately few and some are long (the forward pass, the CSR builder):
-every separately compiled function adds to the cold compile (measured: splitting these two into
-five helpers cost 1.3 CPU s more, with or without numba's IR inlining, at equal speed), which a
-fresh install pays once in its first run.
+inputs). The kernels are deliberately few and the forward pass is long: every separately compiled function
+adds to the cold compile (measured: splitting the forward pass and a CSR builder into five helpers
+cost 1.3 CPU s more, with or without numba's IR inlining, at equal speed), which a fresh install
+pays once in its first run. CSR weights (S*A > DENSE_W_MAX_PAIRS) are built by numpy's sort and
+``reduceat`` for both backends: a compiled per-trajectory builder measured no faster on 200 x 8
+(0.30 vs 0.31 s for 3e6 transitions) and slower for long trajectories (300 x 4 at gamma = 0.99:
+0.39 vs 0.30 s).
 """
 
 from __future__ import annotations
@@ -21,8 +24,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["as_kernel_array", "forward", "tail_costs", "total_costs", "q_pass", "scatter_dense",
-           "add_key_base", "softmax_block_sums", "softmax_block_m2", "csr_from_time_major",
-           "warm_up"]
+           "add_key_base", "softmax_block_sums", "softmax_block_m2", "softmax_csr_sums",
+           "initial", "ranks_by_length"]
 
 #: forward-pass modes: joint table with rewards on pairs (threshold test), joint table with
 #: rewards on transitions, two stages (state table, then action table)
@@ -308,108 +311,6 @@ def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
     n2 = n // 2
     n2 -= n2 % 8
     return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
-
-
-@njit(cache=True)
-def _sort_small(a, n):  # pragma: no cover - compiled
-    """Sort the distinct values ``a[:n]`` in place: Shell's sort with Ciura's gaps (a few lines
-    that compile fast; the values are distinct, so stability does not matter)."""
-    for gap in (701, 301, 132, 57, 23, 10, 4, 1):
-        for i in range(gap, n):
-            v = a[i]
-            k = i
-            while k >= gap and a[k - gap] > v:
-                a[k] = a[k - gap]
-                k -= gap
-            a[k] = v
-
-
-@njit(cache=True)
-def csr_from_time_major(X, Rw, M, rank_of_traj, L_of_traj, SA):  # pragma: no cover - compiled
-    """CSR weights (one row per trajectory, sorted columns) from the time-major pairs and costs.
-
-    Each cell's entries (its trajectory's steps in time order) are summed as ``np.add.reduceat``
-    sums a segment: the first entry plus numpy's pairwise sum of the rest, so the result equals
-    ``sampling._csr_from_keys`` bitwise. Trajectory by trajectory (rank ``rank_of_traj[i]``, length
-    ``L_of_traj[i]``): a stable insertion sort of its (cell, cost) entries when it is short, else a
-    counting sort over the cells it visits. Returns ``(data, indices, indptr)``.
-    """
-    n_c = M[0]
-    L_max = M.shape[0] - 1
-    off = np.zeros(L_max + 1, dtype=np.int64)
-    for t in range(L_max):
-        off[t + 1] = off[t] + M[t]
-    T = off[L_max]
-    data = np.empty(T)
-    indices = np.empty(T, dtype=np.int64)
-    indptr = np.zeros(n_c + 1, dtype=np.int64)
-    cnt = np.zeros(SA, dtype=np.int64)
-    start = np.zeros(SA, dtype=np.int64)
-    cells = np.empty(max(L_max, 32), dtype=np.int64)
-    vals = np.empty(max(L_max, 32))
-    touched = np.empty(L_max, dtype=np.int64)
-    nnz = 0
-    for row in range(n_c):
-        r = rank_of_traj[row]
-        L = L_of_traj[row]
-        if L <= 32:  # short trajectory: a stable insertion sort of its (cell, cost) entries
-            for t in range(L):
-                q = off[t] + r
-                c = X[q]
-                v = Rw[q]
-                k = t - 1
-                while k >= 0 and cells[k] > c:
-                    cells[k + 1] = cells[k]
-                    vals[k + 1] = vals[k]
-                    k -= 1
-                cells[k + 1] = c
-                vals[k + 1] = v
-            a = 0
-            while a < L:
-                b = a + 1
-                while b < L and cells[b] == cells[a]:
-                    b += 1
-                v = vals[a]
-                if b - a > 1:
-                    v = v + _pairwise_sum(vals, a + 1, b - a - 1)
-                data[nnz] = v
-                indices[nnz] = cells[a]
-                nnz += 1
-                a = b
-            indptr[row + 1] = nnz
-            continue
-        nt = 0
-        for t in range(L):
-            c = X[off[t] + r]
-            cells[t] = c
-            if cnt[c] == 0:
-                touched[nt] = c
-                nt += 1
-            cnt[c] += 1
-        _sort_small(touched, nt)
-        acc = 0
-        for k in range(nt):
-            c = touched[k]
-            start[c] = acc
-            acc += cnt[c]
-        for t in range(L):  # counting sort by cell, time order kept
-            c = cells[t]
-            vals[start[c]] = Rw[off[t] + r]
-            start[c] += 1
-        acc = 0
-        for k in range(nt):
-            c = touched[k]
-            n = cnt[c]
-            v = vals[acc]
-            if n > 1:
-                v = v + _pairwise_sum(vals, acc + 1, n - 1)
-            data[nnz] = v
-            indices[nnz] = c
-            nnz += 1
-            acc += n
-            cnt[c] = 0
-        indptr[row + 1] = nnz
-    return data[:nnz], indices[:nnz], indptr
 
 
 @njit(cache=True, inline="always")

@@ -130,11 +130,6 @@ _INTP = np.intp
 #: extra), ``"numpy"`` (array passes only) and ``"auto"`` (numba when it can be imported).
 BACKENDS = ("auto", "numpy", "numba")
 
-#: With the numba backend and S*A > DENSE_W_MAX_PAIRS, build the CSR weights with the compiled
-#: per-trajectory counting sort (True) or with numpy's global sort and ``reduceat`` (False);
-#: both give the same matrices bitwise.
-COMPILED_CSR = True
-
 #: Blocks per chunk of the numba backend when ``chunk_size`` is not given (its per-step cost is
 #: negligible, and one block's uniforms are read contiguously); None: the numpy budget.
 COMPILED_BLOCKS_PER_CHUNK = 1
@@ -1022,14 +1017,7 @@ class TrajectorySampler:
             W = np.empty((n_c, SA))
             E.scatter_dense(W, X, Rw, M, traj)
             return W.reshape(n_c, self.n_states, self.n_actions)
-        if COMPILED_CSR:
-            rank = np.empty(n_c, dtype=np.int64)
-            rank[traj] = np.arange(n_c)
-            data, cols, indptr = E.csr_from_time_major(X, Rw, M, rank, lay.L_of_traj, SA)
-            W = sp.csr_matrix((data, cols, indptr), shape=(n_c, SA))
-            W.has_sorted_indices = True
-            return W
-        E.add_key_base(X, M, traj * SA)
+        E.add_key_base(X, M, traj * SA)  # CSR: numpy's sort + reduceat (_engine_numba doc)
         return _csr_from_keys(X[:lay.T], Rw[:lay.T], n_c, SA)
 
     def _initial(self, lay, x0, w):
@@ -1228,7 +1216,6 @@ class _ChunkLayout:
                 base[:so.shape[0] - 1, k] = (b.row0 + so[:-1]) * nu
             self.seg_base = base
         self.tau_of_rank = tau[self.traj_of_rank]
-        self.L_of_traj = np.concatenate([b.L for b in blocks]).astype(np.int64, copy=False)
 
 
 def _check_count(n, name: str) -> int:
