@@ -54,7 +54,7 @@ the same order (no fast-math, no threads), so **every output -- W (dense and CSR
 horizons, paths, and every Monte Carlo statistic of** :mod:`upg_theory.estimators` **-- is bitwise
 identical between the backends** for every seed, ``n``, chunk size and block size
 (``tests/test_engine_backends.py``). numba is imported on first use, not with the package; the
-kernels compile on their first call (5-6 CPU seconds with an empty cache) and are cached on
+kernels compile on their first call (about 5 CPU seconds with an empty cache) and are cached on
 disk. With the numba backend a chunk is one block unless ``chunk_size`` says otherwise.
 
 Memory is bounded independently of the number of trajectories: a chunk holds a few buffers of its
