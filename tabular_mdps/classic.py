@@ -133,7 +133,8 @@ def grid_cells(size, walls: Iterable = ()) -> list[tuple[int, int]]:
 
 def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: float = 0.0,
               gamma: float = 0.95, goals: Iterable | None = None, walls: Iterable | None = None,
-              wall_density: float = 0.0, start=None, rng=None) -> FiniteMDP:
+              wall_density: float = 0.0, start=None, rng=None,
+              sparse: bool | None = None) -> FiniteMDP:
     """A gridworld with absorbing goal cells, optional walls and slippery moves.
 
     Actions (:data:`GRID_ACTIONS`): 0 up, 1 right, 2 down, 3 left. With probability ``1 - slip`` the
@@ -163,6 +164,9 @@ def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: 
         ``rho``: a point mass on this cell (default the top-left cell), or uniform on non-goal cells.
     rng : None, int or numpy Generator
         Only used for random walls.
+    sparse : bool, optional
+        CSR kernel of shape (S*A, S), built without the dense (S, A, S) array (default: for more
+        than 2000 states; a 160 x 160 grid would need 21 GB dense).
 
     Returns
     -------
@@ -209,15 +213,19 @@ def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: 
         return index[nxt] if nxt in index else index[cell]
 
     dest = np.array([[move(c, d) for d in GRID_ACTIONS] for c in cells])   # (S, 4)
-    P = np.zeros((S, A, S))
-    for a in range(A):
-        for b in range(A):
-            p = (1.0 - slip) * (a == b) + slip / A
-            if p > 0:
-                np.add.at(P, (np.arange(S), a, dest[:, b]), p)
-    P[is_goal] = 0.0
-    P[goal_idx, :, goal_idx] = 1.0
-    r = step_reward + goal_reward * P[:, :, is_goal].sum(axis=2)
+    if (S > 2000) if sparse is None else sparse:
+        P, to_goal = _grid_kernel_sparse(dest, is_goal, slip)
+    else:
+        P = np.zeros((S, A, S))
+        for a in range(A):
+            for b in range(A):
+                p = (1.0 - slip) * (a == b) + slip / A
+                if p > 0:
+                    np.add.at(P, (np.arange(S), a, dest[:, b]), p)
+        P[is_goal] = 0.0
+        P[goal_idx, :, goal_idx] = 1.0
+        to_goal = P[:, :, is_goal].sum(axis=2)
+    r = step_reward + goal_reward * to_goal
     r[is_goal] = 0.0
     if start_cell is None:
         rho = (~is_goal).astype(float)
@@ -227,3 +235,30 @@ def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: 
         rho = np.zeros(S)
         rho[index[start_cell]] = 1.0
     return FiniteMDP(P, r, rho / rho.sum(), gamma)
+
+
+def _grid_kernel_sparse(dest: np.ndarray, is_goal: np.ndarray, slip: float):
+    """The gridworld kernel as CSR (S*A, S) and ``P(goal | s, a)`` (S, A), from the moves ``dest``.
+
+    The same entries as the dense construction of :func:`gridworld`: intended move ``1 - slip``
+    plus ``slip / A`` for each of the A moves, summed where moves coincide; goals absorbing.
+    """
+    S, A = dest.shape
+    live = np.flatnonzero(~is_goal)
+    rows, cols, vals = [], [], []
+    for a in range(A):
+        for b in range(A):
+            p = (1.0 - slip) * (a == b) + slip / A
+            if p > 0:
+                rows.append(live * A + a)
+                cols.append(dest[live, b])
+                vals.append(np.full(live.size, p))
+    goals = np.flatnonzero(is_goal)
+    rows.append((goals[:, None] * A + np.arange(A)).ravel())
+    cols.append(np.repeat(goals, A))
+    vals.append(np.ones(goals.size * A))
+    P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(S * A, S))
+    P.sum_duplicates()
+    to_goal = np.asarray(P[:, goals].sum(axis=1)).reshape(S, A)
+    return P, to_goal

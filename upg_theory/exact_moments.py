@@ -81,6 +81,7 @@ import scipy.sparse as sp
 
 from tabular_mdps import FiniteMDP, LogLinearPolicy, SoftmaxPolicy, policy_gradient, resolvent
 from tabular_mdps.evaluation import check_compatible, state_kernel
+from tabular_mdps.selected_inverse import block_cost, inverse_entries, level_blocks
 
 __all__ = [
     "Moments",
@@ -108,6 +109,12 @@ CHUNK_ENTRIES = 2 ** 22
 #: moments need many columns of its inverse, which is dense, and dense LU solves with many
 #: right-hand sides are far faster than sparse triangular solves.
 DENSE_FACTOR_MAX_STATES = 4096
+
+#: Largest estimated work (flops) and memory (bytes) of the block-tridiagonal selected inversion
+#: that gives the tabular selected entries on a sparse MDP (:func:`_selected_plan`); 2e11 flops
+#: are ~40 s of single-threaded dense LAPACK/BLAS, more than a 160 x 160 gridworld needs.
+SELECTED_INVERSE_MAX_FLOPS = 2e11
+SELECTED_INVERSE_MAX_BYTES = 2 ** 30
 
 
 # ----------------------------------------------------------------------------------- result type
@@ -500,6 +507,25 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
                           same: bool, Q, ER2):
     """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a tabular policy via selected entries.
 
+    On a sparse MDP with a narrow level structure (:func:`_selected_plan`) the selected entries
+    come from block-tridiagonal selected inversion (:func:`_selected_entries`); otherwise from
+    the columns below, which need S solves per resolvent -- refused for a Krylov resolvent
+    above :data:`DENSE_FACTOR_MAX_STATES` states (:func:`_check_columns_feasible`).
+    """
+    plan = _selected_plan(model)
+    if plan is not None:
+        eta_x, eta_c, zeta = _selected_entries(model, hz, plan)
+    else:
+        _check_columns_feasible(model, res_g, res_c)
+        eta_x, eta_c, zeta = _selected_columns(model, sc, res_g, res_c, same)
+    k1 = sc.dot(sc.blocks(Q))
+    k2 = sc.dot(sc.blocks(ER2))
+    return eta_x * k1, eta_c * k2 + model.gamma * zeta * k1
+
+
+def _selected_columns(model: _Model, sc: _TabularScores, res_g, res_c, same: bool):
+    """Own-state entries ``(P_cross N_gamma, P N_c, P N_c P_r N_gamma)(x, s(x))`` by column solves.
+
     For rewards on transitions the first is ``psi . (K_R m_g)``, from the own-state entries of
     ``(P o R) N_gamma`` (eq. 9.4 of the derivations).
 
@@ -509,7 +535,7 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
     ``s = s(x)``. The columns of ``N_gamma``, ``N_c`` are obtained by solves with unit right-hand
     sides, in chunks of states.
     """
-    S, A, g = model.S, model.A, model.gamma
+    S, A = model.S, model.A
     P_r = model.cross_kernel()
     eta_g, eta_c, zeta = (np.empty((S, A)) for _ in range(3))
     eta_x = np.empty((S, A)) if model.transition else eta_g
@@ -525,9 +551,92 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
         eta_g[j0:j1], eta_c[j0:j1], zeta[j0:j1] = sel[..., 0], sel[..., 1], sel[..., 2]
         if model.transition:                                           # (P o R) N_gamma, own state
             eta_x[j0:j1] = model.own_block_gather(j0, j1, Ng[:, :, None], cross=True)[..., 0]
-    k1 = sc.dot(sc.blocks(Q))
-    k2 = sc.dot(sc.blocks(ER2))
-    return eta_x * k1, eta_c * k2 + g * zeta * k1
+    return eta_x, eta_c, zeta
+
+
+def _check_columns_feasible(model: _Model, res_g, res_c) -> None:
+    """Refuse S Krylov solves per resolvent above :data:`DENSE_FACTOR_MAX_STATES` states."""
+    if res_g.method == "krylov" or res_c.method == "krylov":
+        raise ValueError(
+            f"exact moments of a tabular policy on this sparse MDP (S = {model.S}) need S "
+            f"Krylov solves per resolvent: its factorisation fill is unaffordable and its "
+            f"breadth-first levels are too wide for selected inversion; refused above "
+            f"{DENSE_FACTOR_MAX_STATES} states (use a LogLinearPolicy with few features, or "
+            f"Monte Carlo)")
+
+
+def _level_graph(model: _Model) -> sp.csr_matrix:
+    """Pattern of ``sum_a P(.|s, a)`` (S x S): contains those of ``P_pi`` and ``P_r`` for any pi."""
+    ones = sp.csr_matrix((np.ones(model.S * model.A),
+                          (np.repeat(np.arange(model.S), model.A), np.arange(model.S * model.A))),
+                         shape=(model.S, model.S * model.A))
+    G = (ones @ sp.csr_matrix(model.P)).tocsr()
+    G.data[:] = 1.0
+    return G
+
+
+def _selected_plan(model: _Model):
+    """Level blocks for selected inversion, or None when the column path is used instead.
+
+    Used for sparse MDPs when the estimated work of block-tridiagonal selected inversion of the
+    2S x 2S matrix of :func:`_selected_entries` is at most :data:`SELECTED_INVERSE_MAX_FLOPS`,
+    its memory at most :data:`SELECTED_INVERSE_MAX_BYTES`, and (up to
+    :data:`DENSE_FACTOR_MAX_STATES` states) the work is below that of the dense column path.
+    """
+    if not model.sparse:
+        return None
+    if not hasattr(model, "_plan"):                   # computed once per model
+        model._plan = _plan_blocks(model)
+    return model._plan
+
+
+def _plan_blocks(model: _Model):
+    perm, bounds = level_blocks(_level_graph(model))
+    flops, nbytes = block_cost(2 * bounds)
+    dense_flops = 8.0 * float(model.S) ** 3          # dense LU and S-column solves, 2-3 resolvents
+    if (flops > SELECTED_INVERSE_MAX_FLOPS or nbytes > SELECTED_INVERSE_MAX_BYTES
+            or (model.S <= DENSE_FACTOR_MAX_STATES and flops > dense_flops)):
+        return None
+    return perm, bounds
+
+
+def _selected_entries(model: _Model, hz: GeometricHorizon, plan):
+    r"""Own-state entries ``(P_cross N_gamma, P N_c, P N_c P_r N_gamma)(x, s(x))`` by selected inversion.
+
+    With ``B = [[I - c P_pi, -P_r], [0, I - gamma P_pi]]`` (2S x 2S),
+
+    .. math:: B^{-1} = \begin{pmatrix} N_c & N_c P_r N_\gamma \\ 0 & N_\gamma \end{pmatrix},
+
+    so all three are entries of ``B^{-1}`` at ``(t, s)`` with ``P(t | x) > 0``, ``s = s(x)``: next
+    to the block diagonal when the states are ordered by breadth-first levels
+    (:func:`tabular_mdps.selected_inverse.level_blocks`; the c- and gamma-copies of a level share
+    a block). Time ~ 9 sum_i (2 b_i)^3, memory O(sum_i b_i^2) for levels of b_i states.
+    """
+    S, A = model.S, model.A
+    perm, bounds = plan
+    I = sp.identity(S, format="csr")
+    B = sp.bmat([[I - hz.c * model.P_pi, -sp.csr_matrix(model.cross_kernel())],
+                 [None, I - model.gamma * model.P_pi]], format="csr")
+    permB = np.concatenate([np.concatenate([perm[b0:b1], S + perm[b0:b1]])
+                            for b0, b1 in zip(bounds[:-1], bounds[1:])])
+    P = sp.csr_matrix(model.P)
+    x = np.repeat(np.arange(S * A), np.diff(P.indptr))
+    s, t = x // A, P.indices
+    mats = [P]
+    rows, cols = [S + t, t, t], [S + s, s, S + s]          # N_gamma, N_c, N_c P_r N_gamma
+    if model.transition:
+        Px = sp.csr_matrix(model.P_cross)
+        xx = np.repeat(np.arange(S * A), np.diff(Px.indptr))
+        rows.append(S + Px.indices)
+        cols.append(S + xx // A)
+    vals = inverse_entries(B, np.concatenate(rows), np.concatenate(cols), permB, 2 * bounds)
+    k = t.size
+    out = [np.bincount(x, weights=P.data * vals[j * k:(j + 1) * k], minlength=S * A).reshape(S, A)
+           for j in range(3)]
+    eta_x = out[0]
+    if model.transition:
+        eta_x = np.bincount(xx, weights=Px.data * vals[3 * k:], minlength=S * A).reshape(S, A)
+    return eta_x, out[1], out[2]
 
 
 def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, res_g, res_c,
@@ -549,20 +658,28 @@ def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, r
     return kg, ky
 
 
-def _factor(model: _Model, c: float):
-    """Factor ``I - c P_pi`` (dense LU up to DENSE_FACTOR_MAX_STATES states, else SuperLU)."""
+def _factor(model: _Model, c: float, densify: bool = True):
+    """Factor ``I - c P_pi``: dense LU up to DENSE_FACTOR_MAX_STATES states when ``densify``
+    (many right-hand sides follow), else :func:`tabular_mdps.resolvent` (SuperLU or Krylov)."""
     P_pi = model.P_pi
-    if sp.issparse(P_pi) and model.S <= DENSE_FACTOR_MAX_STATES:
+    if densify and sp.issparse(P_pi) and model.S <= DENSE_FACTOR_MAX_STATES:
         P_pi = P_pi.toarray()
     return resolvent(P_pi, c)
 
 
-def _geometric_setup(mdp: FiniteMDP, policy: LogLinearPolicy, alpha):
+def _geometric_setup(mdp: FiniteMDP, policy: LogLinearPolicy, alpha, columns: bool = True):
+    """Horizon constants, model and the factorisations of ``I - gamma P_pi`` and ``I - c P_pi``.
+
+    ``columns=False`` (the Q-PGT family: a few right-hand sides) and the selected-inversion path
+    of tabular policies keep a sparse kernel sparse instead of factoring it densely.
+    """
     hz = geometric_horizon(mdp.gamma, alpha)
     model = _Model(mdp, policy)
-    res_g = _factor(model, model.gamma)
+    if columns and isinstance(policy, SoftmaxPolicy) and _selected_plan(model) is not None:
+        columns = False
+    res_g = _factor(model, model.gamma, densify=columns)
     same = hz.c == model.gamma                      # alpha = 0 (or gamma = 0): one factorisation
-    res_c = res_g if same else _factor(model, hz.c)
+    res_c = res_g if same else _factor(model, hz.c, densify=columns)
     return hz, model, res_g, res_c, same
 
 
@@ -627,7 +744,7 @@ def alpha_qpgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float = 0
         ``expected_length = 1/(1 - gamma) + 1/(1 - gamma^(1-alpha)) - 1`` (pairs visited in both
         phases; the pair at ``H_1 - 1`` is shared).
     """
-    hz, model, res_g, res_c, same = _geometric_setup(mdp, policy, alpha)
+    hz, model, res_g, res_c, same = _geometric_setup(mdp, policy, alpha, columns=False)
     V, Q, ER2, _ = _return_moments(model, hz, res_g, res_c)
     g = model.gamma
     occ = (1.0 - g) * res_g.solve(model.rho, transpose=True)[:, None] * model.pi   # d_rho(s) pi(a|s)
@@ -660,7 +777,7 @@ def return_second_moment(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float =
     This is ``E[Q-hat^2]`` of Algorithms 4 and 7:
     ``(I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)``.
     """
-    hz, model, res_g, res_c, _ = _geometric_setup(mdp, policy, alpha)
+    hz, model, res_g, res_c, _ = _geometric_setup(mdp, policy, alpha, columns=False)
     return _return_moments(model, hz, res_g, res_c)[2]
 
 
