@@ -929,7 +929,79 @@ def _lag_sum_last(a: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.einsum("...k,...k->...", a[..., :m], u[..., n - 1::-1][..., :m])
 
 
+#: Largest number of stored entries of the sparse powers ``P_pi^k`` and ``T~_k`` together
+#: (:func:`_power_columns_sparse`; ~12 bytes each, a few copies live during a product).
+FIXED_HORIZON_POWER_MAX_NNZ = 2 * 10 ** 7
+#: ... and below this fraction of S^2 (denser powers are cheaper as dense columns).
+FIXED_HORIZON_POWER_MAX_DENSITY = 0.125
+
+
 def _power_columns(model: _Model, sc: "_TabularScores", delta: float, H: int, P_r):
+    """Own-state entries of ``P P_pi^k``, ``P_cross P_pi^k``, ``P T_L / delta^L`` (k, L < H).
+
+    Sparse MDPs propagate the powers as sparse matrices (:func:`_power_columns_sparse`) while
+    they stay below :data:`FIXED_HORIZON_POWER_MAX_NNZ` entries (and below
+    :data:`FIXED_HORIZON_POWER_MAX_DENSITY` S^2); if they fill in, dense columns
+    (:func:`_power_columns_dense`) are used up to :data:`DENSE_FACTOR_MAX_STATES` states and a
+    larger MDP is refused with a ValueError.
+    """
+    if model.sparse:
+        out = _power_columns_sparse(model, delta, H, P_r)
+        if isinstance(out, tuple):
+            return out
+        if model.S > DENSE_FACTOR_MAX_STATES:
+            raise ValueError(
+                f"fixed-horizon exact moments of a tabular policy on this sparse MDP (S = "
+                f"{model.S}, H = {H}): the powers P_pi^k fill in beyond "
+                f"{FIXED_HORIZON_POWER_MAX_NNZ:.3g} entries at k = {out}, and dense columns "
+                f"cost O(H S nnz(P_pi)) = {4.0 * H * model.S * model.P_pi.nnz:.3g} flops; refused "
+                f"above {DENSE_FACTOR_MAX_STATES} states (use a shorter horizon, a "
+                f"geometric-horizon estimator or Monte Carlo)")
+    return _power_columns_dense(model, sc, delta, H, P_r)
+
+
+def _own_state_gather(M, S: int, A: int):
+    """``f(X)[s, a] = sum_t M(t | s, a) X[t, s]`` for a sparse S x S ``X`` (``M`` is (S*A, S))."""
+    M = sp.csr_matrix(M)
+    x = np.repeat(np.arange(S * A), np.diff(M.indptr))
+    s, t, w = x // A, M.indices, M.data
+
+    def gather(X):
+        vals = np.asarray(X[t, s]).ravel()
+        return np.bincount(x, weights=w * vals, minlength=S * A).reshape(S, A)
+    return gather
+
+
+def _power_columns_sparse(model: _Model, delta: float, H: int, P_r):
+    """:func:`_power_columns` with ``P_pi^k`` and ``T~_k`` as sparse matrices.
+
+    The same recursions, ``E_(k+1) = P_pi E_k`` and ``T~_(k+1) = delta P_pi T~_k + P_r E_(k+1)``
+    (sparse products, nothing dropped), gathered at the pattern of ``P`` (``P_cross``) after
+    every step. For local kernels the powers stay sparse (a grid: ``O(k^2)`` entries per column).
+    Returns ``(e, ex, f)``, or the step ``k`` at which the entries exceeded the cap.
+    """
+    S, A = model.S, model.A
+    cap = min(FIXED_HORIZON_POWER_MAX_NNZ, FIXED_HORIZON_POWER_MAX_DENSITY * S * S)
+    P_pi, P_r = sp.csr_matrix(model.P_pi), sp.csr_matrix(P_r)
+    gather = _own_state_gather(model.P, S, A)
+    gather_x = _own_state_gather(model.P_cross, S, A) if model.transition else None
+    e = np.zeros((S, A, H))
+    ex = np.zeros((S, A, H)) if model.transition else e
+    f = np.zeros((S, A, H))
+    E, T = sp.identity(S, format="csr"), P_r.copy()        # P_pi^0 and T~_0 = P_r
+    for k in range(H):
+        e[:, :, k], f[:, :, k] = gather(E), gather(T)
+        if model.transition:
+            ex[:, :, k] = gather_x(E)
+        if k + 1 < H:
+            E = (P_pi @ E).tocsr()
+            T = (delta * (P_pi @ T) + P_r @ E).tocsr()
+            if E.nnz + T.nnz > cap:
+                return k + 1
+    return e, ex, f
+
+
+def _power_columns_dense(model: _Model, sc: "_TabularScores", delta: float, H: int, P_r):
     """Own-state entries of ``P P_pi^k``, ``P_cross P_pi^k`` and ``P T_L / delta^L`` for k, L < H.
 
     ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j`` is propagated scaled,
