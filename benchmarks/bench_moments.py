@@ -1,4 +1,5 @@
-"""Exact-moment throughput at S*A = 1000 for every estimator, against a naive pair-level baseline.
+"""Exact-moment throughput at S*A = 1000 for every estimator, against a naive pair-level baseline,
+and tabular exact moments on a sparse gridworld at S*A >= 1e5.
 
 The fast path (``upg_theory.exact_moments``) works at the state level (S x S factorisations, the
 selected entries of the resolvent for tabular policies). The naive baseline transcribes the
@@ -12,6 +13,13 @@ Usage::
     python benchmarks/bench_moments.py                 # S*A = 1000 as (250, 4) and (500, 2)
     python benchmarks/bench_moments.py --shapes 100x10 --gamma 0.99 --sparse-states 4000
     python benchmarks/bench_moments.py --blas-threads 0   # leave the BLAS thread count alone
+    python benchmarks/bench_moments.py --shapes "" --sparse-states 0 --long-horizon 0 \
+        --tabular-grid 160                             # only the S*A = 102,400 tabular line
+
+``--tabular-grid N`` (default 160) times the tabular exact moments on an N x N slippery gridworld
+(S*A = 4 N^2; block-tridiagonal selected inversion, ``tabular_mdps.selected_inverse``) with the
+traced peak memory, against the former path (S unit-column SuperLU solves per resolvent) measured
+on smaller grids in the same run and extrapolated by its measured exponent.
 
 ``--blas-threads`` (default 1) is applied through the environment before NumPy is imported: on a
 shared or oversubscribed machine multi-threaded BLAS can be many times slower than one thread.
@@ -23,6 +31,7 @@ import argparse
 import os
 import sys
 import time
+import tracemalloc
 
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -38,6 +47,9 @@ def _parser():
                     help="also time a sparse Garnet MDP with this many states (0: skip)")
     ap.add_argument("--long-horizon", type=int, default=10000,
                     help="also time fixed-horizon GPOMDP at this H on 50x5, gamma 0.99 (0: skip)")
+    ap.add_argument("--tabular-grid", type=int, default=160,
+                    help="also time tabular exact moments on this N x N sparse gridworld "
+                         "(S*A = 4 N^2; 0: skip)")
     ap.add_argument("--blas-threads", type=int, default=1,
                     help="BLAS threads (0: leave the environment unchanged)")
     return ap
@@ -51,7 +63,7 @@ if __name__ == "__main__":
 
 import numpy as np  # noqa: E402
 
-from tabular_mdps import SoftmaxPolicy, random_mdp, state_action_kernel  # noqa: E402
+from tabular_mdps import SoftmaxPolicy, gridworld, random_mdp, state_action_kernel  # noqa: E402
 from upg_theory import exact_moments as em  # noqa: E402
 
 
@@ -200,17 +212,94 @@ def run_long_horizon(H: int, repeat: int):
           f"ratio {t_dir / t_fft:.1f} | max rel diff {np.max(np.abs(sec_fft - sec_dir)) / np.max(sec_dir):.1e}")
 
 
+def _grid_case(n: int, gamma: float):
+    mdp = gridworld(n, slip=0.1, gamma=gamma, sparse=True)
+    S, A = mdp.n_states, mdp.n_actions
+    mdp = mdp.with_rewards(np.random.default_rng(2).uniform(-1.0, 1.0, (S, A)))
+    return mdp, SoftmaxPolicy(np.random.default_rng(1).standard_normal((S, A)))
+
+
+def _traced(fn):
+    """``(seconds, result, peak traced MiB)`` of one call."""
+    tracemalloc.start()
+    try:
+        t0 = time.perf_counter()
+        out = fn()
+        dt = time.perf_counter() - t0
+        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    finally:
+        tracemalloc.stop()
+    return dt, out, peak
+
+
+def _column_path(fn):
+    """Run ``fn`` on the former column path: S unit-column SuperLU solves per resolvent."""
+    saved = em.SELECTED_INVERSE_MAX_FLOPS, em.DENSE_FACTOR_MAX_STATES
+    em.SELECTED_INVERSE_MAX_FLOPS, em.DENSE_FACTOR_MAX_STATES = 0.0, 0
+    try:
+        return fn()
+    finally:
+        em.SELECTED_INVERSE_MAX_FLOPS, em.DENSE_FACTOR_MAX_STATES = saved
+
+
+def run_tabular_sparse(n: int, gamma: float, repeat: int, small=(40, 56)):
+    """Tabular exact moments on an n x n sparse gridworld; the column path on smaller grids,
+    extrapolated to n by its measured exponent in S, as the baseline of the same run."""
+    mdp, pol = _grid_case(n, gamma)
+    S, A = mdp.n_states, mdp.n_actions
+    print(f"\ntabular softmax policy, {n}x{n} slippery gridworld (S={S}, A={A}, S*A={S * A}, "
+          f"d={S * A}) sparse, gamma={gamma}")
+    H = int(round(1.0 / (1.0 - gamma)))
+    rows = [("ugpomdp", lambda m, p: em.alpha_ugpomdp_moments(m, p, 0.0)),
+            ("alpha_ugpomdp(0.5)", lambda m, p: em.alpha_ugpomdp_moments(m, p, 0.5)),
+            ("qpgt", lambda m, p: em.alpha_qpgt_moments(m, p, 0.0)),
+            ("rpg", lambda m, p: em.alpha_qpgt_moments(m, p, 0.5)),
+            (f"gpomdp(H={H})", lambda m, p: em.gpomdp_moments(m, p, H)),
+            (f"reinforce(H={H})", lambda m, p: em.reinforce_moments(m, p, H))]
+    times = {}
+    for name, fn in rows:
+        dt, m, peak = _traced(lambda: fn(mdp, pol))
+        if repeat > 1:
+            dt = min([dt] + [timed(lambda: fn(mdp, pol))[0] for _ in range(repeat - 1)])
+        times[name] = dt
+        bias = np.max(np.abs(m.mean - m.gradient)) / np.max(np.abs(m.gradient))
+        print(f"  {name:<20} {dt:8.2f} s  peak {peak:5.0f} MiB  E||g||^2 = {m.second_moment:<10.6g}"
+              f" max|E g - G|/max|G| = {bias:.1e}")
+    print(f"  (peak: traced NumPy/Python memory; one S x S float64 array would take "
+          f"{S * S * 8 / 2 ** 30:.1f} GiB; GPOMDP/REINFORCE carry their truncation bias)")
+    # baseline: the column path on smaller grids, exponent fitted in S
+    fn = rows[1][1]
+    pts = []
+    for k in small:
+        m_k, p_k = _grid_case(k, gamma)
+        t_col, ref = timed(lambda: _column_path(lambda: fn(m_k, p_k)))
+        t_sel, new = timed(lambda: fn(m_k, p_k), repeat)
+        diff = abs(new.second_moment - ref.second_moment) / abs(ref.second_moment)
+        pts.append((m_k.n_states, t_col))
+        print(f"  column path {k}x{k} (S={m_k.n_states}): {t_col:7.2f} s | selected inversion "
+              f"{t_sel:6.3f} s | ratio {t_col / t_sel:6.1f} | rel diff E||g||^2 {diff:.1e}")
+    (s0, t0), (s1, t1) = pts
+    expo = np.log(t1 / t0) / np.log(s1 / s0)
+    t_extra = t1 * (S / s1) ** expo
+    name = rows[1][0]
+    print(f"  {name} at S*A={S * A}: selected inversion {times[name]:.2f} s vs column path "
+          f"~{t_extra:.0f} s (extrapolated as S^{expo:.2f} from S={s0}, {s1}): ratio "
+          f"{t_extra / times[name]:.0f}")
+
+
 def main(args):
     threads = {v: os.environ.get(v, "unset") for v in _THREAD_VARS}
     print("BLAS threads:", ", ".join(f"{k}={v}" for k, v in threads.items()),
           f"| cpus={os.cpu_count()}")
-    for shape in args.shapes.split(","):
+    for shape in filter(None, args.shapes.split(",")):
         S, A = (int(v) for v in shape.lower().split("x"))
         run_dense(S, A, args.gamma, not args.no_baseline, args.repeat)
     if args.sparse_states:
         run_sparse(args.sparse_states, 2, args.gamma, 5, 1)
     if args.long_horizon:
         run_long_horizon(args.long_horizon, args.repeat)
+    if args.tabular_grid:
+        run_tabular_sparse(args.tabular_grid, 0.9, args.repeat)
 
 
 if __name__ == "__main__":

@@ -58,11 +58,25 @@ use the joint law of (next state, reward) -- ``E[R^2 | x]`` for ``r^2`` and
 ``K_R f = (P o R) Pi f`` for ``r K f`` (``docs/derivations.md``, Section 9); rewards on pairs take
 the pair-reward expressions unchanged.
 
-Large sparse MDPs: ``I - c P_pi`` is factored densely up to :data:`DENSE_FACTOR_MAX_STATES` states,
-by SuperLU beyond when the fill-in is affordable, otherwise solved by Krylov iterations to a true
-relative residual of ``tabular_mdps.linalg.KRYLOV_RTOL`` (1e-12) per right-hand side. Log-linear
-policies need ``d`` right-hand sides (S*A = 10^5 with d = 4 takes about a second); the tabular
-selected-entries path needs S of them.
+Large sparse MDPs: ``I - c P_pi`` is factored densely up to :data:`DENSE_FACTOR_MAX_STATES` states
+when many right-hand sides follow, by SuperLU when the fill-in is affordable, otherwise solved by
+Krylov iterations to a true relative residual of ``tabular_mdps.linalg.KRYLOV_RTOL`` (1e-12) per
+right-hand side. Log-linear policies need ``d`` right-hand sides (S*A = 10^5 with d = 4 takes about
+a second); the Q-PGT family needs a few at any size. The selected entries of tabular policies
+come, on a sparse MDP whose breadth-first levels are narrow (chains, grids, corridors), from
+block-tridiagonal selected inversion of one 2S x 2S matrix (``docs/derivations.md``, Section 11;
+:mod:`tabular_mdps.selected_inverse`), within :data:`SELECTED_INVERSE_MAX_FLOPS` and
+:data:`SELECTED_INVERSE_MAX_BYTES`; otherwise from S unit-column solves in chunks. Measured on one
+core (``benchmarks/bench_moments.py --tabular-grid 160``): a 160 x 160 slippery gridworld,
+S*A = 102,400, gamma = 0.9, takes 3-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 274 MiB; one
+S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against ~20 min extrapolated for the
+column path (S^2.7, measured on 1600 and 3136 states). A kernel that only Krylov iterations can
+solve is refused for tabular UGPOMDP-type moments above :data:`DENSE_FACTOR_MAX_STATES` states (S
+Krylov solves per resolvent), with a one-line ValueError. Fixed horizons on sparse MDPs propagate
+``P_pi^k`` as sparse matrices (exact) while they hold at most
+:data:`FIXED_HORIZON_POWER_MAX_NNZ` entries -- GPOMDP / REINFORCE at H = 10 on that gridworld take
+about 2 s; the powers fill in at H ~ 28 there -- then dense columns up to
+:data:`DENSE_FACTOR_MAX_STATES` states, and a larger MDP is refused with a one-line ValueError.
 
 Cost (dense, tabular): geometric horizons O(S^3) (milliseconds at S*A = 1000); fixed horizons
 O(H S^3 + H log H S A) time and O(H S A) memory (lag sums as FFT convolutions, Section 10), and
