@@ -141,6 +141,25 @@ def test_gridworld_random_walls_are_seeded_and_spare_start_and_goal():
     np.testing.assert_allclose(uni.rho, np.r_[0.0, np.full(8, 1 / 8)], rtol=0, atol=1e-16)
 
 
+@pytest.mark.parametrize("kwargs", [
+    dict(size=5, slip=0.1),
+    dict(size=(3, 4), slip=0.2, goal_reward=2.0, step_reward=-0.1, walls=[(1, 1)]),
+    dict(size=9, slip=0.3, wall_density=0.3, rng=5, goals=[(0, 8), (8, 8)], start="uniform"),
+])
+def test_sparse_gridworld_has_the_dense_kernel_and_rewards(kwargs):
+    dense, sparse = gridworld(**kwargs), gridworld(**kwargs, sparse=True)
+    assert sparse.is_sparse and not dense.is_sparse
+    # both sum the same few probabilities (<= 1), possibly in another order: a few ulps, so 1e-15
+    np.testing.assert_allclose(sparse.P_matrix.toarray(), dense.P_matrix, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(sparse.r, dense.r, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(sparse.rho, dense.rho)
+
+
+def test_large_gridworld_is_sparse_by_default():
+    mdp = gridworld(50)                              # 2500 states: dense would be 200 MB
+    assert mdp.is_sparse and mdp.P_matrix.nnz <= 4 * 2500 * 4
+
+
 @pytest.mark.parametrize("kwargs, pattern", [
     (dict(slip=1.5), "slip is 1.5"),
     (dict(goals=[(5, 5)]), r"goals contains \(5, 5\), outside the 4x4 grid"),
