@@ -41,13 +41,11 @@ MIN_BLOCK = 48
 def _bfs_levels(G: sp.csr_matrix, root: int) -> tuple[np.ndarray, np.ndarray]:
     """Nodes reached from ``root`` in breadth-first order and their levels (distances)."""
     order, pred = breadth_first_order(G, root, directed=False, return_predecessors=True)
-    level = np.zeros(G.shape[0], dtype=np.int64)
-    lv = level.tolist()
+    lv = [0] * G.shape[0]
     pr = pred.tolist()
     for v in order[1:].tolist():      # a predecessor precedes its successors in BFS order
         lv[v] = lv[pr[v]] + 1
-    level = np.asarray(lv, dtype=np.int64)
-    return order, level[order]
+    return order, np.asarray(lv, dtype=np.int64)[order]
 
 
 def level_blocks(G, min_block: int = MIN_BLOCK) -> tuple[np.ndarray, np.ndarray]:
@@ -71,8 +69,8 @@ def level_blocks(G, min_block: int = MIN_BLOCK) -> tuple[np.ndarray, np.ndarray]
     G = sp.csr_matrix(G)
     n = G.shape[0]
     n_comp, labels = connected_components(G, directed=False)
-    first = np.full(n_comp, -1, dtype=np.int64)
-    first[labels[::-1]] = np.arange(n)[::-1]                 # smallest node of each component
+    first = np.full(n_comp, n, dtype=np.int64)
+    np.minimum.at(first, labels, np.arange(n))             # smallest node of each component
     comp_size = np.bincount(labels, minlength=n_comp)
     perm_parts, sizes = [], []
     for c in range(n_comp):

@@ -125,13 +125,19 @@ def test_entries_outside_the_band_are_refused():
 
 
 # ------------------------------------------------- geometric horizons: sparse paths vs dense path
-@pytest.mark.parametrize("case", ["grid", "grid_transition_rewards", "chain", "two_goal_grid"])
+@pytest.mark.parametrize("case", ["grid", "grid_transition_rewards", "chain", "two_goal_grid",
+                                  "split_grid", "gamma_0"])
 def test_selected_inversion_path_equals_the_dense_path(case):
     """S ~ 200-400 sparse MDPs, where the selected-inversion path is the cheaper one and is
-    taken; the dense-stored MDP takes the dense-LU column path."""
+    taken; the dense-stored MDP takes the dense-LU column path. ``split_grid``: a wall column
+    cuts the grid in two components (two breadth-first roots)."""
     if case == "chain":
         base = chain(300, gamma=0.9, sparse=True)
         mdp = base.with_rewards(np.random.default_rng(3).uniform(-1, 1, (300, 2)))
+    elif case == "split_grid":
+        mdp = local_mdp((14, 21), walls=[(i, 10) for i in range(14)], gamma=0.95)
+    elif case == "gamma_0":
+        mdp = local_mdp((14, 20), gamma=0.0)
     else:
         mdp = local_mdp((14, 20), walls=[(3, 3), (3, 4), (7, 11)],
                         transition=case == "grid_transition_rewards",
