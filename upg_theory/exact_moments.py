@@ -68,7 +68,7 @@ block-tridiagonal selected inversion of one 2S x 2S matrix (``docs/derivations.m
 :mod:`tabular_mdps.selected_inverse`), within :data:`SELECTED_INVERSE_MAX_FLOPS` and
 :data:`SELECTED_INVERSE_MAX_BYTES`; otherwise from S unit-column solves in chunks. Measured on one
 core (``benchmarks/bench_moments.py --tabular-grid 160``): a 160 x 160 slippery gridworld,
-S*A = 102,400, gamma = 0.9, takes 3-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 274 MiB; one
+S*A = 102,400, gamma = 0.9, takes 2-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 274 MiB; one
 S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against ~20 min extrapolated for the
 column path (S^2.7, measured on 1600 and 3136 states). A kernel that only Krylov iterations can
 solve is refused for tabular UGPOMDP-type moments above :data:`DENSE_FACTOR_MAX_STATES` states (S
@@ -681,19 +681,18 @@ def _factor(model: _Model, c: float, densify: bool = True):
     return resolvent(P_pi, c)
 
 
-def _geometric_setup(mdp: FiniteMDP, policy: LogLinearPolicy, alpha, columns: bool = True):
+def _geometric_setup(mdp: FiniteMDP, policy: LogLinearPolicy, alpha):
     """Horizon constants, model and the factorisations of ``I - gamma P_pi`` and ``I - c P_pi``.
 
-    ``columns=False`` (the Q-PGT family: a few right-hand sides) and the selected-inversion path
-    of tabular policies keep a sparse kernel sparse instead of factoring it densely.
+    A sparse kernel with narrow breadth-first levels (:func:`_selected_plan`) stays sparse: its
+    LU has little fill, and tabular policies take their selected entries without column solves.
     """
     hz = geometric_horizon(mdp.gamma, alpha)
     model = _Model(mdp, policy)
-    if columns and isinstance(policy, SoftmaxPolicy) and _selected_plan(model) is not None:
-        columns = False
-    res_g = _factor(model, model.gamma, densify=columns)
+    densify = _selected_plan(model) is None
+    res_g = _factor(model, model.gamma, densify=densify)
     same = hz.c == model.gamma                      # alpha = 0 (or gamma = 0): one factorisation
-    res_c = res_g if same else _factor(model, hz.c, densify=columns)
+    res_c = res_g if same else _factor(model, hz.c, densify=densify)
     return hz, model, res_g, res_c, same
 
 
@@ -758,7 +757,7 @@ def alpha_qpgt_moments(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float = 0
         ``expected_length = 1/(1 - gamma) + 1/(1 - gamma^(1-alpha)) - 1`` (pairs visited in both
         phases; the pair at ``H_1 - 1`` is shared).
     """
-    hz, model, res_g, res_c, same = _geometric_setup(mdp, policy, alpha, columns=False)
+    hz, model, res_g, res_c, same = _geometric_setup(mdp, policy, alpha)
     V, Q, ER2, _ = _return_moments(model, hz, res_g, res_c)
     g = model.gamma
     occ = (1.0 - g) * res_g.solve(model.rho, transpose=True)[:, None] * model.pi   # d_rho(s) pi(a|s)
@@ -791,7 +790,7 @@ def return_second_moment(mdp: FiniteMDP, policy: LogLinearPolicy, alpha: float =
     This is ``E[Q-hat^2]`` of Algorithms 4 and 7:
     ``(I - gamma^(1+alpha) K)^{-1}(r^2 + 2 gamma r K Q)``.
     """
-    hz, model, res_g, res_c, _ = _geometric_setup(mdp, policy, alpha, columns=False)
+    hz, model, res_g, res_c, _ = _geometric_setup(mdp, policy, alpha)
     return _return_moments(model, hz, res_g, res_c)[2]
 
 
