@@ -198,6 +198,13 @@ class Resolvent:
                                     "I - cK is not small; use method='lu'")
 
     # ------------------------------------------------------------------ public
+    @property
+    def factor_nnz(self) -> int:
+        """Stored entries of the LU factors (``n^2`` when dense; 0 for the Krylov back end)."""
+        if not self.sparse:
+            return self.n * self.n
+        return int(self._lu.nnz) if self.method == "lu" else 0
+
     def solve(self, b, transpose: bool = False) -> np.ndarray:
         """``M^{-1} b`` (or ``M^{-T} b``, plain transpose, no conjugation); ``b`` of shape (n,) or (n, k)."""
         b = np.asarray(b)

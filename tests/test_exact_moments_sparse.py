@@ -162,6 +162,18 @@ def test_superlu_column_path_equals_the_dense_path(monkeypatch):
         assert_same_moments(fn(mdp, pol), r)
 
 
+def test_column_path_beyond_its_work_limit_is_refused_in_one_line(monkeypatch):
+    mdp = local_mdp((12, 17))
+    pol = policy_for(mdp, 4)
+    monkeypatch.setattr(em, "SELECTED_INVERSE_MAX_FLOPS", 0.0)
+    monkeypatch.setattr(em, "DENSE_FACTOR_MAX_STATES", 0)
+    monkeypatch.setattr(em, "COLUMN_PATH_MAX_FLOPS", 1e6)
+    with pytest.raises(ValueError) as err:
+        em.alpha_ugpomdp_moments(mdp, pol, 0.5)
+    assert "\n" not in str(err.value) and "refused above 1e+06 flops" in str(err.value)
+    em.qpgt_moments(mdp, pol)                    # needs no columns: still computed
+
+
 def test_tabular_moments_on_a_krylov_only_mdp_are_refused_in_one_line():
     """A sparse Garnet kernel with 5000 states has no narrow levels and no affordable LU."""
     mdp = random_mdp(5000, 2, gamma=0.9, branching=3, rng=0, sparse=True)

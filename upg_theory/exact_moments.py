@@ -129,6 +129,9 @@ DENSE_FACTOR_MAX_STATES = 4096
 #: are ~40 s of single-threaded dense LAPACK/BLAS, more than a 160 x 160 gridworld needs.
 SELECTED_INVERSE_MAX_FLOPS = 2e11
 SELECTED_INVERSE_MAX_BYTES = 2 ** 30
+#: Largest work of the column path on a sparse factorisation (S unit-column SuperLU solves per
+#: resolvent, ~1 GFlop/s): 1e11 flops is about two minutes on one core.
+COLUMN_PATH_MAX_FLOPS = 1e11
 
 
 # ----------------------------------------------------------------------------------- result type
@@ -569,7 +572,9 @@ def _selected_columns(model: _Model, sc: _TabularScores, res_g, res_c, same: boo
 
 
 def _check_columns_feasible(model: _Model, res_g, res_c) -> None:
-    """Refuse S Krylov solves per resolvent above :data:`DENSE_FACTOR_MAX_STATES` states."""
+    """Refuse the column path when it needs S Krylov solves per resolvent (possible only above
+    :data:`DENSE_FACTOR_MAX_STATES` states) or more than :data:`COLUMN_PATH_MAX_FLOPS` of
+    triangular solves (``2 S nnz(LU)`` per resolvent, 2 or 3 of them)."""
     if res_g.method == "krylov" or res_c.method == "krylov":
         raise ValueError(
             f"exact moments of a tabular policy on this sparse MDP (S = {model.S}) need S "
@@ -577,6 +582,15 @@ def _check_columns_feasible(model: _Model, res_g, res_c) -> None:
             f"breadth-first levels are too wide for selected inversion; refused above "
             f"{DENSE_FACTOR_MAX_STATES} states (use a LogLinearPolicy with few features, or "
             f"Monte Carlo)")
+    n_g, n_c = res_g.factor_nnz, res_c.factor_nnz        # N_gamma, N_c (not if c = gamma), W
+    work = 2.0 * model.S * (n_g + n_c + (n_c if res_c is not res_g else 0))
+    if res_g.sparse and work > COLUMN_PATH_MAX_FLOPS:
+        raise ValueError(
+            f"exact moments of a tabular policy on this sparse MDP (S = {model.S}) need S "
+            f"column solves per resolvent, about {work:.3g} flops with its LU fill "
+            f"(nnz {res_g.factor_nnz}), and its breadth-first levels are too wide for selected "
+            f"inversion; refused above {COLUMN_PATH_MAX_FLOPS:.3g} flops (use a LogLinearPolicy "
+            f"with few features, or Monte Carlo)")
 
 
 def _level_graph(model: _Model) -> sp.csr_matrix:
