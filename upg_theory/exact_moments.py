@@ -66,11 +66,14 @@ a second); the Q-PGT family needs a few at any size. The selected entries of tab
 come, on a sparse MDP whose breadth-first levels are narrow (chains, grids, corridors), from
 block-tridiagonal selected inversion of one 2S x 2S matrix (``docs/derivations.md``, Section 11;
 :mod:`tabular_mdps.selected_inverse`), within :data:`SELECTED_INVERSE_MAX_FLOPS` and
-:data:`SELECTED_INVERSE_MAX_BYTES`; otherwise from S unit-column solves in chunks. Measured on one
+:data:`SELECTED_INVERSE_MAX_BYTES`; otherwise from S unit-column solves in chunks, refused beyond
+:data:`COLUMN_PATH_MAX_FLOPS` of SuperLU triangular solves. Measured on one
 core (``benchmarks/bench_moments.py --tabular-grid 160``): a 160 x 160 slippery gridworld,
 S*A = 102,400, gamma = 0.9, takes 2-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 274 MiB; one
-S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against ~20 min extrapolated for the
-column path (S^2.7, measured on 1600 and 3136 states). A kernel that only Krylov iterations can
+S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against 20-50 min extrapolated for the
+column path (S^2.7-S^2.9, measured on 1600 and 3136 states in the same run); 200 x 200
+(S*A = 160,000) takes 5 s and 500 MiB, and grids up to ~270 x 270 are within the limits; a chain
+of 50,000 states 2 s. A kernel that only Krylov iterations can
 solve is refused for tabular UGPOMDP-type moments above :data:`DENSE_FACTOR_MAX_STATES` states (S
 Krylov solves per resolvent), with a one-line ValueError. Fixed horizons on sparse MDPs propagate
 ``P_pi^k`` as sparse matrices (exact) while they hold at most
@@ -527,7 +530,8 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
     On a sparse MDP with a narrow level structure (:func:`_selected_plan`) the selected entries
     come from block-tridiagonal selected inversion (:func:`_selected_entries`); otherwise from
     the columns below, which need S solves per resolvent -- refused for a Krylov resolvent
-    above :data:`DENSE_FACTOR_MAX_STATES` states (:func:`_check_columns_feasible`).
+    (only above :data:`DENSE_FACTOR_MAX_STATES` states) and beyond :data:`COLUMN_PATH_MAX_FLOPS`
+    (:func:`_check_columns_feasible`).
     """
     plan = _selected_plan(model)
     if plan is not None:
