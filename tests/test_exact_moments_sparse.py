@@ -149,6 +149,37 @@ def test_selected_inversion_path_equals_the_dense_path(case):
         assert_same_moments(fn(mdp, pol), fn(dense, pol))
 
 
+@settings(max_examples=15, deadline=None)
+@given(rows=st.integers(1, 9), cols=st.integers(2, 9), slip=st.floats(0.0, 1.0),
+       gamma=st.sampled_from([0.0, 0.5, 0.9, 0.99]), alpha=st.sampled_from([0.0, 0.3, 0.9]),
+       wall_density=st.sampled_from([0.0, 0.3]), transition=st.booleans(),
+       min_block=st.integers(1, 12), logit_scale=st.sampled_from([0.0, 1.0, 8.0]),
+       seed=st.integers(0, 2 ** 31))
+def test_selected_inversion_equals_the_dense_path_on_random_gridworlds(
+        rows, cols, slip, gamma, alpha, wall_density, transition, min_block, logit_scale, seed):
+    """Random slippery gridworlds (random walls: several components, isolated cells), rewards on
+    pairs or transitions, near-deterministic policies; many small blocks (forced)."""
+    base = gridworld((rows, cols), slip=slip, gamma=gamma, wall_density=wall_density, rng=seed,
+                     sparse=True)
+    rng = np.random.default_rng(seed)
+    P = base.P_matrix
+    r = (sp.csr_matrix((rng.uniform(-1, 1, P.nnz), P.indices, P.indptr), shape=P.shape)
+         if transition else rng.uniform(-1, 1, (base.n_states, base.n_actions)))
+    mdp = FiniteMDP(P, r, base.rho, gamma)
+    pol = SoftmaxPolicy(logit_scale * rng.standard_normal((mdp.n_states, mdp.n_actions)))
+    ref = [em.alpha_ugpomdp_moments(mdp.to_dense(), pol, alpha)]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(em, "DENSE_FACTOR_MAX_STATES", 0)         # selected inversion at any size
+        mp.setattr(em, "SELECTED_MIN_BLOCK", min_block)
+        assert em._selected_plan(em._Model(mdp, pol)) is not None
+        got = [em.alpha_ugpomdp_moments(mdp, pol, alpha)]
+    for m, r_ in zip(got, ref):
+        # scale of E||g||^2: r_max^2 G^2 / (1-gamma)^3 (1-c) with G^2 <= 2 (tabular scores)
+        scale = 2.0 / ((1.0 - gamma) ** 3 * (1.0 - gamma ** (1.0 + alpha)))
+        assert abs(m.second_moment - r_.second_moment) <= RTOL * scale
+        assert close(m.mean, r_.mean, np.sqrt(2.0) / (1.0 - gamma) ** 2)
+
+
 def test_superlu_column_path_equals_the_dense_path(monkeypatch):
     """The column path of a sparse MDP (SuperLU, chunked unit right-hand sides), forced by
     disabling selected inversion and dense factorisation, with several chunks."""

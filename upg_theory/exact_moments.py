@@ -98,7 +98,7 @@ import scipy.sparse as sp
 
 from tabular_mdps import FiniteMDP, LogLinearPolicy, SoftmaxPolicy, policy_gradient, resolvent
 from tabular_mdps.evaluation import check_compatible, state_kernel
-from tabular_mdps.selected_inverse import block_cost, inverse_entries, level_blocks
+from tabular_mdps.selected_inverse import MIN_BLOCK, block_cost, inverse_entries, level_blocks
 
 __all__ = [
     "Moments",
@@ -132,6 +132,8 @@ DENSE_FACTOR_MAX_STATES = 4096
 #: are ~40 s of single-threaded dense LAPACK/BLAS, more than a 160 x 160 gridworld needs.
 SELECTED_INVERSE_MAX_FLOPS = 2e11
 SELECTED_INVERSE_MAX_BYTES = 2 ** 30
+#: Smallest block of consecutive breadth-first levels (``tabular_mdps.selected_inverse.MIN_BLOCK``).
+SELECTED_MIN_BLOCK = MIN_BLOCK
 #: Largest work of the column path on a sparse factorisation (S unit-column SuperLU solves per
 #: resolvent, ~1 GFlop/s): 1e11 flops is about two minutes on one core.
 COLUMN_PATH_MAX_FLOPS = 1e11
@@ -623,7 +625,7 @@ def _selected_plan(model: _Model):
 
 
 def _plan_blocks(model: _Model):
-    perm, bounds = level_blocks(_level_graph(model))
+    perm, bounds = level_blocks(_level_graph(model), SELECTED_MIN_BLOCK)
     flops, nbytes = block_cost(2 * bounds)
     dense_flops = 8.0 * float(model.S) ** 3          # dense LU and S-column solves, 2-3 resolvents
     if (flops > SELECTED_INVERSE_MAX_FLOPS or nbytes > SELECTED_INVERSE_MAX_BYTES
