@@ -11,14 +11,14 @@ to the block diagonal come from block-tridiagonal selected inversion instead:
   levels into blocks of at least :data:`MIN_BLOCK` nodes, so ``M`` is block tridiagonal;
 * :func:`inverse_entries` runs the forward elimination of the block LU
   (``Sigma_i = D_i - L_(i-1) Sigma_(i-1)^{-1} U_(i-1)``, each ``Sigma_i`` LU-factored once, with
-  partial pivoting) and the backward recursion of the selected inverse
+  partial pivoting, and ``g_i = Sigma_i^{-1}`` -- a diagonal block of the inverse sought) and the backward recursion of the selected inverse
   ``G_(i,i) = g_i - G_(i,i+1) L_i g_i``, ``G_(i+1,i) = -G_(i+1,i+1) L_i g_i``,
   ``G_(i,i+1) = -g_i U_i G_(i+1,i+1)`` with ``g_i = Sigma_i^{-1}`` (the recursive Green's function
   algorithm; Erisman & Tinney, *Comm. ACM* 18(3), 1975, for the selected-inverse idea), keeping
   only the requested entries of each block column as it is completed.
 
-Work ``~ 9 sum_i b_i^3`` flops and memory ``8 sum_i (b_i^2 + b_i b_(i+1))`` bytes for blocks of
-sizes ``b_i`` (:func:`block_cost`); never an ``n x n`` array. The blocks ``g_i`` are diagonal
+Work ``~ 7 sum_i b_i^3`` flops and memory ``8 sum_i b_i^2`` bytes (the stored ``g_i``) plus a few
+blocks for blocks of sizes ``b_i`` (:func:`block_cost`); never an ``n x n`` array. The blocks ``g_i`` are diagonal
 blocks of inverses of Schur complements; for the nonsingular M-matrices ``I - c P`` (and block
 triangular matrices with such diagonal blocks) these Schur complements are again nonsingular
 M-matrices, so no growth occurs.
@@ -98,8 +98,9 @@ def level_blocks(G, min_block: int = MIN_BLOCK) -> tuple[np.ndarray, np.ndarray]
 def block_cost(bounds) -> tuple[float, float]:
     """Estimated ``(flops, bytes)`` of :func:`inverse_entries` for these block boundaries."""
     b = np.diff(np.asarray(bounds, dtype=np.float64))
-    flops = 9.0 * float(np.sum(b ** 3))
-    nbytes = 8.0 * float(np.sum(b ** 2) + np.sum(b[:-1] * b[1:]))
+    # per block: LU (2/3 b^3), g = Sigma^{-1} (2 b^3), three b^3 products in the backward sweep
+    flops = 7.0 * float(np.sum(b ** 3))
+    nbytes = 8.0 * float(np.sum(b ** 2) + 4.0 * np.max(b, initial=0.0) ** 2)
     return flops, nbytes
 
 
@@ -107,20 +108,22 @@ def _block_of(idx: np.ndarray, bounds: np.ndarray) -> np.ndarray:
     return np.searchsorted(bounds, idx, side="right") - 1
 
 
-def _forward(Mp: sp.csr_matrix, bounds: np.ndarray):
-    """Block LU elimination: ``g_i = Sigma_i^{-1}`` and ``X_i = Sigma_i^{-1} U_i`` for every block."""
+def _forward(Mp: sp.csr_matrix, bounds: np.ndarray) -> list:
+    """Block LU elimination: ``g_i = Sigma_i^{-1}``, ``Sigma_i = D_i - (L_(i-1) g_(i-1)) U_(i-1)``.
+
+    Only the ``g_i`` are stored; products with the sparse ``L_i``, ``U_i`` cost ``O(nnz b)``.
+    """
     nb = len(bounds) - 1
-    g, X = [None] * nb, [None] * nb
+    g = [None] * nb
     for i in range(nb):
         b0, b1 = bounds[i], bounds[i + 1]
         sigma = Mp[b0:b1, b0:b1].toarray()
         if i:
-            sigma -= Mp[b0:b1, bounds[i - 1]:b0] @ X[i - 1]             # L_(i-1) X_(i-1)
+            a = bounds[i - 1]
+            sigma -= (Mp[b0:b1, a:b0] @ g[i - 1]) @ Mp[a:b0, b0:b1]
         lu = sla.lu_factor(sigma, check_finite=False)
         g[i] = sla.lu_solve(lu, np.eye(b1 - b0), check_finite=False)
-        if i + 1 < nb:
-            X[i] = sla.lu_solve(lu, Mp[b0:b1, b1:bounds[i + 2]].toarray(), check_finite=False)
-    return g, X
+    return g
 
 
 def inverse_entries(M, rows, cols, perm: np.ndarray, bounds: np.ndarray) -> np.ndarray:
@@ -155,7 +158,7 @@ def inverse_entries(M, rows, cols, perm: np.ndarray, bounds: np.ndarray) -> np.n
     order = np.argsort(cb, kind="stable")
     starts = np.searchsorted(cb[order], np.arange(len(bounds)))
     out = np.empty(r.size)
-    g, X = _forward(Mp, bounds)
+    g = _forward(Mp, bounds)
     nb = len(bounds) - 1
     G_next = G_up = None              # G_(i+1,i+1) and G_(i,i+1) from the previous step
     for i in range(nb - 1, -1, -1):
@@ -166,12 +169,15 @@ def inverse_entries(M, rows, cols, perm: np.ndarray, bounds: np.ndarray) -> np.n
             G_ii = g[i] - G_up @ Y
         else:
             G_down, G_ii = None, g[i]
-        G_up_new = -(X[i - 1] @ G_ii) if i else None                     # G_(i-1,i)
+        if i:                                                            # G_(i-1,i)
+            G_up_new = -((g[i - 1] @ Mp[bounds[i - 1]:b0, b0:b1]) @ G_ii)
+        else:
+            G_up_new = None
         sel = order[starts[i]:starts[i + 1]]
         for blk, off in ((G_up_new, -1), (G_ii, 0), (G_down, 1)):
             k = sel[rb[sel] == i + off]
             if k.size:
                 out[k] = blk[r[k] - bounds[i + off], c[k] - b0]
-        g[i] = X[i] = None                    # X_i was last used at step i + 1
+        g[i] = None
         G_next, G_up = G_ii, G_up_new
     return out

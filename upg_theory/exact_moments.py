@@ -69,11 +69,11 @@ block-tridiagonal selected inversion of one 2S x 2S matrix (``docs/derivations.m
 :data:`SELECTED_INVERSE_MAX_BYTES`; otherwise from S unit-column solves in chunks, refused beyond
 :data:`COLUMN_PATH_MAX_FLOPS` of SuperLU triangular solves. Measured on one
 core (``benchmarks/bench_moments.py --tabular-grid 160``): a 160 x 160 slippery gridworld,
-S*A = 102,400, gamma = 0.9, takes 2-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 274 MiB; one
+S*A = 102,400, gamma = 0.9, takes 2-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 188 MiB; one
 S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against 20-50 min extrapolated for the
 column path (S^2.7-S^2.9, measured on 1600 and 3136 states in the same run); 200 x 200
-(S*A = 160,000) takes 5 s and 500 MiB, and grids up to ~270 x 270 are within the limits; a chain
-of 50,000 states 2 s. A kernel that only Krylov iterations can
+(S*A = 160,000) takes 6 s and 335 MiB, and grids up to 280 x 280 are within the limits; a chain
+of 50,000 states 3 s. A kernel that only Krylov iterations can
 solve is refused for tabular UGPOMDP-type moments above :data:`DENSE_FACTOR_MAX_STATES` states (S
 Krylov solves per resolvent), with a one-line ValueError. Fixed horizons on sparse MDPs propagate
 ``P_pi^k`` as sparse matrices (exact) while they hold at most
@@ -129,7 +129,7 @@ DENSE_FACTOR_MAX_STATES = 4096
 
 #: Largest estimated work (flops) and memory (bytes) of the block-tridiagonal selected inversion
 #: that gives the tabular selected entries on a sparse MDP (:func:`_selected_plan`); 2e11 flops
-#: are ~40 s of single-threaded dense LAPACK/BLAS, more than a 160 x 160 gridworld needs.
+#: are ~40 s of single-threaded dense LAPACK/BLAS (a 160 x 160 gridworld needs 1.9e10).
 SELECTED_INVERSE_MAX_FLOPS = 2e11
 SELECTED_INVERSE_MAX_BYTES = 2 ** 30
 #: Smallest block of consecutive breadth-first levels (``tabular_mdps.selected_inverse.MIN_BLOCK``).
@@ -644,7 +644,7 @@ def _selected_entries(model: _Model, hz: GeometricHorizon, plan):
     so all three are entries of ``B^{-1}`` at ``(t, s)`` with ``P(t | x) > 0``, ``s = s(x)``: next
     to the block diagonal when the states are ordered by breadth-first levels
     (:func:`tabular_mdps.selected_inverse.level_blocks`; the c- and gamma-copies of a level share
-    a block). Time ~ 9 sum_i (2 b_i)^3, memory O(sum_i b_i^2) for levels of b_i states.
+    a block). Time ~ 7 sum_i (2 b_i)^3, memory O(sum_i b_i^2) for levels of b_i states.
     """
     S, A = model.S, model.A
     perm, bounds = plan
