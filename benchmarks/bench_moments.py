@@ -18,8 +18,9 @@ Usage::
 
 ``--tabular-grid N`` (default 160) times the tabular exact moments on an N x N slippery gridworld
 (S*A = 4 N^2; block-tridiagonal selected inversion, ``tabular_mdps.selected_inverse``) with the
-traced peak memory, against the former path (S unit-column SuperLU solves per resolvent) measured
-on smaller grids in the same run and extrapolated by its measured exponent.
+traced peak memory, against the former path (S unit-column SuperLU solves per resolvent), timed
+in the same run on one chunk of columns at full size (scaled by S / chunk) and on smaller grids
+(extrapolated by its measured exponent).
 
 ``--blas-threads`` (default 1) is applied through the environment before NumPy is imported: on a
 shared or oversubscribed machine multi-threaded BLAS can be many times slower than one thread.
@@ -281,10 +282,27 @@ def run_tabular_sparse(n: int, gamma: float, repeat: int, small=(40, 56)):
     (s0, t0), (s1, t1) = pts
     expo = np.log(t1 / t0) / np.log(s1 / s0)
     t_extra = t1 * (S / s1) ** expo
+    t_chunk, m = _column_chunk_time(mdp, pol, 0.5)
+    t_cols = t_chunk * S / m
     name = rows[1][0]
+    print(f"  column path at S={S}: one chunk of {m} unit columns (3 SuperLU resolvent solves) "
+          f"{t_chunk:.2f} s -> {t_cols:.0f} s for all S columns")
     print(f"  {name} at S*A={S * A}: selected inversion {times[name]:.2f} s vs column path "
-          f"~{t_extra:.0f} s (extrapolated as S^{expo:.2f} from S={s0}, {s1}): ratio "
-          f"{t_extra / times[name]:.0f}")
+          f"~{t_cols:.0f} s (per-chunk, same S; ~{t_extra:.0f} s extrapolated as S^{expo:.2f} "
+          f"from S={s0}, {s1}): ratio {t_cols / times[name]:.0f} (per-chunk), "
+          f"{t_extra / times[name]:.0f} (extrapolated)")
+
+
+def _column_chunk_time(mdp, pol, alpha: float):
+    """Seconds of the column path's first chunk of states at full size, and its column count."""
+    model = em._Model(mdp, pol)
+    hz = em.geometric_horizon(mdp.gamma, alpha)
+    res_g = em._factor(model, mdp.gamma, densify=False)
+    res_c = em._factor(model, hz.c, densify=False)
+    sc = em._TabularScores(model, pol)
+    sc.chunks = sc.chunks[:1]
+    t, _ = timed(lambda: em._selected_columns(model, sc, res_g, res_c, False))
+    return t, sc.chunks[0][1] - sc.chunks[0][0]
 
 
 def main(args):

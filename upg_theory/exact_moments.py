@@ -70,8 +70,8 @@ block-tridiagonal selected inversion of one 2S x 2S matrix (``docs/derivations.m
 :data:`COLUMN_PATH_MAX_FLOPS` of SuperLU triangular solves. Measured on one
 core (``benchmarks/bench_moments.py --tabular-grid 160``): a 160 x 160 slippery gridworld,
 S*A = 102,400, gamma = 0.9, takes 2-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 188 MiB; one
-S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against 20-50 min extrapolated for the
-column path (S^2.7-S^2.9, measured on 1600 and 3136 states in the same run); 200 x 200
+S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against ~3 min for the column path
+(one chunk of 163 columns timed at full size in the same run, times S / 163); 200 x 200
 (S*A = 160,000) takes 6 s and 335 MiB, and grids up to 280 x 280 are within the limits; a chain
 of 50,000 states 3 s. A kernel that only Krylov iterations can
 solve is refused for tabular UGPOMDP-type moments above :data:`DENSE_FACTOR_MAX_STATES` states (S
