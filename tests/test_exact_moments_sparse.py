@@ -31,7 +31,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tabular_mdps import FiniteMDP, SoftmaxPolicy, chain, gridworld, policy_gradient, random_mdp
-from tabular_mdps.selected_inverse import MIN_BLOCK, block_cost, inverse_entries, level_blocks
+from tabular_mdps.selected_inverse import MIN_BLOCK, inverse_entries, level_blocks
 from upg_theory import exact_moments as em
 
 # Relative tolerance of the exact-vs-exact comparisons; see the module docstring.

@@ -656,7 +656,6 @@ def _selected_entries(model: _Model, hz: GeometricHorizon, plan):
     P = sp.csr_matrix(model.P)
     x = np.repeat(np.arange(S * A), np.diff(P.indptr))
     s, t = x // A, P.indices
-    mats = [P]
     rows, cols = [S + t, t, t], [S + s, s, S + s]          # N_gamma, N_c, N_c P_r N_gamma
     if model.transition:
         Px = sp.csr_matrix(model.P_cross)
