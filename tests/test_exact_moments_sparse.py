@@ -304,3 +304,36 @@ def test_tabular_moments_at_sa_1e5_are_exact_and_memory_bounded():
                           (W, zeta, 1 / ((1 - mdp.gamma) * (1 - hz.c)))):
         want = np.stack([np.einsum("jt,tj->j", P3[a].toarray(), X) for a in range(A)], axis=1)
         assert close(got[states], want, scale)     # scale: ||N||_inf (times ||P_r|| <= 1)
+
+
+@pytest.mark.slow
+def test_fixed_horizon_power_entries_at_sa_1e5_equal_vector_recursions():
+    """The sparse powers at S*A = 102,400 (160 x 160 gridworld, H = 10): own-state entries of
+    ``P P_pi^k`` and ``P T~_k`` at 12 random states equal those from the column vectors
+    ``P_pi^k e_s`` and ``T~_k e_s`` propagated one by one; GPOMDP's traced peak stays < 1 GiB."""
+    mdp = local_mdp(160, gamma=0.9, seed=9)
+    pol = policy_for(mdp, 10)
+    S, A, H, delta = mdp.n_states, mdp.n_actions, 10, mdp.gamma
+    model = em._Model(mdp, pol)
+    P_r = sp.csr_matrix(model.cross_kernel())
+    e, _, f = em._power_columns_sparse(model, delta, H, P_r)
+    states = np.random.default_rng(1).choice(S, 12, replace=False)
+    for s in states:
+        u = np.zeros(S)
+        u[s] = 1.0
+        w = P_r @ u
+        rows = model.P[s * A:(s + 1) * A]
+        for k in range(H):
+            if k:
+                u = model.P_pi @ u
+                w = delta * (model.P_pi @ w) + P_r @ u
+            # entries are probabilities (<= 1) and T~_k <= r_max (k + 1): rounding ~1e-15
+            assert close(e[s, :, k], rows @ u, 1.0)
+            assert close(f[s, :, k], rows @ w, k + 1.0)
+    tracemalloc.start()
+    try:
+        m = em.gpomdp_moments(mdp, pol, H)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2 ** 30 and m.second_moment > m.mean @ m.mean
