@@ -985,11 +985,16 @@ def _power_columns(model: _Model, sc: "_TabularScores", delta: float, H: int, P_
             raise ValueError(
                 f"fixed-horizon exact moments of a tabular policy on this sparse MDP (S = "
                 f"{model.S}, H = {H}): the powers P_pi^k fill in beyond "
-                f"{FIXED_HORIZON_POWER_MAX_NNZ:.3g} entries at k = {out}, and dense columns "
+                f"{_power_cap(model.S):.3g} entries at k = {out}, and dense columns "
                 f"cost O(H S nnz(P_pi)) = {4.0 * H * model.S * model.P_pi.nnz:.3g} flops; refused "
                 f"above {DENSE_FACTOR_MAX_STATES} states (use a shorter horizon, a "
                 f"geometric-horizon estimator or Monte Carlo)")
     return _power_columns_dense(model, sc, delta, H, P_r)
+
+
+def _power_cap(S: int) -> float:
+    """Largest stored entries of the sparse powers at S states (see :func:`_power_columns`)."""
+    return min(FIXED_HORIZON_POWER_MAX_NNZ, FIXED_HORIZON_POWER_MAX_DENSITY * S * S)
 
 
 def _own_state_gather(M, S: int, A: int):
@@ -1013,7 +1018,7 @@ def _power_columns_sparse(model: _Model, delta: float, H: int, P_r):
     Returns ``(e, ex, f)``, or the step ``k`` at which the entries exceeded the cap.
     """
     S, A = model.S, model.A
-    cap = min(FIXED_HORIZON_POWER_MAX_NNZ, FIXED_HORIZON_POWER_MAX_DENSITY * S * S)
+    cap = _power_cap(S)
     P_pi, P_r = sp.csr_matrix(model.P_pi), sp.csr_matrix(P_r)
     gather = _own_state_gather(model.P, S, A)
     gather_x = _own_state_gather(model.P_cross, S, A) if model.transition else None
