@@ -259,9 +259,8 @@ def run_tabular_sparse(n: int, gamma: float, repeat: int, small=(40, 56)):
             (f"reinforce(H={H})", lambda m, p: em.reinforce_moments(m, p, H))]
     times = {}
     for name, fn in rows:
-        dt, m, peak = _traced(lambda: fn(mdp, pol))
-        if repeat > 1:
-            dt = min([dt] + [timed(lambda: fn(mdp, pol))[0] for _ in range(repeat - 1)])
+        dt, m = timed(lambda: fn(mdp, pol), repeat)
+        peak = _traced(lambda: fn(mdp, pol))[2]          # a separate run: tracing costs time
         times[name] = dt
         bias = np.max(np.abs(m.mean - m.gradient)) / np.max(np.abs(m.gradient))
         print(f"  {name:<20} {dt:8.2f} s  peak {peak:5.0f} MiB  E||g||^2 = {m.second_moment:<10.6g}"

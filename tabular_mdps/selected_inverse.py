@@ -31,7 +31,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-__all__ = ["MIN_BLOCK", "level_blocks", "block_cost", "inverse_entries"]
+__all__ = ["MIN_BLOCK", "level_blocks", "block_cost", "inverse_entries",
+           "triangular_block_cost", "triangular_inverse_entries"]
 
 #: Consecutive breadth-first levels are merged into blocks of at least this many nodes (a chain
 #: has levels of one node; per-block overhead of the recursion is then amortised).
@@ -101,6 +102,16 @@ def block_cost(bounds) -> tuple[float, float]:
     # per block: LU (2/3 b^3), g = Sigma^{-1} (2 b^3), three b^3 products in the backward sweep
     flops = 7.0 * float(np.sum(b ** 3))
     nbytes = 8.0 * float(np.sum(b ** 2) + 4.0 * np.max(b, initial=0.0) ** 2)
+    return flops, nbytes
+
+
+def triangular_block_cost(bounds) -> tuple[float, float]:
+    """Estimated ``(flops, bytes)`` of :func:`triangular_inverse_entries` (blocks of ``A``)."""
+    b = np.diff(np.asarray(bounds, dtype=np.float64))
+    # per block: two LU + inverses (8/3 b^3 each), -X^-1 Y Z^-1 (4 b^3), three triangular
+    # products of four b^3 matrix products each in the backward sweep (24 b^3)
+    flops = 33.0 * float(np.sum(b ** 3))
+    nbytes = 8.0 * float(3.0 * np.sum(b ** 2) + 12.0 * np.max(b, initial=0.0) ** 2)
     return flops, nbytes
 
 
@@ -179,5 +190,126 @@ def inverse_entries(M, rows, cols, perm: np.ndarray, bounds: np.ndarray) -> np.n
             if k.size:
                 out[k] = blk[r[k] - bounds[i + off], c[k] - b0]
         g[i] = None
+        G_next, G_up = G_ii, G_up_new
+    return out
+
+
+class _Tri:
+    """The 2 x 2 block upper triangular matrix ``[[X, Y], [0, Z]]`` (``Z is X`` when equal).
+
+    Products, differences and inverses of such matrices are again of this form, so the
+    recursion of :func:`inverse_entries` runs on the three parts (four dense products of size
+    b instead of eight, and ``Z`` is not recomputed when it equals ``X``).
+    """
+
+    __slots__ = ("X", "Y", "Z")
+
+    def __init__(self, X, Y, Z):
+        self.X, self.Y, self.Z = X, Y, Z
+
+    @property
+    def same(self) -> bool:
+        return self.Z is self.X
+
+    def __matmul__(self, o: "_Tri") -> "_Tri":
+        X = self.X @ o.X
+        Z = X if self.same and o.same else self.Z @ o.Z
+        return _Tri(X, self.X @ o.Y + self.Y @ o.Z, Z)
+
+    def __sub__(self, o: "_Tri") -> "_Tri":
+        X = self.X - o.X
+        Z = X if self.same and o.same else self.Z - o.Z
+        return _Tri(X, self.Y - o.Y, Z)
+
+    def __neg__(self) -> "_Tri":
+        X = -self.X
+        return _Tri(X, -self.Y, X if self.same else -self.Z)
+
+    def inverse(self) -> "_Tri":
+        """``[[X^-1, -X^-1 Y Z^-1], [0, Z^-1]]`` (each part LU-factored once)."""
+        eye = np.eye(self.X.shape[0])
+        Xi = sla.lu_solve(sla.lu_factor(self.X, check_finite=False), eye, check_finite=False)
+        Zi = Xi if self.same else sla.lu_solve(sla.lu_factor(self.Z, check_finite=False), eye,
+                                               check_finite=False)
+        return _Tri(Xi, -(Xi @ self.Y) @ Zi, Zi)
+
+
+def _requests(requests, inv: np.ndarray, bounds: np.ndarray) -> list:
+    """Permuted indices, row blocks and per-column-block order of each request."""
+    out = []
+    for part, rows, cols in requests:
+        if part not in ("A", "D", "W"):
+            raise ValueError(f"part is {part!r}, expected 'A', 'D' or 'W'")
+        r, c = inv[np.asarray(rows, dtype=np.int64)], inv[np.asarray(cols, dtype=np.int64)]
+        rb, cb = _block_of(r, bounds), _block_of(c, bounds)
+        if r.size and np.max(np.abs(rb - cb)) > 1:
+            raise ValueError("a requested entry lies outside the block tridiagonal band")
+        order = np.argsort(cb, kind="stable")
+        out.append((part, r, c, rb, order, np.searchsorted(cb[order], np.arange(len(bounds)))))
+    return out
+
+
+def triangular_inverse_entries(A, C, D, requests, perm: np.ndarray, bounds: np.ndarray) -> list:
+    r"""Entries of the blocks of ``B^{-1}`` for ``B = [[A, C], [0, D]]`` by selected inversion.
+
+    .. math:: B^{-1} = \begin{pmatrix} A^{-1} & -A^{-1} C D^{-1} \\ 0 & D^{-1} \end{pmatrix}
+
+    The recursion of :func:`inverse_entries` on ``B`` with the two copies of each level block
+    side by side, carried out on the parts of the block triangular blocks (:class:`_Tri`):
+    about half the work, and a third when ``D is A``.
+
+    Parameters
+    ----------
+    A, C, D : scipy.sparse matrices, shape (n, n)
+        ``A``, ``D`` non-singular; all block tridiagonal in the order ``perm`` / ``bounds``.
+        Pass the same object for ``D`` as for ``A`` when they are equal.
+    requests : list of (part, rows, cols)
+        ``part`` is ``"A"`` (entries of ``A^{-1}``), ``"D"`` (``D^{-1}``) or ``"W"``
+        (``-A^{-1} C D^{-1}``); rows and cols in the same or consecutive blocks.
+    perm, bounds
+        From :func:`level_blocks`.
+
+    Returns
+    -------
+    list of ndarray, one per request.
+    """
+    n = A.shape[0]
+    inv = np.empty(n, dtype=np.int64)
+    inv[perm] = np.arange(n)
+    permute = lambda M: sp.csr_matrix(M)[perm][:, perm].tocsr()
+    Ap, Cp = permute(A), permute(C)
+    Dp = Ap if D is A else permute(D)
+
+    def block(i, j, dense=False):
+        sl = (slice(bounds[i], bounds[i + 1]), slice(bounds[j], bounds[j + 1]))
+        X, Y = (Ap[sl].toarray(), Cp[sl].toarray()) if dense else (Ap[sl], Cp[sl])
+        return _Tri(X, Y, X if D is A else (Dp[sl].toarray() if dense else Dp[sl]))
+
+    nb = len(bounds) - 1
+    g, L, U = [None] * nb, [None] * nb, [None] * nb         # L_i = B(i+1, i), U_i = B(i, i+1)
+    for i in range(nb):                                      # forward: g_i = Sigma_i^{-1}
+        sigma = block(i, i, dense=True)
+        if i:
+            L[i - 1], U[i - 1] = block(i, i - 1), block(i - 1, i)
+            sigma = sigma - (L[i - 1] @ g[i - 1]) @ U[i - 1]
+        g[i] = sigma.inverse()
+    reqs = _requests(requests, inv, bounds)
+    out = [np.empty(r.size) for _, r, *_ in reqs]
+    G_next = G_up = None                  # G_(i+1,i+1) and G_(i,i+1) from the previous step
+    for i in range(nb - 1, -1, -1):                          # backward sweep
+        if i + 1 < nb:
+            Y = L[i] @ g[i]                                  # L_i g_i
+            G_down, G_ii = -(G_next @ Y), g[i] - G_up @ Y
+        else:
+            G_down, G_ii = None, g[i]
+        G_up_new = -((g[i - 1] @ U[i - 1]) @ G_ii) if i else None
+        for o, (part, r, c, rb, order, starts) in zip(out, reqs):
+            sel = order[starts[i]:starts[i + 1]]
+            for G, off in ((G_up_new, -1), (G_ii, 0), (G_down, 1)):
+                k = sel[rb[sel] == i + off]
+                if k.size:
+                    M = G.X if part == "A" else (G.Z if part == "D" else G.Y)
+                    o[k] = M[r[k] - bounds[i + off], c[k] - bounds[i]]
+        g[i] = L[i] = None
         G_next, G_up = G_ii, G_up_new
     return out

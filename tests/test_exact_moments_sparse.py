@@ -31,7 +31,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tabular_mdps import FiniteMDP, SoftmaxPolicy, chain, gridworld, policy_gradient, random_mdp
-from tabular_mdps.selected_inverse import MIN_BLOCK, inverse_entries, level_blocks
+from tabular_mdps.selected_inverse import (MIN_BLOCK, inverse_entries, level_blocks,
+                                           triangular_inverse_entries)
 from upg_theory import exact_moments as em
 
 # Relative tolerance of the exact-vs-exact comparisons; see the module docstring.
@@ -99,6 +100,32 @@ def test_selected_inverse_entries_equal_the_dense_inverse(n, k, min_block, seed)
     vals = inverse_entries(M, rows, cols, perm, bounds)
     # M is diagonally dominant (condition number < 3): rounding ~1e-15 of max |inv| ~ 1
     assert np.max(np.abs(vals - inv[rows, cols])) <= 1e-12
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(2, 50), st.integers(1, 3), st.integers(1, 12), st.booleans(),
+       st.integers(0, 2 ** 31))
+def test_triangular_selected_inverse_equals_the_dense_inverse(n, k, min_block, same, seed):
+    """``B = [[A, C], [0, D]]`` with random banded A, D (diagonally dominant) and C of the same
+    band, after a random relabelling; entries of A^-1, D^-1 and -A^-1 C D^-1 on the pattern."""
+    rng = np.random.default_rng(seed)
+    k = min(k, n - 1)
+    offsets = list(range(-k, k + 1))
+
+    def banded(diag):
+        M = sp.diags([rng.uniform(-1, 1, n - abs(o)) for o in offsets], offsets, format="csr")
+        return M + sp.diags(diag * (2.0 * k + 1.0 + rng.random(n)))
+    relabel = rng.permutation(n)
+    A, C = (banded(d)[relabel][:, relabel].tocsr() for d in (1.0, 0.0))
+    D = A if same else banded(1.0)[relabel][:, relabel].tocsr()
+    perm, bounds = level_blocks(A + abs(C) + abs(D), min_block)
+    rows, cols = (A + abs(C) + abs(D)).nonzero()
+    got = triangular_inverse_entries(A, C, D, [("A", rows, cols), ("D", rows, cols),
+                                               ("W", rows, cols)], perm, bounds)
+    Bi = np.linalg.inv(np.block([[A.toarray(), C.toarray()], [np.zeros((n, n)), D.toarray()]]))
+    # A, D diagonally dominant (condition < 3), |C| <= 2k + 1: entries O(1), rounding ~1e-15
+    for v, ref in zip(got, (Bi[rows, cols], Bi[n + rows, n + cols], Bi[rows, n + cols])):
+        assert np.max(np.abs(v - ref)) <= 1e-12
 
 
 def test_level_blocks_make_every_edge_join_equal_or_consecutive_blocks():

@@ -98,7 +98,8 @@ import scipy.sparse as sp
 
 from tabular_mdps import FiniteMDP, LogLinearPolicy, SoftmaxPolicy, policy_gradient, resolvent
 from tabular_mdps.evaluation import check_compatible, state_kernel
-from tabular_mdps.selected_inverse import MIN_BLOCK, block_cost, inverse_entries, level_blocks
+from tabular_mdps.selected_inverse import (MIN_BLOCK, level_blocks, triangular_block_cost,
+                                           triangular_inverse_entries)
 
 __all__ = [
     "Moments",
@@ -626,7 +627,7 @@ def _selected_plan(model: _Model):
 
 def _plan_blocks(model: _Model):
     perm, bounds = level_blocks(_level_graph(model), SELECTED_MIN_BLOCK)
-    flops, nbytes = block_cost(2 * bounds)
+    flops, nbytes = triangular_block_cost(bounds)
     dense_flops = 8.0 * float(model.S) ** 3          # dense LU and S-column solves, 2-3 resolvents
     if (flops > SELECTED_INVERSE_MAX_FLOPS or nbytes > SELECTED_INVERSE_MAX_BYTES
             or (model.S <= DENSE_FACTOR_MAX_STATES and flops > dense_flops)):
@@ -643,32 +644,30 @@ def _selected_entries(model: _Model, hz: GeometricHorizon, plan):
 
     so all three are entries of ``B^{-1}`` at ``(t, s)`` with ``P(t | x) > 0``, ``s = s(x)``: next
     to the block diagonal when the states are ordered by breadth-first levels
-    (:func:`tabular_mdps.selected_inverse.level_blocks`; the c- and gamma-copies of a level share
-    a block). Time ~ 7 sum_i (2 b_i)^3, memory O(sum_i b_i^2) for levels of b_i states.
+    (:func:`tabular_mdps.selected_inverse.level_blocks`), obtained by
+    :func:`tabular_mdps.selected_inverse.triangular_inverse_entries` (one elimination for both
+    resolvents; the two diagonal parts are one when ``c = gamma``). Time ~ 33 sum_i b_i^3,
+    memory O(sum_i b_i^2) for levels of b_i states.
     """
     S, A = model.S, model.A
     perm, bounds = plan
     I = sp.identity(S, format="csr")
-    B = sp.bmat([[I - hz.c * model.P_pi, -sp.csr_matrix(model.cross_kernel())],
-                 [None, I - model.gamma * model.P_pi]], format="csr")
-    permB = np.concatenate([np.concatenate([perm[b0:b1], S + perm[b0:b1]])
-                            for b0, b1 in zip(bounds[:-1], bounds[1:])])
+    M_c = (I - hz.c * model.P_pi).tocsr()
+    M_g = M_c if hz.c == model.gamma else (I - model.gamma * model.P_pi).tocsr()
     P = sp.csr_matrix(model.P)
     x = np.repeat(np.arange(S * A), np.diff(P.indptr))
     s, t = x // A, P.indices
-    rows, cols = [S + t, t, t], [S + s, s, S + s]          # N_gamma, N_c, N_c P_r N_gamma
+    requests = [("D", t, s), ("A", t, s), ("W", t, s)]      # N_gamma, N_c, N_c P_r N_gamma
     if model.transition:
         Px = sp.csr_matrix(model.P_cross)
         xx = np.repeat(np.arange(S * A), np.diff(Px.indptr))
-        rows.append(S + Px.indices)
-        cols.append(S + xx // A)
-    vals = inverse_entries(B, np.concatenate(rows), np.concatenate(cols), permB, 2 * bounds)
-    k = t.size
-    out = [np.bincount(x, weights=P.data * vals[j * k:(j + 1) * k], minlength=S * A).reshape(S, A)
-           for j in range(3)]
+        requests.append(("D", Px.indices, xx // A))
+    vals = triangular_inverse_entries(M_c, -sp.csr_matrix(model.cross_kernel()), M_g, requests,
+                                      perm, bounds)
+    out = [np.bincount(x, weights=P.data * v, minlength=S * A).reshape(S, A) for v in vals[:3]]
     eta_x = out[0]
     if model.transition:
-        eta_x = np.bincount(xx, weights=Px.data * vals[3 * k:], minlength=S * A).reshape(S, A)
+        eta_x = np.bincount(xx, weights=Px.data * vals[3], minlength=S * A).reshape(S, A)
     return eta_x, out[1], out[2]
 
 
