@@ -69,11 +69,11 @@ block-tridiagonal selected inversion of one 2S x 2S matrix (``docs/derivations.m
 :data:`SELECTED_INVERSE_MAX_BYTES`; otherwise from S unit-column solves in chunks, refused beyond
 :data:`COLUMN_PATH_MAX_FLOPS` of SuperLU triangular solves. Measured on one
 core (``benchmarks/bench_moments.py --tabular-grid 160``): a 160 x 160 slippery gridworld,
-S*A = 102,400, gamma = 0.9, takes 2-5 s for UGPOMDP / alpha-UGPOMDP (traced peak 188 MiB; one
-S x S array would be 4.9 GiB), 0.3-0.8 s for Q-PGT / RPG, against ~3 min for the column path
-(one chunk of 163 columns timed at full size in the same run, times S / 163); 200 x 200
-(S*A = 160,000) takes 6 s and 335 MiB, and grids up to 280 x 280 are within the limits; a chain
-of 50,000 states 3 s. A kernel that only Krylov iterations can
+S*A = 102,400, gamma = 0.9, takes 1.0-1.8 s for UGPOMDP and 2-3.5 s for alpha-UGPOMDP (traced
+peak 113 / 139 MiB; one S x S array would be 4.9 GiB), 0.3-0.6 s for Q-PGT / RPG, against ~3.7 min
+for the column path (one chunk of 163 columns timed at full size in the same run, times
+S / 163); 200 x 200 (S*A = 160,000) takes 3.4 s and 250 MiB, 300 x 300 (S*A = 360,000) 13 s and
+700 MiB (the largest square grid within the limits); a chain of 50,000 states 2 s. A kernel that only Krylov iterations can
 solve is refused for tabular UGPOMDP-type moments above :data:`DENSE_FACTOR_MAX_STATES` states (S
 Krylov solves per resolvent), with a one-line ValueError. Fixed horizons on sparse MDPs propagate
 ``P_pi^k`` as sparse matrices (exact) while they hold at most
@@ -130,7 +130,7 @@ DENSE_FACTOR_MAX_STATES = 4096
 
 #: Largest estimated work (flops) and memory (bytes) of the block-tridiagonal selected inversion
 #: that gives the tabular selected entries on a sparse MDP (:func:`_selected_plan`); 2e11 flops
-#: are ~40 s of single-threaded dense LAPACK/BLAS (a 160 x 160 gridworld needs 1.9e10).
+#: are ~40 s of single-threaded dense LAPACK/BLAS (a 160 x 160 gridworld needs 1.1e10).
 SELECTED_INVERSE_MAX_FLOPS = 2e11
 SELECTED_INVERSE_MAX_BYTES = 2 ** 30
 #: Smallest block of consecutive breadth-first levels (``tabular_mdps.selected_inverse.MIN_BLOCK``).
