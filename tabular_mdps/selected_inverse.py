@@ -10,18 +10,21 @@ to the block diagonal come from block-tridiagonal selected inversion instead:
   each connected component (edges only join equal or consecutive levels) and merges consecutive
   levels into blocks of at least :data:`MIN_BLOCK` nodes, so ``M`` is block tridiagonal;
 * :func:`inverse_entries` runs the forward elimination of the block LU
-  (``Sigma_i = D_i - L_(i-1) Sigma_(i-1)^{-1} U_(i-1)``, each ``Sigma_i`` LU-factored once, with
-  partial pivoting, and ``g_i = Sigma_i^{-1}`` -- a diagonal block of the inverse sought) and the backward recursion of the selected inverse
-  ``G_(i,i) = g_i - G_(i,i+1) L_i g_i``, ``G_(i+1,i) = -G_(i+1,i+1) L_i g_i``,
-  ``G_(i,i+1) = -g_i U_i G_(i+1,i+1)`` with ``g_i = Sigma_i^{-1}`` (the recursive Green's function
-  algorithm; Erisman & Tinney, *Comm. ACM* 18(3), 1975, for the selected-inverse idea), keeping
-  only the requested entries of each block column as it is completed.
+  (``Sigma_i = D_i - L_(i-1) Sigma_(i-1)^{-1} U_(i-1)``, each ``Sigma_i`` LU-factored once with
+  partial pivoting, ``g_i = Sigma_i^{-1}`` -- a diagonal block of the inverse sought) and the
+  backward recursion of the selected inverse ``G_(i,i) = g_i - G_(i,i+1) L_i g_i``,
+  ``G_(i+1,i) = -G_(i+1,i+1) L_i g_i``, ``G_(i,i+1) = -g_i U_i G_(i+1,i+1)`` (the recursive
+  Green's function algorithm; Erisman & Tinney, *Comm. ACM* 18(3), 1975, for the selected-inverse
+  idea), keeping only the requested entries of each block column as it is completed;
+* :func:`triangular_inverse_entries` runs the same recursion for ``B = [[A, C], [0, D]]`` on the
+  three parts of its block upper triangular blocks (:class:`_Tri`), giving entries of ``A^{-1}``,
+  ``D^{-1}`` and ``-A^{-1} C D^{-1}`` in one elimination at about half the cost.
 
 Work ``~ 7 sum_i b_i^3`` flops and memory ``8 sum_i b_i^2`` bytes (the stored ``g_i``) plus a few
-blocks for blocks of sizes ``b_i`` (:func:`block_cost`); never an ``n x n`` array. The blocks ``g_i`` are diagonal
-blocks of inverses of Schur complements; for the nonsingular M-matrices ``I - c P`` (and block
-triangular matrices with such diagonal blocks) these Schur complements are again nonsingular
-M-matrices, so no growth occurs.
+blocks, for blocks of sizes ``b_i`` (:func:`block_cost`, :func:`triangular_block_cost`); never an
+``n x n`` array. The ``g_i`` are inverses of Schur complements; for the nonsingular M-matrices
+``I - c P`` these Schur complements are again nonsingular M-matrices (and for block triangular
+matrices with such diagonal blocks the diagonal parts are), so no growth occurs.
 """
 
 from __future__ import annotations
