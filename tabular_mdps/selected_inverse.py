@@ -252,6 +252,18 @@ def _requests(requests, inv: np.ndarray, bounds: np.ndarray) -> list:
     return out
 
 
+def _tri_forward(block, nb: int):
+    """``g_i = Sigma_i^{-1}`` (:class:`_Tri`) and the sparse ``L_i = B(i+1, i)``, ``U_i = B(i, i+1)``."""
+    g, L, U = [None] * nb, [None] * nb, [None] * nb
+    for i in range(nb):
+        sigma = block(i, i, dense=True)
+        if i:
+            L[i - 1], U[i - 1] = block(i, i - 1), block(i - 1, i)
+            sigma = sigma - (L[i - 1] @ g[i - 1]) @ U[i - 1]
+        g[i] = sigma.inverse()
+    return g, L, U
+
+
 def triangular_inverse_entries(A, C, D, requests, perm: np.ndarray, bounds: np.ndarray) -> list:
     r"""Entries of the blocks of ``B^{-1}`` for ``B = [[A, C], [0, D]]`` by selected inversion.
 
@@ -289,13 +301,7 @@ def triangular_inverse_entries(A, C, D, requests, perm: np.ndarray, bounds: np.n
         return _Tri(X, Y, X if D is A else (Dp[sl].toarray() if dense else Dp[sl]))
 
     nb = len(bounds) - 1
-    g, L, U = [None] * nb, [None] * nb, [None] * nb         # L_i = B(i+1, i), U_i = B(i, i+1)
-    for i in range(nb):                                      # forward: g_i = Sigma_i^{-1}
-        sigma = block(i, i, dense=True)
-        if i:
-            L[i - 1], U[i - 1] = block(i, i - 1), block(i - 1, i)
-            sigma = sigma - (L[i - 1] @ g[i - 1]) @ U[i - 1]
-        g[i] = sigma.inverse()
+    g, L, U = _tri_forward(block, nb)
     reqs = _requests(requests, inv, bounds)
     out = [np.empty(r.size) for _, r, *_ in reqs]
     G_next = G_up = None                  # G_(i+1,i+1) and G_(i,i+1) from the previous step
