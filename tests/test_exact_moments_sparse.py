@@ -298,7 +298,7 @@ def test_tabular_moments_at_sa_1e5_are_exact_and_memory_bounded():
     Checks: E[g] of alpha-UGPOMDP equals ``policy_gradient`` (its own SuperLU solves); the
     selected entries at 16 random states equal those from SuperLU solves with the unit columns
     (an independent route to the same entries); E||g||^2 > ||E g||^2; and the traced peak memory
-    stays below 1 GiB, while one S x S float64 array would take 4.9 GiB.
+    stays below 512 MiB, while one S x S float64 array would take 4.9 GiB.
     """
     mdp = local_mdp(160, gamma=0.9, seed=7)
     pol = policy_for(mdp, 8)
@@ -310,7 +310,9 @@ def test_tabular_moments_at_sa_1e5_are_exact_and_memory_bounded():
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert peak < 2 ** 30 < S * S * 8
+    # measured ~140 MiB (stored inverse blocks ~ 3 * 8 sum_i b_i^2 bytes plus O(S A) arrays);
+    # 512 MiB leaves 3.5x margin and is a tenth of one S x S float64 array (4.9 GiB)
+    assert peak < 2 ** 29 < S * S * 8 / 8
     G = policy_gradient(mdp, pol)
     assert close(m.mean, G, np.max(np.abs(G)))
     assert m.second_moment > m.mean @ m.mean
