@@ -27,6 +27,7 @@ second moment with standard errors, memory independent of ``n``), ``.moments`` (
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -39,7 +40,8 @@ from tabular_mdps import SoftmaxPolicy
 from .exact_moments import check_alpha
 
 from .sampling import (BLOCK_SIZE, DENSE_W_MAX_PAIRS, FixedHorizon, GeometricHorizon, Path, TrajectoryRule,
-                       TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation)
+                       TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation,
+                       resolve_backend)
 
 __all__ = [
     "Sample", "MonteCarlo", "Simulation", "Estimator", "TrajectoryEstimator", "BatchEstimator",
@@ -143,10 +145,46 @@ def _block_stats(g, lengths) -> _Stats:
         s1 = np.bincount(g.indices, weights=g.data, minlength=d)
         s2 = np.bincount(g.indices, weights=sq, minlength=d)
         return _stats_from_sums(nb, x, s1, s2, lengths)
-    x = np.einsum("ij,ij->i", g, g)
-    mean_g = g.mean(axis=0)
+    g = np.ascontiguousarray(g, dtype=np.float64)
+    mean_g = _sum_rows(g) / nb
     dev = g - mean_g
-    m2_g = np.einsum("ij,ij->j", dev, dev)
+    dev *= dev
+    return _stats_from(nb, _sum_columns_sq(g), mean_g, _sum_rows(dev), lengths)
+
+
+def _sum_rows(a: np.ndarray) -> np.ndarray:
+    """Column sums of a C-contiguous (nb, d) array, adding the rows in order (numpy's axis-0
+    reduction does exactly that for d > 1; a single column would be summed pairwise)."""
+    if a.shape[1] > 1:
+        return a.sum(axis=0)
+    return np.add.accumulate(a, axis=0)[-1]
+
+
+def _sum_columns_sq(g: np.ndarray) -> np.ndarray:
+    """``||g_i||^2`` per row, adding the squares column by column, left to right."""
+    x = g[:, 0] * g[:, 0]
+    sq = np.empty_like(x)
+    for j in range(1, g.shape[1]):
+        np.multiply(g[:, j], g[:, j], out=sq)
+        x += sq
+    return x
+
+
+def _softmax_dense_stats(W: np.ndarray, pi: np.ndarray, lengths) -> _Stats:
+    r"""Block moments of the tabular-softmax estimates ``g_i = score_sum(W_i)`` from dense weights
+    by the compiled kernels, in two passes without forming ``g``: bitwise equal to
+    ``_block_stats(_softmax_score_sum(W, pi), lengths)`` (same operations, same order)."""
+    from ._engine_numba import as_kernel_array, softmax_block_m2, softmax_block_sums
+
+    nb, S, A = W.shape
+    Wf = as_kernel_array(W.reshape(nb, S * A), np.float64)
+    pif = as_kernel_array(pi.reshape(S * A), np.float64)
+    x = np.empty(nb)
+    s1 = np.empty(S * A)
+    softmax_block_sums(Wf, pif, A, x, s1)
+    mean_g = s1 / nb
+    m2_g = np.empty(S * A)
+    softmax_block_m2(Wf, pif, A, mean_g, m2_g)
     return _stats_from(nb, x, mean_g, m2_g, lengths)
 
 
@@ -170,7 +208,7 @@ def _stats_from(nb, x, mean_g, m2_g, lengths) -> _Stats:
                   m3_x=float(np.sum(dx2 * dx)), mean_l=mean_l, m2_l=float(np.sum(dl * dl)))
 
 
-def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
+def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths, compiled: bool = False) -> _Stats:
     r"""Block moments of the tabular-softmax estimates ``g_i = score_sum(W_i)`` from CSR weights,
     without forming ``g`` on all ``A`` actions of every visited state.
 
@@ -178,12 +216,34 @@ def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
     :math:`g_{isa} = W_{isa} - w_s\pi(a|s)`; on the actions not visited in the group it is
     :math:`-w_s\pi(a|s)`, whose squares sum to :math:`w_s^2\sum_{b\notin\text{visited}}\pi(b|s)^2`
     (read from a table of :math:`\sum_{b\ne a}\pi(b|s)^2` when one action was visited, summed
-    directly otherwise: no cancellation in ``||g_i||^2``). Column sums of ``g`` and ``g^2`` follow
-    by ``bincount`` over entries and groups.
+    directly, left to right, otherwise: no cancellation in ``||g_i||^2``). Column sums of ``g`` and
+    ``g^2`` follow by ``bincount`` over entries and groups. ``compiled=True`` forms the same sums
+    (bitwise) with the compiled kernel :func:`upg_theory._engine_numba.softmax_csr_sums`.
     """
     nb = W.shape[0]
     S, A = pi.shape
     W.sum_duplicates()
+    if compiled:
+        from ._engine_numba import as_kernel_array as a, softmax_csr_sums
+
+        pif = a(pi.reshape(S * A), np.float64)
+        sums = softmax_csr_sums(a(W.data, np.float64), a(W.indices, np.int64),
+                                a(W.indptr, np.int64), pif, pif * pif, _others_sq(pi), A)
+    else:
+        sums = _softmax_csr_sums(W, pi)
+    xa, xb, s1a, s2a, s3a, ws_s, ws2_s = sums
+    pif = pi.ravel()
+    x = xa + xb
+    s1 = s1a - pif * np.repeat(ws_s, A)
+    s2 = s2a + (pif * pif) * np.maximum(np.repeat(ws2_s, A) - s3a, 0.0)
+    return _stats_from_sums(nb, x, s1, s2, lengths)
+
+
+def _softmax_csr_sums(W: sp.csr_matrix, pi: np.ndarray) -> tuple:
+    """The bincount sums of :func:`_softmax_csr_stats`: per row ``sum ge^2`` and ``sum w_s^2 u_s``;
+    per pair ``sum w``, ``sum ge^2``, ``sum w_s^2``; per state ``sum w_s``, ``sum w_s^2``."""
+    nb = W.shape[0]
+    S, A = pi.shape
     nnz = W.data.shape[0]
     rows = np.repeat(np.arange(nb), np.diff(W.indptr))
     p, w = W.indices.astype(np.intp, copy=False), W.data
@@ -197,7 +257,6 @@ def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
     ws = np.add.reduceat(w, starts) if nnz else np.zeros(0)
     gs, grows = s[starts], rows[starts]
     pif = pi.ravel()
-    pi2 = pif * pif
     wse = ws.take(gid)
     ge = w - wse * pif.take(p)
     ge2 = ge * ge
@@ -213,16 +272,18 @@ def _softmax_csr_stats(W: sp.csr_matrix, pi: np.ndarray, lengths) -> _Stats:
         local[many] = np.arange(many.size)
         e = np.flatnonzero(local.take(gid) >= 0)
         sub[local.take(gid.take(e)), p.take(e) - s.take(e) * A] = 0.0
-        u2[many] = sub.sum(axis=1)
+        u = sub[:, 0].copy()  # left to right over the actions (the compiled kernel's order)
+        for b in range(1, A):
+            u += sub[:, b]
+        u2[many] = u
     ws2 = ws * ws
-    x = np.bincount(rows, weights=ge2, minlength=nb) + np.bincount(grows, weights=ws2 * u2,
-                                                                   minlength=nb)
-    ws_by_state = np.repeat(np.bincount(gs, weights=ws, minlength=S), A)
-    ws2_by_state = np.repeat(np.bincount(gs, weights=ws2, minlength=S), A)
-    s1 = np.bincount(p, weights=w, minlength=S * A) - pif * ws_by_state
-    s2 = np.bincount(p, weights=ge2, minlength=S * A) + pi2 * np.maximum(
-        ws2_by_state - np.bincount(p, weights=wse * wse, minlength=S * A), 0.0)
-    return _stats_from_sums(nb, x, s1, s2, lengths)
+    return (np.bincount(rows, weights=ge2, minlength=nb),
+            np.bincount(grows, weights=ws2 * u2, minlength=nb),
+            np.bincount(p, weights=w, minlength=S * A),
+            np.bincount(p, weights=ge2, minlength=S * A),
+            np.bincount(p, weights=wse * wse, minlength=S * A),
+            np.bincount(gs, weights=ws, minlength=S),
+            np.bincount(gs, weights=ws2, minlength=S))
 
 
 def _others_sq(pi: np.ndarray) -> np.ndarray:
@@ -445,6 +506,12 @@ class Estimator(ABC):
         """The estimator averaging ``m`` independent trajectories (its moments follow eq. 32)."""
         return BatchEstimator(self, m)
 
+    def with_backend(self, backend: str) -> "Estimator":
+        """A copy drawing its trajectories with the engine backend ``backend`` ("auto", "numpy"
+        or "numba", :func:`upg_theory.sampling.resolve_backend`); estimates are bitwise the same.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no engine backend to choose")
+
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.params.items())
         return f"{type(self).__name__}({self.name!r}{', ' if args else ''}{args})"
@@ -462,33 +529,53 @@ class TrajectoryEstimator(Estimator):
     params : dict, optional
     method : {"auto", "joint", "two_stage"}
         Transition sampler of :class:`~upg_theory.sampling.TrajectorySampler`.
+    backend : {"auto", "numpy", "numba"}
+        Engine backend of :class:`~upg_theory.sampling.TrajectorySampler` (results are bitwise
+        the same with either).
     """
 
     def __init__(self, name: str, rule: Callable, moments: Callable | None = None, *,
-                 unbiased: bool = False, params: dict | None = None, method: str = "auto"):
+                 unbiased: bool = False, params: dict | None = None, method: str = "auto",
+                 backend: str = "auto"):
         self.name = name
         self._rule = rule
         self._moments = moments
         self.unbiased = bool(unbiased)
         self.params = dict(params or {})
         self.method = method
+        resolve_backend(backend)
+        self.backend = backend
+
+    def with_backend(self, backend: str) -> "TrajectoryEstimator":
+        resolve_backend(backend)
+        out = copy.copy(self)
+        out.backend = backend
+        return out
+
+    def _engine(self, mdp, policy, n) -> TrajectorySampler:
+        return TrajectorySampler(mdp, policy, method=self.method, n=n, backend=self.backend)
 
     def rule(self, mdp) -> TrajectoryRule:
         """The trajectory rule on this MDP (resolves gamma-dependent horizons and discounts)."""
         return self._rule(mdp)
 
     def _blocks(self, mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE):
-        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
+        engine = self._engine(mdp, policy, n)
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size, block_size=block_size):
             yield grads_from_weights(policy, blk.W), blk.lengths
 
     def _stats_blocks(self, mdp, policy, n, rng, chunk_size):
-        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
-        fast = isinstance(policy, SoftmaxPolicy) and engine.n_pairs > DENSE_W_MAX_PAIRS
-        pi = np.asarray(policy.probs, dtype=np.float64)
+        engine = self._engine(mdp, policy, n)
+        tabular = isinstance(policy, SoftmaxPolicy) and np.isrealobj(policy.probs)
+        fast = tabular and engine.n_pairs > DENSE_W_MAX_PAIRS
+        compiled = (tabular and not fast and engine.backend == "numba"
+                    and type(policy).score_sum is SoftmaxPolicy.score_sum)
+        pi = np.asarray(policy.probs, dtype=np.float64) if tabular else None
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size):
             if fast:
-                yield _softmax_csr_stats(blk.W, pi, blk.lengths)
+                yield _softmax_csr_stats(blk.W, pi, blk.lengths, engine.backend == "numba")
+            elif compiled:
+                yield _softmax_dense_stats(blk.W, pi, blk.lengths)
             else:
                 yield _block_stats(grads_from_weights(policy, blk.W), blk.lengths)
 
@@ -496,7 +583,7 @@ class TrajectoryEstimator(Estimator):
                  chunk_size: int | None = None) -> Simulation:
         """Like :meth:`sample` (same seed, same estimates) and also the horizons and paths."""
         n = _check_count(n, "n")
-        engine = TrajectorySampler(mdp, policy, method=self.method, n=n)
+        engine = self._engine(mdp, policy, n)
         grads, lengths, hor, paths = [], [], [], []
         for blk in engine.run(self.rule(mdp), n, rng, chunk_size=chunk_size,
                               record_paths=record_paths):
@@ -532,6 +619,13 @@ class BatchEstimator(Estimator):
         self.name = base.name
         self.params = {**base.params, "m": self.m}
         self.unbiased = base.unbiased
+
+    @property
+    def backend(self) -> str:
+        return getattr(self.base, "backend", "auto")
+
+    def with_backend(self, backend: str) -> "BatchEstimator":
+        return BatchEstimator(self.base.with_backend(backend), self.m)
 
     def _blocks(self, mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE):
         m = self.m
@@ -696,15 +790,21 @@ def available() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def make(name: str, **params) -> Estimator:
+def make(name: str, *, backend: str = "auto", **params) -> Estimator:
     """The estimator registered as ``name`` with ``params`` (e.g. ``alpha``, ``horizon``).
+
+    ``backend`` ("auto", "numpy" or "numba") selects the trajectory engine's backend
+    (:meth:`Estimator.with_backend`; estimates are bitwise the same with either).
 
     Raises
     ------
     ValueError
         Unknown name (the message lists the valid ones), unknown parameter, or a parameter out of
-        range (``alpha`` outside [0, 1), ``horizon`` < 1).
+        range (``alpha`` outside [0, 1), ``horizon`` < 1), or an unknown backend.
+    ImportError
+        ``backend="numba"`` without numba installed.
     """
+    resolve_backend(backend)
     if name not in _REGISTRY:
         raise ValueError(f"unknown estimator {name!r}; valid names: {', '.join(_REGISTRY)}")
     allowed = _PARAMS[name]
@@ -713,7 +813,8 @@ def make(name: str, **params) -> Estimator:
         if extra:
             acc = ", ".join(allowed) if allowed else "none"
             raise ValueError(f"unknown parameter {extra[0]!r} for estimator {name!r} (accepted: {acc})")
-    return _REGISTRY[name](**params)
+    est = _REGISTRY[name](**params)
+    return est if backend == "auto" else est.with_backend(backend)
 
 
 for _name, _factory, _params in [

@@ -58,11 +58,28 @@ use the joint law of (next state, reward) -- ``E[R^2 | x]`` for ``r^2`` and
 ``K_R f = (P o R) Pi f`` for ``r K f`` (``docs/derivations.md``, Section 9); rewards on pairs take
 the pair-reward expressions unchanged.
 
-Large sparse MDPs: ``I - c P_pi`` is factored densely up to :data:`DENSE_FACTOR_MAX_STATES` states,
-by SuperLU beyond when the fill-in is affordable, otherwise solved by Krylov iterations to a true
-relative residual of ``tabular_mdps.linalg.KRYLOV_RTOL`` (1e-12) per right-hand side. Log-linear
-policies need ``d`` right-hand sides (S*A = 10^5 with d = 4 takes about a second); the tabular
-selected-entries path needs S of them.
+Large sparse MDPs: ``I - c P_pi`` is factored densely up to :data:`DENSE_FACTOR_MAX_STATES` states
+when many right-hand sides follow, by SuperLU when the fill-in is affordable, otherwise solved by
+Krylov iterations to a true relative residual of ``tabular_mdps.linalg.KRYLOV_RTOL`` (1e-12) per
+right-hand side. Log-linear policies need ``d`` right-hand sides (S*A = 10^5 with d = 4 takes about
+a second); the Q-PGT family needs a few at any size. The selected entries of tabular policies
+come, on a sparse MDP whose breadth-first levels are narrow (chains, grids, corridors), from
+block-tridiagonal selected inversion of one 2S x 2S matrix (``docs/derivations.md``, Section 11;
+:mod:`tabular_mdps.selected_inverse`), within :data:`SELECTED_INVERSE_MAX_FLOPS` and
+:data:`SELECTED_INVERSE_MAX_BYTES`; otherwise from S unit-column solves in chunks, refused beyond
+:data:`COLUMN_PATH_MAX_FLOPS` of SuperLU triangular solves. Measured on one
+core (``benchmarks/bench_moments.py --tabular-grid 160``): a 160 x 160 slippery gridworld,
+S*A = 102,400, gamma = 0.9, takes 1.0-1.8 s for UGPOMDP and 2-3.5 s for alpha-UGPOMDP (traced
+peak 113 / 139 MiB; one S x S array would be 4.9 GiB), 0.3-0.6 s for Q-PGT / RPG, against ~3.7 min
+for the column path (one chunk of 163 columns timed at full size in the same run, times
+S / 163); 200 x 200 (S*A = 160,000) takes 3.4 s and 250 MiB, 300 x 300 (S*A = 360,000) 13 s and
+700 MiB (the largest square grid within the limits); a chain of 50,000 states 2 s. A kernel that only Krylov iterations can
+solve is refused for tabular UGPOMDP-type moments above :data:`DENSE_FACTOR_MAX_STATES` states (S
+Krylov solves per resolvent), with a one-line ValueError. Fixed horizons on sparse MDPs propagate
+``P_pi^k`` as sparse matrices (exact) while they hold at most
+:data:`FIXED_HORIZON_POWER_MAX_NNZ` entries -- GPOMDP / REINFORCE at H = 10 on that gridworld take
+about 2 s; the powers fill in at H ~ 28 there -- then dense columns up to
+:data:`DENSE_FACTOR_MAX_STATES` states, and a larger MDP is refused with a one-line ValueError.
 
 Cost (dense, tabular): geometric horizons O(S^3) (milliseconds at S*A = 1000); fixed horizons
 O(H S^3 + H log H S A) time and O(H S A) memory (lag sums as FFT convolutions, Section 10), and
@@ -81,6 +98,8 @@ import scipy.sparse as sp
 
 from tabular_mdps import FiniteMDP, LogLinearPolicy, SoftmaxPolicy, policy_gradient, resolvent
 from tabular_mdps.evaluation import check_compatible, state_kernel
+from tabular_mdps.selected_inverse import (MIN_BLOCK, level_blocks, triangular_block_cost,
+                                           triangular_inverse_entries)
 
 __all__ = [
     "Moments",
@@ -108,6 +127,17 @@ CHUNK_ENTRIES = 2 ** 22
 #: moments need many columns of its inverse, which is dense, and dense LU solves with many
 #: right-hand sides are far faster than sparse triangular solves.
 DENSE_FACTOR_MAX_STATES = 4096
+
+#: Largest estimated work (flops) and memory (bytes) of the block-tridiagonal selected inversion
+#: that gives the tabular selected entries on a sparse MDP (:func:`_selected_plan`); 2e11 flops
+#: are ~40 s of single-threaded dense LAPACK/BLAS (a 160 x 160 gridworld needs 1.1e10).
+SELECTED_INVERSE_MAX_FLOPS = 2e11
+SELECTED_INVERSE_MAX_BYTES = 2 ** 30
+#: Smallest block of consecutive breadth-first levels (``tabular_mdps.selected_inverse.MIN_BLOCK``).
+SELECTED_MIN_BLOCK = MIN_BLOCK
+#: Largest work of the column path on a sparse factorisation (S unit-column SuperLU solves per
+#: resolvent, ~1 GFlop/s): 1e11 flops is about two minutes on one core.
+COLUMN_PATH_MAX_FLOPS = 1e11
 
 
 # ----------------------------------------------------------------------------------- result type
@@ -500,6 +530,26 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
                           same: bool, Q, ER2):
     """``psi . (K m_g)`` and ``psi . (K E[gR])`` for a tabular policy via selected entries.
 
+    On a sparse MDP with a narrow level structure (:func:`_selected_plan`) the selected entries
+    come from block-tridiagonal selected inversion (:func:`_selected_entries`); otherwise from
+    the columns below, which need S solves per resolvent -- refused for a Krylov resolvent
+    (only above :data:`DENSE_FACTOR_MAX_STATES` states) and beyond :data:`COLUMN_PATH_MAX_FLOPS`
+    (:func:`_check_columns_feasible`).
+    """
+    plan = _selected_plan(model)
+    if plan is not None:
+        eta_x, eta_c, zeta = _selected_entries(model, hz, plan)
+    else:
+        _check_columns_feasible(model, res_g, res_c)
+        eta_x, eta_c, zeta = _selected_columns(model, sc, res_g, res_c, same)
+    k1 = sc.dot(sc.blocks(Q))
+    k2 = sc.dot(sc.blocks(ER2))
+    return eta_x * k1, eta_c * k2 + model.gamma * zeta * k1
+
+
+def _selected_columns(model: _Model, sc: _TabularScores, res_g, res_c, same: bool):
+    """Own-state entries ``(P_cross N_gamma, P N_c, P N_c P_r N_gamma)(x, s(x))`` by column solves.
+
     For rewards on transitions the first is ``psi . (K_R m_g)``, from the own-state entries of
     ``(P o R) N_gamma`` (eq. 9.4 of the derivations).
 
@@ -509,7 +559,7 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
     ``s = s(x)``. The columns of ``N_gamma``, ``N_c`` are obtained by solves with unit right-hand
     sides, in chunks of states.
     """
-    S, A, g = model.S, model.A, model.gamma
+    S, A = model.S, model.A
     P_r = model.cross_kernel()
     eta_g, eta_c, zeta = (np.empty((S, A)) for _ in range(3))
     eta_x = np.empty((S, A)) if model.transition else eta_g
@@ -525,9 +575,100 @@ def _contractions_tabular(model: _Model, sc: _TabularScores, hz: GeometricHorizo
         eta_g[j0:j1], eta_c[j0:j1], zeta[j0:j1] = sel[..., 0], sel[..., 1], sel[..., 2]
         if model.transition:                                           # (P o R) N_gamma, own state
             eta_x[j0:j1] = model.own_block_gather(j0, j1, Ng[:, :, None], cross=True)[..., 0]
-    k1 = sc.dot(sc.blocks(Q))
-    k2 = sc.dot(sc.blocks(ER2))
-    return eta_x * k1, eta_c * k2 + g * zeta * k1
+    return eta_x, eta_c, zeta
+
+
+def _check_columns_feasible(model: _Model, res_g, res_c) -> None:
+    """Refuse the column path when it needs S Krylov solves per resolvent (possible only above
+    :data:`DENSE_FACTOR_MAX_STATES` states) or more than :data:`COLUMN_PATH_MAX_FLOPS` of
+    triangular solves (``2 S nnz(LU)`` per resolvent, 2 or 3 of them)."""
+    if res_g.method == "krylov" or res_c.method == "krylov":
+        raise ValueError(
+            f"exact moments of a tabular policy on this sparse MDP (S = {model.S}) need S "
+            f"Krylov solves per resolvent: its factorisation fill is unaffordable and its "
+            f"breadth-first levels are too wide for selected inversion; refused above "
+            f"{DENSE_FACTOR_MAX_STATES} states (use a LogLinearPolicy with few features, or "
+            f"Monte Carlo)")
+    n_g, n_c = res_g.factor_nnz, res_c.factor_nnz        # N_gamma, N_c (not if c = gamma), W
+    work = 2.0 * model.S * (n_g + n_c + (n_c if res_c is not res_g else 0))
+    if res_g.sparse and work > COLUMN_PATH_MAX_FLOPS:
+        raise ValueError(
+            f"exact moments of a tabular policy on this sparse MDP (S = {model.S}) need S "
+            f"column solves per resolvent, about {work:.3g} flops with its LU fill "
+            f"(nnz {res_g.factor_nnz}), and its breadth-first levels are too wide for selected "
+            f"inversion; refused above {COLUMN_PATH_MAX_FLOPS:.3g} flops (use a LogLinearPolicy "
+            f"with few features, or Monte Carlo)")
+
+
+def _level_graph(model: _Model) -> sp.csr_matrix:
+    """Pattern of ``sum_a P(.|s, a)`` (S x S): contains those of ``P_pi`` and ``P_r`` for any pi."""
+    ones = sp.csr_matrix((np.ones(model.S * model.A),
+                          (np.repeat(np.arange(model.S), model.A), np.arange(model.S * model.A))),
+                         shape=(model.S, model.S * model.A))
+    G = (ones @ sp.csr_matrix(model.P)).tocsr()
+    G.data[:] = 1.0
+    return G
+
+
+def _selected_plan(model: _Model):
+    """Level blocks for selected inversion, or None when the column path is used instead.
+
+    Used for sparse MDPs when the estimated work of block-tridiagonal selected inversion of the
+    2S x 2S matrix of :func:`_selected_entries` is at most :data:`SELECTED_INVERSE_MAX_FLOPS`,
+    its memory at most :data:`SELECTED_INVERSE_MAX_BYTES`, and (up to
+    :data:`DENSE_FACTOR_MAX_STATES` states) the work is below that of the dense column path.
+    """
+    if not model.sparse:
+        return None
+    if not hasattr(model, "_plan"):                   # computed once per model
+        model._plan = _plan_blocks(model)
+    return model._plan
+
+
+def _plan_blocks(model: _Model):
+    perm, bounds = level_blocks(_level_graph(model), SELECTED_MIN_BLOCK)
+    flops, nbytes = triangular_block_cost(bounds)
+    dense_flops = 8.0 * float(model.S) ** 3          # dense LU and S-column solves, 2-3 resolvents
+    if (flops > SELECTED_INVERSE_MAX_FLOPS or nbytes > SELECTED_INVERSE_MAX_BYTES
+            or (model.S <= DENSE_FACTOR_MAX_STATES and flops > dense_flops)):
+        return None
+    return perm, bounds
+
+
+def _selected_entries(model: _Model, hz: GeometricHorizon, plan):
+    r"""Own-state entries ``(P_cross N_gamma, P N_c, P N_c P_r N_gamma)(x, s(x))`` by selected inversion.
+
+    With ``B = [[I - c P_pi, -P_r], [0, I - gamma P_pi]]`` (2S x 2S),
+
+    .. math:: B^{-1} = \begin{pmatrix} N_c & N_c P_r N_\gamma \\ 0 & N_\gamma \end{pmatrix},
+
+    so all three are entries of ``B^{-1}`` at ``(t, s)`` with ``P(t | x) > 0``, ``s = s(x)``: next
+    to the block diagonal when the states are ordered by breadth-first levels
+    (:func:`tabular_mdps.selected_inverse.level_blocks`), obtained by
+    :func:`tabular_mdps.selected_inverse.triangular_inverse_entries` (one elimination for both
+    resolvents; the two diagonal parts are one when ``c = gamma``). Time ~ 33 sum_i b_i^3,
+    memory O(sum_i b_i^2) for levels of b_i states.
+    """
+    S, A = model.S, model.A
+    perm, bounds = plan
+    I = sp.identity(S, format="csr")
+    M_c = (I - hz.c * model.P_pi).tocsr()
+    M_g = M_c if hz.c == model.gamma else (I - model.gamma * model.P_pi).tocsr()
+    P = sp.csr_matrix(model.P)
+    x = np.repeat(np.arange(S * A), np.diff(P.indptr))
+    s, t = x // A, P.indices
+    requests = [("D", t, s), ("A", t, s), ("W", t, s)]      # N_gamma, N_c, N_c P_r N_gamma
+    if model.transition:
+        Px = sp.csr_matrix(model.P_cross)
+        xx = np.repeat(np.arange(S * A), np.diff(Px.indptr))
+        requests.append(("D", Px.indices, xx // A))
+    vals = triangular_inverse_entries(M_c, -sp.csr_matrix(model.cross_kernel()), M_g, requests,
+                                      perm, bounds)
+    out = [np.bincount(x, weights=P.data * v, minlength=S * A).reshape(S, A) for v in vals[:3]]
+    eta_x = out[0]
+    if model.transition:
+        eta_x = np.bincount(xx, weights=Px.data * vals[3], minlength=S * A).reshape(S, A)
+    return eta_x, out[1], out[2]
 
 
 def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, res_g, res_c,
@@ -549,20 +690,27 @@ def _contractions_dense(model: _Model, sc: _DenseScores, hz: GeometricHorizon, r
     return kg, ky
 
 
-def _factor(model: _Model, c: float):
-    """Factor ``I - c P_pi`` (dense LU up to DENSE_FACTOR_MAX_STATES states, else SuperLU)."""
+def _factor(model: _Model, c: float, densify: bool = True):
+    """Factor ``I - c P_pi``: dense LU up to DENSE_FACTOR_MAX_STATES states when ``densify``
+    (many right-hand sides follow), else :func:`tabular_mdps.resolvent` (SuperLU or Krylov)."""
     P_pi = model.P_pi
-    if sp.issparse(P_pi) and model.S <= DENSE_FACTOR_MAX_STATES:
+    if densify and sp.issparse(P_pi) and model.S <= DENSE_FACTOR_MAX_STATES:
         P_pi = P_pi.toarray()
     return resolvent(P_pi, c)
 
 
 def _geometric_setup(mdp: FiniteMDP, policy: LogLinearPolicy, alpha):
+    """Horizon constants, model and the factorisations of ``I - gamma P_pi`` and ``I - c P_pi``.
+
+    A sparse kernel with narrow breadth-first levels (:func:`_selected_plan`) stays sparse: its
+    LU has little fill, and tabular policies take their selected entries without column solves.
+    """
     hz = geometric_horizon(mdp.gamma, alpha)
     model = _Model(mdp, policy)
-    res_g = _factor(model, model.gamma)
+    densify = _selected_plan(model) is None
+    res_g = _factor(model, model.gamma, densify=densify)
     same = hz.c == model.gamma                      # alpha = 0 (or gamma = 0): one factorisation
-    res_c = res_g if same else _factor(model, hz.c)
+    res_c = res_g if same else _factor(model, hz.c, densify=densify)
     return hz, model, res_g, res_c, same
 
 
@@ -812,7 +960,84 @@ def _lag_sum_last(a: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.einsum("...k,...k->...", a[..., :m], u[..., n - 1::-1][..., :m])
 
 
+#: Largest number of stored entries of the sparse powers ``P_pi^k`` and ``T~_k`` together
+#: (:func:`_power_columns_sparse`; ~12 bytes each, a few copies live during a product).
+FIXED_HORIZON_POWER_MAX_NNZ = 2 * 10 ** 7
+#: ... and below this fraction of S^2 (denser powers are cheaper as dense columns).
+FIXED_HORIZON_POWER_MAX_DENSITY = 0.125
+
+
 def _power_columns(model: _Model, sc: "_TabularScores", delta: float, H: int, P_r):
+    """Own-state entries of ``P P_pi^k``, ``P_cross P_pi^k``, ``P T_L / delta^L`` (k, L < H).
+
+    Sparse MDPs propagate the powers as sparse matrices (:func:`_power_columns_sparse`) while
+    they stay below :data:`FIXED_HORIZON_POWER_MAX_NNZ` entries (and below
+    :data:`FIXED_HORIZON_POWER_MAX_DENSITY` S^2); if they fill in, dense columns
+    (:func:`_power_columns_dense`) are used up to :data:`DENSE_FACTOR_MAX_STATES` states and a
+    larger MDP is refused with a ValueError.
+    """
+    if model.sparse:
+        out = _power_columns_sparse(model, delta, H, P_r)
+        if isinstance(out, tuple):
+            return out
+        if model.S > DENSE_FACTOR_MAX_STATES:
+            raise ValueError(
+                f"fixed-horizon exact moments of a tabular policy on this sparse MDP (S = "
+                f"{model.S}, H = {H}): the powers P_pi^k fill in beyond "
+                f"{_power_cap(model.S):.3g} entries at k = {out}, and dense columns "
+                f"cost O(H S nnz(P_pi)) = {4.0 * H * model.S * model.P_pi.nnz:.3g} flops; refused "
+                f"above {DENSE_FACTOR_MAX_STATES} states (use a shorter horizon, a "
+                f"geometric-horizon estimator or Monte Carlo)")
+    return _power_columns_dense(model, sc, delta, H, P_r)
+
+
+def _power_cap(S: int) -> float:
+    """Largest stored entries of the sparse powers at S states (see :func:`_power_columns`)."""
+    return min(FIXED_HORIZON_POWER_MAX_NNZ, FIXED_HORIZON_POWER_MAX_DENSITY * S * S)
+
+
+def _own_state_gather(M, S: int, A: int):
+    """``f(X)[s, a] = sum_t M(t | s, a) X[t, s]`` for a sparse S x S ``X`` (``M`` is (S*A, S))."""
+    M = sp.csr_matrix(M)
+    x = np.repeat(np.arange(S * A), np.diff(M.indptr))
+    s, t, w = x // A, M.indices, M.data
+
+    def gather(X):
+        vals = np.asarray(X[t, s]).ravel()
+        return np.bincount(x, weights=w * vals, minlength=S * A).reshape(S, A)
+    return gather
+
+
+def _power_columns_sparse(model: _Model, delta: float, H: int, P_r):
+    """:func:`_power_columns` with ``P_pi^k`` and ``T~_k`` as sparse matrices.
+
+    The same recursions, ``E_(k+1) = P_pi E_k`` and ``T~_(k+1) = delta P_pi T~_k + P_r E_(k+1)``
+    (sparse products, nothing dropped), gathered at the pattern of ``P`` (``P_cross``) after
+    every step. For local kernels the powers stay sparse (a grid: ``O(k^2)`` entries per column).
+    Returns ``(e, ex, f)``, or the step ``k`` at which the entries exceeded the cap.
+    """
+    S, A = model.S, model.A
+    cap = _power_cap(S)
+    P_pi, P_r = sp.csr_matrix(model.P_pi), sp.csr_matrix(P_r)
+    gather = _own_state_gather(model.P, S, A)
+    gather_x = _own_state_gather(model.P_cross, S, A) if model.transition else None
+    e = np.zeros((S, A, H))
+    ex = np.zeros((S, A, H)) if model.transition else e
+    f = np.zeros((S, A, H))
+    E, T = sp.identity(S, format="csr"), P_r.copy()        # P_pi^0 and T~_0 = P_r
+    for k in range(H):
+        e[:, :, k], f[:, :, k] = gather(E), gather(T)
+        if model.transition:
+            ex[:, :, k] = gather_x(E)
+        if k + 1 < H:
+            E = (P_pi @ E).tocsr()
+            T = (delta * (P_pi @ T) + P_r @ E).tocsr()
+            if E.nnz + T.nnz > cap:
+                return k + 1
+    return e, ex, f
+
+
+def _power_columns_dense(model: _Model, sc: "_TabularScores", delta: float, H: int, P_r):
     """Own-state entries of ``P P_pi^k``, ``P_cross P_pi^k`` and ``P T_L / delta^L`` for k, L < H.
 
     ``T_L = sum_{k+j=L} delta^(2k+j) P_pi^k P_r P_pi^j`` is propagated scaled,

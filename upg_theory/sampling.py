@@ -43,6 +43,20 @@ per-trajectory quantity are bitwise identical for any chunk size. Results depend
 ``n`` and ``block_size`` only. (This layout replaced a trajectory-major one: the same seed gives
 other -- equally distributed -- trajectories than before.)
 
+Backends. The engine has two implementations of its inner loops, chosen by the ``backend``
+keyword of :class:`TrajectorySampler` (and of :func:`upg_theory.estimators.make`):
+``"numpy"`` (array passes over contiguous prefixes, as described above), ``"numba"`` (compiled
+loops, :mod:`upg_theory._engine_numba`; needs the optional numba package, ``pip install
+'upg-theory[fast]'``) and ``"auto"`` (the default: numba when it can be imported, else numpy);
+an unknown name is a ValueError and ``"numba"`` without numba an ImportError. The compiled kernels
+read exactly the uniforms the numpy passes read and perform the same floating-point operations in
+the same order (no fast-math, no threads), so **every output -- W (dense and CSR), lengths,
+horizons, paths, and every Monte Carlo statistic of** :mod:`upg_theory.estimators` **-- is bitwise
+identical between the backends** for every seed, ``n``, chunk size and block size
+(``tests/test_engine_backends.py``). numba is imported on first use, not with the package; the
+kernels compile on their first call (about 5 CPU seconds with an empty cache) and are cached on
+disk. With the numba backend a chunk is one block unless ``chunk_size`` says otherwise.
+
 Memory is bounded independently of the number of trajectories: a chunk holds a few buffers of its
 number of transitions (at most :data:`CHUNK_ELEMENTS`, :data:`CSR_CHUNK_ELEMENTS` with sparse W)
 and, for S*A <= :data:`DENSE_W_MAX_PAIRS`, the dense ``W`` of its trajectories (at most
@@ -76,7 +90,7 @@ __all__ = [
     "TrajectoryRule", "Path", "Block", "TrajectorySampler", "kernel_tables", "root_seed_sequence",
     "reinforce_estimate", "gpomdp_estimate", "pgt_estimate",
     "algorithm2_ugpomdp", "algorithm3_ugpomdp", "algorithm6_alpha_ugpomdp",
-    "algorithm4_qpgt", "algorithm7_alpha_qpgt",
+    "algorithm4_qpgt", "algorithm7_alpha_qpgt", "BACKENDS", "resolve_backend",
 ]
 
 #: Trajectories per random-number block; each block has its own spawned generator.
@@ -111,6 +125,49 @@ CSR_CHUNK_ELEMENTS = 2**19
 DENSE_W_CELLS = 2**21
 
 _INTP = np.intp
+
+#: Engine backends: ``"numba"`` (compiled kernels, needs the optional numba package: the ``fast``
+#: extra), ``"numpy"`` (array passes only) and ``"auto"`` (numba when it can be imported).
+BACKENDS = ("auto", "numpy", "numba")
+
+#: Blocks per chunk of the numba backend when ``chunk_size`` is not given (its per-step cost is
+#: negligible, and one block's uniforms are read contiguously); None: the numpy budget.
+COMPILED_BLOCKS_PER_CHUNK = 1
+
+_COMPILED: list = []
+
+
+def _compiled_kernels():
+    """The kernel module, imported (and numba with it) on first request; None without numba."""
+    if not _COMPILED:
+        try:
+            from . import _engine_numba
+        except ImportError:
+            _engine_numba = None
+        _COMPILED.append(_engine_numba)
+    return _COMPILED[0]
+
+
+def resolve_backend(backend: str = "auto") -> str:
+    """The engine backend that ``backend`` selects: ``"numba"`` or ``"numpy"``.
+
+    Raises
+    ------
+    ValueError
+        ``backend`` is not one of :data:`BACKENDS`.
+    ImportError
+        ``backend="numba"`` but numba cannot be imported.
+    """
+    if not isinstance(backend, str) or backend not in BACKENDS:
+        raise ValueError(f"backend is {backend!r}, expected one of {', '.join(map(repr, BACKENDS))}")
+    if backend == "numpy":
+        return "numpy"
+    if _compiled_kernels() is not None:
+        return "numba"
+    if backend == "numba":
+        raise ImportError("backend 'numba' needs the optional numba package "
+                          "(pip install numba, or the extra: pip install 'upg-theory[fast]')")
+    return "numpy"
 
 
 # ----------------------------------------------------------------------------- horizon laws
@@ -365,10 +422,12 @@ def alias_table(p) -> AliasTable:
         raise ValueError(f"row {int(np.argmin(tot[:, 0]))} of p has no positive entry")
     q = p * (K / tot)
     order = np.argsort(q, axis=1, kind="stable")
-    qs = np.take_along_axis(q, order, axis=1)
-    prob_s = np.ones((m, K))
-    alias_s = np.broadcast_to(np.arange(K, dtype=_INTP), (m, K)).copy()
     rows = np.arange(m)
+    rows2 = rows[:, None]  # (plain fancy indexing: take/put_along_axis cost more than the draws
+    qs = q[rows2, order]   # for the small tables of a PG step)
+    prob_s = np.ones((m, K))
+    alias_s = np.empty((m, K), dtype=_INTP)
+    alias_s[:] = np.arange(K, dtype=_INTP)
     i = np.zeros(m, dtype=_INTP)
     j = np.full(m, K - 1, dtype=_INTP)
     res = qs[:, K - 1].copy()
@@ -384,8 +443,8 @@ def alias_table(p) -> AliasTable:
         j -= ~left
     prob = np.empty_like(prob_s)
     alias = np.empty_like(alias_s)
-    np.put_along_axis(prob, order, prob_s, axis=1)
-    np.put_along_axis(alias, order, np.take_along_axis(order, alias_s, axis=1), axis=1)
+    prob[rows2, order] = prob_s
+    alias[rows2, order] = order[rows2, alias_s]
     return AliasTable(prob=prob, alias=alias)
 
 
@@ -606,6 +665,9 @@ class TrajectorySampler:
         Number of trajectories the sampler is built for (a hint for ``auto``): for a handful of
         trajectories, as in a PG step, building the joint table costs more than it saves, and
         ``two_stage`` rebuilds only the policy's table (the kernel's is cached per MDP).
+    backend : {"auto", "numpy", "numba"}
+        Implementation of the inner loops (module doc, *Backends*); results are bitwise the same.
+        The resolved name is the attribute ``backend``.
 
     Notes
     -----
@@ -629,10 +691,11 @@ class TrajectorySampler:
     """
 
     def __init__(self, mdp: FiniteMDP, policy: LogLinearPolicy, method: str = "auto",
-                 n: int | None = None):
+                 n: int | None = None, *, backend: str = "auto"):
         check_compatible(mdp, policy)
         if method not in ("auto", "joint", "two_stage"):
             raise ValueError(f"method is {method!r}, expected 'auto', 'joint' or 'two_stage'")
+        self.backend = resolve_backend(backend)
         pi = _real_probs(policy)
         S, A = mdp.n_states, mdp.n_actions
         self.n_states, self.n_actions, self.n_pairs = S, A, S * A
@@ -658,6 +721,47 @@ class TrajectorySampler:
             self._state = tab.state
             self._action = _AliasSampler(pi, pairs)
             self.n_uniforms = 2
+        self._kernel_args = self._initial_args = None
+        if self.backend == "numba":
+            self._kernel_args = self._compiled_tables()
+            self._initial_args = self._compiled_initial_tables()
+
+    def _compiled_initial_tables(self) -> tuple:
+        """The initial-draw tables as the arguments of ``_engine_numba.initial``."""
+        a = _compiled_kernels().as_kernel_array
+        if self.n_uniforms == 1:
+            cdf, act = self._init, (0, np.empty(0), np.empty(0, dtype=np.int64))
+        else:
+            cdf = self.tables.rho_cdf
+            act = (int(self._action.K), a(self._action.prob, np.float64),
+                   a(self._action.out, np.int64))
+        return (self.n_uniforms == 2, a(cdf.cdf, np.float64), float(cdf.total),
+                int(cdf.last)) + act
+
+    def _compiled_tables(self) -> tuple:
+        """The sampling tables as the arguments of ``_engine_numba.forward`` (fixed dtypes)."""
+        E = _compiled_kernels()
+        f64, i64 = np.float64, np.int64
+        none_f, none_i = np.empty(0), np.empty(0, dtype=i64)
+        trans = bool(self.transition_rewards)
+        K2, prob2, out2 = 0, none_f, none_i
+        if self.n_uniforms == 1:
+            t1 = self._next
+            mode = E.JOINT_TRANSITIONS if trans else E.JOINT_PAIRS
+        else:
+            t1, t2 = self._state, self._action
+            mode = E.TWO_STAGE
+            K2, prob2, out2 = t2.K, t2.prob, t2.out
+        thr = t1.threshold if mode == E.JOINT_PAIRS else none_f
+        extra = t1.extra_out if trans else none_f
+        # tables whose kept value is the column itself: only the aliases (int32) are looked up
+        direct = mode != E.JOINT_TRANSITIONS and not trans and t1.direct and t1.K < 2**31
+        alias = (t1.out.reshape(-1, 2)[:, 0].astype(np.int32) if direct
+                 else np.empty(0, dtype=np.int32))
+        a = E.as_kernel_array
+        return (int(mode), trans, int(t1.K), a(thr, f64), a(t1.prob, f64), a(t1.out, i64),
+                a(alias, np.int32), bool(direct), a(extra, f64), int(K2), a(prob2, f64),
+                a(out2, i64), a(self.rewards, f64))
 
     # --------------------------------------------------------------- public API
     def run(self, rule: TrajectoryRule, n: int, rng=None, *, chunk_size: int | None = None,
@@ -681,7 +785,7 @@ class TrajectorySampler:
         """
         n = _check_count(n, "n")
         block_size = _check_count(block_size, "block_size")
-        per_chunk = None
+        per_chunk = COMPILED_BLOCKS_PER_CHUNK if self.backend == "numba" else None
         if chunk_size is not None:
             per_chunk = max(1, -(-_check_count(chunk_size, "chunk_size") // block_size))
         root = root_seed_sequence(rng)
@@ -730,7 +834,11 @@ class TrajectorySampler:
             raise ValueError("horizon law produced a trajectory with no state-action pair")
         if np.any(tau < 0) or np.any(tau >= L):
             raise ValueError("horizon law produced a reward start outside its trajectory")
-        order = np.argsort(-L, kind="stable")  # rank -> trajectory of the block
+        if self.backend == "numba":  # the same permutation by a compiled counting sort
+            order = _compiled_kernels().ranks_by_length(L.astype(np.int64, copy=False),
+                                                         int(L.max()))
+        else:
+            order = np.argsort(-L, kind="stable")  # rank -> trajectory of the block
         L_sorted = L[order]
         alive = np.searchsorted(-L_sorted, -np.arange(int(L_sorted[0]) + 1), side="left")
         T = int(alive.sum())
@@ -740,10 +848,13 @@ class TrajectorySampler:
     # --------------------------------------------------------------- one chunk of blocks
     def _run_chunk(self, rule, blocks, buf, record_paths) -> Iterator[Block]:
         lay = _ChunkLayout(blocks, buf, self.n_uniforms, self.transition_rewards)
-        X, Rw = self._forward(lay)
+        compiled = self.backend == "numba"
+        X, Rw = self._forward_compiled(lay) if compiled else self._forward(lay)
         paths = self._paths(lay, X, Rw, blocks) if record_paths else None
         kind = rule.kind
-        if kind == "tail":
+        if compiled:
+            W = self._weights_compiled(kind, lay, X, Rw, float(rule.discount), float(rule.scale))
+        elif kind == "tail":
             W = self._tail_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
         elif kind == "total":
             W = self._total_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
@@ -752,7 +863,8 @@ class TrajectorySampler:
         start = 0
         for i, blk in enumerate(blocks):
             stop = start + blk.n
-            yield Block(W=W[start:stop], lengths=blk.L.astype(np.int64), horizons=blk.H,
+            Wb = W if len(blocks) == 1 else W[start:stop]  # a CSR slice would copy
+            yield Block(W=Wb, lengths=blk.L.astype(np.int64), horizons=blk.H,
                         paths=None if paths is None else paths[i])
             start = stop
 
@@ -865,6 +977,48 @@ class TrajectorySampler:
                 idx += keep
                 alias_vals.take(idx, out=xn, mode="clip")
             pos += m
+
+    # --------------------------------------------------------------- compiled backend
+    def _forward_compiled(self, lay: "_ChunkLayout"):
+        """:meth:`_forward` by the compiled kernel: the same uniforms, the same pairs and rewards."""
+        E = _compiled_kernels()
+        T, M = lay.T, lay.alive
+        n_c = int(M[0])
+        X = np.empty(T + n_c, dtype=_INTP)
+        Rw = np.empty(T + n_c)
+        if lay.single:  # one block: rank i reads row (row0 + seg_off[t + 1]) * nu + i * nu
+            seg_base = ((lay.row0 + lay.seg_off[0][:lay.L_max + 1]) * lay.nu).reshape(-1, 1)
+            blk = np.zeros(n_c, dtype=_INTP)
+            local = np.arange(0, n_c * lay.nu, lay.nu, dtype=_INTP)
+        else:
+            seg_base, blk, local = lay.seg_base, lay.blk_of_rank, lay.local_rank
+        a = E.as_kernel_array
+        seg_base, blk, local = a(seg_base, np.int64), a(blk, np.int64), a(local, np.int64)
+        E.initial(X[:n_c], lay.U, seg_base, blk, local, *self._initial_args)
+        E.forward(X, Rw, a(M, np.int64), lay.U, seg_base, blk, local, *self._kernel_args)
+        return X, Rw
+
+    def _weights_compiled(self, kind, lay, X, Rw, beta, scale):
+        """The accumulators of :meth:`_tail_weights`, :meth:`_total_weights`, :meth:`_q_weights`
+        by compiled kernels, with the same operations in the same order."""
+        E = _compiled_kernels()
+        M, SA, n_c, L_max = lay.alive, self.n_pairs, lay.n, lay.L_max
+        traj = E.as_kernel_array(lay.traj_of_rank, np.int64)
+        if kind == "q":
+            Qhat = np.empty(n_c)
+            x_tau = np.empty(n_c, dtype=np.int64)
+            E.q_pass(X, Rw, M, beta, E.as_kernel_array(lay.tau_of_rank, np.int64), Qhat, x_tau)
+            return self._weights(traj * SA + x_tau, Qhat * scale, n_c)
+        if kind == "tail":  # Python floats, as the numpy passes compute them
+            E.tail_costs(Rw, M, np.array([scale * beta**t for t in range(L_max)]))
+        else:
+            E.total_costs(Rw, M, np.array([beta**t for t in range(L_max)]), scale)
+        if SA <= DENSE_W_MAX_PAIRS:
+            W = np.empty((n_c, SA))
+            E.scatter_dense(W, X, Rw, M, traj)
+            return W.reshape(n_c, self.n_states, self.n_actions)
+        E.add_key_base(X, M, traj * SA)  # CSR: numpy's sort + reduceat (_engine_numba doc)
+        return _csr_from_keys(X[:lay.T], Rw[:lay.T], n_c, SA)
 
     def _initial(self, lay, x0, w):
         n_c = x0.shape[0]

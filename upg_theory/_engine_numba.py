@@ -1,0 +1,443 @@
+r"""Compiled (numba) kernels of the trajectory engine and of the dense softmax statistics.
+
+The optional ``backend="numba"`` of :class:`upg_theory.sampling.TrajectorySampler` runs these
+loops instead of the numpy array passes. Each kernel reads exactly the uniforms the numpy engine
+reads and performs the same floating-point operations in the same order (no fast-math, no
+threads, no fused multiply-add: numba leaves contraction off), so every output is bitwise equal
+to the numpy backend's. The module is imported only when the backend is used; the kernels are
+compiled on first call and cached on disk (``cache=True``).
+
+Type signatures are fixed -- C-contiguous, writable int64 / float64 (int32 aliases) arrays, Python
+ints, floats and bools -- so each kernel compiles once (:func:`as_kernel_array` normalises the
+inputs). The kernels are deliberately few and the forward pass is long: every separately compiled function
+adds to the cold compile (measured: splitting the forward pass and a CSR builder into five helpers
+cost 1.3 CPU s more, with or without numba's IR inlining, at equal speed), which a fresh install
+pays once in its first run. CSR weights (S*A > DENSE_W_MAX_PAIRS) are built by numpy's sort and
+``reduceat`` for both backends: a compiled per-trajectory builder measured no faster on 200 x 8
+(0.30 vs 0.31 s for 3e6 transitions) and slower for long trajectories (300 x 4 at gamma = 0.99:
+0.39 vs 0.30 s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["as_kernel_array", "forward", "tail_costs", "total_costs", "q_pass", "scatter_dense",
+           "add_key_base", "softmax_block_sums", "softmax_block_m2", "softmax_csr_sums",
+           "initial", "ranks_by_length"]
+
+#: forward-pass modes: joint table with rewards on pairs (threshold test), joint table with
+#: rewards on transitions, two stages (state table, then action table)
+JOINT_PAIRS, JOINT_TRANSITIONS, TWO_STAGE = 0, 1, 2
+
+
+def as_kernel_array(a, dtype) -> np.ndarray:
+    """``a`` as a C-contiguous, writable array of ``dtype`` (a copy only if needed): one compiled
+    signature per kernel whatever the caller passes (read-only MDP arrays, views)."""
+    a = np.asarray(a)
+    if a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=dtype, order="C")
+
+
+@njit(cache=True)
+def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out1, alias1,
+            direct1, extra1, K2, prob2, out2, rewards):  # pragma: no cover - compiled
+    """Step every trajectory of a chunk (``TrajectorySampler._forward``, after the initial pairs).
+
+    ``X`` (flat pairs) and ``Rw`` (rewards) are time-major, rank order within a step; rank ``i``
+    reads uniform ``seg_base[t + 1, blk[i]] + local[i] (+ 1)`` for its transition out of step
+    ``t`` (``+ 1``: the action's uniform of a two-stage draw; one block: ``blk = 0``,
+    ``local[i] = i nu``). Alias draw as ``sampling._alias_draw``: ``v = u K``, ``j = floor(v)``,
+    kept iff ``v - j < prob``; in mode ``JOINT_PAIRS`` kept iff ``v < j + prob`` (``thr1``), as
+    ``_forward_joint``. The drawn value is ``out1[2 idx + kept]``, or, for a table whose kept
+    value is the column itself (``direct1``), ``j`` or the int32 alias ``alias1[idx]`` chosen by a
+    mask (no branch on the coin either way).
+    """
+    L_max = M.shape[0] - 1
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        d = m if trans else M[t + 1]
+        if not trans:
+            for i in range(m):
+                Rw[pos + i] = rewards[X[pos + i]]
+        sb = seg_base[t + 1]
+        xa = X[pos:pos + d]
+        xn = X[pos + m:pos + m + d]
+        if mode == JOINT_PAIRS:
+            if direct1:
+                for i in range(d):
+                    v = U[sb[blk[i]] + local[i]] * K1
+                    j = np.int64(v)  # truncation = floor for v >= 0
+                    idx = xa[i] * K1 + j
+                    a = np.int64(alias1[idx])
+                    xn[i] = a ^ ((a ^ j) & -np.int64(v < thr1[idx]))
+            else:
+                for i in range(d):
+                    v = U[sb[blk[i]] + local[i]] * K1
+                    j = np.int64(v)
+                    idx = xa[i] * K1 + j
+                    xn[i] = out1[2 * idx + np.int64(v < thr1[idx])]
+        elif mode == JOINT_TRANSITIONS:
+            rw = Rw[pos:pos + d]
+            for i in range(d):
+                v = U[sb[blk[i]] + local[i]] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                k = 2 * idx + np.int64(v - j < prob1[idx])
+                xn[i] = out1[k]
+                rw[i] = extra1[k]
+        elif direct1 and not trans:
+            for i in range(d):
+                p = sb[blk[i]] + local[i]
+                v = U[p] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                a = np.int64(alias1[idx])
+                y = a ^ ((a ^ j) & -np.int64(v - j < prob1[idx]))
+                v = U[p + 1] * K2
+                j = np.int64(v)
+                idx = y * K2 + j
+                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
+        else:
+            rw = Rw[pos:pos + d]
+            for i in range(d):
+                p = sb[blk[i]] + local[i]
+                v = U[p] * K1
+                j = np.int64(v)
+                idx = xa[i] * K1 + j
+                k = 2 * idx + np.int64(v - j < prob1[idx])
+                y = out1[k]
+                if trans:
+                    rw[i] = extra1[k]
+                v = U[p + 1] * K2
+                j = np.int64(v)
+                idx = y * K2 + j
+                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
+        pos += m
+
+
+@njit(cache=True)
+def initial(X, U, seg_base, blk, local, two_stage, cdf, total, last, K2, prob2, out2):
+    # pragma: no cover - compiled
+    """Initial pairs (``TrajectorySampler._initial``): inversion ``min(searchsorted(cdf, u total,
+    'right'), last)`` of the pair (joint) or state (two stages; then the alias table of
+    ``pi(.|s)`` with the second uniform)."""
+    n = cdf.shape[0]
+    sb = seg_base[0]
+    for i in range(X.shape[0]):
+        p = sb[blk[i]] + local[i]
+        x = U[p] * total
+        lo = 0
+        hi = n
+        while lo < hi:  # number of cdf entries <= x
+            mid = (lo + hi) // 2
+            if cdf[mid] <= x:
+                lo = mid + 1
+            else:
+                hi = mid
+        y = min(lo, last)
+        if two_stage:
+            v = U[p + 1] * K2
+            j = np.int64(v)
+            idx = y * K2 + j
+            y = out2[2 * idx + np.int64(v - j < prob2[idx])]
+        X[i] = y
+
+
+@njit(cache=True)
+def ranks_by_length(L, L_max):  # pragma: no cover - compiled
+    """``np.argsort(-L, kind="stable")`` (lengths 1..L_max) by a counting sort."""
+    cnt = np.zeros(L_max + 2, dtype=np.int64)
+    for i in range(L.shape[0]):
+        cnt[L_max - L[i] + 1] += 1
+    for k in range(1, L_max + 2):
+        cnt[k] += cnt[k - 1]
+    order = np.empty(L.shape[0], dtype=np.int64)
+    for i in range(L.shape[0]):
+        k = L_max - L[i]
+        order[cnt[k]] = i
+        cnt[k] += 1
+    return order
+
+
+@njit(cache=True)
+def tail_costs(Rw, M, f):  # pragma: no cover - compiled
+    r"""``kind="tail"`` in place: ``Rw[t] <- c_t = sum_{t' >= t} f_{t'} r_{t'}`` (``f_t = scale
+    beta^t``), one backward pass as ``TrajectorySampler._tail_weights``."""
+    L_max = M.shape[0] - 1
+    G = np.zeros(M[0])
+    pos = 0
+    for t in range(L_max):
+        pos += M[t]
+    for t in range(L_max - 1, -1, -1):
+        m = M[t]
+        pos -= m
+        ft = f[t]
+        for i in range(m):
+            r = Rw[pos + i]
+            if ft != 1.0:
+                r = r * ft
+            g = G[i] + r
+            G[i] = g
+            Rw[pos + i] = g
+
+
+@njit(cache=True)
+def total_costs(Rw, M, fb, scale):  # pragma: no cover - compiled
+    r"""``kind="total"`` in place: every step's ``Rw`` becomes ``scale sum_t fb_t r_t``
+    (``fb_t = beta^t``), as ``TrajectorySampler._total_weights``."""
+    L_max = M.shape[0] - 1
+    G = np.zeros(M[0])
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        ft = fb[t]
+        for i in range(m):
+            r = Rw[pos + i]
+            if ft != 1.0:
+                r = r * ft
+                Rw[pos + i] = r
+            G[i] = G[i] + r
+        pos += m
+    if scale != 1.0:
+        for i in range(G.shape[0]):
+            G[i] = G[i] * scale
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        for i in range(m):
+            Rw[pos + i] = G[i]
+        pos += m
+
+
+@njit(cache=True)
+def q_pass(X, Rw, M, beta, tau_of_rank, Qhat, x_tau):  # pragma: no cover - compiled
+    r"""``kind="q"``: :math:`Q_t = r_t + \beta Q_{t+1}` backwards, read at ``t = tau`` into
+    ``Qhat`` and ``x_tau`` (the pair at ``tau``), as ``TrajectorySampler._q_weights``."""
+    L_max = M.shape[0] - 1
+    G = np.zeros(M[0])
+    pos = 0
+    for t in range(L_max):
+        pos += M[t]
+    for t in range(L_max - 1, -1, -1):
+        m = M[t]
+        pos -= m
+        for i in range(m):
+            g = G[i]
+            if beta != 1.0:
+                g = g * beta
+            g = g + Rw[pos + i]
+            G[i] = g
+            if tau_of_rank[i] == t:
+                Qhat[i] = g
+                x_tau[i] = X[pos + i]
+
+
+@njit(cache=True)
+def scatter_dense(W, X, Rw, M, traj_of_rank):  # pragma: no cover - compiled
+    """Dense weights ``W[traj, pair] = sum of Rw`` over each trajectory's steps, in time order:
+    the additions of ``np.bincount`` on the flat keys. ``W`` (n_c, S*A) need not be zeroed.
+
+    Rank by rank (a trajectory's row stays in cache; neighbouring ranks share the cache lines of
+    ``X`` and ``Rw``)."""
+    L_max = M.shape[0] - 1
+    n_c = M[0]
+    SA = W.shape[1]
+    off = np.zeros(L_max + 1, dtype=np.int64)
+    for t in range(L_max):
+        off[t + 1] = off[t] + M[t]
+    L = L_max
+    for r in range(n_c):
+        while M[L - 1] <= r:
+            L -= 1
+        row = W[traj_of_rank[r]]
+        for k in range(SA):
+            row[k] = 0.0
+        for t in range(L):
+            q = off[t] + r
+            c = X[q]
+            row[c] = row[c] + Rw[q]
+
+
+@njit(cache=True)
+def add_key_base(X, M, key_base):  # pragma: no cover - compiled
+    """``X <- key_base[rank] + X`` (flat keys trajectory * S*A + pair) over the time-major entries."""
+    L_max = M.shape[0] - 1
+    pos = 0
+    for t in range(L_max):
+        m = M[t]
+        for i in range(m):
+            X[pos + i] = X[pos + i] + key_base[i]
+        pos += m
+
+
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
+    """numpy's pairwise summation of ``a[lo:lo+n]`` (``pairwise_sum_DOUBLE``, unroll 8, blocks 128)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res = res + a[lo + i]
+        return res
+    if n <= 128:
+        r0 = a[lo]
+        r1 = a[lo + 1]
+        r2 = a[lo + 2]
+        r3 = a[lo + 3]
+        r4 = a[lo + 4]
+        r5 = a[lo + 5]
+        r6 = a[lo + 6]
+        r7 = a[lo + 7]
+        i = 8
+        stop = n - n % 8
+        while i < stop:
+            r0 = r0 + a[lo + i]
+            r1 = r1 + a[lo + i + 1]
+            r2 = r2 + a[lo + i + 2]
+            r3 = r3 + a[lo + i + 3]
+            r4 = r4 + a[lo + i + 4]
+            r5 = r5 + a[lo + i + 5]
+            r6 = r6 + a[lo + i + 6]
+            r7 = r7 + a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res = res + a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+
+
+@njit(cache=True, inline="always")
+def _row_sums(W, i, A, wsr):  # pragma: no cover - compiled
+    """``wsr[s A + a] = sum_b W[i, s A + b]`` (left to right, as ``_softmax_score_sum``)."""
+    d = W.shape[1]
+    for k0 in range(0, d, A):
+        ws = W[i, k0]
+        for a in range(1, A):
+            ws = ws + W[i, k0 + a]
+        for a in range(A):
+            wsr[k0 + a] = ws
+
+
+@njit(cache=True)
+def softmax_block_sums(W, pi, A, x, s1):  # pragma: no cover - compiled
+    r"""First pass of the dense tabular-softmax block statistics, without storing ``g``.
+
+    ``g_i[s, a] = W_i[s, a] - (sum_b W_i[s, b]) pi(a|s)`` (as ``estimators._softmax_score_sum``);
+    ``x[i] = ||g_i||^2`` summed over the columns left to right, ``s1 = sum_i g_i`` summed over the
+    rows in order (as ``estimators._block_stats``). Four rows at a time, so that the four
+    sequential sums of squares run side by side.
+    """
+    nb, d = W.shape
+    G = np.empty((4, d))
+    wsr = np.empty(d)
+    for i0 in range(0, nb, 4):
+        nr = min(4, nb - i0)
+        for r in range(nr):
+            _row_sums(W, i0 + r, A, wsr)
+            for k in range(d):
+                G[r, k] = W[i0 + r, k] - wsr[k] * pi[k]
+        if nr == 4:
+            x0 = G[0, 0] * G[0, 0]
+            x1 = G[1, 0] * G[1, 0]
+            x2 = G[2, 0] * G[2, 0]
+            x3 = G[3, 0] * G[3, 0]
+            for k in range(1, d):
+                x0 = x0 + G[0, k] * G[0, k]
+                x1 = x1 + G[1, k] * G[1, k]
+                x2 = x2 + G[2, k] * G[2, k]
+                x3 = x3 + G[3, k] * G[3, k]
+            x[i0] = x0
+            x[i0 + 1] = x1
+            x[i0 + 2] = x2
+            x[i0 + 3] = x3
+        else:
+            for r in range(nr):
+                xr = G[r, 0] * G[r, 0]
+                for k in range(1, d):
+                    xr = xr + G[r, k] * G[r, k]
+                x[i0 + r] = xr
+        for r in range(nr):
+            if i0 + r == 0:
+                for k in range(d):
+                    s1[k] = G[0, k]
+            else:
+                for k in range(d):
+                    s1[k] = s1[k] + G[r, k]
+
+
+@njit(cache=True)
+def softmax_block_m2(W, pi, A, mean, m2):  # pragma: no cover - compiled
+    """Second pass: ``m2 = sum_i (g_i - mean)^2`` per column, summed over the rows in order."""
+    nb, d = W.shape
+    wsr = np.empty(d)
+    for i in range(nb):
+        _row_sums(W, i, A, wsr)
+        if i == 0:
+            for k in range(d):
+                dev = (W[0, k] - wsr[k] * pi[k]) - mean[k]
+                m2[k] = dev * dev
+        else:
+            for k in range(d):
+                dev = (W[i, k] - wsr[k] * pi[k]) - mean[k]
+                m2[k] = m2[k] + dev * dev
+
+
+@njit(cache=True)
+def softmax_csr_sums(data, indices, indptr, pif, pi2, off2, A):  # pragma: no cover - compiled
+    """The sums of ``estimators._softmax_csr_sums`` in one pass over the CSR entries, each added
+    in the order of its ``np.bincount`` (storage order); a group's row sum ``w_s`` as
+    ``np.add.reduceat`` (first entry plus the pairwise sum of the rest)."""
+    nb = indptr.shape[0] - 1
+    SA = pif.shape[0]
+    S = SA // A
+    xa = np.zeros(nb)
+    xb = np.zeros(nb)
+    s1a = np.zeros(SA)
+    s2a = np.zeros(SA)
+    s3a = np.zeros(SA)
+    ws_s = np.zeros(S)
+    ws2_s = np.zeros(S)
+    vis = np.zeros(A, dtype=np.bool_)
+    for i in range(nb):
+        e = indptr[i]
+        stop = indptr[i + 1]
+        while e < stop:
+            s = indices[e] // A
+            g1 = e + 1
+            while g1 < stop and indices[g1] // A == s:
+                g1 += 1
+            n = g1 - e
+            ws = data[e]
+            if n > 1:
+                ws = ws + _pairwise_sum(data, e + 1, n - 1)
+            wse2 = ws * ws
+            for q in range(e, g1):
+                p = indices[q]
+                ge = data[q] - ws * pif[p]
+                ge2 = ge * ge
+                xa[i] = xa[i] + ge2
+                s1a[p] = s1a[p] + data[q]
+                s2a[p] = s2a[p] + ge2
+                s3a[p] = s3a[p] + wse2
+            if n == 1:
+                u2 = off2[indices[e]]
+            else:
+                for b in range(A):
+                    vis[b] = False
+                for q in range(e, g1):
+                    vis[indices[q] - s * A] = True
+                u2 = 0.0 if vis[0] else pi2[s * A]
+                for b in range(1, A):
+                    u2 = u2 + (0.0 if vis[b] else pi2[s * A + b])
+            xb[i] = xb[i] + wse2 * u2
+            ws_s[s] = ws_s[s] + ws
+            ws2_s[s] = ws2_s[s] + wse2
+            e = g1
+    return xa, xb, s1a, s2a, s3a, ws_s, ws2_s
