@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 
 import mpmath as mp
 import sympy as sp
-from sympy.polys.rings import sring
+from sympy.polys.domains import QQ
+from sympy.polys.rings import PolyRing, sring
 
 from .memo import memoised
 from .sites import active_plan, mutable
@@ -242,12 +243,79 @@ def _evaluate(exprs, domain: Domain, n: int):
 # ----------------------------------------------------------------------------------------
 # identities
 # ----------------------------------------------------------------------------------------
-def _together_numerator(expr):
-    """The numerator of ``together(expr)`` if it is a non-zero polynomial in its atoms, else 0.
+class _NotRational(Exception):
+    """An expression the direct conversion to a fraction of polynomials does not handle."""
 
-    The numerator is expanded in a sparse polynomial ring over its generators (symbols and
-    non-polynomial atoms such as ``gamma**alpha``), which is exact and several times cheaper than
-    :func:`sympy.cancel`: deciding that a rational function is 0 needs no gcd of numerator and
+
+def _generator(e):
+    """``(generator, power)`` of an atom: ``b**(c*t)`` with rational ``c = n/q`` is ``(b**(t/q))**n``."""
+    if e.is_Pow and not e.exp.is_Integer:
+        c, tail = e.exp.as_coeff_Mul()
+        if c.is_Rational and c != 1:
+            return e.base ** (tail / c.q), int(c.p)
+    return e, 1
+
+
+def _collect_generators(e, gens: dict) -> None:
+    if e.is_Rational:
+        return
+    if e.is_Float:
+        raise _NotRational("floating-point coefficient")
+    if e.is_Add or e.is_Mul:
+        for a in e.args:
+            _collect_generators(a, gens)
+    elif e.is_Pow and e.exp.is_Integer:
+        _collect_generators(e.base, gens)
+    else:
+        gens.setdefault(_generator(e)[0], None)
+
+
+def _to_fraction(e, ring, index):
+    """``(numerator, denominator)`` of ``e`` as elements of ``ring`` (sums over common denominators)."""
+    if e.is_Rational:
+        return ring(QQ(int(e.p), int(e.q))), ring.one
+    if e.is_Add:
+        num, den = _to_fraction(e.args[0], ring, index)
+        for a in e.args[1:]:
+            n2, d2 = _to_fraction(a, ring, index)
+            num, den = (num + n2, den) if d2 == den else (num * d2 + n2 * den, den * d2)
+        return num, den
+    if e.is_Mul:
+        num, den = ring.one, ring.one
+        for a in e.args:
+            n2, d2 = _to_fraction(a, ring, index)
+            num, den = num * n2, den * d2
+        return num, den
+    if e.is_Pow and e.exp.is_Integer:
+        num, den = _to_fraction(e.base, ring, index)
+        power = int(e.exp)
+        return (num**power, den**power) if power > 0 else (den**-power, num**-power)
+    gen, power = _generator(e)
+    return ring.gens[index[gen]] ** power, ring.one
+
+
+def _ring_numerator_is_zero(expr) -> bool:
+    """Whether ``expr``, written as one fraction directly in a polynomial ring over QQ, has numerator 0."""
+    gens: dict = {}
+    try:
+        _collect_generators(expr, gens)
+    except _NotRational:
+        return False
+    if not gens:
+        return expr == 0
+    ring = PolyRing(list(gens), QQ)
+    num, _ = _to_fraction(expr, ring, {g: i for i, g in enumerate(gens)})
+    return not num
+
+
+def _together_numerator(expr):
+    """The numerator of ``expr`` over a common denominator if it is a non-zero polynomial, else 0.
+
+    The fraction is first built directly in a sparse polynomial ring over QQ (sums over the product
+    of their denominators; atoms such as ``gamma**alpha`` are generators); if its numerator is not
+    0 there (e.g. a relation between two generators), the numerator of :func:`sympy.together` is
+    expanded in a polynomial ring over its own generators.  Both are exact and several times cheaper
+    than :func:`sympy.cancel`: deciding that a rational function is 0 needs no gcd of numerator and
     denominator.
 
     Raises
@@ -255,6 +323,8 @@ def _together_numerator(expr):
     ValueError
         If the denominator vanishes identically (``expr`` is not a rational function).
     """
+    if _ring_numerator_is_zero(expr):
+        return sp.Integer(0)
     num, den = sp.fraction(sp.together(expr))
     if den == 0:
         raise ValueError("together(.) has denominator 0")

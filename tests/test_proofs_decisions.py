@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 
 from proofs_check import memo
 from proofs_check.notation import GAMMA, XP, gamma, k, p, x
-from proofs_check.primitives import (_STRATEGIES, _coefficient_sign, _expanded_sign, prove_equal,
-                                     prove_inequality, strip_convergence_conditions, sympy_sum)
+from proofs_check.primitives import (_STRATEGIES, _coefficient_sign, _expanded_sign, _ring_numerator_is_zero,
+                                     prove_equal, prove_inequality, strip_convergence_conditions, sympy_sum)
 from proofs_check.registry import Check, outcome
 from proofs_check.sites import Plan, use_plan
 
@@ -46,6 +46,15 @@ def test_numerator_of_together_is_zero_exactly_when_cancel_is_zero(coeffs, shift
     numerator_route = dict(_STRATEGIES)["numerator(together(.))"](diff) == 0
     cancel_route = sp.cancel(sp.together(diff)) == 0
     assert numerator_route == cancel_route == (shift == 0)
+    assert _ring_numerator_is_zero(diff) <= cancel_route  # the direct ring route never proves a false identity
+
+
+def test_a_relation_between_generators_is_left_to_together():
+    # gamma**(K+1) and gamma*gamma**K are different generators of the direct ring route
+    K = sp.Symbol("K", integer=True, nonnegative=True)
+    diff = gamma ** (K + 1) / (1 - gamma) - gamma * gamma**K / (1 - gamma)
+    assert not _ring_numerator_is_zero(diff)
+    assert dict(_STRATEGIES)["numerator(together(.))"](diff) == 0
 
 
 def test_identity_with_symbolic_powers_is_still_decided():
