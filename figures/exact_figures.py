@@ -48,6 +48,8 @@ from matplotlib.figure import Figure
 from tabular_mdps import FiniteMDP, SoftmaxPolicy, els_constants, policy_gradient, random_mdp
 from tabular_mdps import random_policy_logits
 
+from .ticks import plain_log_tick_labels
+
 __all__ = [
     "DEFAULT_MDP_SEED",
     "DEFAULT_POLICY_SEED",
@@ -434,6 +436,7 @@ def tightness_figure(data: TightnessData) -> Figure:
         ax.set_ylabel(r"$\gamma$")
         ax.set_title(f"{label}\nmax ratio {hi:.3g}", fontsize=9)
     fig.suptitle(data.title, fontsize=10)
+    plain_log_tick_labels(fig)
     return fig
 
 
@@ -523,6 +526,7 @@ def bias_figure(data: BiasData) -> Figure:
     ax.set_title(f"{data.title}\n" + rf"$\gamma$ = {data.gamma:g}, $\|\nabla J\|$ = {data.grad_norm:.3g}",
                  fontsize=9)
     ax.legend(fontsize=8)
+    plain_log_tick_labels(fig)
     return fig
 
 
@@ -649,6 +653,7 @@ def mc_convergence_figure(data: MCConvergenceData) -> Figure:
         ax.legend(fontsize=7)
     seed_txt = f" (seed {data.seed})" if data.seed >= 0 else ""
     fig.suptitle(data.title + seed_txt, fontsize=10)
+    plain_log_tick_labels(fig)
     return fig
 
 
@@ -799,6 +804,7 @@ def mse_budget_figure(data: MSEBudgetData) -> Figure:
     ax2.set_xlabel("budget $B$ (transitions)")
     ax2.set_ylabel("MSE-optimal GPOMDP horizon $H$")
     ax2.set_title(r"$\arg\min_H$ MSE of GPOMDP($H$)", fontsize=9)
+    plain_log_tick_labels(fig)
     return fig
 
 

@@ -29,6 +29,7 @@ from matplotlib.figure import Figure
 from upg_theory import bounds
 
 from .output import write_csv, write_data, write_figure
+from .ticks import plain_log_tick_labels, superscript
 
 __all__ = [
     "KINDS",
@@ -296,10 +297,10 @@ def heatmap_grid(kind, alphas=None, gammas=None, eh_convention="lemma") -> Heatm
 # figure
 # ----------------------------------------------------------------------------------------
 def _sci_label(value):
-    """Contour label ``m x 10^e`` in mathtext, two significant digits."""
+    """Contour label ``m×10ᵉ`` in plain text (no mathtext parsing), two significant digits."""
     exponent = int(math.floor(math.log10(value)))
     mantissa = value / 10.0**exponent
-    return rf"${mantissa:.1f}\times10^{{{exponent}}}$"
+    return f"{mantissa:.1f}×10{superscript(exponent)}"
 
 
 #: Colour of the arg-min curve of figs 2 and 7 (drawn with a black edge, so it shows on any colour).
@@ -433,6 +434,7 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
         ax.legend(loc="lower left", fontsize=7, facecolor="0.6", framealpha=0.9)
     if vmax > vmin * (1.0 + 1e-9):
         _draw_contours(fig, ax, a, g, v, np.geomspace(vmin, vmax, n_contours + 2)[1:-1])
+    plain_log_tick_labels(fig)
     return fig
 
 

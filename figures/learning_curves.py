@@ -14,6 +14,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .ticks import plain_log_tick_labels
+
 __all__ = ["learning_curves_figure", "COLORS"]
 
 #: A fixed colour per estimator label (the same in every figure).
@@ -74,4 +76,5 @@ def learning_curves_figure(panels, labels, display=None, xlabel="iteration",
         fig.legend(handles, names, loc="outside lower center", ncols=min(len(names), 5), fontsize=8)
     if title:
         fig.suptitle(title, fontsize=11)
+    plain_log_tick_labels(fig)
     return fig
