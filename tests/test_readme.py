@@ -18,7 +18,7 @@ def test_readme_has_the_two_setup_commands_and_ci_runs_the_test_one():
     text = README.read_text()
     lines = [ln for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S)
              for ln in block.splitlines()]
-    verify = [ln for ln in lines if "pip install -e . && upg-theory verify" in ln]
+    verify = [ln for ln in lines if 'pip install -e ".[fast]" && upg-theory verify' in ln]
     tests = [ln for ln in lines if 'pip install -e ".[test]" && python -m pytest' in ln]
     assert len(verify) == 1 and len(tests) == 1
     venvs = [re.match(r"python3 -m venv (\S+) ", ln).group(1) for ln in verify + tests]
