@@ -164,14 +164,21 @@ def ranks_by_length(L, L_max):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def n_transitions(M):  # pragma: no cover - compiled
+    """``sum_{t < L_max} m_t``: the number of stored steps, where a backward pass starts."""
+    pos = 0
+    for t in range(M.shape[0] - 1):
+        pos += M[t]
+    return pos
+
+
+@njit(cache=True)
 def tail_costs(Rw, M, f):  # pragma: no cover - compiled
     r"""``kind="tail"`` in place: ``Rw[t] <- c_t = sum_{t' >= t} f_{t'} r_{t'}`` (``f_t = scale
     beta^t``), one backward pass as ``TrajectorySampler._tail_weights``."""
     L_max = M.shape[0] - 1
     G = np.zeros(M[0])
-    pos = 0
-    for t in range(L_max):
-        pos += M[t]
+    pos = n_transitions(M)
     for t in range(L_max - 1, -1, -1):
         m = M[t]
         pos -= m
@@ -219,9 +226,7 @@ def q_pass(X, Rw, M, beta, tau_of_rank, Qhat, x_tau):  # pragma: no cover - comp
     ``Qhat`` and ``x_tau`` (the pair at ``tau``), as ``TrajectorySampler._q_weights``."""
     L_max = M.shape[0] - 1
     G = np.zeros(M[0])
-    pos = 0
-    for t in range(L_max):
-        pos += M[t]
+    pos = n_transitions(M)
     for t in range(L_max - 1, -1, -1):
         m = M[t]
         pos -= m
