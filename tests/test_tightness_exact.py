@@ -16,7 +16,7 @@ from tabular_mdps import random_mdp
 from upg_theory.checks import reward_quadratic_form
 from upg_theory.checks._exact import exact_moments, second_moment_dense
 from upg_theory.checks.bound_check import bound_value
-from upg_theory.checks.tightness import _dense_quadratic_form, _dense_ratio
+from upg_theory.checks.tightness import _complex_step_gradient, _dense_quadratic_form, _dense_ratio
 
 from strategies import mdp_and_policy
 
@@ -85,3 +85,7 @@ def test_complex_step_gradient_of_the_search_objective_equals_central_difference
     # a wrong derivative of any block (r, theta, P, rho) is off by O(1)
     assert np.max(np.abs(grad)) > 1e-3  # the gradient is not trivially zero
     np.testing.assert_allclose(grad, fd, rtol=0, atol=1e-7)
+    # the search takes all directions in one batched evaluation: the same numbers up to the
+    # rounding of stacked vs single products (a few ulps; a wrong step or direction is off by O(1))
+    batched = _complex_step_gradient(x, S, A, g, name, alpha, nu1, h)
+    np.testing.assert_allclose(batched, grad, rtol=0, atol=1e-13 * np.max(np.abs(grad)))

@@ -341,7 +341,7 @@ def _dense_ratio(x, S, A, gamma, estimator, alpha, nu1):
     :math:`G^2 = \max_s E_a\|\psi\|^2` and :math:`r_{\max} = \max|r|` are taken at the real
     parts' maximisers, so their complex-step derivatives are the one-sided derivatives there.
     ``x`` may be a batch (m, n_x) of points (e.g. the complex-step directions of one gradient);
-    each row gets exactly the value it would get alone.
+    each row gets the value it would get alone, up to the rounding of stacked products.
     """
     x = np.asarray(x)
     r, theta, P, rho = _unpack(x, S, A)
