@@ -203,7 +203,7 @@ def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: 
             raise ValueError(f"{name} cell {sorted(wall_set & set(cells))[0]} is a wall")
     cells = grid_cells(shape, wall_list)
     index = {c: k for k, c in enumerate(cells)}
-    S, A = len(cells), len(GRID_ACTIONS)
+    S = len(cells)
     goal_idx = np.array(sorted(index[c] for c in set(goal_list)))
     is_goal = np.zeros(S, dtype=bool)
     is_goal[goal_idx] = True
@@ -213,18 +213,8 @@ def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: 
         return index[nxt] if nxt in index else index[cell]
 
     dest = np.array([[move(c, d) for d in GRID_ACTIONS] for c in cells])   # (S, 4)
-    if (S > 2000) if sparse is None else sparse:
-        P, to_goal = _grid_kernel_sparse(dest, is_goal, slip)
-    else:
-        P = np.zeros((S, A, S))
-        for a in range(A):
-            for b in range(A):
-                p = (1.0 - slip) * (a == b) + slip / A
-                if p > 0:
-                    np.add.at(P, (np.arange(S), a, dest[:, b]), p)
-        P[is_goal] = 0.0
-        P[goal_idx, :, goal_idx] = 1.0
-        to_goal = P[:, :, is_goal].sum(axis=2)
+    build = _grid_kernel_sparse if ((S > 2000) if sparse is None else sparse) else _grid_kernel_dense
+    P, to_goal = build(dest, is_goal, slip)
     r = step_reward + goal_reward * to_goal
     r[is_goal] = 0.0
     if start_cell is None:
@@ -235,6 +225,23 @@ def gridworld(size=5, slip: float = 0.0, goal_reward: float = 1.0, step_reward: 
         rho = np.zeros(S)
         rho[index[start_cell]] = 1.0
     return FiniteMDP(P, r, rho / rho.sum(), gamma)
+
+
+def _grid_kernel_dense(dest: np.ndarray, is_goal: np.ndarray, slip: float):
+    """The gridworld kernel as a dense (S, A, S) array and ``P(goal | s, a)`` (S, A): intended
+    move ``1 - slip`` plus ``slip / A`` for each of the A moves, summed where moves coincide;
+    goals absorbing."""
+    S, A = dest.shape
+    P = np.zeros((S, A, S))
+    for a in range(A):
+        for b in range(A):
+            p = (1.0 - slip) * (a == b) + slip / A
+            if p > 0:
+                np.add.at(P, (np.arange(S), a, dest[:, b]), p)
+    goal_idx = np.flatnonzero(is_goal)
+    P[is_goal] = 0.0
+    P[goal_idx, :, goal_idx] = 1.0
+    return P, P[:, :, is_goal].sum(axis=2)
 
 
 def _grid_kernel_sparse(dest: np.ndarray, is_goal: np.ndarray, slip: float):
