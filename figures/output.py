@@ -13,6 +13,8 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from .layout import freeze_layout
+
 __all__ = ["OutputDirectoryError", "write_figure", "write_data", "write_csv"]
 
 
@@ -88,6 +90,8 @@ def write_figure(fig, out_dir, name, formats: Sequence[str] = ("png", "pdf"), dp
         if not isinstance(fmt, str) or fmt.lower() not in supported:
             raise ValueError(f"format {fmt!r} is not supported; choose from {', '.join(sorted(supported))}")
     path = _prepare_dir(out_dir)
+    # one layout for every format, measured on the renderer the PNG is then drawn with
+    freeze_layout(fig, dpi)
     written = []
     for fmt in formats:
         fmt = fmt.lower()
