@@ -11,7 +11,8 @@ of the PNG output, measures where matplotlib's automatic placement puts the axis
 and best legends on that layout, and then pins exactly those positions in resolution-independent
 coordinates (figure / axes fractions):
 
-* the layout engine is replaced by none (axes keep the positions the engine computed);
+* the layout engine is removed (axes keep the positions the engine computed), which also spares
+  the measuring draw ``savefig`` makes before the real one whenever a figure has an engine;
 * each axis label gets :meth:`matplotlib.axis.Axis.set_label_coords` at its measured position;
 * each title keeps its measured height (automatic re-positioning is switched off);
 * each ``loc="best"`` legend gets the measured lower-left corner as a coordinate ``loc``.
@@ -42,6 +43,18 @@ def _at_dpi(fig, dpi):
     finally:
         if fig.dpi != old:
             fig.set_dpi(old)
+
+
+def _remove_layout_engine(fig) -> None:
+    """No layout engine at all, so ``savefig`` draws once per format.
+
+    ``set_layout_engine("none")`` would leave a place-holder engine, and with any engine set
+    ``savefig`` first runs a complete measuring draw before the real one.
+    """
+    import matplotlib as mpl
+
+    with mpl.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)
 
 
 def _pin_axis_labels(ax) -> None:
@@ -105,7 +118,7 @@ def freeze_layout(fig, dpi: float | None = None) -> bool:
         engine = fig.get_layout_engine()
         if engine is not None:
             engine.execute(fig)
-        fig.set_layout_engine("none")
+        _remove_layout_engine(fig)
         for ax in fig.axes:
             if not ax.get_visible():
                 continue
