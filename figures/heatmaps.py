@@ -29,6 +29,7 @@ from matplotlib.figure import Figure
 from upg_theory import bounds
 
 from .output import write_csv, write_data, write_figure
+from .layout import SAVE_DPI, at_dpi, freeze_layout
 from .ticks import plain_log_tick_labels, superscript
 
 __all__ = [
@@ -307,8 +308,8 @@ def _sci_label(value):
 ARGMIN_COLOR = "orange"
 #: Font size of the contour labels (points).
 CONTOUR_LABEL_SIZE = 6
-# gap (pixels) kept between a contour label and the frame of the axes
-_LABEL_MARGIN_PX = 2.0
+# gap (points) kept between a contour label and the frame of the axes (2 px at 100 dpi)
+_LABEL_MARGIN_PT = 1.44
 
 
 def _segments(path):
@@ -339,6 +340,7 @@ def _label_positions(fig, ax, cs, fmt, avoid=()):
     """
     renderer = fig.canvas.get_renderer()
     frame = ax.get_window_extent(renderer)
+    margin = _LABEL_MARGIN_PT * fig.dpi / 72.0
     positions = []
     for k, (level, path) in enumerate(zip(cs.levels, cs.get_paths())):
         probe = ax.text(0.0, 0.0, fmt(level), fontsize=CONTOUR_LABEL_SIZE)
@@ -351,8 +353,8 @@ def _label_positions(fig, ax, cs, fmt, avoid=()):
             d = np.gradient(pix, axis=0)
             ang = np.arctan2(d[:, 1], d[:, 0])
             c, s_ = np.abs(np.cos(ang)), np.abs(np.sin(ang))
-            hx = (ext.width * c + ext.height * s_) / 2 + _LABEL_MARGIN_PX
-            hy = (ext.width * s_ + ext.height * c) / 2 + _LABEL_MARGIN_PX
+            hx = (ext.width * c + ext.height * s_) / 2 + margin
+            hy = (ext.width * s_ + ext.height * c) / 2 + margin
             x, y = pix[:, 0], pix[:, 1]
             ok = (x - hx >= frame.x0) & (x + hx <= frame.x1) & (y - hy >= frame.y0) & (y + hy <= frame.y1)
             for box in avoid:
@@ -370,13 +372,18 @@ def _label_positions(fig, ax, cs, fmt, avoid=()):
 
 
 def _draw_contours(fig, ax, a, g, v, levels):
-    """Black contour lines with labels placed inside the frame (see :func:`_label_positions`)."""
+    """Black contour lines with labels placed inside the frame (see :func:`_label_positions`).
+
+    The layout is fixed first (:func:`figures.layout.freeze_layout`, at the resolution of the
+    PNG file), so the labels are placed on exactly the axes box every file is drawn with.
+    """
     cs = ax.contour(a, g, v, levels=levels, colors="black", linewidths=0.6)
     cs.set_in_layout(False)  # inside the axes; keeps the layout pass below cheap
-    fig.get_layout_engine().execute(fig)  # fixes the axes' pixel box before labels are placed
-    legend = ax.get_legend()
-    avoid = [legend.get_window_extent(fig.canvas.get_renderer())] if legend is not None else []
-    placed = _label_positions(fig, ax, cs, _sci_label, avoid)
+    with at_dpi(fig, SAVE_DPI):
+        freeze_layout(fig)  # fixes the axes' pixel box before labels are placed
+        legend = ax.get_legend()
+        avoid = [legend.get_window_extent(fig.canvas.get_renderer())] if legend is not None else []
+        placed = _label_positions(fig, ax, cs, _sci_label, avoid)
     if placed:
         ax.clabel(cs, levels=[lv for lv, _ in placed], manual=[xy for _, xy in placed],
                   fmt=_sci_label, fontsize=CONTOUR_LABEL_SIZE, inline=True)
@@ -432,9 +439,9 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
     ax.set_title(grid.title, fontsize=8)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="lower left", fontsize=7, facecolor="0.6", framealpha=0.9)
+    plain_log_tick_labels(fig)  # before the layout is fixed: the tick labels set its margins
     if vmax > vmin * (1.0 + 1e-9):
         _draw_contours(fig, ax, a, g, v, np.geomspace(vmin, vmax, n_contours + 2)[1:-1])
-    plain_log_tick_labels(fig)
     return fig
 
 

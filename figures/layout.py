@@ -26,15 +26,19 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
-__all__ = ["freeze_layout", "is_frozen"]
+__all__ = ["SAVE_DPI", "at_dpi", "freeze_layout", "is_frozen"]
+
+#: Resolution (dots per inch) of the raster files; the layout is measured at this resolution.
+SAVE_DPI = 150
 
 # attribute set on a figure once its layout has been fixed (so a second write reuses it)
 _FROZEN = "_upg_layout_frozen"
 
 
 @contextmanager
-def _at_dpi(fig, dpi):
-    """Temporarily draw ``fig`` at ``dpi`` (what ``savefig(dpi=...)`` does while it prints)."""
+def at_dpi(fig, dpi):
+    """Temporarily set the resolution of ``fig`` to ``dpi`` (as ``savefig(dpi=...)`` does while it
+    prints), so that measurements are made on the Agg renderer the raster file is drawn with."""
     old = fig.dpi
     if dpi is not None and dpi != old:
         fig.set_dpi(dpi)
@@ -113,7 +117,7 @@ def freeze_layout(fig, dpi: float | None = None) -> bool:
     canvas = getattr(fig, "canvas", None)
     if canvas is None or not hasattr(canvas, "get_renderer") or not hasattr(fig, "get_layout_engine"):
         return False
-    with _at_dpi(fig, dpi):
+    with at_dpi(fig, dpi):
         renderer = canvas.get_renderer()
         engine = fig.get_layout_engine()
         if engine is not None:

@@ -13,7 +13,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from .layout import freeze_layout
+from .layout import SAVE_DPI, freeze_layout
 
 __all__ = ["OutputDirectoryError", "write_figure", "write_data", "write_csv"]
 
@@ -53,7 +53,7 @@ def _atomic_write(target: Path, writer: Callable[[object], None]) -> Path:
     return target
 
 
-def write_figure(fig, out_dir, name, formats: Sequence[str] = ("png", "pdf"), dpi: int = 150) -> list[Path]:
+def write_figure(fig, out_dir, name, formats: Sequence[str] = ("png", "pdf"), dpi: int = SAVE_DPI) -> list[Path]:
     """Save a Matplotlib ``Figure`` as ``<out_dir>/<name>.<fmt>`` for each format, atomically.
 
     Parameters
@@ -66,8 +66,11 @@ def write_figure(fig, out_dir, name, formats: Sequence[str] = ("png", "pdf"), dp
         File stem.
     formats : sequence of str, default ("png", "pdf")
         Any format the figure's canvas supports.
-    dpi : int, default 150
+    dpi : int, default :data:`figures.layout.SAVE_DPI` (150)
         Resolution of raster formats.
+
+    The layout of ``fig`` is fixed on the first call (:func:`figures.layout.freeze_layout`), so
+    every format shows the same layout and none of them re-runs it.
 
     Returns
     -------
