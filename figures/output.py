@@ -181,5 +181,26 @@ def write_csv(out_dir, name, table, header: Iterable[str] | None = None, fmt: st
             raise ValueError(f"header has {len(names)} names for {arr.shape[1]} columns")
         head = ",".join(names)
     path = _prepare_dir(out_dir)
-    return [_atomic_write(path / f"{name}.csv",
-                          lambda fh: np.savetxt(fh, arr, delimiter=",", fmt=fmt, header=head, comments=""))]
+    return [_atomic_write(path / f"{name}.csv", lambda fh: _write_rows(fh, arr, fmt, head))]
+
+
+#: Rows formatted per string operation by :func:`_write_rows` (bounds the temporary text).
+CSV_BLOCK_ROWS = 8192
+
+
+def _write_rows(fh, arr: np.ndarray, fmt: str, head: str) -> None:
+    """The bytes of ``np.savetxt(fh, arr, delimiter=",", fmt=fmt, header=head, comments="")``.
+
+    One ``%`` operation formats a block of rows instead of one per row (half the time for the
+    40 000-row tables of the heat maps). Complex tables and multi-field formats go to
+    ``np.savetxt`` itself.
+    """
+    if np.iscomplexobj(arr) or fmt.count("%") != 1:
+        np.savetxt(fh, arr, delimiter=",", fmt=fmt, header=head, comments="")
+        return
+    if head:
+        fh.write((head + "\n").encode("latin1"))
+    row = ",".join([fmt] * arr.shape[1]) + "\n"
+    for start in range(0, arr.shape[0], CSV_BLOCK_ROWS):
+        block = arr[start:start + CSV_BLOCK_ROWS]
+        fh.write(((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("latin1"))
