@@ -65,9 +65,7 @@ def _pin_axis_labels(ax) -> None:
     """Pin the x and y labels of ``ax`` where the automatic placement put them (axes fractions)."""
     to_axes = ax.transAxes.inverted()
     for axis in (ax.xaxis, ax.yaxis):
-        label = axis.label
-        if not label.get_text():
-            continue
+        label = axis.label  # empty labels too: placing them also measures the tick labels
         pixels = label.get_transform().transform(label.get_position())
         x, y = to_axes.transform(pixels)
         axis.set_label_coords(float(x), float(y))
