@@ -7,19 +7,28 @@ Prints, for an n x n grid (default 400 x 400):
 * seconds to render and save all four figures as PNG and PDF;
 * a naive baseline -- a Python double loop over cells calling the printed eqs. (30)/(31) with
   ``math``-module floats -- timed on a smaller grid and scaled to n x n, and its ratio to the
-  vectorised values.
+  vectorised values;
+* CPU seconds (user + system of this process, medians of ``--repeat`` interleaved runs) to draw
+  and save all eight figures of ``upg-theory figures`` (grid ``--figure-grid``, default 200, as
+  the command) with the layout fixed once (:func:`figures.layout.freeze_layout`, what
+  ``write_figure`` does) against the same figures kept on matplotlib's constrained layout, which
+  re-runs the layout and a measuring draw for every format -- for PNG + PDF (the command's
+  default) and for PNG alone (what ``upg-theory verify`` draws) -- and the ratios.
 
-Run ``python benchmarks/bench_figures.py [--n 400] [--baseline-n 100] [--repeat 3]``.
+Run ``python benchmarks/bench_figures.py [--n 400] [--baseline-n 100] [--repeat 3] [--figure-grid 200]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import tempfile
 import time
+from pathlib import Path
+from unittest import mock
 
-from figures import heatmaps
+from figures import exact_figures, heatmaps
 from figures.output import write_figure
 
 
@@ -62,12 +71,72 @@ def _naive_grids(alphas, gammas):
     return out
 
 
+def _figure_data(grid_n):
+    """The data of the eight figures of ``upg-theory figures`` (computed once, not timed)."""
+    alphas, gammas = heatmaps.default_alphas(grid_n), heatmaps.default_gammas(grid_n)
+    grids = {nm: heatmaps.PAPER_FIGURES[nm].grid(alphas=alphas, gammas=gammas) for nm in heatmaps.PAPER_FIGURES}
+    mdp = exact_figures.default_mdp()
+    policy = exact_figures.default_policy(mdp)
+    data = {}
+    for nm, spec in exact_figures.EXACT_FIGURES.items():
+        options = {"rng": 0} if spec.random else {}
+        data[nm] = (spec.figure, spec.data(mdp=mdp, policy=policy, **options))
+    return grids, data
+
+
+def _constrained_contours(fig):
+    """The heat maps' layout step as it was: run the engine, keep it (so every save re-runs it)."""
+    fig.get_layout_engine().execute(fig)
+    return True
+
+
+def _render_all(grids, data, formats, out: Path, frozen: bool) -> float:
+    """CPU seconds to build and save every figure in ``formats``; ``frozen=False`` keeps the
+    constrained layout (the heat maps' contour step included) and saves with ``fig.savefig``."""
+    t0 = time.process_time()
+    patch = (mock.patch.object(heatmaps, "freeze_layout", _constrained_contours) if not frozen
+             else mock.patch.object(heatmaps, "freeze_layout", heatmaps.freeze_layout))
+    with patch:
+        figs = [(nm, heatmaps.heatmap_figure(gr)) for nm, gr in grids.items()]
+    figs += [(nm, build(d)) for nm, (build, d) in data.items()]
+    for nm, fig in figs:
+        if frozen:
+            write_figure(fig, out, nm, formats=formats)
+        else:
+            for fmt in formats:
+                fig.savefig(out / f"{nm}.{fmt}", format=fmt, dpi=150)
+    return time.process_time() - t0
+
+
+def _layout_comparison(grid_n, repeat):
+    grids, data = _figure_data(grid_n)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        _render_all(grids, data, ("png",), out, frozen=True)  # warm the font and glyph caches
+        for formats in (("png", "pdf"), ("png",)):
+            fixed, constrained = [], []
+            for _ in range(repeat):  # interleaved, so machine load affects both alike
+                constrained.append(_render_all(grids, data, formats, out, frozen=False))
+                fixed.append(_render_all(grids, data, formats, out, frozen=True))
+            rows.append((formats, statistics.median(fixed), statistics.median(constrained)))
+    return rows
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=400, help="grid points per axis (default 400)")
     parser.add_argument("--baseline-n", type=int, default=100, help="grid points per axis of the naive loop")
     parser.add_argument("--repeat", type=int, default=3, help="repetitions; the best time is reported")
+    parser.add_argument("--figure-grid", type=int, default=200,
+                        help="heat-map grid of the render comparison (default 200, as upg-theory figures)")
     args = parser.parse_args(argv)
+
+    # one BLAS thread, as the command line runs
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
 
     alphas, gammas = heatmaps.default_alphas(args.n), heatmaps.default_gammas(args.n)
     t_values, _ = _best_of(args.repeat, lambda: [heatmaps.heatmap_values(k, alphas, gammas)
@@ -92,6 +161,14 @@ def main(argv=None):
     print(f"  values, all four:                          {t_naive:9.4f} s  (measured {t_naive_small:.4f} s)")
     print(f"  speed-up of heatmap_values over baseline:  {t_naive / t_values:9.1f} x")
     print(f"  speed-up of heatmap_grid over baseline:    {t_naive / t_grids:9.1f} x  (grid also refines the argmin)")
+
+    rows = _layout_comparison(args.figure_grid, args.repeat)
+    print(f"draw + save all 8 figures of `upg-theory figures` (grid {args.figure_grid}), CPU seconds, "
+          f"median of {args.repeat}:")
+    for formats, fixed, constrained in rows:
+        what = "+".join(formats)
+        print(f"  {what:8s} layout fixed once: {fixed:7.2f} s   constrained layout per format: "
+              f"{constrained:7.2f} s   ratio {fixed / constrained:5.2f}")
 
 
 if __name__ == "__main__":
