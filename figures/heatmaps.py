@@ -384,9 +384,11 @@ def _draw_contours(fig, ax, a, g, v, levels):
         legend = ax.get_legend()
         avoid = [legend.get_window_extent(fig.canvas.get_renderer())] if legend is not None else []
         placed = _label_positions(fig, ax, cs, _sci_label, avoid)
-    if placed:
-        ax.clabel(cs, levels=[lv for lv, _ in placed], manual=[xy for _, xy in placed],
-                  fmt=_sci_label, fontsize=CONTOUR_LABEL_SIZE, inline=True)
+        if placed:
+            # the gap cut into each line is measured in pixels: 5 px at 100 dpi, as before
+            ax.clabel(cs, levels=[lv for lv, _ in placed], manual=[xy for _, xy in placed],
+                      fmt=_sci_label, fontsize=CONTOUR_LABEL_SIZE, inline=True,
+                      inline_spacing=5.0 * SAVE_DPI / 100.0)
     return cs
 
 
