@@ -452,8 +452,42 @@ def _coefficient_sign(poly_expr, gens):
     return _expanded_sign(poly_expr, gens)
 
 
+def _ring_polynomial(poly_expr, gens):
+    """``poly_expr`` as an element of the polynomial ring over QQ in ``gens``, else ``None``.
+
+    Built directly from the expression tree (:func:`_to_fraction`), without :func:`sympy.expand`;
+    ``None`` when the expression has another generator (e.g. ``sqrt(x)``), a float coefficient, or
+    a denominator (a negative power of a generator).
+    """
+    found: dict = {}
+    try:
+        _collect_generators(poly_expr, found)
+    except _NotRational:
+        return None
+    if not set(found) <= set(gens):
+        return None
+    ring = PolyRing(list(gens), QQ)
+    num, den = _to_fraction(poly_expr, ring, {g: i for i, g in enumerate(gens)})
+    # rational constants land in the numerator's coefficients: any other denominator is not 1
+    return num if den == ring.one else None
+
+
 def _expanded_sign(poly_expr, gens):
-    """:func:`_coefficient_sign` of the expanded polynomial."""
+    """:func:`_coefficient_sign` of the expanded polynomial.
+
+    The coefficients are read from :func:`_ring_polynomial` when it applies (the same polynomial
+    as ``Poly(expand(.))``, several times cheaper), else from :class:`sympy.Poly` of the expansion.
+    """
+    poly = _ring_polynomial(poly_expr, gens)
+    if poly is not None:
+        coeffs = list(poly.values())
+        if not coeffs:
+            return 0
+        if all(c > 0 for c in coeffs):
+            return 1
+        if all(c < 0 for c in coeffs):
+            return -1
+        return None
     e = sp.expand(poly_expr)
     if e == 0:
         return 0

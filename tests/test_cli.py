@@ -236,3 +236,15 @@ def test_every_command_runs_with_one_blas_thread_in_every_loaded_blas(monkeypatc
         assert cli.main(argv) == 0
     assert seen and {n for _, n in seen} == {1}, seen
     assert len({p for p, _ in seen}) >= 2  # numpy's and scipy's OpenBLAS are both reached
+
+
+def test_proofs_command_is_symbolic_and_never_loads_scipy():
+    """``proofs`` skips the scipy import the BLAS pin needs for the numeric commands (a third of its
+    start-up); the audit itself never reaches scipy, so nothing numeric runs unpinned."""
+    import subprocess
+    import sys
+
+    child = ("import sys, upg_theory.cli as cli; rc = cli.main(['proofs', '--prefix', 'lemma2.pmf']); "
+             "print(rc, 'scipy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, check=True).stdout
+    assert out.split()[-2:] == ["0", "False"], out

@@ -549,3 +549,32 @@ def test_instance_based_checks_say_on_how_many_instances_they_hold(by_id, findin
     f = by_id[finding_id]
     assert f.status == "holds" and f.instances >= 1
     assert f.headline == f"holds (on {f.instances} instance{'s' if f.instances > 1 else ''})"
+
+
+_AUDIT_IN_CHILD = """
+import json, sys
+import mpmath, sympy
+from sympy.external.gmpy import GROUND_TYPES
+from proofs_check import run_all, to_json
+findings = [f for prefix in sys.argv[1:] for f in run_all(prefix=prefix)]
+print(json.dumps({"ground": GROUND_TYPES, "mpmath": mpmath.libmp.BACKEND, "findings": to_json(findings)}))
+"""
+
+
+def test_verdicts_do_not_depend_on_the_optional_gmp_arithmetic():
+    """The ``fast`` extra's gmpy2 only speeds sympy's and mpmath's integers: the same findings, to the byte,
+    on checks that use the polynomial rings (Theorem 8, Part III) and 50-digit mpmath (Fig. 2)."""
+    import os
+    import subprocess
+
+    pytest.importorskip("gmpy2", reason="gmpy2 (extra 'fast') is not installed: nothing to compare with")
+    prefixes = ["theorem8.part3.eq39", "fig2.optimal_alpha"]
+    runs = {}
+    for name, extra_env in {"gmp": {}, "python": {"SYMPY_GROUND_TYPES": "python", "MPMATH_NOGMPY": "1"}}.items():
+        env = {k: v for k, v in os.environ.items() if k not in ("SYMPY_GROUND_TYPES", "MPMATH_NOGMPY")}
+        out = subprocess.run([sys.executable, "-c", _AUDIT_IN_CHILD, *prefixes], env={**env, **extra_env},
+                             capture_output=True, text=True, check=True).stdout
+        runs[name] = json.loads(out)
+    assert (runs["gmp"]["ground"], runs["gmp"]["mpmath"]) == ("gmpy", "gmpy")
+    assert (runs["python"]["ground"], runs["python"]["mpmath"]) == ("python", "python")
+    assert json.loads(runs["gmp"]["findings"]) and runs["gmp"]["findings"] == runs["python"]["findings"]

@@ -3,7 +3,8 @@
 * identities: the numerator of ``together(lhs - rhs)`` in a polynomial ring is 0 exactly when
   ``cancel(together(lhs - rhs))`` is 0 (random rational identities and perturbations of them);
 * positivity: the sign of a product of polynomials decided factor by factor equals the sign of the
-  expanded product, and a mixed-sign factor is left to the expansion;
+  expanded product, and a mixed-sign factor is left to the expansion; the polynomial built directly
+  in a ring is ``Poly(expand(.))``, and what is not a polynomial is left to sympy;
 * series: term-by-term sympy summation equals summing the whole series, and a divergent term sends
   the sum back to the whole series;
 * memoisation: a repeated primitive call returns the stored verdict, keys tell ``0.5`` from ``1/2``
@@ -18,7 +19,7 @@ from hypothesis import strategies as st
 
 from proofs_check import memo
 from proofs_check.notation import GAMMA, XP, gamma, k, p, x
-from proofs_check.primitives import (_STRATEGIES, _coefficient_sign, _expanded_sign, _ring_numerator_is_zero,
+from proofs_check.primitives import (_STRATEGIES, _coefficient_sign, _expanded_sign, _ring_numerator_is_zero, _ring_polynomial,
                                      prove_equal, prove_inequality, strip_convergence_conditions, sympy_sum)
 from proofs_check.registry import Check, outcome
 from proofs_check.sites import Plan, use_plan
@@ -90,6 +91,25 @@ def test_sign_of_a_product_factor_by_factor_equals_the_sign_of_its_expansion(fac
         parts.append(_a - _b + 1)
     product = sp.Mul(*parts)
     assert _coefficient_sign(product, [_a, _b]) == _expanded_sign(product, [_a, _b])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(_poly_terms, st.sampled_from([1, -1]), st.integers(1, 3)), min_size=1, max_size=3),
+       st.integers(-4, 4).filter(bool))
+def test_polynomial_built_in_the_ring_is_the_expanded_polynomial(factors, scale):
+    # a product of powers over a rational constant (the constant denominator is divided out)
+    expr = sp.Mul(*[_poly(terms, sign) ** e for terms, sign, e in factors]) / sp.Integer(scale) + _a * _b
+    ring_poly = _ring_polynomial(expr, [_a, _b])
+    expected = sp.Poly(sp.expand(expr), _a, _b).as_dict()
+    assert {m: sp.Rational(c) for m, c in ring_poly.items()} == expected
+
+
+def test_what_is_not_a_rational_polynomial_is_left_to_sympy():
+    for expr in (sp.sqrt(_a) + _b, sp.Float(0.5) * _a, _a / (1 + _b), _a * gamma):
+        assert _ring_polynomial(expr, [_a, _b]) is None, expr
+    # each of them still gets the sign sympy's expansion gives (or None)
+    assert _expanded_sign(_a / 2 + _b, [_a, _b]) == 1 and _expanded_sign(-_a - 3 * _b**2, [_a, _b]) == -1
+    assert _expanded_sign((_a - _b) * (_a + _b) - _a**2 + _b**2, [_a, _b]) == 0
 
 
 def test_positivity_still_decides_after_cancelling_a_mixed_sign_factor():

@@ -403,7 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mutation testing of the audit: perturb each printed statement and count the checks "
                         "whose verdict flips (slow, minutes; exit 1 if a paper-claim check is killed by no mutant)")
     p.add_argument("--prefix", metavar="ID", help="only the checks whose finding id starts with ID (default: all)")
-    p.set_defaults(func=_cmd_proofs)
+    p.set_defaults(func=_cmd_proofs, loads_scipy=False)
 
     p = sub.add_parser("exact", formatter_class=_HelpFormatter, help="exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy")
     p.add_argument("--mdp", required=True, help="MDP file (.npz or .json)")
@@ -433,8 +433,10 @@ def main(argv=None) -> int:
     try:
         # one BLAS thread for every command: the same numbers whatever the core count, and no
         # threads spinning on the small solves that make up most of the work (scipy's BLAS is
-        # loaded first: a limit reaches only the libraries already loaded)
-        import scipy.linalg  # noqa: F401
+        # loaded first: a limit reaches only the libraries already loaded; `proofs` is symbolic
+        # and never loads scipy, so it skips that import)
+        if getattr(args, "loads_scipy", True):
+            import scipy.linalg  # noqa: F401
         from threadpoolctl import threadpool_limits
 
         with threadpool_limits(limits=1):
