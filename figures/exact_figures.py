@@ -53,6 +53,7 @@ from .ticks import plain_log_tick_labels
 __all__ = [
     "DEFAULT_MDP_SEED",
     "DEFAULT_POLICY_SEED",
+    "MC_BACKEND",
     "EXACT_FIGURES",
     "ExactFigure",
     "FigureData",
@@ -540,6 +541,13 @@ def _default_mc_estimators(gamma: float):
             ("gpomdp", {"horizon": h_eff}, f"GPOMDP (H={h_eff}, biased)")]
 
 
+#: Engine backend of the default estimators of ``mc_convergence``. The samples are bitwise the same
+#: with either backend (:meth:`upg_theory.estimators.Estimator.with_backend`); for the 5 x 20 000
+#: trajectories of this figure, loading numba's compiled kernels costs more CPU time (~0.3 s)
+#: than they save.
+MC_BACKEND = "numpy"
+
+
 def _checkpoints(n: int, n_points: int) -> np.ndarray:
     return np.unique(np.round(np.geomspace(1, n, min(n, n_points))).astype(np.int64))
 
@@ -569,7 +577,8 @@ def mc_convergence_data(mdp: FiniteMDP | None = None, policy=None, n: int = 20_0
         ``SeedSequence.spawn``.
     estimators : list of (name, params, label), optional
         Default: UGPOMDP, α-UGPOMDP (α = 0.5), Q-PGT, RPG and GPOMDP with
-        H = round(1/(1 - γ)).
+        H = round(1/(1 - γ)). Each is drawn with the engine backend :data:`MC_BACKEND` unless its
+        params name a ``backend`` (the samples are the same with any).
     n_points : int
         Number of log-spaced checkpoints (default 60).
 
@@ -595,7 +604,7 @@ def mc_convergence_data(mdp: FiniteMDP | None = None, policy=None, n: int = 20_0
     ks = _checkpoints(n, n_points)
     errors, bands, variances, biases, unbiased = [], [], [], [], []
     for (name, params, _label), child in zip(specs, children):
-        est = est_mod.make(name, **params)
+        est = est_mod.make(name, **({"backend": MC_BACKEND} | params))
         mom = est.moments(mdp, policy)
         var = _variance(mom)
         b = _bias_norm(mom, grad)

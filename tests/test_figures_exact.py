@@ -448,3 +448,37 @@ def test_mc_convergence_band_has_a_legend_entry(mc):
         assert len(bands) == 1 and "RMS" in bands[0][1]
         legend_texts = [t.get_text() for t in ax.get_legend().get_texts()]
         assert bands[0][1] in legend_texts
+
+
+# ----------------------------------------------------------------------------------------
+# engine backend of the Monte Carlo figure
+# ----------------------------------------------------------------------------------------
+def test_mc_convergence_data_is_bitwise_the_same_with_either_engine_backend():
+    pytest.importorskip("numba")
+    mdp = ef.default_mdp()
+    policy = ef.default_policy(mdp)
+    base = ef._default_mc_estimators(mdp.gamma)
+
+    def run(backend):
+        specs = [(name, {**params, "backend": backend}, label) for name, params, label in base]
+        return ef.mc_convergence_data(mdp, policy, n=500, rng=11, estimators=specs)
+
+    numpy_run, numba_run = run("numpy"), run("numba")
+    np.testing.assert_array_equal(numpy_run.error, numba_run.error)
+    np.testing.assert_array_equal(numpy_run.band, numba_run.band)
+
+
+def test_mc_convergence_figure_loads_no_compiled_kernel_for_its_small_run():
+    import subprocess
+    import sys
+
+    pytest.importorskip("numba")
+    code = ("from figures import exact_figures as ef; ef.mc_convergence_data(n=200, rng=0); "
+            "from upg_theory import _engine_numba as k; "
+            "print(sum(len(f.signatures) for f in vars(k).values() if hasattr(f, 'signatures')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "0"
+    # and the same check sees a kernel once the numba backend is used
+    used = code.replace("rng=0)", "rng=0, estimators=[('ugpomdp', {'backend': 'numba'}, 'U')])")
+    out = subprocess.run([sys.executable, "-c", used], capture_output=True, text=True, check=True)
+    assert int(out.stdout.strip()) > 0
