@@ -482,3 +482,25 @@ def test_mc_convergence_figure_loads_no_compiled_kernel_for_its_small_run():
     used = code.replace("rng=0)", "rng=0, estimators=[('ugpomdp', {'backend': 'numba'}, 'U')])")
     out = subprocess.run([sys.executable, "-c", used], capture_output=True, text=True, check=True)
     assert int(out.stdout.strip()) > 0
+
+
+def test_mse_budget_rows_are_bitwise_the_checks_mse_formula():
+    from upg_theory.checks.mse_budget import mse
+
+    data = ef.mse_budget_data()
+    for row, b2, var, length in zip(data.mse, data.bias_sq, data.variance, data.expected_length):
+        np.testing.assert_array_equal(row, mse(b2, var, length, data.budget))
+    # and the formula itself, written out: ||b||^2 + Var E[L] / B
+    np.testing.assert_allclose(data.mse[0], data.bias_sq[0] + data.variance[0] * data.expected_length[0]
+                               / data.budget, rtol=4 * np.finfo(float).eps)  # two roundings
+
+
+def test_the_figures_command_does_not_import_the_checks_package():
+    import subprocess
+    import sys
+
+    code = ("import sys, tempfile; from figures.runner import run_figures; "
+            "run_figures(tempfile.mkdtemp(), grid=4, formats='png'); "
+            "print(sorted(m for m in ('upg_theory.checks', 'scipy.stats') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
