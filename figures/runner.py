@@ -21,7 +21,8 @@ horizons, 20 000 sampled trajectories per estimator and 61 budgets. ``seed`` see
 random figure, ``mc_convergence``. ``mdp_path`` replaces the built-in random MDP of the exact
 figures; the policy is then :func:`figures.exact_figures.default_policy` of that MDP.
 
-Rendering uses the Agg canvas only (no display, no pyplot state).
+Rendering uses the Agg canvas only (no display, no pyplot state). Each figure's layout is computed
+once, at the PNG resolution, and shared by all its formats (:mod:`figures.layout`).
 """
 
 from __future__ import annotations

@@ -42,8 +42,21 @@ def _heatmap_figure(kind):
     return lambda: heatmaps.heatmap_figure(grid)
 
 
-EXACT_NAMES = tuple(ef.EXACT_FIGURES)
-BUILDERS = {**{nm: _exact_figure(nm) for nm in EXACT_NAMES},
+def _learning_curves_figure():
+    """Four panels of learning curves with a figure legend below them (as the experiments draw)."""
+    from figures.learning_curves import learning_curves_figure
+
+    x = np.arange(40.0)
+    panels = [{"title": f"instance {i}", "x": x, "J_star": 1.0,
+               "curves": {lab: {"mean": np.sin(x / 7 + i + k), "low": np.sin(x / 7 + i + k) - 0.1,
+                                "high": np.sin(x / 7 + i + k) + 0.1}
+                          for k, lab in enumerate(("ugpomdp", "qpgt"))}} for i in range(4)]
+    return learning_curves_figure(panels, ["ugpomdp", "qpgt"], title="learning curves")
+
+
+EXACT_NAMES = tuple(ef.EXACT_FIGURES) + ("learning_curves",)
+BUILDERS = {**{nm: _exact_figure(nm) for nm in ef.EXACT_FIGURES},
+            "learning_curves": _learning_curves_figure,
             **{kind: _heatmap_figure(kind) for kind in heatmaps.KINDS}}
 
 
