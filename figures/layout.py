@@ -3,8 +3,10 @@
 A figure built with ``layout="constrained"`` re-runs the constrained-layout solver on every draw,
 and every draw also re-places the axis labels below/beside the tick labels, the titles above the
 axes and each ``loc="best"`` legend, each by measuring tick labels again (the tick labels of a log
-axis are regenerated for every measurement). Saving a figure as PNG and PDF therefore did that
-work three to five times per format; it made up about half the time of ``upg-theory figures``.
+axis are regenerated for every measurement). ``savefig`` of a figure with a layout engine moreover
+makes a complete measuring draw before the real one. Saving a figure as PNG and PDF therefore ran
+the layout solver twice and every placement four times, which made up about half the CPU time of
+``upg-theory figures``.
 
 :func:`freeze_layout` runs the figure's layout engine once, on the Agg renderer at the resolution
 of the PNG output, measures where matplotlib's automatic placement puts the axis labels, titles
@@ -19,7 +21,9 @@ coordinates (figure / axes fractions):
 
 Text scales with the resolution like the figure does, so the pinned positions are those the
 automatic placement finds at any resolution up to a fraction of a pixel (hinting). What is drawn is
-unchanged: the same artists, texts, ticks and colours, at the positions of the first layout.
+unchanged: the same artists, texts, ticks and colours, at the positions of the first layout. The
+PNG is pixel for pixel the one the constrained layout draws (tested); the PDF now shows the PNG's
+layout, where before it had its own, measured with 72-dpi text metrics (axes up to ~2 pt apart).
 """
 
 from __future__ import annotations
