@@ -30,17 +30,40 @@ def _log_figure():
     return fig, ax
 
 
+def _drawn_labels(axis):
+    """{location: label} of the major ticks inside the view interval (the ones drawn)."""
+    lo, hi = sorted(axis.get_view_interval())
+    return {float(x): t.get_text() for x, t in zip(axis.get_majorticklocs(), axis.get_ticklabels())
+            if lo <= x <= hi}
+
+
 def test_log_axes_keep_matplotlibs_choice_of_labelled_ticks_in_plain_text():
     fig, ax = _log_figure()
     fig.canvas.draw()
-    before = [t.get_text() for t in ax.yaxis.get_ticklabels()]
-    assert any(t.startswith("$") for t in before)       # matplotlib's own labels are mathtext
+    before = _drawn_labels(ax.yaxis)
+    assert any(t.startswith("$") for t in before.values())  # matplotlib's own labels are mathtext
     plain_log_tick_labels(fig)
-    plain_log_tick_labels(fig)                          # idempotent: no formatter wrapped twice
+    plain_log_tick_labels(fig)                          # idempotent: nothing wrapped twice
     fig.canvas.draw()
-    after = [t.get_text() for t in ax.yaxis.get_ticklabels()]
-    assert after == [plain_text(t) for t in before]
-    assert not any("$" in t for t in after) and "10⁻⁶" in after
+    after = _drawn_labels(ax.yaxis)
+    assert after == {x: plain_text(t) for x, t in before.items()}
+    assert not any("$" in t for t in after.values()) and "10⁻⁶" in after.values()
+
+
+@pytest.mark.parametrize("which", ["major", "minor"])
+def test_in_view_locator_drops_only_the_ticks_outside_the_view(which):
+    fig, ax = _log_figure()
+    if which == "minor":  # over 9 decades matplotlib draws no minor ticks at all; over 3 it does
+        ax.set_ylim(2.0, 3000.0)
+    fig.canvas.draw()
+    lo, hi = sorted(ax.yaxis.get_view_interval())
+    get = ax.yaxis.get_majorticklocs if which == "major" else ax.yaxis.get_minorticklocs
+    before = np.asarray(get())
+    plain_log_tick_labels(fig)
+    fig.canvas.draw()
+    after = np.asarray(get())
+    np.testing.assert_array_equal(after, before[(before >= lo) & (before <= hi)])
+    assert after.size < before.size  # matplotlib's locator does return ticks outside the view
 
 
 def test_figure_builders_draw_no_mathtext_tick_labels(tmp_path):
