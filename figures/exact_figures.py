@@ -327,13 +327,12 @@ def _mse(bias_sq: float, variance: float, expected_length: float, budget) -> np.
     r"""MSE of the gradient averaged over ``B`` transitions: :math:`\|b\|^2 + \mathrm{Var}\,\mathbb{E}[L]/B`.
 
     With :math:`m = B/\mathbb{E}[L]` independent trajectories the average has mean
-    :math:`\mathbb{E}g` and covariance trace :math:`\mathrm{Var}/m` (eq. (32) in batch form). The
-    formula (and its order of operations) is that of :func:`upg_theory.checks.mse_budget.mse`,
-    written out here so that the figures do not import the checks package (and ``scipy.stats``
-    with it, most of a second of CPU time); ``budget`` is validated positive by the caller.
+    :math:`\mathbb{E}g` and covariance trace :math:`\mathrm{Var}/m` (eq. (32) in batch form); the
+    formula is :func:`upg_theory.checks.mse_budget.mse`.
     """
-    B = np.asarray(budget, dtype=np.float64)
-    return np.asarray(bias_sq + variance * expected_length / B, dtype=np.float64)
+    from upg_theory.checks.mse_budget import mse
+
+    return np.asarray(mse(bias_sq, variance, expected_length, budget), dtype=np.float64)
 
 
 def _mse_row(moments, grad, budget) -> np.ndarray:

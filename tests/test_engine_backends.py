@@ -224,3 +224,17 @@ def test_importing_upg_theory_does_not_import_numba():
             "print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_exact_moments_of_an_estimator_never_import_numba():
+    """``backend="auto"`` is resolved when a sampler is built: estimators made for their exact
+    moments (``upg-theory exact``/``moments``, the bound checks) do not pay numba's import."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from tabular_mdps import SoftmaxPolicy, random_mdp; "
+            "from upg_theory import estimators; mdp = random_mdp(3, 2, rng=0); pol = SoftmaxPolicy(np.zeros((3, 2))); "
+            "[estimators.make(n).moments(mdp, pol) for n in ('ugpomdp', 'alpha_qpgt', 'rpg')]; "
+            "estimators.make('qpgt').batch(4).moments(mdp, pol); print('numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -495,7 +495,9 @@ def test_mse_budget_rows_are_bitwise_the_checks_mse_formula():
                                / data.budget, rtol=4 * np.finfo(float).eps)  # two roundings
 
 
-def test_the_figures_command_does_not_import_the_checks_package():
+def test_the_figures_command_does_not_import_scipy_stats():
+    """scipy.stats (most of a second of start-up) is imported only by code that tests something:
+    the figures use the checks package's formulas but run no statistical test."""
     import subprocess
     import sys
 
@@ -503,4 +505,4 @@ def test_the_figures_command_does_not_import_the_checks_package():
             "run_figures(tempfile.mkdtemp(), grid=4, formats='png'); "
             "print(sorted(m for m in ('upg_theory.checks', 'scipy.stats') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
+    assert out.stdout.strip() == "['upg_theory.checks']"  # the MSE formula is the checks package's

@@ -40,8 +40,8 @@ from tabular_mdps import SoftmaxPolicy
 from .exact_moments import check_alpha
 
 from .sampling import (BLOCK_SIZE, DENSE_W_MAX_PAIRS, FixedHorizon, GeometricHorizon, Path, TrajectoryRule,
-                       TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, continuation,
-                       resolve_backend)
+                       TrajectorySampler, TwoPhaseGeometricHorizon, _check_count, check_backend,
+                       continuation)
 
 __all__ = [
     "Sample", "MonteCarlo", "Simulation", "Estimator", "TrajectoryEstimator", "BatchEstimator",
@@ -543,13 +543,11 @@ class TrajectoryEstimator(Estimator):
         self.unbiased = bool(unbiased)
         self.params = dict(params or {})
         self.method = method
-        resolve_backend(backend)
-        self.backend = backend
+        self.backend = check_backend(backend)  # "auto" is resolved by the sampler, when one is built
 
     def with_backend(self, backend: str) -> "TrajectoryEstimator":
-        resolve_backend(backend)
         out = copy.copy(self)
-        out.backend = backend
+        out.backend = check_backend(backend)
         return out
 
     def _engine(self, mdp, policy, n) -> TrajectorySampler:
@@ -804,7 +802,7 @@ def make(name: str, *, backend: str = "auto", **params) -> Estimator:
     ImportError
         ``backend="numba"`` without numba installed.
     """
-    resolve_backend(backend)
+    check_backend(backend)
     if name not in _REGISTRY:
         raise ValueError(f"unknown estimator {name!r}; valid names: {', '.join(_REGISTRY)}")
     allowed = _PARAMS[name]

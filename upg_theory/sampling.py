@@ -90,7 +90,7 @@ __all__ = [
     "TrajectoryRule", "Path", "Block", "TrajectorySampler", "kernel_tables", "root_seed_sequence",
     "reinforce_estimate", "gpomdp_estimate", "pgt_estimate",
     "algorithm2_ugpomdp", "algorithm3_ugpomdp", "algorithm6_alpha_ugpomdp",
-    "algorithm4_qpgt", "algorithm7_alpha_qpgt", "BACKENDS", "resolve_backend",
+    "algorithm4_qpgt", "algorithm7_alpha_qpgt", "BACKENDS", "check_backend", "resolve_backend",
 ]
 
 #: Trajectories per random-number block; each block has its own spawned generator.
@@ -146,6 +146,22 @@ def _compiled_kernels():
             _engine_numba = None
         _COMPILED.append(_engine_numba)
     return _COMPILED[0]
+
+
+def check_backend(backend: str) -> str:
+    """``backend`` if it can be used, without importing numba for ``"auto"`` (nothing is sampled yet).
+
+    Raises
+    ------
+    ValueError
+        ``backend`` is not one of :data:`BACKENDS`.
+    ImportError
+        ``backend="numba"`` but numba cannot be imported.
+    """
+    if backend == "auto":
+        return backend
+    resolve_backend(backend)
+    return backend
 
 
 def resolve_backend(backend: str = "auto") -> str:

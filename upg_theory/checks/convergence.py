@@ -23,7 +23,7 @@ that :math:`K' m' H` matches.
 from __future__ import annotations
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize
 
 from tabular_mdps import SoftmaxPolicy, evaluate
 
@@ -92,6 +92,8 @@ def t_interval(values, level: float) -> tuple[float, float, float, float]:
         raise ValueError(f"level must lie in (0, 1); got {level!r}")
     mean = float(np.mean(v))
     se = float(np.std(v, ddof=1) / np.sqrt(v.size))
+    from scipy import stats  # on first use: most of a second of start-up for every importer
+
     t = float(stats.t.ppf(0.5 + level / 2.0, df=v.size - 1))
     return mean, se, mean - t * se, mean + t * se
 
