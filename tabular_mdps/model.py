@@ -232,6 +232,10 @@ class FiniteMDP:
             _check_distribution_rows("P", P_arr, (S, A))
             P_mat = P_arr.reshape(S * A, S)
             P_mat.setflags(write=False)
+        self._set_rewards_and_gamma(P_mat, rho_arr, r, gamma, S, A)
+
+    def _set_rewards_and_gamma(self, P_mat, rho_arr, r, gamma, S: int, A: int) -> None:
+        """Validate and store ``r`` and ``gamma`` on the validated, read-only ``P_mat`` and ``rho_arr``."""
         R = None
         if sp.issparse(r) or np.ndim(r) == 3:
             R = _transition_rewards(r, P_mat, S, A)
@@ -322,13 +326,19 @@ class FiniteMDP:
             return self
         return FiniteMDP(sp.csr_matrix(self.P_matrix), self._r_any, self.rho, self.gamma)
 
+    def _replace(self, r, gamma) -> "FiniteMDP":
+        """This kernel and rho (validated and read-only: not checked again) with ``r`` and ``gamma``."""
+        out = object.__new__(FiniteMDP)
+        out._set_rewards_and_gamma(self.P_matrix, self.rho, r, gamma, self.n_states, self.n_actions)
+        return out
+
     def with_gamma(self, gamma: float) -> "FiniteMDP":
-        """The same MDP with another discount factor."""
-        return FiniteMDP(self._P_any, self._r_any, self.rho, gamma)
+        """The same MDP with another discount factor (validated as the constructor does)."""
+        return self._replace(self._r_any, gamma)
 
     def with_rewards(self, r) -> "FiniteMDP":
-        """The same MDP with other rewards, (S, A) or (S, A, S)."""
-        return FiniteMDP(self._P_any, r, self.rho, self.gamma)
+        """The same MDP with other rewards, (S, A) or (S, A, S) (validated as the constructor does)."""
+        return self._replace(r, self.gamma)
 
     def __repr__(self) -> str:
         kind = "sparse" if self.is_sparse else "dense"

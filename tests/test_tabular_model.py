@@ -163,6 +163,40 @@ def test_with_gamma_and_with_rewards_keep_the_kernel_dense_or_sparse():
         assert m3.gamma == 0.9 and m3.is_sparse == mdp.is_sparse
 
 
+def _fields(m):
+    R = None if m.R is None else (m.R.toarray() if sp.issparse(m.R) else m.R)
+    P = m.P_matrix.toarray() if m.is_sparse else m.P_matrix
+    return P, m.r, m.r2, m.rho, R, m.gamma, m.r_max, m.shape
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+@pytest.mark.parametrize("transition", [False, True])
+def test_with_gamma_and_with_rewards_equal_a_freshly_validated_mdp(sparse, transition):
+    """They reuse the validated kernel (no second check of P) and build what the constructor builds."""
+    P, r, rho, _ = _valid()
+    kernel = sp.csr_matrix(P.reshape(8, 4)) if sparse else P
+    new_r = np.random.default_rng(1).uniform(-2, 2, P.shape if transition else r.shape)
+    new_r_arg = sp.csr_matrix(new_r.reshape(8, 4) * (P.reshape(8, 4) > 0)) if transition and sparse else new_r
+    mdp = FiniteMDP(kernel, r, rho, 0.9)
+    for got, want in ((mdp.with_rewards(new_r_arg), FiniteMDP(kernel, new_r_arg, rho, 0.9)),
+                      (mdp.with_rewards(new_r_arg).with_gamma(0.3), FiniteMDP(kernel, new_r_arg, rho, 0.3))):
+        for a, b in zip(_fields(got), _fields(want)):
+            np.testing.assert_array_equal(a, b)
+    assert mdp.gamma == 0.9 and mdp.with_rewards(new_r_arg).P_matrix is mdp.P_matrix
+
+
+@pytest.mark.parametrize("bad, match", [
+    (("r", np.full((4, 2), np.nan)), "r"), (("r", np.zeros((3, 2))), "r must have shape"),
+    (("gamma", 1.0), "gamma is 1.0"), (("gamma", "x"), "gamma is 'x'"), (("gamma", -0.1), "gamma is -0.1"),
+])
+def test_with_gamma_and_with_rewards_still_refuse_bad_values(bad, match):
+    P, r, rho, _ = _valid()
+    mdp = FiniteMDP(P, r, rho, 0.9)
+    field, value = bad
+    with pytest.raises(MDPValidationError, match=match):
+        mdp.with_rewards(value) if field == "r" else mdp.with_gamma(value)
+
+
 # ------------------------------------------------------------------ validation: sparse kernel
 def test_sparse_kernel_round_trip_and_views():
     P, r, rho, g = _valid(S=5, A=3)
