@@ -151,12 +151,7 @@ def _compiled_kernels():
 def check_backend(backend: str) -> str:
     """``backend`` if it can be used, without importing numba for ``"auto"`` (nothing is sampled yet).
 
-    Raises
-    ------
-    ValueError
-        ``backend`` is not one of :data:`BACKENDS`.
-    ImportError
-        ``backend="numba"`` but numba cannot be imported.
+    Raises what :func:`resolve_backend` raises for an unknown backend or a missing numba.
     """
     if backend == "auto":
         return backend
