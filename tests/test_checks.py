@@ -424,7 +424,10 @@ def test_pg_runs_are_reproducible_from_seed(small_mdp):
 
 def test_corollary2_bound_holds_and_rhs_over_100_is_flagged(small_mdp):
     J_star = _best_deterministic_J(small_mdp)
-    assert checks.convergence.optimal_J(small_mdp) == pytest.approx(J_star, abs=1e-8)  # LP tolerance
+    # policy iteration ends on an optimal deterministic policy, evaluated by one 2x2 solve as here:
+    # the two differ only by the rounding of those solves
+    assert checks.convergence.optimal_J(small_mdp) == pytest.approx(J_star, rel=1e-13, abs=1e-13)
+    assert checks.convergence.optimal_J(small_mdp, "lp") == pytest.approx(J_star, abs=1e-8)  # LP tolerance
     # 99% t interval per estimator; 2 estimators -> family-wise error <= 2%, seeded
     for est, a in (("ugpomdp", None), ("rpg", None)):
         res = checks.convergence_check(small_mdp, np.zeros((2, 2)), est, a, m=8, K=40, R=4, rng=1,
@@ -434,6 +437,27 @@ def test_corollary2_bound_holds_and_rhs_over_100_is_flagged(small_mdp):
         bad = checks.convergence_check(small_mdp, np.zeros((2, 2)), est, a, m=8, K=40, R=4, rng=1,
                                        J_star=J_star, compare_gpomdp=False, bound_scale=0.01)
         assert bad.verdict == checks.VIOLATED, bad.detail
+
+
+def test_convergence_suite_solves_for_J_star_once_by_policy_iteration(small_mdp, monkeypatch):
+    import tabular_mdps
+
+    calls = []
+    real = tabular_mdps.optimal_value
+
+    def counting(mdp, method="lp", **kw):
+        calls.append(method)
+        return real(mdp, method=method, **kw)
+
+    monkeypatch.setattr(tabular_mdps, "optimal_value", counting)
+    configs = (("ugpomdp", None), ("rpg", None))
+    res = checks.convergence_suite(small_mdp, np.zeros((2, 2)), configs, rng=0, m=2, K=3, R=2,
+                                   compare_gpomdp=False)
+    assert calls == ["pi"]
+    J_star = _best_deterministic_J(small_mdp)
+    # exact solves on both sides (see test_corollary2_bound_holds_and_rhs_over_100_is_flagged)
+    assert all(row["J_star"] == pytest.approx(J_star, rel=1e-13, abs=1e-13) for row in res.rows)
+    assert "J_star" not in res.inputs
 
 
 def test_convergence_gpomdp_comparison_uses_same_transition_budget(small_mdp):

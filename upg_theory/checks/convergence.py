@@ -10,7 +10,8 @@ over runs (with a Student-t interval at a stated level) is compared with the rig
 .. math::
     \frac{2(J^\star-J^{(0)})}{\eta K(2-L\eta(1-1/m))} + \frac{L\nu\eta}{m(2-L\eta(1-1/m))},
 
-with :math:`J^\star` from the occupancy LP (:func:`tabular_mdps.optimal_value`), :math:`L` of
+with :math:`J^\star` by policy iteration with exact linear solves (:func:`tabular_mdps.optimal_value`,
+computed once per MDP), :math:`L` of
 Lemma 3 and :math:`\nu` of eq. (29).  Corollary 2 needs Assumptions 3-5 at every iterate, so
 :math:`G^2, F` are by default the constants valid for *all* tabular softmax parameters,
 :math:`G^2 = 1-1/A` and :math:`F = 1/2` (:func:`~upg_theory.checks.instances.softmax_sup_constants`).
@@ -76,8 +77,14 @@ def rhs_optimal_step_size(J_gap: float, K: int, m: int, L: float, nu: float) -> 
     return float(np.exp(res.x))
 
 
-def optimal_J(mdp, method: str = "lp") -> float:
-    """:math:`J^\\star` from :func:`tabular_mdps.optimal_value` (the occupancy LP by default)."""
+def optimal_J(mdp, method: str = "pi") -> float:
+    """:math:`J^\\star` from :func:`tabular_mdps.optimal_value`.
+
+    The default ``"pi"`` is Howard's policy iteration: it stops at an optimal deterministic policy
+    and evaluates it by an exact linear solve, so :math:`J^\\star` is exact to rounding (the
+    occupancy LP, ``"lp"``, is exact only to its solver's tolerance; the two are compared in the
+    tests).
+    """
     from tabular_mdps import optimal_value
 
     return float(optimal_value(mdp, method=method).J_star)
@@ -139,7 +146,7 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
     rng : None, int or Generator
         Root of the run seeds (``spawn``).
     J_star : float, optional
-        :math:`J^\star` (default: the LP).
+        :math:`J^\star` (default: :func:`optimal_J`, by policy iteration).
     G2, F : float, optional
         Constants of Assumption 5 (default: valid for all tabular softmax parameters).
     form : {"printed", "unrelaxed"}
@@ -162,33 +169,18 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
         ``verdict``: ``holds`` if the upper end of the interval is at most the bound,
         ``violated`` if the lower end exceeds it, ``inconclusive`` otherwise.
     """
-    if gpomdp_match not in ("batch", "iterations"):
-        raise ValueError(f"gpomdp_match must be 'batch' or 'iterations'; got {gpomdp_match!r}")
-    if not (np.isfinite(bound_scale) and bound_scale > 0):
-        raise ValueError(f"bound_scale must be a positive number; got {bound_scale!r}")
-    for value, name, low in ((m, "m", 1), (K, "K", 1), (R, "R", 2)):
-        if isinstance(value, bool) or int(value) != value or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
-    m, K, R = int(m), int(K), int(R)
+    m, K, R = _checked_sizes(gpomdp_match, bound_scale, m, K, R)
     theta0 = np.asarray(theta0, dtype=np.float64)
     est = make_estimator(estimator, alpha)
     if not getattr(est, "unbiased", True):
         raise ValueError(f"estimator {estimator!r} is biased; Corollary 2 covers unbiased estimators only")
-    A = mdp.n_actions
-    G2_sup, F_sup = softmax_sup_constants(A)
+    G2_sup, F_sup = softmax_sup_constants(mdp.n_actions)
     G2 = G2_sup if G2 is None else float(G2)
     F = F_sup if F is None else float(F)
     g, r_max = mdp.gamma, mdp.r_max
     L = float(bounds.smoothness_constant(g, G2, F, r_max))
     if L == 0.0:
-        # r_max = 0 or a single action: J is constant and grad J = 0 at every iterate, so eq. (20)
-        # holds trivially and there is nothing to measure
-        return CheckResult(
-            name="convergence",
-            inputs={"mdp": describe_mdp(mdp), "estimator": estimator,
-                    "alpha": None if alpha is None else float(alpha)},
-            numbers={"L": 0.0}, verdict=NOT_APPLICABLE,
-            detail=f"{estimator}: L = 0 (constant J: zero rewards or a single action); eq. (20) is trivial")
+        return _trivial_result(mdp, estimator, alpha)
     nu = bound_value(estimator, g, alpha, G2, r_max, form)
     eta_max = float(bounds.admissible_step_range(L, m)[1])
     J0 = float(evaluate(mdp, SoftmaxPolicy(theta0)).J)
@@ -197,6 +189,55 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
     if J_star < J0 - 1e-9 * max(1.0, abs(J0)):
         raise ValueError(f"J_star = {J_star!r} is below J(theta0) = {J0!r}")
     J_gap = max(J_star - J0, 0.0)
+    eta = _step_size(eta, eta_fraction, J_gap, K, m, L, nu, eta_max)
+    denom = 2.0 - L * eta * (1.0 - 1.0 / m)
+    rhs = float(bounds.corollary2_rhs(J_gap, eta, K, m, L, nu)) * bound_scale
+    s_main, s_gp = np.random.default_rng(rng).spawn(2)
+    summ = _summarise(run_pg_many(mdp, theta0, est, eta, K, m, R, rng=s_main), level)
+    exp_len = float(exact_moments(estimator, mdp, SoftmaxPolicy(theta0), alpha).expected_length)
+    numbers = {"rhs": rhs, "rhs_optimisation_term": 2.0 * J_gap / (eta * K * denom) * bound_scale,
+               "rhs_noise_term": L * nu * eta / (m * denom) * bound_scale,
+               "ratio_to_rhs": summ["mean_grad_norm_sq_theta_U"] / rhs if rhs > 0 else float("inf"),
+               **summ, "level": float(level), "L": L, "nu": nu, "G2": G2, "F": F, "eta": eta,
+               "eta_max": eta_max, "J0": J0, "J_star": J_star, "J_gap": J_gap,
+               "expected_length": exp_len, "expected_transitions": K * m * exp_len}
+    if compare_gpomdp:
+        numbers["gpomdp"] = _gpomdp_block(mdp, theta0, eta, K, m, R, exp_len, level, s_gp,
+                                          gpomdp_horizon, gpomdp_match)
+    return CheckResult(
+        name="convergence",
+        inputs={"mdp": describe_mdp(mdp), "estimator": estimator, "alpha": None if alpha is None else float(alpha),
+                "m": int(m), "K": int(K), "R": int(R), "eta_fraction": float(eta_fraction), "form": form,
+                "bound_scale": float(bound_scale), "level": float(level)},
+        numbers=numbers, verdict=interval_verdict(summ["ci_low"], summ["ci_high"], rhs),
+        detail=_detail(estimator, alpha, numbers, R, bound_scale, K, m))
+
+
+def _checked_sizes(gpomdp_match, bound_scale, m, K, R) -> tuple[int, int, int]:
+    """Validate the options of :func:`convergence_check`; ``(m, K, R)`` as ints."""
+    if gpomdp_match not in ("batch", "iterations"):
+        raise ValueError(f"gpomdp_match must be 'batch' or 'iterations'; got {gpomdp_match!r}")
+    if not (np.isfinite(bound_scale) and bound_scale > 0):
+        raise ValueError(f"bound_scale must be a positive number; got {bound_scale!r}")
+    for value, name, low in ((m, "m", 1), (K, "K", 1), (R, "R", 2)):
+        if isinstance(value, bool) or int(value) != value or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
+    return int(m), int(K), int(R)
+
+
+def _trivial_result(mdp, estimator, alpha) -> CheckResult:
+    """L = 0 (r_max = 0 or a single action): J is constant and grad J = 0 at every iterate, so
+    eq. (20) holds trivially and there is nothing to measure."""
+    return CheckResult(
+        name="convergence",
+        inputs={"mdp": describe_mdp(mdp), "estimator": estimator,
+                "alpha": None if alpha is None else float(alpha)},
+        numbers={"L": 0.0}, verdict=NOT_APPLICABLE,
+        detail=f"{estimator}: L = 0 (constant J: zero rewards or a single action); eq. (20) is trivial")
+
+
+def _step_size(eta, eta_fraction, J_gap, K, m, L, nu, eta_max) -> float:
+    """The step of :func:`convergence_check` (``"optimal"``, ``None`` or a number), checked."""
     if eta is None:
         eta = default_step_size(L, m, eta_fraction)
     elif isinstance(eta, str):
@@ -206,48 +247,34 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
     eta = float(eta)
     if not (0.0 < eta < eta_max):
         raise ValueError(f"eta must lie in (0, {eta_max:.6g}) = (0, 2/(L(1-1/m))); got {eta!r}")
-    denom = 2.0 - L * eta * (1.0 - 1.0 / m)
-    term_opt = 2.0 * J_gap / (eta * K * denom) * bound_scale
-    term_noise = L * nu * eta / (m * denom) * bound_scale
-    rhs = float(bounds.corollary2_rhs(J_gap, eta, K, m, L, nu)) * bound_scale
-    rng = np.random.default_rng(rng)
-    s_main, s_gp = rng.spawn(2)
-    runs = run_pg_many(mdp, theta0, est, eta, K, m, R, rng=s_main)
-    summ = _summarise(runs, level)
-    verdict = interval_verdict(summ["ci_low"], summ["ci_high"], rhs)
-    exp_len = float(exact_moments(estimator, mdp, SoftmaxPolicy(theta0), alpha).expected_length)
-    budget = K * m * exp_len
-    numbers = {"rhs": rhs, "rhs_optimisation_term": term_opt, "rhs_noise_term": term_noise,
-               "ratio_to_rhs": summ["mean_grad_norm_sq_theta_U"] / rhs if rhs > 0 else float("inf"),
-               **summ, "level": float(level), "L": L, "nu": nu, "G2": G2, "F": F, "eta": eta,
-               "eta_max": eta_max, "J0": J0, "J_star": J_star, "J_gap": J_gap,
-               "expected_length": exp_len, "expected_transitions": budget}
-    if compare_gpomdp:
-        Hg = int(max(1, round(1.0 / (1.0 - g)))) if gpomdp_horizon is None else int(gpomdp_horizon)
-        if gpomdp_match == "batch":
-            m_g, K_g = max(1, int(round(m * exp_len / Hg))), K
-        else:
-            m_g, K_g = m, max(1, int(round(K * exp_len / Hg)))
-        gp_runs = run_pg_many(mdp, theta0, "gpomdp", eta, K_g, m_g, R, rng=s_gp, horizon=Hg)
-        gp = _summarise(gp_runs, level)
-        gp.pop("mean_grad_norm_sq_per_iterate")
-        numbers["gpomdp"] = {"horizon": Hg, "m": m_g, "K": K_g, "expected_transitions": float(K_g * m_g * Hg),
-                             "match": gpomdp_match, "verdict": NOT_APPLICABLE, **gp}
+    return eta
+
+
+def _gpomdp_block(mdp, theta0, eta, K, m, R, exp_len, level, rng, horizon, match) -> dict:
+    """GPOMDP (biased) on the same expected transition budget ``K m E[length]``, for comparison."""
+    Hg = int(max(1, round(1.0 / (1.0 - mdp.gamma)))) if horizon is None else int(horizon)
+    if match == "batch":
+        m_g, K_g = max(1, int(round(m * exp_len / Hg))), K
+    else:
+        m_g, K_g = m, max(1, int(round(K * exp_len / Hg)))
+    gp = _summarise(run_pg_many(mdp, theta0, "gpomdp", eta, K_g, m_g, R, rng=rng, horizon=Hg), level)
+    gp.pop("mean_grad_norm_sq_per_iterate")
+    return {"horizon": Hg, "m": m_g, "K": K_g, "expected_transitions": float(K_g * m_g * Hg),
+            "match": match, "verdict": NOT_APPLICABLE, **gp}
+
+
+def _detail(estimator, alpha, n, R, bound_scale, K, m) -> str:
+    """The one-line summary of :func:`convergence_check`."""
     detail = (f"{estimator}" + ("" if alpha is None else f"({float(alpha):g})")
-              + f": E||grad J(theta_U)||^2 = {summ['mean_grad_norm_sq_theta_U']:.4g} "
-              f"[{summ['ci_low']:.4g}, {summ['ci_high']:.4g}] ({100 * level:g}% t interval, R = {R}) vs "
-              f"eq. (20) = {rhs:.4g}" + (f" (scaled by {bound_scale:g})" if bound_scale != 1.0 else "")
-              + f"; K = {K}, m = {m}, eta = {eta:.3g} (max {eta_max:.3g})")
-    if compare_gpomdp:
-        gpb = numbers["gpomdp"]
+              + f": E||grad J(theta_U)||^2 = {n['mean_grad_norm_sq_theta_U']:.4g} "
+              f"[{n['ci_low']:.4g}, {n['ci_high']:.4g}] ({100 * n['level']:g}% t interval, R = {R}) vs "
+              f"eq. (20) = {n['rhs']:.4g}" + (f" (scaled by {bound_scale:g})" if bound_scale != 1.0 else "")
+              + f"; K = {K}, m = {m}, eta = {n['eta']:.3g} (max {n['eta_max']:.3g})")
+    if "gpomdp" in n:
+        gpb = n["gpomdp"]
         detail += (f"; GPOMDP(H={gpb['horizon']}, m={gpb['m']}, K={gpb['K']}) on the same budget: "
                    f"{gpb['mean_grad_norm_sq_theta_U']:.4g}")
-    return CheckResult(
-        name="convergence",
-        inputs={"mdp": describe_mdp(mdp), "estimator": estimator, "alpha": None if alpha is None else float(alpha),
-                "m": int(m), "K": int(K), "R": int(R), "eta_fraction": float(eta_fraction), "form": form,
-                "bound_scale": float(bound_scale), "level": float(level)},
-        numbers=numbers, verdict=verdict, detail=detail)
+    return detail
 
 
 def convergence_suite(mdp, theta0, configs=UNBIASED_CONFIGS, *, rng=None, **kwargs) -> CheckResult:
@@ -260,7 +287,11 @@ def convergence_suite(mdp, theta0, configs=UNBIASED_CONFIGS, *, rng=None, **kwar
     """
     rng = np.random.default_rng(rng)
     streams = rng.spawn(len(configs))
-    results = [convergence_check(mdp, theta0, name, a, rng=s, **kwargs) for (name, a), s in zip(configs, streams)]
+    run_kwargs = dict(kwargs)
+    if run_kwargs.get("J_star") is None:
+        run_kwargs["J_star"] = optimal_J(mdp)   # one policy iteration serves every estimator
+    results = [convergence_check(mdp, theta0, name, a, rng=s, **run_kwargs)
+               for (name, a), s in zip(configs, streams)]
     rows = []
     for (name, a), res in zip(configs, results):
         n = res.numbers
