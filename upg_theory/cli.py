@@ -439,6 +439,10 @@ def main(argv=None) -> int:
             import scipy.linalg  # noqa: F401
         from threadpoolctl import threadpool_limits
 
+        from .gc_tuning import relax_full_collections
+
+        relax_full_collections()  # full collections of ~3e5 long-lived objects find almost nothing
+
         with threadpool_limits(limits=1):
             return int(args.func(args))
     except KeyboardInterrupt:

@@ -21,6 +21,7 @@ import threading
 import time
 
 from ..errors import UserInputError
+from ..gc_tuning import relax_full_collections
 
 __all__ = ["SerialExecutor", "make_executor", "pin_blas_threads", "terminate", "PARENT_POLL_SECONDS"]
 
@@ -66,7 +67,7 @@ def _die_with_parent() -> None:
 
 
 def _init_worker(parent_pid: int) -> None:
-    """Pool initializer: exit when the parent dies, and one BLAS thread for the worker's life.
+    """Pool initializer: exit when the parent dies, one BLAS thread and fewer full collections (as in the parent).
 
     Ctrl-C reaches the whole process group; the parent handles it (and stops the workers), so the
     workers ignore SIGINT instead of each printing a traceback.
@@ -78,6 +79,7 @@ def _init_worker(parent_pid: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
                      name="upg-parent-watch").start()
     pin_blas_threads()
+    relax_full_collections()  # as in the parent (upg_theory.gc_tuning)
 
 
 class _ProcessPool(cf.ProcessPoolExecutor):
