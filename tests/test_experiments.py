@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from tabular_mdps import SoftmaxPolicy, chain, evaluate, random_mdp
 from upg_theory.experiments import (ESTIMATORS, EstimatorConfig, ExperimentMDP, Protocol,
@@ -293,3 +295,16 @@ def test_cli_experiments_quick_writes_everything_and_the_readme_shows_its_tables
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     for header in ("| MDP | γ |", "| claim | source |"):
         assert _md_table(md, header) in readme
+
+
+@given(st.lists(st.integers(0, 5), min_size=1, max_size=40), st.sampled_from([1.0, 0.5, 1e-3]))
+def test_average_ranks_are_scipy_rankdata_including_ties(values, scale):
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float) * scale   # few distinct values: many ties
+    assert np.array_equal(paired.average_ranks(x), stats.rankdata(x))
+
+
+def test_average_ranks_power_check_a_tie_ranked_in_order_differs():
+    # two equal values must share rank 1.5; ranking them 1 and 2 is what the check must catch
+    assert paired.average_ranks([3.0, 3.0, 7.0]).tolist() == [1.5, 1.5, 3.0]

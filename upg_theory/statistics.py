@@ -38,16 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .distributions import chi2_sf, norm_isf, norm_pdf, norm_sf
+
 __all__ = ["ZTest", "ExactComparison", "compare_to_exact", "GoodnessOfFit", "geometric_gof",
            "DEFAULT_ALPHA_FW", "MIN_EXPECTED_CONTRIBUTIONS"]
-
-
-def _st():
-    """:mod:`scipy.stats`, imported on first use (it is most of a second of start-up; the figures
-    and the exact-value commands import this module without testing anything)."""
-    from scipy import stats
-
-    return stats
 
 
 #: Default family-wise error rate of :func:`compare_to_exact`.
@@ -167,7 +161,7 @@ def _ztest(name, est, exp, se, n, degenerate: str = "reject") -> ZTest:
         return ZTest(name, est, exp, se, 0.0 if ok else math.copysign(math.inf, diff),
                      1.0 if ok else 0.0)
     z = diff / se
-    return ZTest(name, est, exp, se, z, float(2.0 * _st().norm.sf(abs(z))))
+    return ZTest(name, est, exp, se, z, 2.0 * norm_sf(abs(z)))
 
 
 def _as_mc(mc):
@@ -248,11 +242,11 @@ def compare_to_exact(mc, moments, alpha_fw: float = DEFAULT_ALPHA_FW, *, mean=No
         tests.append(_ztest("length", mc.mean_length, moments.expected_length, mc.mean_length_se, n))
     k = len(tests)
     a = alpha_fw / k
-    zc = float(_st().norm.isf(a / 2.0))
+    zc = norm_isf(a / 2.0)
     rejected = tuple(t.name for t in tests if t.p_value < a)
     untestable = tuple(t.name for t in tests if math.isnan(t.p_value))
     skew = float(getattr(mc, "second_moment_skewness", math.nan))
-    edge = (abs(skew) * (2.0 * zc * zc + 1.0) * float(_st().norm.pdf(zc)) / (6.0 * math.sqrt(n))
+    edge = (abs(skew) * (2.0 * zc * zc + 1.0) * norm_pdf(zc) / (6.0 * math.sqrt(n))
             if np.isfinite(skew) else math.nan)
     return ExactComparison(tests=tuple(tests), alpha_fw=alpha_fw, per_test_alpha=a, critical_z=zc,
                            rejected=rejected, n=n, second_moment_skewness=skew,
@@ -307,4 +301,4 @@ def geometric_gof(horizons, p: float, min_expected: float = 5.0) -> GoodnessOfFi
     if dof < 1:
         return GoodnessOfFit(0.0, 0, 1.0, obs, exp)
     stat = float(np.sum((obs - exp) ** 2 / exp))
-    return GoodnessOfFit(stat, dof, float(_st().chi2.sf(stat, dof)), obs, exp)
+    return GoodnessOfFit(stat, dof, chi2_sf(stat, dof), obs, exp)

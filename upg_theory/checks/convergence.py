@@ -29,6 +29,7 @@ from scipy import optimize
 from tabular_mdps import SoftmaxPolicy, evaluate
 
 from .. import bounds
+from ..distributions import t_ppf
 from ._exact import exact_moments
 from .bound_check import bound_value, make_estimator
 from .instances import softmax_sup_constants
@@ -99,9 +100,7 @@ def t_interval(values, level: float) -> tuple[float, float, float, float]:
         raise ValueError(f"level must lie in (0, 1); got {level!r}")
     mean = float(np.mean(v))
     se = float(np.std(v, ddof=1) / np.sqrt(v.size))
-    from scipy import stats  # on first use: most of a second of start-up for every importer
-
-    t = float(stats.t.ppf(0.5 + level / 2.0, df=v.size - 1))
+    t = t_ppf(0.5 + level / 2.0, v.size - 1)
     return mean, se, mean - t * se, mean + t * se
 
 

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..distributions import t_ppf
+
 __all__ = ["normalise", "auc_iterations", "auc_interactions", "step_values", "band",
            "iteration_curves", "interaction_curves"]
 
@@ -63,14 +65,12 @@ def step_values(Jn, interactions, grid) -> np.ndarray:
 
 def band(values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over runs (axis 0) and its 95 % t-confidence band ``(mean, low, high)``."""
-    from scipy import stats
-
     v = np.asarray(values, dtype=np.float64)
     R = v.shape[0]
     mean = v.mean(axis=0)
     if R < 2:
         return mean, mean.copy(), mean.copy()
-    half = stats.t.ppf(0.975, R - 1) * v.std(axis=0, ddof=1) / np.sqrt(R)
+    half = t_ppf(0.975, R - 1) * v.std(axis=0, ddof=1) / np.sqrt(R)
     return mean, mean - half, mean + half
 
 

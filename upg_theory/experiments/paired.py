@@ -24,7 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PairedSummary", "summarise_pairs", "wilcoxon_p", "holm", "tost_p", "noninferiority_p"]
+from ..distributions import t_cdf, t_ppf, t_sf
+
+__all__ = ["PairedSummary", "summarise_pairs", "average_ranks", "wilcoxon_p", "holm", "tost_p", "noninferiority_p"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,18 @@ class PairedSummary:
                 "rank_biserial": self.rank_biserial}
 
 
+def average_ranks(x) -> np.ndarray:
+    """Ranks 1..n of ``x`` with ties given their mean rank (``scipy.stats.rankdata``'s default)."""
+    x = np.asarray(x, dtype=np.float64)
+    order = np.argsort(x, kind="mergesort")
+    xs = x[order]
+    starts = np.flatnonzero(np.r_[True, xs[1:] != xs[:-1]])      # first index of each tie group
+    ends = np.r_[starts[1:], xs.size]
+    ranks = np.empty(xs.size)
+    ranks[order] = np.repeat((starts + ends + 1) / 2.0, ends - starts)   # mean of ranks start+1..end
+    return ranks
+
+
 def _diffs(a, b) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
@@ -60,14 +74,12 @@ def _t_stats(d: np.ndarray) -> tuple[float, float]:
 
 def summarise_pairs(a, b) -> PairedSummary:
     """:class:`PairedSummary` of ``a - b``."""
-    from scipy import stats
-
     d = _diffs(a, b)
     mean, se = _t_stats(d)
-    half = float(stats.t.ppf(0.975, d.size - 1)) * se
+    half = t_ppf(0.975, d.size - 1) * se
     nz = d[d != 0]
     if nz.size:
-        ranks = stats.rankdata(np.abs(nz))
+        ranks = average_ranks(np.abs(nz))
         wp, wm = float(ranks[nz > 0].sum()), float(ranks[nz < 0].sum())
         rb = (wp - wm) / (wp + wm)
     else:
@@ -88,13 +100,11 @@ def wilcoxon_p(a, b) -> float:
 
 def _one_sided_t(d: np.ndarray, shift: float, greater: bool) -> float:
     """p-value of H0: mean(d) <= shift (``greater``) or >= shift (not ``greater``), paired t."""
-    from scipy import stats
-
     mean, se = _t_stats(d)
     if se == 0.0:  # all differences equal: the hypothesis is decided without error
         return 0.0 if ((mean > shift) if greater else (mean < shift)) else 1.0
     t = (mean - shift) / se
-    return float(stats.t.sf(t, d.size - 1) if greater else stats.t.cdf(t, d.size - 1))
+    return t_sf(t, d.size - 1) if greater else t_cdf(t, d.size - 1)
 
 
 def tost_p(a, b, margin: float) -> tuple[float, float]:
