@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import mpmath as mp
 import sympy as sp
@@ -30,7 +31,7 @@ from .sites import declare
 from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE
 
 __all__ = ["registry", "psi_limit_profile", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
-           "sample_complexity_2_sampled", "optimal_alpha", "GAMMA_TABLE"]
+           "sample_complexity_2_sampled", "optimal_alpha", "grid_argmin", "GRID_SCREEN_MARGIN", "GAMMA_TABLE"]
 
 registry = Registry()
 g = gamma
@@ -47,7 +48,9 @@ _EVAL = f"mpmath evaluation ({MP_DIGITS} digits) of the closed forms"
 # the plotted quantities, in mpmath
 # ----------------------------------------------------------------------------------------
 def _one_minus_pow(gg, c):
-    """1 - gamma^c without cancellation."""
+    """1 - gamma^c without cancellation (in double precision when ``gg`` is a float)."""
+    if isinstance(gg, float):
+        return -math.expm1(c * math.log(gg))
     return -mp.expm1(c * _log(gg, mp.mp.prec))
 
 
@@ -87,8 +90,34 @@ def sample_complexity_2_sampled(a, gg):
     return nu2(a, gg) * (1 / (1 - gg) + gg ** (1 - a) / _one_minus_pow(gg, 1 - a))
 
 
+#: Relative margin of the double-precision screen of :func:`optimal_alpha`'s grid. The closed forms
+#: lose at most ~1e-9 in double precision for 1 - gamma >= 1e-6 (rounding gamma to a double moves
+#: 1 - gamma by 1e-10 relative, raised to at most the fifth power), so every grid point whose
+#: 50-digit value could be the smallest is within this margin of the smallest double value.
+GRID_SCREEN_MARGIN = 1e-6
+
+
+def grid_argmin(fn, gg, grid) -> int:
+    """Index of the smallest ``fn(alpha, gg)`` over ``grid`` in 50-digit arithmetic (first if tied).
+
+    The grid is screened in double precision; only the points within :data:`GRID_SCREEN_MARGIN` of
+    the smallest double value are evaluated at full precision, which gives the index that
+    evaluating every point at full precision gives (tested) at a fraction of the cost. If a
+    double value is not finite and positive, every point is evaluated at full precision.
+    """
+    gf = float(gg)
+    approx = [fn(float(a), gf) for a in grid]
+    if not all(math.isfinite(v) and v > 0 for v in approx):
+        return min(range(len(grid)), key=lambda j: fn(grid[j], gg))
+    cut = min(approx) * (1 + GRID_SCREEN_MARGIN)
+    return min((j for j, v in enumerate(approx) if v <= cut), key=lambda j: fn(grid[j], gg))
+
+
 def optimal_alpha(fn, gg, n: int = 200):
     r"""Minimiser of ``fn(alpha, gamma)`` over :math:`\alpha\in[0,1)`: grid search, then golden section.
+
+    The smallest of ``n`` grid values (:func:`grid_argmin`) brackets the minimum; golden section
+    narrows the bracket to 1e-25, all in 50-digit arithmetic.
 
     Returns
     -------
@@ -96,8 +125,7 @@ def optimal_alpha(fn, gg, n: int = 200):
     """
     with mp.workdps(MP_DIGITS):
         grid = [mp.mpf(i) / n for i in range(n)]
-        vals = [fn(a, gg) for a in grid]
-        i = min(range(n), key=lambda j: vals[j])
+        i = grid_argmin(fn, gg, grid)
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
         phi = (mp.sqrt(5) - 1) / 2
         c, d = hi - phi * (hi - lo), lo + phi * (hi - lo)
