@@ -66,6 +66,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--only", choices=sorted(COMMANDS), help="one command (default: both)")
     opts = ap.parse_args(argv)
+    from host_speed import describe, reference_loop_seconds
+
+    print("before: " + describe(reference_loop_seconds()))
     for name, args in COMMANDS.items():
         if opts.only and name != opts.only:
             continue
@@ -79,6 +82,7 @@ def main(argv=None) -> int:
         print(f"upg-theory {name}: time in the collector {gd:.2f} -> {gr:.2f} CPU s "
               f"(ratio {gr / gd:.2f}; full collections {nd} -> {nr}); "
               f"whole command {cd:.1f} -> {cr:.1f} CPU s (host noise included)")
+    print("after:  " + describe(reference_loop_seconds()))
     return 0
 
 

@@ -143,6 +143,9 @@ def main(argv=None) -> int:
     if args.repeat < 1:
         print("bench_proofs: --repeat must be >= 1", file=sys.stderr)
         return 2
+    from host_speed import describe, reference_loop_seconds
+
+    print("before: " + describe(reference_loop_seconds()))
     cpu = {v: [] for v in VARIANTS}
     verdicts = {}
     for _ in range(args.repeat):
@@ -159,6 +162,7 @@ def main(argv=None) -> int:
     print(f"upg-theory proofs  : {med['command']:6.2f} CPU-s  (target <= {TARGET_CPU_SECONDS:g}: "
           f"{'met' if med['command'] <= TARGET_CPU_SECONDS else 'NOT met'})")
     same = verdicts["audit"] == verdicts["reference"] == verdicts["audit-python"]
+    print("after:  " + describe(reference_loop_seconds()))
     print(f"verdicts of the {len(verdicts['audit'])} findings: {'identical' if same else 'DIFFERENT'} in every variant")
     return 0 if same else 1
 

@@ -56,6 +56,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="report folder (default: a temp dir)")
     args = ap.parse_args(argv)
+    from host_speed import describe, reference_loop_seconds
+
+    print("before: " + describe(reference_loop_seconds()))
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp) / "report"
         res = run(out, args.quick, args.jobs)
@@ -68,6 +71,7 @@ def main(argv=None) -> int:
     print("  case seconds by kind (summed over cases; run in parallel with --jobs):")
     for kind, sec in res["by_kind"].items():
         print(f"    {kind:14s} {sec:7.1f} s")
+    print("after:  " + describe(reference_loop_seconds()))
     return 0
 
 
