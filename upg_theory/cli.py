@@ -359,14 +359,8 @@ def _add_estimator_args(p) -> None:
     p.add_argument("--json", action="store_true", help="print machine-readable JSON")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``upg-theory`` (exposed for documentation and tests)."""
-    parser = _Parser(prog="upg-theory", description=(
-        "Check the claims of 'Unbiased Policy Gradient with Random Horizon' on finite MDPs: "
-        "exact linear-algebra truth vs Monte Carlo vs the paper's bounds, plus a symbolic audit."))
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-
+def _add_verify_parser(sub) -> None:
+    """The ``verify`` command (the main job)."""
     p = sub.add_parser("verify", formatter_class=_HelpFormatter, help="run the whole audit and write a report (the main job)")
     p.add_argument("--out", default="upg-report", help="report folder (default: ./upg-report)")
     p.add_argument("--seed", type=int, default=0, help="root seed of all randomness (default 0)")
@@ -378,6 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address, optional extra (default: local processes, see --jobs)")
     p.set_defaults(func=_cmd_verify)
 
+
+def _add_figures_parser(sub) -> None:
+    """The ``figures`` command."""
     p = sub.add_parser("figures", formatter_class=_HelpFormatter, help="regenerate the paper's figures and the exact-data figures")
     p.add_argument("--out", help="output folder (no default: required unless --list)")
     p.add_argument("--only", help="comma-separated figure names (default: all); see --list")
@@ -395,6 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the figure names and exit")
     p.set_defaults(func=_cmd_figures)
 
+
+def _add_proofs_parser(sub) -> None:
+    """The ``proofs`` command (symbolic; never loads scipy)."""
     p = sub.add_parser("proofs", formatter_class=_HelpFormatter, help="symbolic audit of the paper's derivations")
     p.add_argument("--json", metavar="FILE",
                    help="write the findings (with --mutants: the mutation scores) as JSON (default: not written)")
@@ -405,6 +405,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--prefix", metavar="ID", help="only the checks whose finding id starts with ID (default: all)")
     p.set_defaults(func=_cmd_proofs, loads_scipy=False)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``upg-theory`` (exposed for documentation and tests)."""
+    parser = _Parser(prog="upg-theory", description=(
+        "Check the claims of 'Unbiased Policy Gradient with Random Horizon' on finite MDPs: "
+        "exact linear-algebra truth vs Monte Carlo vs the paper's bounds, plus a symbolic audit."))
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    _add_verify_parser(sub)
+    _add_figures_parser(sub)
+    _add_proofs_parser(sub)
     p = sub.add_parser("exact", formatter_class=_HelpFormatter, help="exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy")
     p.add_argument("--mdp", required=True, help="MDP file (.npz or .json)")
     p.add_argument("--theta", help="policy logits (S, A) as .npy or .npz (default: uniform logits)")

@@ -168,6 +168,33 @@ def winner_summary(numbers: dict) -> str:
     return text
 
 
+def _budget_entry(at_b: list, b: float, grid: set, H_ref: int, unbiased) -> tuple[dict, str | None]:
+    """The summary of one budget's rows and its verdict (``None`` without a UGPOMDP-family row)."""
+    gp = [r for r in at_b if r["estimator"] == "gpomdp" and r["horizon"] in grid]
+    best_gp = min(gp, key=lambda r: r["mse"])
+    ref = next(r for r in at_b if r["estimator"] == "gpomdp" and r["horizon"] == H_ref)
+    entry = {"budget": b, "gpomdp_best_horizon": best_gp["horizon"], "gpomdp_best_mse": best_gp["mse"],
+             "gpomdp_best_horizon_interior": bool(min(grid) < best_gp["horizon"] < max(grid)),
+             "gpomdp_reference_horizon": H_ref, "gpomdp_reference_mse": ref["mse"]}
+    for name in unbiased:
+        cand = [r for r in at_b if r["estimator"] == name]
+        if cand:
+            best = min(cand, key=lambda r: r["mse"])
+            entry[f"{name}_mse"] = best["mse"]
+            if name.startswith("alpha_"):
+                entry[f"{name}_best_alpha"] = best["alpha"]
+    overall = min(at_b, key=lambda r: r["mse"])
+    entry["best_overall"] = overall["label"]
+    entry["best_overall_mse"] = overall["mse"]
+    ug = [r["mse"] for r in at_b if r["estimator"] in ("ugpomdp", "alpha_ugpomdp")]
+    if not ug:
+        return entry, None
+    entry["best_ugpomdp_family_mse"] = min(ug)
+    entry["unbiased_beats_reference_gpomdp"] = bool(min(ug) <= ref["mse"])
+    entry["unbiased_beats_best_gpomdp"] = bool(min(ug) <= best_gp["mse"])
+    return entry, (HOLDS if min(ug) <= ref["mse"] else VIOLATED)
+
+
 def mse_budget(mdp, policy, budgets, *, horizons=None, alphas=DEFAULT_ALPHAS, unbiased=UNBIASED,
                reference_horizon: int | None = None) -> CheckResult:
     r"""Exact MSE at each budget for GPOMDP over a range of horizons and for the unbiased estimators.
@@ -226,34 +253,14 @@ def mse_budget(mdp, policy, budgets, *, horizons=None, alphas=DEFAULT_ALPHAS, un
                          "horizon": params.get("horizon"), "alpha": params.get("alpha"), **st,
                          "n_trajectories": float(b / st["expected_length"]),
                          "mse": float(mse(st["bias_sq"], st["variance"], st["expected_length"], b))})
-    per_budget, verdicts = [], []
     grid = set(H.tolist())
     crossover = _crossovers(stats, H_ref, grid)
+    per_budget, verdicts = [], []
     for b in B:
-        at_b = [r for r in rows if r["budget"] == b]
-        gp = [r for r in at_b if r["estimator"] == "gpomdp" and r["horizon"] in grid]
-        best_gp = min(gp, key=lambda r: r["mse"])
-        ref = next(r for r in at_b if r["estimator"] == "gpomdp" and r["horizon"] == H_ref)
-        entry = {"budget": float(b), "gpomdp_best_horizon": best_gp["horizon"], "gpomdp_best_mse": best_gp["mse"],
-                 "gpomdp_best_horizon_interior": bool(min(grid) < best_gp["horizon"] < max(grid)),
-                 "gpomdp_reference_horizon": H_ref, "gpomdp_reference_mse": ref["mse"]}
-        for name in unbiased:
-            cand = [r for r in at_b if r["estimator"] == name]
-            if cand:
-                best = min(cand, key=lambda r: r["mse"])
-                entry[f"{name}_mse"] = best["mse"]
-                if name.startswith("alpha_"):
-                    entry[f"{name}_best_alpha"] = best["alpha"]
-        overall = min(at_b, key=lambda r: r["mse"])
-        entry["best_overall"] = overall["label"]
-        entry["best_overall_mse"] = overall["mse"]
-        ug = [r["mse"] for r in at_b if r["estimator"] in ("ugpomdp", "alpha_ugpomdp")]
-        if ug:
-            entry["best_ugpomdp_family_mse"] = min(ug)
-            entry["unbiased_beats_reference_gpomdp"] = bool(min(ug) <= ref["mse"])
-            entry["unbiased_beats_best_gpomdp"] = bool(min(ug) <= best_gp["mse"])
-            verdicts.append(HOLDS if min(ug) <= ref["mse"] else VIOLATED)
+        entry, v = _budget_entry([r for r in rows if r["budget"] == b], float(b), grid, H_ref, unbiased)
         per_budget.append(entry)
+        if v is not None:
+            verdicts.append(v)
     verdict = (VIOLATED if VIOLATED in verdicts else HOLDS) if verdicts else NOT_APPLICABLE
     numbers_extra = crossover
     return CheckResult(

@@ -532,6 +532,21 @@ def tightness_search(estimator: str, alpha=None, *, gammas=DEFAULT_GAMMAS, budge
                              maxiter, rng, out_dir, rtol, bound_scale, max_searches)
 
 
+class _Incumbent:
+    """Every evaluated candidate (``rows``) and the best one so far (``best``, an instance record)."""
+
+    def __init__(self):
+        self.rows, self.best = [], None
+
+    def consider(self, name, mdp, theta, value, source) -> None:
+        self.rows.append({"name": name, "source": source, "gamma": float(mdp.gamma),
+                          "n_states": mdp.n_states, "n_actions": mdp.n_actions, "ratio": float(value)})
+        # a later candidate replaces the incumbent only if larger beyond rounding, so that ties
+        # (e.g. the many instances on which a bound is attained exactly) keep the first, simplest one
+        if self.best is None or value > self.best["ratio"] * (1.0 + TIE_RTOL):
+            self.best = _instance_record(name, mdp, theta, value, source)
+
+
 def _tightness_search(estimator, alpha, gammas, budget_seconds, sizes, form, method, maxiter, rng,
                       out_dir, rtol, bound_scale, max_searches) -> CheckResult:
     if not (np.isfinite(budget_seconds) and budget_seconds >= 0):
@@ -540,32 +555,22 @@ def _tightness_search(estimator, alpha, gammas, budget_seconds, sizes, form, met
         raise ValueError(f"bound_scale must be a positive number; got {bound_scale!r}")
     rng = np.random.default_rng(rng)
     est = moments_function(estimator, alpha)
-    rows, best = [], None
-
-    def consider(name, mdp, theta, value, source):
-        nonlocal best
-        rows.append({"name": name, "source": source, "gamma": float(mdp.gamma),
-                     "n_states": mdp.n_states, "n_actions": mdp.n_actions, "ratio": float(value)})
-        # a later candidate replaces the incumbent only if larger beyond rounding, so that ties
-        # (e.g. the many instances on which a bound is attained exactly) keep the first, simplest one
-        if best is None or value > best["ratio"] * (1.0 + TIE_RTOL):
-            best = _instance_record(name, mdp, theta, value, source)
-
+    inc = _Incumbent()
     start = time.perf_counter()
     deadline = start + float(budget_seconds)
     # 1: structured families with a constant reward (cheap; always run in full)
     structured = structured_instances(gammas, rng=rng)
     for name, mdp, theta in structured:
-        consider(name + "_const", mdp, theta,
-                 ratio(mdp, SoftmaxPolicy(theta), estimator, alpha, form, moments=est, bound_scale=bound_scale),
-                 "structured")
+        inc.consider(name + "_const", mdp, theta,
+                     ratio(mdp, SoftmaxPolicy(theta), estimator, alpha, form, moments=est, bound_scale=bound_scale),
+                     "structured")
     # 2: best reward vertex of each structured instance, smallest S*A first, within half the budget
     half = start + 0.5 * float(budget_seconds)
     for name, mdp, theta in sorted(structured, key=lambda t: t[1].n_states * t[1].n_actions):
         if time.perf_counter() >= half:
             break
         mdp_v, val = _vertex_polish(mdp, theta, estimator, alpha, form, est, rng, bound_scale)
-        consider(name + "_vertex", mdp_v, theta, val, "structured+vertex")
+        inc.consider(name + "_vertex", mdp_v, theta, val, "structured+vertex")
     # 3: numerical optimisation with the rest of the budget
     k = 0
     while (budget_seconds > 0 and time.perf_counter() < deadline and len(gammas) and len(sizes)
@@ -578,34 +583,39 @@ def _tightness_search(estimator, alpha, gammas, budget_seconds, sizes, form, met
         k += 1
         if not np.isfinite(value):
             continue
-        consider(f"search{k}_S{S}A{A}_g{g:g}", mdp, theta, value, method)
+        inc.consider(f"search{k}_S{S}A{A}_g{g:g}", mdp, theta, value, method)
         if time.perf_counter() < deadline:
             mdp_v, val = _vertex_polish(mdp, theta, estimator, alpha, form, est, rng, bound_scale)
-            consider(f"search{k}_S{S}A{A}_g{g:g}_vertex", mdp_v, theta, val, method + "+vertex")
+            inc.consider(f"search{k}_S{S}A{A}_g{g:g}_vertex", mdp_v, theta, val, method + "+vertex")
+    inputs = {"estimator": estimator, "alpha": None if alpha is None else float(alpha), "form": form,
+              "gammas": [float(g) for g in gammas], "budget_seconds": float(budget_seconds),
+              "sizes": [list(s) for s in sizes], "method": method, "rtol": float(rtol),
+              "bound_scale": float(bound_scale)}
+    return _search_result(inc, inputs, k, out_dir, alpha, gammas)
 
+
+def _search_result(inc: _Incumbent, inputs: dict, n_searches: int, out_dir, alpha, gammas) -> CheckResult:
+    """The :class:`CheckResult` of a tightness search from its candidates (saves a counterexample)."""
+    estimator, rows, best = inputs["estimator"], inc.rows, inc.best
     per_gamma = {}
     for r in rows:
         key = f"{r['gamma']:g}"
         per_gamma[key] = max(per_gamma.get(key, -np.inf), r["ratio"])
-    analysis = ratio_analysis(estimator, alpha, gammas, form)
+    analysis = ratio_analysis(estimator, alpha, gammas, inputs["form"])
     max_ratio = best["ratio"]
-    verdict = COUNTEREXAMPLE if max_ratio > 1.0 + rtol else NO_COUNTEREXAMPLE
+    verdict = COUNTEREXAMPLE if max_ratio > 1.0 + inputs["rtol"] else NO_COUNTEREXAMPLE
     saved = None
     if verdict == COUNTEREXAMPLE and out_dir is not None:
         stem = f"counterexample_{estimator}" + ("" if alpha is None else f"_alpha{float(alpha):g}")
         saved = str(save_instance(best, out_dir, stem))
     return CheckResult(
-        name="tightness_search",
-        inputs={"estimator": estimator, "alpha": None if alpha is None else float(alpha), "form": form,
-                "gammas": [float(g) for g in gammas], "budget_seconds": float(budget_seconds),
-                "sizes": [list(s) for s in sizes], "method": method, "rtol": float(rtol),
-                "bound_scale": float(bound_scale)},
+        name="tightness_search", inputs=inputs,
         numbers={"max_ratio": max_ratio,
                  "best_instance": {"name": best["name"], "source": best["source"], "gamma": best["gamma"],
                                    "n_states": int(best["P"].shape[0]), "n_actions": int(best["P"].shape[1]),
                                    "P": best["P"], "r": best["r"], "rho": best["rho"], "theta": best["theta"]},
                  "max_ratio_per_gamma": per_gamma, "analysis": analysis, "n_evaluated": len(rows),
-                 "n_numerical_searches": k, "saved_to": saved},
+                 "n_numerical_searches": n_searches, "saved_to": saved},
         verdict=verdict,
         detail=(f"{estimator}" + ("" if alpha is None else f" (alpha={float(alpha):g})")
                 + f": largest E||g||^2/nu = {max_ratio:.6g} on {best['name']} (gamma={best['gamma']:g})"

@@ -53,79 +53,95 @@ def _row(cid, claim, source, verdict, numbers, consistency=True):
             "consistent": bool(consistency)}
 
 
+_ESTIMATOR_SOURCES = {"ugpomdp": "Lemma 1, eq. (11), Alg. 2", "alpha_ugpomdp": "Lemma 2, eq. (12), Alg. 6",
+                      "qpgt": "eq. (9), Alg. 4", "alpha_qpgt": "Lemma 2, eq. (13), Alg. 7",
+                      "rpg": "Lemma 2 (alpha = 1/2), Alg. 7", "gpomdp": "eq. (7)", "reinforce": "eq. (6)",
+                      "pgt": "eq. (8)"}
+
+
 def _estimator_rows(results: dict) -> list[dict]:
     est = _by_kind(results, "estimator")
     groups: dict[str, list] = {}
     for r in est.values():
         groups.setdefault(r["label"], []).append(r)
     rows = []
-    sources = {"ugpomdp": "Lemma 1, eq. (11), Alg. 2", "alpha_ugpomdp": "Lemma 2, eq. (12), Alg. 6",
-               "qpgt": "eq. (9), Alg. 4", "alpha_qpgt": "Lemma 2, eq. (13), Alg. 7",
-               "rpg": "Lemma 2 (alpha = 1/2), Alg. 7", "gpomdp": "eq. (7)", "reinforce": "eq. (6)",
-               "pgt": "eq. (8)"}
     for label, rs in groups.items():
-        name = rs[0]["estimator"]
-        worst_rel = max(r["exact"]["bias_rel"] for r in rs)
-        rejected = [r for r in rs if r["test"]["verdict"] == "reject"]
-        shaky = [r for r in rs if r["test"]["verdict"] == "inconclusive"]
-        zs = [_num(r["test"]["max_abs_z"]) for r in rs]
-        max_z = max((z for z in zs if z == z), default=float("nan"))  # z == z drops nan
-        crit = min(_num(r["test"]["critical_z"]) for r in rs)
-        consistent = not rejected
-        mc_txt = (f"MC vs exact (mean, E||g||^2, length): max |z| = {max_z:.2f} "
-                  f"(critical {crit:.2f}) on {len(rs)} MDPs, {_counts(sorted({int(r['mc']['n']) for r in rs}))} "
-                  "trajectories each")
-        if rs[0]["unbiased"]:
-            verdict = CONFIRMED if worst_rel < UNBIASED_RTOL else REFUTED
-            claim = f"{label} is unbiased: E[g] = grad J"
-            nums = f"max ||E g - grad J|| / ||grad J|| = {worst_rel:.1e}; {mc_txt}"
-        else:
-            # "biased in general": one instance with a visible bias confirms it; instances without
-            # one (e.g. grad J = 0, or gamma = 0 where H = 1 is exact) cannot refute it
-            verdict = CONFIRMED if worst_rel > UNBIASED_RTOL else NOT_APPLICABLE
-            claim = f"{label} (fixed H = round(1/(1-gamma))) is biased by truncation"
-            nums = (f"||E g - grad J|| / ||grad J|| from {min(r['exact']['bias_rel'] for r in rs):.2e} "
-                    f"to {worst_rel:.2e}; {mc_txt}")
-        if shaky:
-            rare = sum(1 for r in shaky if r["test"].get("untestable"))
-            nums += (f"; Monte Carlo inconclusive on {len(shaky)} MDP(s) ("
-                     + (f"{rare} with rare events never sampled, " if rare else "")
-                     + "heavy tails: the z-test is not trustworthy at this n)")
-        n_rare = sum(len(r["test"].get("rare_coordinates", ())) for r in rs)
-        n_coord = sum(len(r["exact"]["mean"]) for r in rs)
-        if n_rare:
-            nums += (f"; {n_rare} of {n_coord} mean coordinates not z-tested: fewer than "
-                     f"{_num(rs[0]['test']['min_expected_contributions']):g} draws of their rare "
-                     "score values (far states, rare actions) are expected in the sample (exact law)")
-        if not consistent:
-            verdict = INCONSISTENT
-            nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
-        rows.append(_row(f"unbiased.{label}", claim, sources.get(name, ""), verdict, nums, consistent))
-        # expected horizon as stated by the lemmas vs the exact number of pairs visited
-        gaps = [abs(r["exact"]["expected_length"] - r["stated_expected_horizon"]) for r in rs]
-        if name in ("ugpomdp", "alpha_ugpomdp", "qpgt", "alpha_qpgt", "rpg"):
-            worst = max(gaps)
-            ratio = max(r["exact"]["expected_length"] / r["stated_expected_horizon"] for r in rs)
-            # the lemma's E[H] against the length the algorithm samples: lemma vs algorithm
-            v = CONFIRMED if worst < 1e-9 else _v.INCONSISTENT
-            txt = (f"exact E[length] / stated E[H]: up to {ratio:.3f}" if v != CONFIRMED
-                   else f"exact E[length] = stated E[H] to {worst:.1e}")
-            if name in ("qpgt", "alpha_qpgt", "rpg"):
-                txt += " (Alg. 4/7 visit H1 + H2 - 1 state-action pairs; the lemma counts H2 only)"
-            rows.append(_row(f"horizon.{label}", f"{label}: expected trajectory length as stated",
-                             "Lemma 1" if name == "ugpomdp" else "Lemmas 1-2", v, txt))
-    # PGT == GPOMDP
+        rows.append(_unbiased_row(label, rs))
+        if rs[0]["estimator"] in ("ugpomdp", "alpha_ugpomdp", "qpgt", "alpha_qpgt", "rpg"):
+            rows.append(_horizon_row(label, rs))
+    pgt = _pgt_row(est)
+    return rows + ([pgt] if pgt else [])
+
+
+def _unbiased_row(label: str, rs: list) -> dict:
+    """Unbiasedness (or truncation bias) of one estimator: exact mean vs grad J, and MC vs exact."""
+    name = rs[0]["estimator"]
+    worst_rel = max(r["exact"]["bias_rel"] for r in rs)
+    rejected = [r for r in rs if r["test"]["verdict"] == "reject"]
+    shaky = [r for r in rs if r["test"]["verdict"] == "inconclusive"]
+    zs = [_num(r["test"]["max_abs_z"]) for r in rs]
+    max_z = max((z for z in zs if z == z), default=float("nan"))  # z == z drops nan
+    crit = min(_num(r["test"]["critical_z"]) for r in rs)
+    consistent = not rejected
+    mc_txt = (f"MC vs exact (mean, E||g||^2, length): max |z| = {max_z:.2f} "
+              f"(critical {crit:.2f}) on {len(rs)} MDPs, {_counts(sorted({int(r['mc']['n']) for r in rs}))} "
+              "trajectories each")
+    if rs[0]["unbiased"]:
+        verdict = CONFIRMED if worst_rel < UNBIASED_RTOL else REFUTED
+        claim = f"{label} is unbiased: E[g] = grad J"
+        nums = f"max ||E g - grad J|| / ||grad J|| = {worst_rel:.1e}; {mc_txt}"
+    else:
+        # "biased in general": one instance with a visible bias confirms it; instances without
+        # one (e.g. grad J = 0, or gamma = 0 where H = 1 is exact) cannot refute it
+        verdict = CONFIRMED if worst_rel > UNBIASED_RTOL else NOT_APPLICABLE
+        claim = f"{label} (fixed H = round(1/(1-gamma))) is biased by truncation"
+        nums = (f"||E g - grad J|| / ||grad J|| from {min(r['exact']['bias_rel'] for r in rs):.2e} "
+                f"to {worst_rel:.2e}; {mc_txt}")
+    if shaky:
+        rare = sum(1 for r in shaky if r["test"].get("untestable"))
+        nums += (f"; Monte Carlo inconclusive on {len(shaky)} MDP(s) ("
+                 + (f"{rare} with rare events never sampled, " if rare else "")
+                 + "heavy tails: the z-test is not trustworthy at this n)")
+    n_rare = sum(len(r["test"].get("rare_coordinates", ())) for r in rs)
+    n_coord = sum(len(r["exact"]["mean"]) for r in rs)
+    if n_rare:
+        nums += (f"; {n_rare} of {n_coord} mean coordinates not z-tested: fewer than "
+                 f"{_num(rs[0]['test']['min_expected_contributions']):g} draws of their rare "
+                 "score values (far states, rare actions) are expected in the sample (exact law)")
+    if not consistent:
+        verdict = INCONSISTENT
+        nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
+    return _row(f"unbiased.{label}", claim, _ESTIMATOR_SOURCES.get(name, ""), verdict, nums, consistent)
+
+
+def _horizon_row(label: str, rs: list) -> dict:
+    """The expected horizon as the lemmas state it against the exact number of pairs visited."""
+    name = rs[0]["estimator"]
+    worst = max(abs(r["exact"]["expected_length"] - r["stated_expected_horizon"]) for r in rs)
+    ratio = max(r["exact"]["expected_length"] / r["stated_expected_horizon"] for r in rs)
+    # the lemma's E[H] against the length the algorithm samples: lemma vs algorithm
+    v = CONFIRMED if worst < 1e-9 else _v.INCONSISTENT
+    txt = (f"exact E[length] / stated E[H]: up to {ratio:.3f}" if v != CONFIRMED
+           else f"exact E[length] = stated E[H] to {worst:.1e}")
+    if name in ("qpgt", "alpha_qpgt", "rpg"):
+        txt += " (Alg. 4/7 visit H1 + H2 - 1 state-action pairs; the lemma counts H2 only)"
+    return _row(f"horizon.{label}", f"{label}: expected trajectory length as stated",
+                "Lemma 1" if name == "ugpomdp" else "Lemmas 1-2", v, txt)
+
+
+def _pgt_row(est: dict) -> dict | None:
+    """PGT (8) equals GPOMDP (7): exact second moments and means on the same MDPs."""
     g = {r["mdp"]: r for r in est.values() if r["label"] == "gpomdp"}
     p = {r["mdp"]: r for r in est.values() if r["label"] == "pgt"}
-    if g and p:
-        diffs = [abs(g[m]["exact"]["second_moment"] - p[m]["exact"]["second_moment"])
-                 / max(g[m]["exact"]["second_moment"], 1e-300) for m in g if m in p]
-        dm = [float(np.max(np.abs(np.asarray(g[m]["exact"]["mean"]) - np.asarray(p[m]["exact"]["mean"]))))
-              for m in g if m in p]
-        v = CONFIRMED if max(diffs) < 1e-10 and max(dm) < 1e-10 else REFUTED
-        rows.append(_row("pgt_equals_gpomdp", "PGT (8) equals GPOMDP (7)", "Section 2.2", v,
-                         f"max relative difference of exact E||g||^2 {max(diffs):.1e}, of means {max(dm):.1e}"))
-    return rows
+    if not (g and p):
+        return None
+    diffs = [abs(g[m]["exact"]["second_moment"] - p[m]["exact"]["second_moment"])
+             / max(g[m]["exact"]["second_moment"], 1e-300) for m in g if m in p]
+    dm = [float(np.max(np.abs(np.asarray(g[m]["exact"]["mean"]) - np.asarray(p[m]["exact"]["mean"]))))
+          for m in g if m in p]
+    v = CONFIRMED if max(diffs) < 1e-10 and max(dm) < 1e-10 else REFUTED
+    return _row("pgt_equals_gpomdp", "PGT (8) equals GPOMDP (7)", "Section 2.2", v,
+                f"max relative difference of exact E||g||^2 {max(diffs):.1e}, of means {max(dm):.1e}")
 
 
 def _bound_rows(results: dict) -> list[dict]:
