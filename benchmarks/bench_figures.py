@@ -13,7 +13,8 @@ Prints, for an n x n grid (default 400 x 400):
   the command) with the layout fixed once (:func:`figures.layout.freeze_layout`, what
   ``write_figure`` does) against the same figures kept on matplotlib's constrained layout, which
   re-runs the layout and a measuring draw for every format -- for PNG + PDF (the command's
-  default) and for PNG alone (what ``upg-theory verify`` draws) -- and the ratios.
+  default) and for PNG alone (what ``upg-theory verify`` draws) -- and the ratios;
+* CPU seconds of the whole ``upg-theory figures`` command in a child process, against its target.
 
 Run ``python benchmarks/bench_figures.py [--n 400] [--baseline-n 100] [--repeat 3] [--figure-grid 200]``.
 """
@@ -169,6 +170,30 @@ def main(argv=None):
         what = "+".join(formats)
         print(f"  {what:8s} layout fixed once: {fixed:7.2f} s   constrained layout per format: "
               f"{constrained:7.2f} s   ratio {fixed / constrained:5.2f}")
+    cpu = _command_cpu()
+    print(f"`upg-theory figures` (all eight, PNG and PDF, start-up included): {cpu:.1f} CPU s "
+          f"(target <= {TARGET_COMMAND_CPU:g}: {'met' if cpu <= TARGET_COMMAND_CPU else 'NOT met'})")
+
+
+#: Target of issue 13 for the whole ``upg-theory figures`` command on a 2-core machine, CPU seconds.
+TARGET_COMMAND_CPU = 12.0
+
+
+def _command_cpu() -> float:
+    """CPU seconds (user + system) of ``upg-theory figures --out TMP`` in a child process."""
+    import resource
+    import subprocess
+    import sys
+
+    def children():
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return ru.ru_utime + ru.ru_stime
+
+    with tempfile.TemporaryDirectory() as tmp:
+        before = children()
+        subprocess.run([sys.executable, "-m", "upg_theory.cli", "figures", "--out", f"{tmp}/figs"],
+                       check=True, capture_output=True)
+        return children() - before
 
 
 if __name__ == "__main__":
