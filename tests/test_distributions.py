@@ -64,11 +64,20 @@ def test_the_edges_are_scipy_stats():
 
 
 @pytest.mark.parametrize("call", [lambda: D.norm_isf(1.5), lambda: D.t_ppf(-0.1, 3), lambda: D.t_ppf(0.5, 0),
-                                  lambda: D.chi2_sf(1.0, -1), lambda: D.chi2_sf(math.nan, 2),
-                                  lambda: D.t_sf(1.0, math.nan)])
+                                  lambda: D.chi2_sf(1.0, -1), lambda: D.t_sf(1.0, math.nan),
+                                  lambda: D.norm_isf(math.nan)])
 def test_arguments_outside_the_domain_are_refused(call):
     with pytest.raises(ValueError):
         call()
+
+
+def test_a_nan_statistic_gives_nan_as_in_scipy_stats():
+    for ours, theirs in ((D.norm_sf(math.nan), stats.norm.sf(math.nan)),
+                         (D.norm_pdf(math.nan), stats.norm.pdf(math.nan)),
+                         (D.chi2_sf(math.nan, 3), stats.chi2.sf(math.nan, 3)),
+                         (D.t_sf(math.nan, 3), stats.t.sf(math.nan, 3)),
+                         (D.t_cdf(math.nan, 3), stats.t.cdf(math.nan, 3))):
+        assert math.isnan(ours) and _same(ours, theirs)
 
 
 def test_a_wrong_formula_is_caught():

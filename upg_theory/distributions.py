@@ -9,8 +9,10 @@ and ``t.cdf(x, k) = stdtr(k, x)``. The values are bitwise those of the installed
 import costs about 0.6 CPU s, more than the z, chi-square and t computations of a whole
 ``upg-theory verify``. (The experiments' Wilcoxon and Kendall tests still use :mod:`scipy.stats`.)
 
-Each function takes and returns Python floats and refuses arguments outside its domain (where
-:mod:`scipy.stats` would return ``nan``).
+Each function takes and returns Python floats. A ``nan`` statistic gives ``nan``, as in
+:mod:`scipy.stats` (callers report it as untestable); degrees of freedom that are not positive
+and probabilities outside [0, 1] are refused with a ``ValueError`` (:mod:`scipy.stats` would
+return ``nan`` for them too, hiding a caller's bug).
 """
 
 from __future__ import annotations
@@ -69,9 +71,7 @@ def norm_pdf(x) -> float:
 def chi2_sf(x, df) -> float:
     r"""Chi-square survival function :math:`P(\chi^2_{df} > x)`; 1 for ``x <= 0``."""
     x, df = float(x), _dof(df)
-    if math.isnan(x):
-        raise ValueError("chi-square statistic is nan")
-    return 1.0 if x <= 0.0 else float(special.chdtrc(df, x))
+    return 1.0 if x <= 0.0 else float(special.chdtrc(df, x))   # nan <= 0 is False: nan stays nan
 
 
 def t_ppf(q, df) -> float:
