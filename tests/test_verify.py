@@ -121,7 +121,7 @@ def test_verify_interrupt_then_resume_equals_an_uninterrupted_run(quick_run, tmp
         json.loads(f.read_text())
     assert not list(out3.rglob("*.tmp"))
     monkeypatch.delenv(INTERRUPT_AFTER_ENV)
-    # files of an earlier, larger run in the same folder
+    # a file of the user's own, and a case file of another run (the --resume cache)
     for stale in ("mdps/garnet_old.npz", "figures/fig99.png", "cases/estimator.gone.ugpomdp.json"):
         (out3 / stale).parent.mkdir(parents=True, exist_ok=True)
         (out3 / stale).write_text("{}")
@@ -129,11 +129,10 @@ def test_verify_interrupt_then_resume_equals_an_uninterrupted_run(quick_run, tmp
     assert main(["verify", "--quick", "--quiet", "--seed", "7", "--resume", "--out", str(out3)]) == 0
     assert (out3 / "results.json").read_bytes() == (out / "results.json").read_bytes()
     err = capsys.readouterr().err
-    # the report folder holds only this run's files; the resume cache keeps other cases, named
-    assert not (out3 / "mdps" / "garnet_old.npz").exists()
-    assert not (out3 / "figures" / "fig99.png").exists()
-    assert sorted(p.name for p in (out3 / "mdps").iterdir()) == \
-        sorted(p.name for p in (out / "mdps").iterdir())
+    # files no run wrote are left in place and named; the resume cache keeps other cases, named
+    assert (out3 / "mdps" / "garnet_old.npz").read_text() == "{}"
+    assert (out3 / "figures" / "fig99.png").read_text() == "{}"
+    assert "mdps/garnet_old.npz" in err and "figures/fig99.png" in err
     assert "estimator.gone.ugpomdp.json" in err
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import CaseError, UserInputError
 from ..jsonio import dumps, ensure_writable_dir, write_text_atomic
-from . import report, suite
+from . import outputs, report, suite
 from .case import Case, mdp_digest, spec_hash
 from .cases import execute
 from .executors import SerialExecutor, make_executor, pin_blas_threads, terminate
@@ -254,36 +254,28 @@ def _figures_stage(out: Path, mdps: dict, args) -> list[Path]:
     return written
 
 
-def _remove_stale(folder: Path, keep) -> list[Path]:
-    """Delete the files of ``folder`` (not sub-folders) that this run did not write."""
-    keep = {Path(p).resolve() for p in keep}
-    removed = []
-    if folder.is_dir():
-        for path in sorted(folder.iterdir()):
-            if (path.is_file() or path.is_symlink()) and path.resolve() not in keep:
-                path.unlink()
-                removed.append(path)
-    return removed
-
-
-def _stale_outputs(out: Path, written: dict, cases) -> None:
-    """Make ``mdps/`` and ``figures/`` hold exactly this run's files; name the other case files.
-
-    ``cases/`` is the cache of ``--resume``: files of other runs (another suite or seed) are kept,
-    since they are never reused unless their key matches, and are listed in a note.
-    """
-    removed = []
-    for sub, files in written.items():
-        removed += _remove_stale(out / sub, files)
+def _name_strangers(out: Path, removed, kept, cases) -> None:
+    """Notes on the files of ``out`` this run did not write: removed (an earlier run's) or kept."""
     if removed:
-        _note(f"removed {len(removed)} file(s) of an earlier run from {out}: "
-              + ", ".join(str(p.relative_to(out)) for p in removed[:5])
-              + (", ..." if len(removed) > 5 else ""))
+        _note(f"removed {len(removed)} file(s) an earlier run wrote and this one did not, from "
+              f"{out}: " + ", ".join(removed[:5]) + (", ..." if len(removed) > 5 else ""))
+    if kept:
+        _note(f"{len(kept)} file(s) in {out} were not written by this run and are left untouched "
+              "(not in the report): " + ", ".join(kept[:5]) + (", ..." if len(kept) > 5 else ""))
     ids = {f"{c.id}.json" for c in cases}
     other = sorted(p.name for p in (out / "cases").glob("*.json") if p.name not in ids)
     if other:
         _note(f"{len(other)} file(s) in {out / 'cases'} are not cases of this run (kept for "
               f"--resume, not in the report): {', '.join(other[:3])}{', ...' if len(other) > 3 else ''}")
+
+
+def _check_case_paths(cases, out: Path) -> None:
+    """Refuse, before any case runs, a case file's place taken by something that is not a file."""
+    for case in cases:
+        path = out / "cases" / f"{case.id}.json"
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise UserInputError(f"{path} is not a regular file; verify stores case {case.id} "
+                                 "there, so move it or choose another --out")
 
 
 def check_size(mdps: dict) -> None:
@@ -333,6 +325,7 @@ def run_verify(args) -> int:
     # ---- inputs first: every bad-input error happens before any file or folder is written
     mdps = suite.build_mdps(seed=args.seed, quick=args.quick, files=args.mdp)
     check_size(mdps)
+    outputs.check_output_folders(Path(args.out))
     executor = make_executor(args.jobs, args.scheduler)
     undo = _sigterm_as_interrupt()
     try:
@@ -354,10 +347,17 @@ def run_verify(args) -> int:
 def _verify(args, mdps: dict, executor) -> int:
     try:
         out = ensure_writable_dir(args.out)
+        with outputs.lock_output(out):
+            return _verify_locked(args, mdps, executor, out)
     except UserInputError:
         executor.shutdown(wait=False, cancel_futures=True)
         raise
+
+
+def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
+    previous = outputs.read_manifest(out)   # before this run writes anything
     cases = suite.build_cases(mdps, quick=args.quick, out_dir=out / "counterexamples")
+    _check_case_paths(cases, out)
     payloads = {name: suite.payload(m) for name, m in mdps.items()}
     t0 = time.perf_counter()
     results, timings = run_cases(cases, payloads, args.seed, out, resume=args.resume,
@@ -365,7 +365,7 @@ def _verify(args, mdps: dict, executor) -> int:
     executor.shutdown(wait=True)
     mdp_files = suite.save_mdps(mdps, out / "mdps")
     figure_files = _figures_stage(out, mdps, args)
-    _stale_outputs(out, {"mdps": mdp_files, "figures": figure_files}, cases)
+    own = mdp_files + figure_files
     summary = report.summarise(results, mdps)
     doc = {"meta": {"seed": args.seed, "quick": bool(args.quick), "versions": _versions(),
                     "mdps": {n: suite.describe(m) for n, m in mdps.items()},
@@ -378,6 +378,10 @@ def _verify(args, mdps: dict, executor) -> int:
     write_text_atomic(out / "timings.json", dumps({"total_seconds": time.perf_counter() - t0,
                                                     "cases": timings}))
     write_text_atomic(out / "REPORT.md", report.render_markdown(doc, out))
+    own += [out / n for n in ("results.json", "findings.json", "timings.json", "REPORT.md")]
+    removed, kept = outputs.sweep_stale(out, previous, own)
+    outputs.write_manifest(out, own)
+    _name_strangers(out, removed, kept, cases)
     print(report.render_terminal(summary))
     print(f"\nreport: {out / 'REPORT.md'}")
     return 1 if report.inconsistent(summary) else 0
