@@ -11,16 +11,26 @@ holds ``P(.|s, a)``); the solvers of :mod:`tabular_mdps.evaluation` then use spa
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["FiniteMDP", "MDPValidationError", "ROW_SUM_TOL", "REWARD_SCALE_MAX"]
+__all__ = ["FiniteMDP", "MDPValidationError", "ROW_SUM_TOL", "REWARD_SCALE_MAX",
+           "SOLVE_ERROR_MAX", "gamma_condition"]
+
+#: Largest accepted ``kappa(gamma) * eps`` (:func:`gamma_condition`): the relative error bound of
+#: the value equations' solves. ``(I - gamma P_pi) V = r`` has infinity-norm condition number at
+#: most ``kappa = (1 + gamma) / (1 - gamma)`` for every stochastic ``P_pi``, so a backward-stable
+#: solve in float64 (unit roundoff ``eps = 2.2e-16``) is accurate to about ``kappa * eps``
+#: relative. 1e-6 keeps six significant digits in every V, Q, d_rho, J and gradient; it admits
+#: ``1 - gamma >= 4.5e-10`` (``gamma = 1 - 1e-9`` is accepted, ``1 - 1e-16`` refused).
+SOLVE_ERROR_MAX = 1e-6
 
 #: Largest accepted ``(r_max / (1 - gamma)^2)^2``. Returns are bounded by ``r_max / (1 - gamma)``,
 #: second moments of the estimators by ``G^2 r_max^2 / (1 - gamma)^4`` times constants of eq. (29)
-#: (below 1e8 for G^2 <= 4 and gamma <= 1 - 1e-9, f1/f2 included); 1e-8 * the float64 maximum
+#: (below 1e8 for G^2 <= 4 and the gamma that SOLVE_ERROR_MAX admits, f1/f2 included); 1e-8 * the float64 maximum
 #: (about 1.8e300) leaves that room, so whatever the arithmetic forms from the rewards stays finite.
 REWARD_SCALE_MAX = 1e-8 * float(np.finfo(np.float64).max)
 
@@ -154,6 +164,34 @@ def _reward_moments(R, P_mat, S: int, A: int) -> tuple[np.ndarray, np.ndarray, f
     return r_bar, r2_bar, float(np.max(np.abs(R)))
 
 
+def gamma_condition(gamma: float) -> float:
+    r"""Worst-case condition number :math:`(1+\gamma)/(1-\gamma)` of :math:`I - \gamma P_\pi`.
+
+    :math:`\|I - \gamma P_\pi\|_\infty \le 1 + \gamma` and :math:`\|(I - \gamma P_\pi)^{-1}
+    \|_\infty = 1/(1-\gamma)` for every row-stochastic :math:`P_\pi` (Neumann series), so this bounds
+    the sensitivity of every linear solve of :mod:`tabular_mdps.evaluation`.
+    """
+    g = float(gamma)
+    return (1.0 + g) / (1.0 - g) if g < 1.0 else math.inf
+
+
+def _check_gamma(gamma) -> float:
+    try:
+        g = float(gamma)
+    except (TypeError, ValueError):
+        raise MDPValidationError(f"gamma is {gamma!r}, expected a number in [0, 1)") from None
+    if not (0.0 <= g < 1.0):
+        raise MDPValidationError(f"gamma is {g}, expected 0 <= gamma < 1")
+    eps = float(np.finfo(np.float64).eps)
+    if gamma_condition(g) * eps > SOLVE_ERROR_MAX:
+        least = 2.0 * eps / SOLVE_ERROR_MAX
+        raise MDPValidationError(
+            f"gamma is {g!r}, too close to 1 for float64: the value equations (I - gamma P) V = r "
+            f"have condition number up to (1 + gamma)/(1 - gamma) = {gamma_condition(g):.3g}, "
+            f"so solves would keep fewer than 6 significant digits; use 1 - gamma >= {least:.2g}")
+    return g
+
+
 def _check_reward_scale(r_max: float, gamma: float) -> None:
     """Refuse rewards whose returns' second moments the float64 arithmetic cannot carry.
 
@@ -167,7 +205,7 @@ def _check_reward_scale(r_max: float, gamma: float) -> None:
         square = scale * scale
     if not (np.isfinite(square) and square <= REWARD_SCALE_MAX):
         raise MDPValidationError(
-            f"rewards up to |r| = {r_max:.6g} with gamma = {gamma:.6g} are too large for float64: "
+            f"rewards up to |r| = {r_max:.6g} with gamma = {gamma!r} are too large for float64: "
             f"(r_max / (1 - gamma)^2)^2 = {float(square):.3g} exceeds {REWARD_SCALE_MAX:.3g}; "
             "rescale the rewards")
 
@@ -188,7 +226,8 @@ class FiniteMDP:
     rho : array_like, shape (S,)
         Initial state distribution.
     gamma : float
-        Discount factor, ``0 <= gamma < 1``.
+        Discount factor, ``0 <= gamma < 1`` and far enough from 1 that the value equations' solves
+        keep six significant digits (:data:`SOLVE_ERROR_MAX`: ``1 - gamma >= 4.5e-10``).
 
     Notes
     -----
@@ -253,12 +292,7 @@ class FiniteMDP:
             with np.errstate(over="ignore"):   # huge rewards: refused by _check_reward_scale
                 r2_arr, r_max = r_arr * r_arr, float(np.max(np.abs(r_arr)))
         _check_distribution_rows("rho", rho_arr, ())
-        try:
-            g = float(gamma)
-        except (TypeError, ValueError):
-            raise MDPValidationError(f"gamma is {gamma!r}, expected a number in [0, 1)") from None
-        if not (0.0 <= g < 1.0):
-            raise MDPValidationError(f"gamma is {g}, expected 0 <= gamma < 1")
+        g = _check_gamma(gamma)
         _check_reward_scale(r_max, g)
         for arr in (r_arr, r2_arr, rho_arr):
             arr.setflags(write=False)

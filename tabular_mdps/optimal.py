@@ -33,12 +33,16 @@ import scipy.sparse as sp
 from .linalg import resolvent
 from .model import FiniteMDP
 
-__all__ = ["OptimalResult", "optimal_value", "policy_iteration", "value_iteration", "lp_optimal",
+__all__ = ["LPSolverError", "OptimalResult", "optimal_value", "policy_iteration", "value_iteration", "lp_optimal",
            "greedy_policy", "evaluate_deterministic", "LP_MAX_VARIABLES"]
 
 #: Above this many variables (S*A) the LP is not attempted; ``optimal_value(method="lp")`` warns and
 #: falls back to policy iteration.
 LP_MAX_VARIABLES = 200_000
+
+
+class LPSolverError(RuntimeError):
+    """The LP solver could not solve the occupancy LP of a valid MDP (its status is named)."""
 
 
 @dataclass(frozen=True)
@@ -198,6 +202,21 @@ def _default_solver(cp) -> str:
     raise RuntimeError(f"no LP solver among HIGHS, CLARABEL is installed (have {installed})")
 
 
+def _solve_lp(cp, problem, solver: str, gamma: float) -> None:
+    """``problem.solve`` with every solver failure as one :class:`LPSolverError`."""
+    hint = (f"at gamma = {gamma!r} the LP's constraints are nearly singular (condition up to "
+            f"{(1 + gamma) / (1 - gamma):.2g}); " if gamma > 1 - 1e-6 else "")
+    try:
+        with _quiet_stdout():
+            problem.solve(solver=solver)
+    except cp.error.SolverError as exc:
+        raise LPSolverError(f"LP solver {solver} failed ({str(exc).splitlines()[0]}); {hint}"
+                            "policy iteration (method='pi') computes J* by linear solves") from None
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or problem.variables()[0].value is None:
+        raise LPSolverError(f"LP solver {solver} returned status {problem.status!r}; {hint}"
+                            "policy iteration (method='pi') computes J* by linear solves")
+
+
 def lp_optimal(mdp: FiniteMDP, solver: str | None = None) -> OptimalResult:
     """Solve the occupancy-measure LP (module docstring) with cvxpy.
 
@@ -215,13 +234,14 @@ def lp_optimal(mdp: FiniteMDP, solver: str | None = None) -> OptimalResult:
     Pm = sp.csr_matrix(mdp.P_matrix)                      # (S*A, S)
     E = sp.kron(sp.identity(S), np.ones((1, A)), format="csr")  # E[s', (s,a)] = 1{s = s'}
     Aeq = (E - g * Pm.T).tocsr()
+    # J* is positively homogeneous in r: the LP sees rewards scaled into [-1, 1], so that the
+    # solver's absolute tolerances mean the same for rewards of 1e-3 and of 1e140
+    scale = mdp.r_max if mdp.r_max > 0 else 1.0
+    c = mdp.r.ravel() / scale
     mu = cp.Variable(S * A, nonneg=True)
-    problem = cp.Problem(cp.Maximize(mdp.r.ravel() @ mu), [Aeq @ mu == (1.0 - g) * mdp.rho])
+    problem = cp.Problem(cp.Maximize(c @ mu), [Aeq @ mu == (1.0 - g) * mdp.rho])
     solver = _default_solver(cp) if solver is None else solver
-    with _quiet_stdout():
-        problem.solve(solver=solver)
-    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or mu.value is None:
-        raise RuntimeError(f"LP solver {solver} returned status {problem.status!r}")
+    _solve_lp(cp, problem, solver, g)
     if problem.status == cp.OPTIMAL_INACCURATE:
         warnings.warn(f"LP solver {solver} reports an inaccurate optimum", RuntimeWarning, stacklevel=2)
     occ = np.clip(np.asarray(mu.value, dtype=float).reshape(S, A), 0.0, None)

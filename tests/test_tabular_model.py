@@ -146,10 +146,12 @@ def test_gamma_must_be_in_unit_interval(gamma, pattern):
         FiniteMDP(P, r, rho, gamma)
 
 
-def test_gamma_zero_and_just_below_one_are_valid():
+def test_gamma_zero_and_close_to_one_are_valid_but_one_ulp_below_one_is_refused():
     P, r, rho, _ = _valid()
     assert FiniteMDP(P, r, rho, 0.0).gamma == 0.0
-    assert FiniteMDP(P, r, rho, np.nextafter(1.0, 0.0)).gamma < 1.0
+    assert FiniteMDP(P, r, rho, 1 - 1e-9).gamma == 1 - 1e-9
+    with pytest.raises(MDPValidationError, match="too close to 1"):   # tests/test_faults_numerics.py
+        FiniteMDP(P, r, rho, np.nextafter(1.0, 0.0))
 
 
 def test_with_gamma_and_with_rewards_keep_the_kernel_dense_or_sparse():

@@ -475,6 +475,25 @@ def main(argv=None) -> int:
         msg = text.splitlines()[0] if text else type(exc).__name__
         print(f"upg-theory: error: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except MemoryError:
+        print("upg-theory: error: not enough memory for this input (try a smaller MDP, fewer "
+              "samples or a shorter horizon)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # noqa: BLE001 -- every other failure is one line, never a traceback
+        return _unexpected(exc)
+
+
+def _unexpected(exc: BaseException) -> int:
+    """One line for a failure that is not bad input (a solver's, or the toolkit's own); exit 1."""
+    from tabular_mdps.optimal import LPSolverError
+
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    if isinstance(exc, LPSolverError):
+        print(f"upg-theory: error: {text}", file=sys.stderr)
+    else:
+        print(f"upg-theory: internal error: {type(exc).__name__}: {text} (please report this)",
+              file=sys.stderr)
+    return EXIT_INCONSISTENT
 
 
 if __name__ == "__main__":  # pragma: no cover
