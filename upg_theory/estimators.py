@@ -594,8 +594,12 @@ class TrajectoryEstimator(Estimator):
                           horizons=np.concatenate(hor), paths=paths if record_paths else None)
 
     def moments(self, mdp, policy):
+        """Exact moments: the ``moments`` callable if one was given, else
+        :func:`upg_theory.exact_moments.rule_moments` of the rule (every rule has them)."""
         if self._moments is None:
-            raise NotImplementedError(f"estimator {self.name!r} has no exact moments")
+            from .exact_moments import rule_moments
+
+            return rule_moments(mdp, policy, self.rule(mdp))
         return self._moments(mdp, policy)
 
 

@@ -101,6 +101,10 @@ from tabular_mdps.evaluation import check_compatible, state_kernel
 from tabular_mdps.selected_inverse import (MIN_BLOCK, level_blocks, triangular_block_cost,
                                            triangular_inverse_entries)
 
+from . import sampling as smp
+from .enumeration import enumerate_moments as _enumerate
+from .rule_recursions import rule_mean_and_second_moment
+
 __all__ = [
     "Moments",
     "GeometricHorizon",
@@ -117,6 +121,8 @@ __all__ = [
     "reinforce_joint_moments",
     "return_second_moment",
     "rounding_horizon",
+    "rule_moments",
+    "enumerate_moments",
 ]
 
 #: Entries of one dense work array (state rows x parameter columns) before the parameter
@@ -1319,3 +1325,89 @@ def reinforce_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | No
     jm = _reinforce_tables(model, _scores(model, policy), H)
     return Moments(mean=jm["ERPsi"][1], second_moment=float(jm["ERPsi2"][2]),
                    expected_length=float(H), gradient=policy_gradient(mdp, policy))
+
+
+# ------------------------------------------------------------------------------- any rule
+def _paper_alpha(gamma: float, beta: float, q: float) -> float | None:
+    """The alpha of eqs. (12)/(13) whose (beta, 1 - p) are exactly ``(beta, q)``, else None."""
+    if gamma == 0.0:
+        return None
+    alpha = 0.0 if beta == 1.0 else math.log(beta) / math.log(gamma)
+    if not (0.0 <= alpha < 1.0):
+        return None
+    hz = geometric_horizon(gamma, alpha)
+    return alpha if (hz.beta == beta and hz.one_minus_p == q) else None
+
+
+def _dedicated(mdp: FiniteMDP, policy: LogLinearPolicy, rule):
+    """``(moments, scale)`` of the dedicated recursion that computes ``rule``, or None."""
+    g, law, beta = mdp.gamma, rule.horizons, float(rule.discount)
+    if rule.baseline is not None:
+        return None
+    if isinstance(law, smp.FixedHorizon) and beta == g and rule.kind in ("tail", "total"):
+        fn = gpomdp_moments if rule.kind == "tail" else reinforce_moments
+        return fn(mdp, policy, law.horizon), float(rule.scale)
+    if rule.kind == "tail" and type(law) is smp.GeometricHorizon:
+        alpha = _paper_alpha(g, beta, law.q)
+        if alpha is not None:
+            return alpha_ugpomdp_moments(mdp, policy, alpha), float(rule.scale)
+    if rule.kind == "q" and type(law) is smp.TwoPhaseGeometricHorizon and law.q1 == 1.0 - g:
+        alpha = _paper_alpha(g, beta, law.q2)
+        if alpha is not None:   # the dedicated moments carry the factor 1/(1 - gamma) of eq. (13)
+            return alpha_qpgt_moments(mdp, policy, alpha), float(rule.scale) * (1.0 - g)
+    return None
+
+
+def rule_moments(mdp: FiniteMDP, policy: LogLinearPolicy, rule, engine: str = "auto") -> Moments:
+    r"""Exact :class:`Moments` of the estimate a :class:`~upg_theory.sampling.TrajectoryRule` makes.
+
+    Every kind (``tail``, ``total``, ``q``) with any discount :math:`\beta \ge 0`, scale, baseline
+    (state or state-action, array or callable) and horizon law (geometric with any continuation,
+    fixed, :class:`~upg_theory.sampling.DiscreteHorizon`, and two-phase laws of these for
+    ``q``), with rewards on pairs or on transitions. The derivation is in
+    ``docs/derivations.md``, Section 12 (:mod:`upg_theory.rule_recursions`).
+
+    Parameters
+    ----------
+    mdp : FiniteMDP
+    policy : SoftmaxPolicy or LogLinearPolicy
+    rule : TrajectoryRule
+    engine : {"auto", "recursion", "dedicated"}
+        ``"recursion"``: the general recursion of :mod:`upg_theory.rule_recursions` for every
+        rule. ``"dedicated"``: the paper's own recursions of this module (eqs. 6-9, 11-13
+        exactly as the estimators of :func:`upg_theory.estimators.make` define them; a
+        ValueError for any other rule). ``"auto"``: dedicated where it applies (it is faster
+        at scale, ``benchmarks/bench_rule_moments.py``), else the general recursion.
+
+    Returns
+    -------
+    Moments
+        ``mean``, ``second_moment``, ``expected_length`` (of the rule's horizon law) and
+        ``gradient`` (the exact grad J at ``mdp.gamma``, so ``bias`` is the rule's exact bias,
+        e.g. of a state-action baseline).
+
+    Raises
+    ------
+    upg_theory.rule_recursions.InfiniteMomentError
+        (a ValueError) when the mean or second moment is infinite, naming the condition
+        (geometric continuation ``p`` and discount ``beta`` with ``p beta^2 >= 1``).
+    """
+    if engine not in ("auto", "recursion", "dedicated"):
+        raise ValueError(f"engine is {engine!r}, expected 'auto', 'recursion' or 'dedicated'")
+    found = None if engine == "recursion" else _dedicated(mdp, policy, rule)
+    if found is not None:
+        mom, s = found
+        return Moments(mean=s * mom.mean, second_moment=s * s * mom.second_moment,
+                       expected_length=float(rule.horizons.mean_length()), gradient=mom.gradient)
+    if engine == "dedicated":
+        raise ValueError(f"no dedicated recursion computes {rule!r}; use engine='recursion'")
+    mean, second = rule_mean_and_second_moment(mdp, policy, rule)
+    return Moments(mean=mean, second_moment=second,
+                   expected_length=float(rule.horizons.mean_length()),
+                   gradient=policy_gradient(mdp, policy))
+
+
+def enumerate_moments(mdp: FiniteMDP, policy: LogLinearPolicy, estimate, horizons, tol=1e-12,
+                      **kwargs):
+    """Exact moments of any function of a recorded path: :func:`upg_theory.enumeration.enumerate_moments`."""
+    return _enumerate(mdp, policy, estimate, horizons, tol, **kwargs)

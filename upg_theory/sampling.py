@@ -74,7 +74,7 @@ from __future__ import annotations
 import math
 import weakref
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Iterator
 
@@ -87,10 +87,11 @@ from tabular_mdps.evaluation import check_compatible
 __all__ = [
     "BLOCK_SIZE", "continuation", "AliasTable", "alias_table",
     "HorizonLaw", "FixedHorizon", "GeometricHorizon", "TwoPhaseGeometricHorizon",
+    "DiscreteHorizon", "TwoPhaseHorizon",
     "TrajectoryRule", "Path", "Block", "TrajectorySampler", "kernel_tables", "root_seed_sequence",
     "reinforce_estimate", "gpomdp_estimate", "pgt_estimate",
     "algorithm2_ugpomdp", "algorithm3_ugpomdp", "algorithm6_alpha_ugpomdp",
-    "algorithm4_qpgt", "algorithm7_alpha_qpgt", "BACKENDS", "check_backend", "resolve_backend",
+    "algorithm4_qpgt", "algorithm7_alpha_qpgt", "rule_estimate", "BACKENDS", "check_backend", "resolve_backend",
 ]
 
 #: Trajectories per random-number block; each block has its own spawned generator.
@@ -244,6 +245,15 @@ class FixedHorizon(HorizonLaw):
     def mean_length(self):
         return float(self.horizon)
 
+    @property
+    def max_horizon(self) -> int:
+        """The horizon (the largest with positive probability)."""
+        return self.horizon
+
+    def survival(self) -> np.ndarray:
+        """``P(H > t)`` for ``t = 0, ..., H - 1``: all ones."""
+        return np.ones(self.horizon)
+
     def __repr__(self):
         return f"FixedHorizon({self.horizon})"
 
@@ -305,11 +315,124 @@ class TwoPhaseGeometricHorizon(HorizonLaw):
     def mean_length(self):
         return 1.0 / self.q1 + 1.0 / self.q2 - 1.0
 
+    @property
+    def first(self) -> "GeometricHorizon":
+        """The law of ``H_1``."""
+        return GeometricHorizon(self.q1)
+
+    @property
+    def second(self) -> "GeometricHorizon":
+        """The law of ``H_2``."""
+        return GeometricHorizon(self.q2)
+
     def __repr__(self):
         return f"TwoPhaseGeometricHorizon(q1={self.q1!r}, q2={self.q2!r})"
 
 
+class DiscreteHorizon(HorizonLaw):
+    r"""A horizon law of the user's own with finite support: :math:`P(H = h) = \mathrm{pmf}[h-1]`.
+
+    Parameters
+    ----------
+    pmf : array_like, shape (K,)
+        Probabilities of ``H = 1, ..., K``: non-negative, summing to 1 within 1e-12 (they are
+        then divided by their sum). Trailing zeros are dropped.
+
+    Notes
+    -----
+    ``H`` is drawn by inversion of the cumulative distribution, one uniform per trajectory.
+    """
+
+    def __init__(self, pmf):
+        try:
+            w = np.array(pmf, dtype=np.float64).ravel()
+        except (TypeError, ValueError):
+            raise ValueError(f"pmf is {pmf!r}, expected an array of probabilities") from None
+        if w.size == 0 or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError("pmf must be a non-empty array of finite, non-negative probabilities")
+        if abs(float(w.sum()) - 1.0) > 1e-12:
+            raise ValueError(f"pmf sums to {float(w.sum())!r}, expected 1")
+        last = int(np.flatnonzero(w)[-1])
+        self.pmf = w[:last + 1] / w.sum()
+        self.pmf.setflags(write=False)
+        self._cdf = np.cumsum(self.pmf)
+
+    @property
+    def max_horizon(self) -> int:
+        """The largest horizon with positive probability."""
+        return int(self.pmf.shape[0])
+
+    def draw(self, rng, n):
+        u = rng.random(n)
+        h = np.searchsorted(self._cdf, u, side="right") + 1
+        return np.minimum(h, self.max_horizon).astype(np.int64).reshape(n, 1)
+
+    def survival(self) -> np.ndarray:
+        """``P(H > t)`` for ``t = 0, ..., max_horizon - 1``."""
+        return np.concatenate([[1.0], 1.0 - self._cdf[:-1]]).clip(0.0, 1.0)
+
+    def mean_length(self):
+        return float(np.arange(1, self.max_horizon + 1) @ self.pmf)
+
+    def __repr__(self):
+        return f"DiscreteHorizon(pmf={self.pmf.tolist()!r})"
+
+
+class TwoPhaseHorizon(HorizonLaw):
+    r"""Two independent one-phase laws, as in Algorithms 4 and 7 but of any kind: ``H_1`` from
+    ``first``, then ``H_2`` from ``second`` (all ``H_1`` of a block, then all ``H_2``).
+
+    The trajectory visits ``L = H_1 + H_2 - 1`` pairs; rewards count from ``tau = H_1 - 1``.
+    """
+
+    n_phases = 2
+
+    def __init__(self, first: HorizonLaw, second: HorizonLaw):
+        for name, law in (("first", first), ("second", second)):
+            if not isinstance(law, HorizonLaw) or law.n_phases != 1:
+                raise ValueError(f"{name} is {law!r}, expected a one-phase HorizonLaw")
+        self.first, self.second = first, second
+
+    def draw(self, rng, n):
+        h1 = self.first.draw(rng, n)[:, 0]
+        h2 = self.second.draw(rng, n)[:, 0]
+        return np.stack([h1, h2], axis=1).astype(np.int64, copy=False)
+
+    def lengths(self, horizons):
+        return horizons[:, 0] + horizons[:, 1] - 1
+
+    def starts(self, horizons):
+        return horizons[:, 0] - 1
+
+    def mean_length(self):
+        return self.first.mean_length() + self.second.mean_length() - 1.0
+
+    def __repr__(self):
+        return f"TwoPhaseHorizon({self.first!r}, {self.second!r})"
+
+
 _KINDS = ("tail", "total", "q")
+
+
+def _baseline_table(baseline, mdp: FiniteMDP, policy) -> np.ndarray | None:
+    """The baseline as a read-only (S, A) table (a state baseline repeated over actions)."""
+    if baseline is None:
+        return None
+    b = baseline(mdp, policy) if callable(baseline) else baseline
+    S, A = mdp.n_states, mdp.n_actions
+    try:
+        b = np.array(b, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"baseline is not a numeric array ({type(b).__name__})") from None
+    if b.shape == (S,):
+        b = np.repeat(b[:, None], A, axis=1)
+    elif b.shape != (S, A):
+        raise ValueError(f"baseline has shape {b.shape}, expected (S,) = ({S},) for a state "
+                         f"baseline or (S, A) = ({S}, {A}) for a state-action baseline")
+    if not np.all(np.isfinite(b)):
+        raise ValueError("baseline has a non-finite value")
+    b.setflags(write=False)
+    return b
 
 
 @dataclass(frozen=True)
@@ -327,12 +450,29 @@ class TrajectoryRule:
     horizons : HorizonLaw
     scale : float
         Constant factor on every weight (``1/(1-gamma)`` for eqs. 9 and 13).
+    baseline : None, array (S,) or (S, A), or callable ``(mdp, policy) -> array``
+        Subtracted from the weights: for ``tail`` and ``total`` the weight of pair ``t`` becomes
+        :math:`c_t - \beta^t b(s_t)` (or :math:`b(s_t, a_t)`), for ``q`` the weight of the pair at
+        :math:`\tau` becomes :math:`\widehat Q - b(s_\tau[, a_\tau])`; ``scale`` multiplies the
+        difference. A state baseline leaves the mean unchanged; a state-action baseline in general
+        does not (:func:`upg_theory.exact_moments.rule_moments` gives the exact bias). A callable
+        is called once per MDP and policy (e.g. ``lambda mdp, pol: evaluate(mdp, pol).V``).
+        Not compared by ``==``.
+
+    Examples
+    --------
+    UGPOMDP with the state baseline :math:`V^\pi` (eq. 11 with a baseline):
+
+    >>> from tabular_mdps import evaluate
+    >>> rule = TrajectoryRule("tail", discount=1.0, horizons=GeometricHorizon(1 - 0.9),
+    ...                       baseline=lambda mdp, pol: evaluate(mdp, pol).V)
     """
 
     kind: str
     discount: float
     horizons: HorizonLaw
     scale: float = 1.0
+    baseline: object = field(default=None, compare=False)
 
     def __post_init__(self):
         if self.kind not in _KINDS:
@@ -345,6 +485,16 @@ class TrajectoryRule:
             raise ValueError(f"horizons is {self.horizons!r}, expected a HorizonLaw")
         if self.kind == "q" and self.horizons.n_phases != 2:
             raise ValueError("kind 'q' needs a two-phase horizon law (H1, H2)")
+        b = self.baseline
+        if b is not None and not callable(b):
+            arr = np.asarray(b)
+            if arr.ndim not in (1, 2) or not np.issubdtype(arr.dtype, np.number):
+                raise ValueError(f"baseline has shape {arr.shape} ({arr.dtype}), expected a "
+                                 "numeric (S,) or (S, A) array or a callable (mdp, policy)")
+
+    def baseline_table(self, mdp: FiniteMDP, policy) -> np.ndarray | None:
+        """The baseline on ``mdp`` under ``policy`` as an (S, A) table, or None without one."""
+        return _baseline_table(self.baseline, mdp, policy)
 
 
 @dataclass(frozen=True, eq=False)
@@ -706,6 +856,7 @@ class TrajectorySampler:
         check_compatible(mdp, policy)
         if method not in ("auto", "joint", "two_stage"):
             raise ValueError(f"method is {method!r}, expected 'auto', 'joint' or 'two_stage'")
+        self._mdp, self._policy = mdp, policy   # for the rules' baselines
         self.backend = resolve_backend(backend)
         pi = _real_probs(policy)
         S, A = mdp.n_states, mdp.n_actions
@@ -800,6 +951,8 @@ class TrajectorySampler:
         if chunk_size is not None:
             per_chunk = max(1, -(-_check_count(chunk_size, "chunk_size") // block_size))
         root = root_seed_sequence(rng)
+        base = rule.baseline_table(self._mdp, self._policy)
+        base = None if base is None else base.ravel()
         dense = self.n_pairs <= DENSE_W_MAX_PAIRS
         cap = CHUNK_ELEMENTS if dense else CSR_CHUNK_ELEMENTS  # transitions per chunk
         mean_L = float(rule.horizons.mean_length())
@@ -813,7 +966,7 @@ class TrajectorySampler:
             if per_chunk is None and pending:
                 cells = (pend_traj + blk.n) * self.n_pairs if dense else 0
                 if cells > w_cap or pend_T + blk.T > cap:
-                    yield from self._run_chunk(rule, pending, buf, record_paths)
+                    yield from self._run_chunk(rule, pending, buf, record_paths, base)
                     pending, pend_traj, pend_T, used = [], 0, 0, 0
             need = (used + blk.n_draws) * nu
             if need > buf.shape[0]:  # a larger buffer; the pending blocks' uniforms move with it
@@ -829,10 +982,10 @@ class TrajectorySampler:
             pend_traj += blk.n
             pend_T += blk.T
             if per_chunk is not None and len(pending) == per_chunk:
-                yield from self._run_chunk(rule, pending, buf, record_paths)
+                yield from self._run_chunk(rule, pending, buf, record_paths, base)
                 pending, pend_traj, pend_T, used = [], 0, 0, 0
         if pending:
-            yield from self._run_chunk(rule, pending, buf, record_paths)
+            yield from self._run_chunk(rule, pending, buf, record_paths, base)
 
     # --------------------------------------------------------------- one block's random numbers
     def _draw_horizons(self, rule: TrajectoryRule, gen: np.random.Generator, nb: int) -> "_BlockDraw":
@@ -857,20 +1010,25 @@ class TrajectorySampler:
         return _BlockDraw(H=H, L=L, tau=tau, order=order, alive=alive, T=T, n_draws=n_draws)
 
     # --------------------------------------------------------------- one chunk of blocks
-    def _run_chunk(self, rule, blocks, buf, record_paths) -> Iterator[Block]:
+    def _run_chunk(self, rule, blocks, buf, record_paths, base=None) -> Iterator[Block]:
         lay = _ChunkLayout(blocks, buf, self.n_uniforms, self.transition_rewards)
         compiled = self.backend == "numba"
         X, Rw = self._forward_compiled(lay) if compiled else self._forward(lay)
         paths = self._paths(lay, X, Rw, blocks) if record_paths else None
-        kind = rule.kind
+        kind, beta, scale = rule.kind, float(rule.discount), float(rule.scale)
+        W_b = None
+        if base is not None and kind != "q":   # before the accumulators overwrite X
+            W_b = self._baseline_weights(lay, X, base, beta, scale)
         if compiled:
-            W = self._weights_compiled(kind, lay, X, Rw, float(rule.discount), float(rule.scale))
+            W = self._weights_compiled(kind, lay, X, Rw, beta, scale, base)
         elif kind == "tail":
-            W = self._tail_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
+            W = self._tail_weights(lay, X, Rw, beta, scale)
         elif kind == "total":
-            W = self._total_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
+            W = self._total_weights(lay, X, Rw, beta, scale)
         else:
-            W = self._q_weights(lay, X, Rw, float(rule.discount), float(rule.scale))
+            W = self._q_weights(lay, X, Rw, beta, scale, base)
+        if W_b is not None:
+            W = W - W_b if sp.issparse(W) else np.subtract(W, W_b, out=W)
         start = 0
         for i, blk in enumerate(blocks):
             stop = start + blk.n
@@ -1009,7 +1167,23 @@ class TrajectorySampler:
         E.forward(X, Rw, a(M, np.int64), lay.U, seg_base, blk, local, *self._kernel_args)
         return X, Rw
 
-    def _weights_compiled(self, kind, lay, X, Rw, beta, scale):
+    def _baseline_weights(self, lay, X, base, beta, scale):
+        r"""The baseline's part of ``W``: :math:`\sum_t \mathrm{scale}\,\beta^t b(x_t)` on the
+        cell of each visited pair, summed in time order (so independent of the chunking)."""
+        M, SA = lay.alive, self.n_pairs
+        c = np.empty(lay.T)
+        keys = np.empty(lay.T, dtype=_INTP)
+        key_base = lay.traj_of_rank * SA
+        pos = 0
+        for t in range(lay.L_max):
+            m = int(M[t])
+            xa = X[pos:pos + m]
+            np.multiply(base[xa], scale * beta**t, out=c[pos:pos + m])
+            np.add(xa, key_base[:m], out=keys[pos:pos + m])
+            pos += m
+        return self._weights(keys, c, lay.n)
+
+    def _weights_compiled(self, kind, lay, X, Rw, beta, scale, base=None):
         """The accumulators of :meth:`_tail_weights`, :meth:`_total_weights`, :meth:`_q_weights`
         by compiled kernels, with the same operations in the same order."""
         E = _compiled_kernels()
@@ -1019,6 +1193,8 @@ class TrajectorySampler:
             Qhat = np.empty(n_c)
             x_tau = np.empty(n_c, dtype=np.int64)
             E.q_pass(X, Rw, M, beta, E.as_kernel_array(lay.tau_of_rank, np.int64), Qhat, x_tau)
+            if base is not None:
+                Qhat -= base[x_tau]
             return self._weights(traj * SA + x_tau, Qhat * scale, n_c)
         if kind == "tail":  # Python floats, as the numpy passes compute them
             E.tail_costs(Rw, M, np.array([scale * beta**t for t in range(L_max)]))
@@ -1085,7 +1261,7 @@ class TrajectorySampler:
             pos += m
         return self._weights(X[:lay.T], Rw[:lay.T], lay.n)
 
-    def _q_weights(self, lay, X, Rw, beta, scale):
+    def _q_weights(self, lay, X, Rw, beta, scale, base=None):
         r"""``kind="q"``: weight :math:`\sum_{t\ge\tau}\beta^{t-\tau}r_t` on the pair at :math:`\tau`
         (backward recursion :math:`Q_t = r_t + \beta Q_{t+1}`, read at :math:`t = \tau`)."""
         M, SA = lay.alive, self.n_pairs
@@ -1110,6 +1286,8 @@ class TrajectorySampler:
                 Qhat[st] = G[st]
                 x_tau[st] = X[pos + st]
         keys = lay.traj_of_rank * SA + x_tau
+        if base is not None:
+            Qhat -= base[x_tau]
         return self._weights(keys, Qhat * scale, n_c)
 
     def _weights(self, keys, c, n_c):
@@ -1338,3 +1516,26 @@ def algorithm7_alpha_qpgt(path: Path, policy, gamma: float, alpha: float) -> np.
     for t in range(H1 - 1, H1 + H2 - 2):
         Q = Q + gamma ** (alpha * ((t + 1) - (H1 - 1))) * path.rewards[t + 1]   # line 9
     return Q * psi[H1 - 1] / (1.0 - gamma)
+
+
+def rule_estimate(path: Path, policy, rule: TrajectoryRule, baseline=None) -> np.ndarray:
+    r"""The estimate of ``rule`` on one recorded path, literally (the engine's reference).
+
+    ``tail``: :math:`\mathrm{scale}\sum_t \psi_t(\sum_{t'\ge t}\beta^{t'}r_{t'} - \beta^t b_t)`;
+    ``total``: :math:`\mathrm{scale}\sum_t \psi_t(\sum_{t'}\beta^{t'}r_{t'} - \beta^t b_t)`;
+    ``q``: :math:`\mathrm{scale}\,\psi_\tau(\sum_{t\ge\tau}\beta^{t-\tau}r_t - b_\tau)`,
+    :math:`\tau = H_1 - 1`. ``baseline`` is the (S, A) table of
+    :meth:`TrajectoryRule.baseline_table` (None: none).
+    """
+    psi = _psi(path, policy)
+    L = path.length
+    beta, scale = float(rule.discount), float(rule.scale)
+    disc = np.array([beta**t for t in range(L)])
+    b = np.zeros(L) if baseline is None else np.asarray(baseline)[path.states, path.actions]
+    if rule.kind == "q":
+        tau = int(path.horizons[0]) - 1
+        q_hat = float(np.sum(disc[:L - tau] * path.rewards[tau:]))
+        return scale * (q_hat - b[tau]) * psi[tau]
+    dr = disc * path.rewards
+    c = np.cumsum(dr[::-1])[::-1] if rule.kind == "tail" else np.full(L, dr.sum())
+    return scale * ((c - disc * b) @ psi)
