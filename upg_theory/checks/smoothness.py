@@ -3,11 +3,16 @@ r"""Check 3: smoothness of J, :math:`\|\nabla^2 J(\theta)\|_2 \le L` (Lemma 3, A
 .. math:: L = \frac{r_{\max}}{(1-\gamma)^2}\,(G^2 + F)
 
 The Hessian is exact (complex-step differentiation of the exact gradient, eq. 5); its spectral
-norm is the largest absolute eigenvalue of the symmetric matrix.  By default ``G^2`` and ``F``
-are the constants of Assumption 5 *at the policy checked* (:func:`tabular_mdps.els_constants`).
-The proof of Lemma 3 only evaluates scores and log-policy Hessians at :math:`\theta` itself, so
-the lemma must hold pointwise with these local constants; ``constants="sup"`` uses the constants
-valid for all tabular softmax parameters instead (:func:`~upg_theory.checks.instances.softmax_sup_constants`).
+norm is the largest absolute eigenvalue of the symmetric matrix. Up to
+:data:`~tabular_mdps.hessian.DENSE_HESSIAN_MAX_PARAMS` parameters the whole Hessian is formed and
+``eigvalsh`` gives the norm; above, Lanczos runs on Hessian-vector products that reuse one
+factorisation of :math:`I - \gamma P_\pi` (:func:`tabular_mdps.hessian.hessian_norm`), and the
+result reports the Lanczos residual ``||H x - lambda x|| / |lambda|`` (a bound on the norm's
+relative error). By default ``G^2`` and ``F`` are the constants of Assumption 5 *at the policy
+checked* (:func:`tabular_mdps.els_constants`). The proof of Lemma 3 only evaluates scores and
+log-policy Hessians at :math:`\theta` itself, so the lemma must hold pointwise with these local
+constants; ``constants="sup"`` uses the constants valid for all tabular softmax parameters instead
+(:func:`~upg_theory.checks.instances.softmax_sup_constants`).
 
 With local constants the inequality is asymptotically tight: for one state, two actions,
 :math:`\gamma = 0` and rewards :math:`(1, -1)`, :math:`\|\nabla^2 J\|/L = |1 - 2\pi(a_0)|`, which
@@ -18,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tabular_mdps import SoftmaxPolicy, els_constants, policy_hessian
+from tabular_mdps import SoftmaxPolicy, els_constants
+from tabular_mdps.hessian import HESSIAN_NORM_METHODS, hessian_norm
 
 from .. import bounds
 from .instances import Instance, default_instances, softmax_sup_constants
@@ -35,15 +41,25 @@ CONSTANTS_CHOICES = ("local", "sup")
 DEFAULT_RTOL = 1e-9
 
 
-def hessian_spectral_norm(mdp, policy) -> float:
-    """:math:`\\|\\nabla^2 J(\\theta)\\|_2` (largest absolute eigenvalue of the exact Hessian)."""
-    H = policy_hessian(mdp, policy)
-    if H.size == 0:
-        return 0.0
+def _rounded_norm(mdp, policy, method: str = "auto") -> tuple[float, str, float | None]:
+    """``(norm, method used, Lanczos residual or None)``, the norm to 12 significant digits."""
+    res = hessian_norm(mdp, policy, method=method)
     # LAPACK's eigenvalues move in the last ulp with the memory alignment of its work arrays (which
     # depends on what the process allocated before): 12 significant digits keep results.json the
-    # same for every --jobs, far finer than the 1e-9 tolerance of the comparison with L
-    return float(f"{np.max(np.abs(np.linalg.eigvalsh(H))):.12g}")
+    # same for every --jobs, far finer than the 1e-9 tolerance of the comparison with L (and than
+    # Lanczos's residual, LANCZOS_TOL = 1e-12; the residual itself is kept to 3 digits)
+    residual = None if res.residual is None else float(f"{res.residual:.3g}")
+    return float(f"{res.norm:.12g}"), res.method, residual
+
+
+def hessian_spectral_norm(mdp, policy, method: str = "auto") -> float:
+    """:math:`\\|\\nabla^2 J(\\theta)\\|_2` (largest absolute eigenvalue of the exact Hessian, Lemma 3).
+
+    ``method``: ``"dense"`` (complex-step Hessian and ``eigvalsh``), ``"lanczos"`` (Hessian-vector
+    products) or ``"auto"`` (dense up to ``DENSE_HESSIAN_MAX_PARAMS`` parameters); see
+    :func:`tabular_mdps.hessian.hessian_norm`. Rounded to 12 significant digits.
+    """
+    return _rounded_norm(mdp, policy, method)[0]
 
 
 def _constants(policy, constants):
@@ -55,7 +71,7 @@ def _constants(policy, constants):
 
 
 def smoothness_check(mdp, policy, *, constants: str = "local", bound_scale: float = 1.0,
-                     rtol: float = DEFAULT_RTOL) -> CheckResult:
+                     rtol: float = DEFAULT_RTOL, hessian_method: str = "auto") -> CheckResult:
     r"""Compare :math:`\|\nabla^2 J(\theta)\|_2` with :math:`L` of Lemma 3 at one policy.
 
     Parameters
@@ -68,28 +84,36 @@ def smoothness_check(mdp, policy, *, constants: str = "local", bound_scale: floa
         Multiplies :math:`L` (values below 1 give a deliberately wrong bound, for power checks).
     rtol : float
         Relative tolerance for rounding in ``ratio <= 1``.
+    hessian_method : {"auto", "dense", "lanczos"}
+        How :math:`\|\nabla^2 J\|_2` is computed (:func:`hessian_spectral_norm`).
 
     Returns
     -------
     CheckResult
-        ``numbers``: ``hessian_norm``, ``L``, ``ratio``, ``G2``, ``F``; verdict ``holds`` or
-        ``violated``.
+        ``numbers``: ``hessian_norm``, ``L``, ``ratio``, ``G2``, ``F``, ``hessian_method`` (the
+        path taken, ``"dense"`` or ``"lanczos"``) and ``hessian_residual`` (Lanczos's relative
+        residual, ``None`` on the dense path); verdict ``holds`` or ``violated``.
     """
     if not (np.isfinite(bound_scale) and bound_scale > 0):
         raise ValueError(f"bound_scale must be a positive number; got {bound_scale!r}")
+    if hessian_method not in HESSIAN_NORM_METHODS:
+        raise ValueError(f"hessian_method must be one of {', '.join(HESSIAN_NORM_METHODS)}; "
+                         f"got {hessian_method!r}")
     G2, F = _constants(policy, constants)
     L = float(bounds.smoothness_constant(mdp.gamma, G2, F, mdp.r_max)) * bound_scale
-    norm = hessian_spectral_norm(mdp, policy)
+    norm, method, residual = _rounded_norm(mdp, policy, hessian_method)
     ratio = norm / L if L > 0 else (0.0 if norm == 0 else np.inf)
     verdict = HOLDS if ratio <= 1.0 + rtol else VIOLATED
     detail = (f"||hess J||_2 = {norm:.6g} {'<=' if verdict == HOLDS else '>'} L = {L:.6g} "
               f"(ratio {ratio:.4g}; constants {constants}"
-              + (f", bound scaled by {bound_scale:g}" if bound_scale != 1.0 else "") + ")")
+              + (f", bound scaled by {bound_scale:g}" if bound_scale != 1.0 else "")
+              + (f"; Lanczos, relative residual {residual:.2g}" if residual is not None else "") + ")")
     return CheckResult(
         name="smoothness",
         inputs={"mdp": describe_mdp(mdp), "constants": constants, "bound_scale": float(bound_scale),
                 "rtol": float(rtol)},
-        numbers={"hessian_norm": norm, "L": L, "ratio": float(ratio), "G2": float(G2), "F": float(F)},
+        numbers={"hessian_norm": norm, "L": L, "ratio": float(ratio), "G2": float(G2), "F": float(F),
+                 "hessian_method": method, "hessian_residual": residual},
         verdict=verdict, detail=detail)
 
 
@@ -147,7 +171,7 @@ def policy_scales(n_policies: int, logit_scales=(0.0, 1.0, 5.0, 10.0), *, includ
 
 def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 1.0, 5.0, 10.0),
                      constants: str = "local", bound_scale: float = 1.0, rng=None,
-                     rtol: float = DEFAULT_RTOL) -> CheckResult:
+                     rtol: float = DEFAULT_RTOL, hessian_method: str = "auto") -> CheckResult:
     r"""Lemma 3 over many MDPs and policies; reports the worst ratio :math:`\|\nabla^2 J\|_2 / L`.
 
     Parameters
@@ -159,7 +183,7 @@ def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 
         Extra random policies per MDP, with logit scales from :func:`policy_scales`: the uniform
         policy (scale 0) at most once per MDP, and not when the MDP's own policy is uniform.
     logit_scales : sequence of float
-    constants, bound_scale, rtol
+    constants, bound_scale, rtol, hessian_method
         As in :func:`smoothness_check`.
     rng : None, int or Generator
 
@@ -184,7 +208,8 @@ def smoothness_suite(instances=None, *, n_policies: int = 3, logit_scales=(0.0, 
         for scale in scales[1:]:
             pols.append(SoftmaxPolicy(scale * rng.standard_normal((S, A))))
         for j, (pol, scale) in enumerate(zip(pols, scales)):
-            res = smoothness_check(mdp, pol, constants=constants, bound_scale=bound_scale, rtol=rtol)
+            res = smoothness_check(mdp, pol, constants=constants, bound_scale=bound_scale, rtol=rtol,
+                                   hessian_method=hessian_method)
             verdicts.append(res.verdict)
             rows.append({"instance": name, "policy": j, "logit_scale": scale, "gamma": mdp.gamma,
                          "n_states": S, "n_actions": A, **res.numbers, "verdict": res.verdict})
