@@ -11,8 +11,12 @@ trajectories, and the mean squared error of the average is, exactly,
 GPOMDP (eq. 7) with a fixed horizon :math:`H` trades bias (decaying like :math:`\gamma^H`) against
 cost (:math:`\ell = H`); the unbiased estimators (UGPOMDP eq. 11, alpha-UGPOMDP eq. 12, Q-PGT
 eq. 9, alpha-QPGT eq. 13, RPG) have only the variance term.  Every number comes from the exact
-moments (:mod:`upg_theory.exact_moments`); no sampling.  (:math:`n` is treated as a real number,
-which is exact for the expectation over a budget that is a multiple of the expected length.)
+moments (:mod:`upg_theory.exact_moments`); no sampling.  GPOMDP at horizon :math:`H + 1` is
+GPOMDP at :math:`H` plus :math:`\gamma^H r_H z_H` (:math:`z_H` the running sum of scores), so one
+recursion to the largest horizon of the grid yields the moments of every shorter one
+(:func:`~upg_theory.exact_moments.gpomdp_moments_by_horizon`): the whole grid costs what its
+largest horizon costs.  (:math:`n` is treated as a real number, which is exact for the
+expectation over a budget that is a multiple of the expected length.)
 """
 
 from __future__ import annotations
@@ -24,8 +28,8 @@ from tabular_mdps import policy_gradient
 from ._exact import exact_moments
 from .result import HOLDS, NOT_APPLICABLE, VIOLATED, CheckResult, describe_mdp
 
-__all__ = ["DEFAULT_ALPHAS", "UNBIASED", "default_horizons", "estimator_statistics", "mse", "mse_budget",
-           "winners_by_budget", "winner_summary"]
+__all__ = ["DEFAULT_ALPHAS", "UNBIASED", "default_horizons", "estimator_statistics",
+           "gpomdp_statistics_by_horizon", "mse", "mse_budget", "winners_by_budget", "winner_summary"]
 
 #: Alpha grid of the alpha_* estimators.
 DEFAULT_ALPHAS = (0.1, 0.25, 0.5, 0.75, 0.9)
@@ -69,6 +73,50 @@ def estimator_statistics(mdp, policy, name: str, gradient=None, **params) -> dic
     bias = np.asarray(mom.mean) - G
     return {"bias_sq": float(bias @ bias), "variance": float(mom.variance),
             "second_moment": float(mom.second_moment), "expected_length": float(mom.expected_length)}
+
+
+def _statistics(mean, second_moment, expected_length, gradient) -> dict:
+    """The entries of :func:`estimator_statistics` from a mean and a second moment (same float ops)."""
+    from ..exact_moments import Moments
+
+    mom = Moments(mean=np.asarray(mean), second_moment=float(second_moment),
+                  expected_length=float(expected_length))
+    bias = np.asarray(mom.mean) - gradient
+    return {"bias_sq": float(bias @ bias), "variance": float(mom.variance),
+            "second_moment": float(mom.second_moment), "expected_length": float(mom.expected_length)}
+
+
+def gpomdp_statistics_by_horizon(mdp, policy, horizons, gradient=None) -> dict[int, dict]:
+    r"""Exact GPOMDP (eq. 7) ``bias_sq``, ``variance``, ``expected_length`` at every horizon, one pass.
+
+    One call of :func:`~upg_theory.exact_moments.gpomdp_moments_by_horizon` to the largest
+    horizon gives the moments of every shorter one (O(H_max) work instead of O(sum H)); horizons
+    beyond :func:`~upg_theory.exact_moments.rounding_horizon` are read at that horizon, as
+    :func:`~upg_theory.exact_moments.gpomdp_moments` does (their moments differ by less than
+    rounding), with ``expected_length = H`` itself.
+
+    Parameters
+    ----------
+    mdp, policy
+    horizons : iterable of int
+        Positive horizons.
+    gradient : ndarray, optional
+        Exact :math:`\nabla J` (computed if not given).
+
+    Returns
+    -------
+    dict
+        ``{H: statistics}``, each as :func:`estimator_statistics` returns.
+    """
+    from ..exact_moments import gpomdp_moments_by_horizon, rounding_horizon
+
+    hs = sorted({int(h) for h in horizons})
+    if not hs or hs[0] < 1:
+        raise ValueError(f"horizons must be positive integers; got {horizons!r}")
+    G = policy_gradient(mdp, policy) if gradient is None else gradient
+    cap = rounding_horizon(mdp.gamma)
+    means, second = gpomdp_moments_by_horizon(mdp, policy, min(hs[-1], cap))
+    return {h: _statistics(means[min(h, cap)], second[min(h, cap)], h, G) for h in hs}
 
 
 def _label(name, params):
@@ -195,6 +243,17 @@ def _budget_entry(at_b: list, b: float, grid: set, H_ref: int, unbiased) -> tupl
     return entry, (HOLDS if min(ug) <= ref["mse"] else VIOLATED)
 
 
+def _configuration_statistics(mdp, policy, horizons, alphas, unbiased, G) -> list:
+    """``(name, params, statistics)`` of GPOMDP at each horizon (one pass) and each unbiased configuration."""
+    gp = gpomdp_statistics_by_horizon(mdp, policy, horizons, G)
+    stats = [("gpomdp", {"horizon": int(h)}, gp[int(h)]) for h in horizons]
+    for name in unbiased:
+        grid = [{"alpha": float(a)} for a in alphas] if name.startswith("alpha_") else [{}]
+        stats += [(name, params, estimator_statistics(mdp, policy, name, gradient=G, **params))
+                  for params in grid]
+    return stats
+
+
 def mse_budget(mdp, policy, budgets, *, horizons=None, alphas=DEFAULT_ALPHAS, unbiased=UNBIASED,
                reference_horizon: int | None = None) -> CheckResult:
     r"""Exact MSE at each budget for GPOMDP over a range of horizons and for the unbiased estimators.
@@ -238,14 +297,7 @@ def mse_budget(mdp, policy, budgets, *, horizons=None, alphas=DEFAULT_ALPHAS, un
     if H_ref < 1:
         raise ValueError(f"reference_horizon must be a positive integer; got {reference_horizon!r}")
     G = policy_gradient(mdp, policy)
-    configs = [("gpomdp", {"horizon": int(h)}) for h in sorted(set(H.tolist()) | {H_ref})]
-    for name in unbiased:
-        if name.startswith("alpha_"):
-            configs += [(name, {"alpha": float(a)}) for a in alphas]
-        else:
-            configs.append((name, {}))
-    stats = [(name, params, estimator_statistics(mdp, policy, name, gradient=G, **params))
-             for name, params in configs]
+    stats = _configuration_statistics(mdp, policy, sorted(set(H.tolist()) | {H_ref}), alphas, unbiased, G)
     rows = []
     for b in B:
         for name, params, st in stats:
