@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .memory import check_memory
 from .model import FiniteMDP
 
 __all__ = ["from_gymnasium", "import_gymnasium", "GymnasiumImport", "TimeLimitIgnoredWarning",
@@ -42,6 +43,15 @@ TIME_LIMIT_MODES = ("ignore", "augment")
 
 #: Above this many states the imported kernel is stored sparse (CSR) unless ``sparse`` says otherwise.
 SPARSE_ABOVE = 2000
+
+#: Peak bytes that assembling the imported MDP allocates per entry of the transition table and
+#: step (``T`` copies of the table when augmented). Measured with ``tracemalloc``: 174 for
+#: FrozenLake-v1 (T = 200, 2000, 20000) and 189-193 for Taxi-v4 (T = 20, 200), independent of T.
+ASSEMBLY_BYTES_PER_ENTRY = 200
+
+#: Peak memory of a dense imported MDP in units of one (n, A, n) float64 array (the dense P and R
+#: and their validated copies; measured 5.13-5.15 for FrozenLake-v1 with T = 50 and 100).
+DENSE_PEAK_ARRAYS = 6
 
 
 class TimeLimitIgnoredWarning(UserWarning):
@@ -258,6 +268,30 @@ def _initial_distribution(env, rho, S: int) -> np.ndarray:
     return rho
 
 
+def _check_import_size(tab: _Table, steps: int, sparse: bool | None, T: int | None) -> bool:
+    """Refuse, before any array is built, an import that would not fit in memory; returns ``dense``.
+
+    The estimate is :data:`ASSEMBLY_BYTES_PER_ENTRY` per table entry and step, plus
+    :data:`DENSE_PEAK_ARRAYS` (n, A, n) float64 arrays when the result is dense
+    (:func:`tabular_mdps.memory.check_memory` compares it with the memory available now).
+
+    Raises
+    ------
+    tabular_mdps.memory.MemoryBudgetError
+        A ``ValueError`` naming T, the number of states and the memory needed.
+    """
+    n = steps * tab.n_states + 1                      # at least one sink
+    dense = not (n > SPARSE_ABOVE if sparse is None else sparse)
+    entries = steps * tab.s.size
+    need = float(ASSEMBLY_BYTES_PER_ENTRY) * entries
+    if dense:
+        need += DENSE_PEAK_ARRAYS * 8.0 * n * n * tab.n_actions
+    what = (f"time_limit='augment' with T = {T}" if T is not None else "the import") + \
+        f" ({n} states, {entries} transitions, {'dense' if dense else 'sparse'})"
+    check_memory(need, what)
+    return dense
+
+
 def import_gymnasium(env, gamma: float = 0.99, rho=None, time_limit: str = "ignore",
                      sparse: bool | None = None) -> GymnasiumImport:
     """Import a toy-text environment; like :func:`from_gymnasium`, also returning the state map.
@@ -284,13 +318,14 @@ def import_gymnasium(env, gamma: float = 0.99, rho=None, time_limit: str = "igno
                       "truncated return: use time_limit='augment' for the latter",
                       TimeLimitIgnoredWarning, stacklevel=3)
     steps = T if time_limit == "augment" else 1
+    dense = _check_import_size(tab, steps, sparse, T if time_limit == "augment" else None)
     P, R, n_sinks = _assemble(tab, steps, time_limit == "augment")
     n = P.shape[1]
     rho_env = _initial_distribution(env, rho, tab.n_states)
     rho_full = np.zeros(n)
     rho_full[:tab.n_states] = rho_env
     mdp = FiniteMDP(P, R, rho_full, gamma)
-    if not (n > SPARSE_ABOVE if sparse is None else sparse):
+    if dense:
         mdp = mdp.to_dense()
     return GymnasiumImport(mdp, tab.n_states, tuple(range(n - n_sinks, n)),
                            T, time_limit)
@@ -335,6 +370,8 @@ def from_gymnasium(env, gamma: float = 0.99, rho=None, time_limit: str = "ignore
     ------
     ValueError
         One line naming the problem: no transition table, a malformed entry, a next state out of
-        range, an unknown ``time_limit``, ``"augment"`` without a time limit, a wrong ``rho``.
+        range, an unknown ``time_limit``, ``"augment"`` without a time limit, a wrong ``rho``, or
+        an MDP too large for the memory available (``time_limit="augment"`` with T = 10**6 on
+        Taxi: T copies of its table), refused before any array is built.
     """
     return import_gymnasium(env, gamma, rho, time_limit, sparse).mdp

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -171,7 +172,14 @@ def _subparsers():
     return action.choices
 
 
-@pytest.mark.parametrize("command", ["verify", "figures", "proofs", "exact", "moments", "sample"])
+COMMANDS = sorted(_subparsers())
+
+
+def test_every_command_is_in_the_parametrised_help_tests():
+    assert {"verify", "figures", "proofs", "exact", "moments", "sample", "experiments"} <= set(COMMANDS)
+
+
+@pytest.mark.parametrize("command", COMMANDS)
 def test_help_shows_the_default_of_every_option(command):
     """Each optional option says its default: the value itself, or what happens without it."""
     import argparse
@@ -191,6 +199,123 @@ def test_help_shows_the_default_of_every_option(command):
         assert "(default: 100000)" in text and "(default: 0)" in text
     if command == "verify":
         assert "(default: 1)" in text   # --jobs
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_command_help_starts_with_a_one_line_description(command, monkeypatch):
+    from upg_theory.cli import build_parser
+
+    monkeypatch.setenv("COLUMNS", "100")               # argparse wraps at the terminal's width
+    sub = _subparsers()[command]
+    assert sub.description and "\n" not in sub.description and len(sub.description) <= 76
+    lines = [x for x in sub.format_help().splitlines() if x.strip()]
+    usage_end = next(i for i, x in enumerate(lines) if not x.startswith(("usage:", " ")))
+    assert lines[usage_end] == sub.description        # right after the usage, on one line
+    listing = " ".join(build_parser().format_help().split())
+    assert f"{command} {sub.description}" in listing   # the same line in `upg-theory --help`
+
+
+def test_version_prints_the_package_version(capsys):
+    import upg_theory
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"upg-theory {upg_theory.__version__}"
+
+
+def test_plain_upg_theory_prints_its_usage_and_the_commands(capsys):
+    code = main([])
+    out, err = capsys.readouterr()
+    assert code == 0 and err == ""
+    assert out.startswith("usage: upg-theory")
+    for command in COMMANDS:
+        assert f"    {command}" in out
+
+
+def _readme_command_rows() -> dict:
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    table = text[text.index("## Command line"):]
+    rows = {}
+    for line in table.splitlines():
+        if line.startswith("| `upg-theory "):
+            usage = line.split("`")[1]
+            name = usage.split()[1]
+            rows.setdefault(name, "")
+            rows[name] += " " + line
+        elif rows and not line.startswith("|"):
+            break
+    return rows
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_the_readme_command_table_lists_every_option(command):
+    import argparse
+
+    rows = _readme_command_rows()
+    assert command in rows, f"the README's command table has no row for {command}"
+    sub = _subparsers()[command]
+    for action in sub._actions:
+        if isinstance(action, argparse._HelpAction):
+            continue
+        long = max(action.option_strings, key=len)
+        assert re.search(re.escape(long) + r"(?![\w-])", rows[command]), \
+            f"README's row of {command} misses {long}"
+
+
+def test_the_readme_command_table_lists_the_version_option():
+    assert "--version" in _readme_command_rows()["--version"]
+
+
+def test_moments_horizon_accepts_1e9_and_refuses_it_with_its_memory_estimate(capsys, mdp_file):
+    code, _, err = _run(capsys, ["moments", "--mdp", mdp_file, "--estimator", "gpomdp",
+                                 "--horizon", "1e9"])
+    _assert_one_line_error(code, err, "--horizon 1000000000", "GB")
+    code, out, _ = _run(capsys, ["moments", "--mdp", mdp_file, "--estimator", "gpomdp",
+                                 "--horizon", "1e1", "--json"])
+    assert code == 0 and json.loads(out)["params"]["horizon"] == 10
+    with pytest.raises(SystemExit) as exc:
+        main(["moments", "--mdp", str(mdp_file), "--estimator", "gpomdp", "--horizon", "2.5"])
+    assert exc.value.code == 2
+
+
+@pytest.mark.parametrize("extra", [[], ["--mutants"]])
+def test_proofs_prefix_that_matches_no_check_is_refused(capsys, monkeypatch, extra):
+    import proofs_check
+    import proofs_check.mutants
+
+    def never(*a, **k):
+        raise AssertionError("the audit ran for a prefix that selects nothing")
+
+    monkeypatch.setattr(proofs_check, "run_all", never)
+    monkeypatch.setattr(proofs_check.mutants, "run_mutants", never)
+    code, out, err = _run(capsys, ["proofs", "--prefix", "nosuch"] + extra)
+    _assert_one_line_error(code, err, "--prefix 'nosuch'", "matches no", "theorem8.")
+    assert out == ""
+
+
+def test_proofs_mutants_prefix_of_toolkit_checks_only_is_refused(capsys, monkeypatch):
+    """--mutants scores paper-claim checks only: a prefix of toolkit checks selects none."""
+    import proofs_check.mutants
+
+    monkeypatch.setattr(proofs_check.mutants, "run_mutants",
+                        lambda *a, **k: pytest.fail("mutants ran"))
+    code, _, err = _run(capsys, ["proofs", "--mutants", "--prefix", "bounds_agreement"])
+    _assert_one_line_error(code, err, "paper-claim check")
+
+
+def test_proofs_prefix_of_a_real_check_runs_those_checks(capsys, monkeypatch):
+    import proofs_check
+    from proofs_check.audit import all_checks
+
+    first = all_checks()[0][0].id
+    seen = []
+    monkeypatch.setattr(proofs_check, "run_all", lambda prefix=None: seen.append(prefix) or [])
+    monkeypatch.setattr(proofs_check, "format_table", lambda findings: "table")
+    code, out, _ = _run(capsys, ["proofs", "--prefix", first])
+    assert code == 0 and seen == [first] and out.strip() == "table"
 
 
 def test_moments_gpomdp_prints_the_horizon_it_used(capsys, mdp_file):

@@ -170,7 +170,7 @@ def test_malformed_sparse_arrays_are_reported(tmp_path):
     ('{"P": [[[1.0]]], "r": [[0]], "rho": [1], "gamma": "0.5"}', r"gamma is '0\.5', expected a number"),
     ('{"P": [[[0.5]]], "r": [[0]], "rho": [1], "gamma": 0.5}', r"invalid MDP: P\[0, 0, :\] sums to 0\.5"),
     ('{"P": [[[1.0]]], "r": [[0]], "rho": [1], "gamma": 1.0}', r"invalid MDP: gamma is 1\.0"),
-    ('{"P": [[[1.0, "x"]]], "r": [[0]], "rho": [1], "gamma": 0.5}', r"invalid MDP: P is not a numeric array"),
+    ('{"P": [[[1.0, "x"]]], "r": [[0]], "rho": [1], "gamma": 0.5}', r'P\[0, 0, 1\] is the JSON value "x", expected a number'),
 ], ids=["truncated", "not-object", "missing", "both-P", "csr-keys", "gamma-string", "row-sum",
         "gamma-1", "non-numeric"])
 def test_json_errors_name_file_and_problem(tmp_path, text, pattern):

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import CaseError, UserInputError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "COMMANDS"]
 
 EXIT_OK, EXIT_INCONSISTENT, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -114,16 +114,55 @@ def _resolved_params(args, est, mdp) -> tuple[dict, str]:
     return params, "; ".join(notes)
 
 
+def _fixed_horizon_cost(S: int, A: int, H: int) -> tuple[float, float]:
+    """``(bytes, operations)`` of the exact fixed-horizon recursions at horizon ``H``."""
+    memory = 8.0 * 8 * (H + 1) * S * A     # about eight (H + 1, S, A) float64 tables
+    operations = float(H) * S ** 3         # O(H S^3), see upg_theory.exact_moments
+    return memory, operations
+
+
+def _fits(memory: float, operations: float) -> bool:
+    return memory <= MAX_MEMORY_BYTES and operations <= MAX_OPERATIONS
+
+
+def _limits() -> str:
+    return f"limits {_gb(MAX_MEMORY_BYTES)}, {MAX_OPERATIONS:.0e}"
+
+
 def _check_fixed_horizon_cost(mdp, H: int) -> None:
     """Refuse a fixed horizon whose exact recursions would not fit in memory or time."""
     S, A = mdp.n_states, mdp.n_actions
-    memory = 8.0 * 8 * (H + 1) * S * A     # about eight (H + 1, S, A) float64 tables
-    operations = float(H) * S ** 3         # O(H S^3), see upg_theory.exact_moments
-    if memory > MAX_MEMORY_BYTES or operations > MAX_OPERATIONS:
+    memory, operations = _fixed_horizon_cost(S, A, H)
+    if not _fits(memory, operations):
         raise UserInputError(
             f"--horizon {H} on S={S} A={A}: the exact fixed-horizon recursions need about "
-            f"{_gb(memory)} and {operations:.2g} operations (limits {_gb(MAX_MEMORY_BYTES)}, "
-            f"{MAX_OPERATIONS:.0e}); use a smaller horizon")
+            f"{_gb(memory)} and {operations:.2g} operations ({_limits()}); use a smaller horizon")
+
+
+def _check_default_horizon_cost(path: str) -> None:
+    """Refuse, before ``verify`` loads or runs anything, an MDP file whose default horizon cannot run.
+
+    ``verify`` runs REINFORCE, GPOMDP and PGT at ``round(1/(1-gamma))`` (a billion steps at
+    ``gamma = 1 - 1e-9``); the file's S, A and gamma are read without loading it
+    (:func:`tabular_mdps.io.peek_mdp`). A file that cannot be read is left to the loader, which
+    names its problem.
+    """
+    from tabular_mdps.io import peek_mdp
+
+    from .estimators import default_horizon
+
+    found = peek_mdp(path)
+    if found is None or not 0.0 <= found[2] < 1.0:
+        return
+    S, A, gamma = found
+    H = default_horizon(gamma)
+    memory, operations = _fixed_horizon_cost(S, A, H)
+    if not _fits(memory, operations):
+        raise UserInputError(
+            f"{path}: verify runs reinforce, gpomdp and pgt at the default horizon "
+            f"round(1/(1-gamma)) = {H} (gamma = {gamma!r}), whose exact recursions on S={S} A={A} "
+            f"need about {_gb(memory)} and {operations:.2g} operations ({_limits()}); use a "
+            "smaller gamma, or `upg-theory moments --horizon` for one estimator")
 
 
 def _check_sample_cost(args, est, mdp, params) -> None:
@@ -251,6 +290,7 @@ def _cmd_proofs(args) -> int:
         _check_output_file(path, flag)
     if len(targets) == 2 and Path(args.json).resolve() == Path(args.markdown).resolve():
         raise UserInputError(f"--json and --markdown are the same file {args.json!r}")
+    _check_prefix(args.prefix, args.mutants)
     if args.mutants:
         from proofs_check.mutants import format_mutants, mutants_summary, mutants_to_json, run_mutants
 
@@ -267,6 +307,28 @@ def _cmd_proofs(args) -> int:
     if args.markdown:
         write_text_atomic(args.markdown, proofs_check.to_markdown(findings))
     return EXIT_OK
+
+
+def _check_prefix(prefix: str | None, mutants: bool) -> None:
+    """Refuse a ``--prefix`` that selects nothing (the audit would report "0 claims" and exit 0).
+
+    With ``--mutants`` only checks of the paper's claims are scored, so the prefix must match one
+    of those.
+    """
+    if prefix is None:
+        return
+    if not prefix.strip():
+        raise UserInputError("--prefix is empty, expected the start of a finding id (e.g. theorem8.)")
+    from proofs_check.audit import all_checks
+
+    checks, failures = all_checks()
+    ids = [c.id for c in checks if c.scope == "paper" or not mutants]
+    ids += [] if mutants else [f.id for f in failures]
+    if not any(i.startswith(prefix) for i in ids):
+        what = "paper-claim check (--mutants scores only those)" if mutants else "finding id"
+        starts = sorted({i.split(".")[0] + "." for i in ids})
+        raise UserInputError(f"--prefix {prefix!r} matches no {what}; ids start with "
+                             f"{', '.join(starts)}")
 
 
 def _check_output_file(path: str, flag: str = "output") -> None:
@@ -314,6 +376,8 @@ def _cmd_figures(args) -> int:
 def _cmd_verify(args) -> int:
     from .verify import run_verify
 
+    for path in args.mdp or ():
+        _check_default_horizon_cost(path)
     return run_verify(args)
 
 
@@ -334,16 +398,26 @@ def _cmd_experiments(args) -> int:
     return EXIT_OK
 
 
+def _add_command(sub, name: str, summary: str, func, **defaults) -> argparse.ArgumentParser:
+    """Register subcommand ``name``: ``summary`` is its line in ``upg-theory --help`` and the
+    description atop its own ``--help``, which shows every option's default (:class:`_HelpFormatter`).
+    """
+    p = sub.add_parser(name, help=summary, description=summary, formatter_class=_HelpFormatter)
+    p.set_defaults(func=func, **defaults)
+    return p
+
+
 def _add_experiments_parser(sub) -> None:
-    p = sub.add_parser("experiments", help="PG training curves of every estimator with exact J "
-                                           "(Section 5 / App. H claims as tested findings)")
+    """The ``experiments`` command."""
+    p = _add_command(sub, "experiments", "PG training of every estimator with exact-J curves; the "
+                                         "Section 5 claims", _cmd_experiments)
     p.add_argument("--out", default="upg-experiments", help="output folder (default: ./upg-experiments)")
     p.add_argument("--seed", type=int, default=0, help="root seed of all randomness (default 0)")
     p.add_argument("--quick", action="store_true", help="two MDPs, 20 iterations (under a CPU-minute)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (results do not depend on it)")
-    p.add_argument("--mdp", nargs="+", metavar="FILE", help="MDP files to train on instead of the built-in list")
+    p.add_argument("--mdp", nargs="+", metavar="FILE",
+                   help="MDP files to train on (default: the built-in list)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    p.set_defaults(func=_cmd_experiments)
 
 
 # ----------------------------------------------------------------------------- parser
@@ -354,28 +428,29 @@ def _add_estimator_args(p) -> None:
                    help="reinforce, gpomdp, pgt, ugpomdp, alpha_ugpomdp, qpgt, alpha_qpgt, rpg")
     p.add_argument("--alpha", type=float, help="alpha in [0, 1) for alpha_ugpomdp and alpha_qpgt "
                    "(default: 0.5, and the output says so)")
-    p.add_argument("--horizon", type=int, help="fixed horizon H for reinforce/gpomdp/pgt "
-                   "(default: round(1/(1-gamma)), printed in the output)")
+    p.add_argument("--horizon", type=_count, help="fixed horizon H for reinforce/gpomdp/pgt, a whole "
+                   "number such as 200 or 1e3 (default: round(1/(1-gamma)), printed in the output)")
     p.add_argument("--json", action="store_true", help="print machine-readable JSON")
 
 
 def _add_verify_parser(sub) -> None:
     """The ``verify`` command (the main job)."""
-    p = sub.add_parser("verify", formatter_class=_HelpFormatter, help="run the whole audit and write a report (the main job)")
+    p = _add_command(sub, "verify", "run the whole audit and write a report (the main job)",
+                     _cmd_verify)
     p.add_argument("--out", default="upg-report", help="report folder (default: ./upg-report)")
     p.add_argument("--seed", type=int, default=0, help="root seed of all randomness (default 0)")
     p.add_argument("--quick", action="store_true", help="small suite, finishes in well under 30 s")
     p.add_argument("--jobs", type=int, default=1, help="worker processes for independent cases")
     p.add_argument("--mdp", nargs="+", metavar="FILE", help="MDP files to audit (default: the built-in suite)")
     p.add_argument("--resume", action="store_true", help="reuse cases already finished in --out")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address, optional extra (default: local processes, see --jobs)")
-    p.set_defaults(func=_cmd_verify)
 
 
 def _add_figures_parser(sub) -> None:
     """The ``figures`` command."""
-    p = sub.add_parser("figures", formatter_class=_HelpFormatter, help="regenerate the paper's figures and the exact-data figures")
+    p = _add_command(sub, "figures", "regenerate the paper's figures and the exact-data figures",
+                     _cmd_figures)
     p.add_argument("--out", help="output folder (no default: required unless --list)")
     p.add_argument("--only", help="comma-separated figure names (default: all); see --list")
     p.add_argument("--formats", default="png,pdf", help="comma-separated formats (default png,pdf)")
@@ -390,20 +465,58 @@ def _add_figures_parser(sub) -> None:
                    help="E[H] of figs 2 and 7: Lemma 2 (paper), Corollary 3's text, or the true "
                         "expected number of state-action pairs visited")
     p.add_argument("--list", action="store_true", help="list the figure names and exit")
-    p.set_defaults(func=_cmd_figures)
 
 
 def _add_proofs_parser(sub) -> None:
     """The ``proofs`` command (symbolic; never loads scipy)."""
-    p = sub.add_parser("proofs", formatter_class=_HelpFormatter, help="symbolic audit of the paper's derivations")
+    p = _add_command(sub, "proofs", "symbolic audit of the paper's derivations", _cmd_proofs,
+                     loads_scipy=False)
     p.add_argument("--json", metavar="FILE",
                    help="write the findings (with --mutants: the mutation scores) as JSON (default: not written)")
     p.add_argument("--markdown", metavar="FILE", help="write the findings as a Markdown table (default: not written)")
     p.add_argument("--mutants", action="store_true",
                    help="mutation testing of the audit: perturb each printed statement and count the checks "
                         "whose verdict flips (slow, minutes; exit 1 if a paper-claim check is killed by no mutant)")
-    p.add_argument("--prefix", metavar="ID", help="only the checks whose finding id starts with ID (default: all)")
-    p.set_defaults(func=_cmd_proofs, loads_scipy=False)
+    p.add_argument("--prefix", metavar="ID", help="only the checks whose finding id starts with ID, "
+                   "which must match one (default: all)")
+
+
+def _add_exact_parser(sub) -> None:
+    """The ``exact`` command."""
+    p = _add_command(sub, "exact", "exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy",
+                     _cmd_exact)
+    p.add_argument("--mdp", required=True, help="MDP file (.npz or .json)")
+    p.add_argument("--theta", help="policy logits (S, A) as .npy or .npz (default: uniform logits)")
+    p.add_argument("--optimal-method", default="lp", choices=["lp", "pi"], help="how J* is computed: linear program or policy iteration")
+    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+
+
+def _add_moments_parser(sub) -> None:
+    """The ``moments`` command."""
+    p = _add_command(sub, "moments", "exact mean, second moment and length of one estimator",
+                     _cmd_moments)
+    _add_estimator_args(p)
+
+
+def _add_sample_parser(sub) -> None:
+    """The ``sample`` command."""
+    p = _add_command(sub, "sample", "Monte Carlo mean and second moment of one estimator",
+                     _cmd_sample)
+    _add_estimator_args(p)
+    p.add_argument("--n", type=_count, default=100_000, help="number of trajectories, e.g. 1e6")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sampler, >= 0")
+
+
+#: The subcommands in the order of ``upg-theory --help``; a new command adds its
+#: ``_add_<name>_parser(sub)`` here (built with :func:`_add_command`).
+COMMANDS = (_add_verify_parser, _add_figures_parser, _add_proofs_parser, _add_exact_parser,
+            _add_moments_parser, _add_sample_parser, _add_experiments_parser)
+
+
+def _version() -> str:
+    from . import __version__
+
+    return f"upg-theory {__version__}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -411,30 +524,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="upg-theory", description=(
         "Check the claims of 'Unbiased Policy Gradient with Random Horizon' on finite MDPs: "
         "exact linear-algebra truth vs Monte Carlo vs the paper's bounds, plus a symbolic audit."))
+    parser.add_argument("--version", action="version", version=_version(),
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-
-    _add_verify_parser(sub)
-    _add_figures_parser(sub)
-    _add_proofs_parser(sub)
-    p = sub.add_parser("exact", formatter_class=_HelpFormatter, help="exact V, Q, d_rho, J, grad J, J*, G^2, F of one MDP and policy")
-    p.add_argument("--mdp", required=True, help="MDP file (.npz or .json)")
-    p.add_argument("--theta", help="policy logits (S, A) as .npy or .npz (default: uniform logits)")
-    p.add_argument("--optimal-method", default="lp", choices=["lp", "pi"], help="how J* is computed: linear program or policy iteration")
-    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
-    p.set_defaults(func=_cmd_exact)
-
-    p = sub.add_parser("moments", formatter_class=_HelpFormatter, help="exact mean, second moment and length of one estimator")
-    _add_estimator_args(p)
-    p.set_defaults(func=_cmd_moments)
-
-    p = sub.add_parser("sample", formatter_class=_HelpFormatter, help="Monte Carlo mean and second moment of one estimator")
-    _add_estimator_args(p)
-    p.add_argument("--n", type=_count, default=100_000, help="number of trajectories, e.g. 1e6")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sampler, >= 0")
-    p.set_defaults(func=_cmd_sample)
-
-    _add_experiments_parser(sub)
+    for add in COMMANDS:
+        add(sub)
     return parser
 
 
@@ -442,6 +536,9 @@ def main(argv=None) -> int:
     """Entry point of the ``upg-theory`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is None:            # plain `upg-theory`: what it can do
+        parser.print_help()
+        return EXIT_OK
     try:
         # one BLAS thread for every command: the same numbers whatever the core count, and no
         # threads spinning on the small solves that make up most of the work (scipy's BLAS is

@@ -23,10 +23,17 @@ import time
 from ..errors import UserInputError
 from ..gc_tuning import relax_full_collections
 
-__all__ = ["SerialExecutor", "make_executor", "pin_blas_threads", "terminate", "PARENT_POLL_SECONDS"]
+__all__ = ["SerialExecutor", "make_executor", "pin_blas_threads", "terminate", "PARENT_POLL_SECONDS",
+           "SCHEDULER_TIMEOUT_SECONDS"]
 
 #: How often a pool worker checks that the process that started it is still alive.
 PARENT_POLL_SECONDS = 0.2
+
+#: How long ``--scheduler`` waits for a Dask scheduler to answer (connection and handshake).
+SCHEDULER_TIMEOUT_SECONDS = 10.0
+
+#: Extra seconds the scheduler probe's thread is given beyond its own timeout before giving up.
+PROBE_MARGIN_SECONDS = 5.0
 
 
 def pin_blas_threads():
@@ -122,6 +129,59 @@ class SerialExecutor(cf.Executor):
         return fut
 
 
+async def _handshake(address: str, timeout: float) -> None:
+    """Open a ``distributed`` comm to ``address`` (its handshake included) and close it."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+    await comm.close()
+
+
+def _probe_scheduler(address: str, timeout: float) -> None:
+    """Check, within ``timeout`` seconds, that a Dask scheduler answers at ``address``.
+
+    ``distributed.Client(address, timeout=...)`` waits without limit for the handshake of a
+    listener that accepts the connection and never answers (``distributed.comm.connect`` reads
+    the peer's handshake without a timeout), and a peer that answers with something else (an HTTP
+    server) can make it allocate exabytes. The probe runs that handshake in its own thread and
+    event loop, bounded by ``asyncio.wait_for`` and by a join with a margin, before the client is
+    made.
+
+    Raises
+    ------
+    UserInputError
+        Naming the address: nothing answered in time, or what answered is not a Dask scheduler.
+    """
+    import asyncio
+
+    outcome: dict = {}
+
+    def run() -> None:
+        try:
+            asyncio.run(_handshake(address, timeout))
+            outcome["ok"] = True
+        except BaseException as exc:  # noqa: BLE001 -- reported below, in the calling thread
+            outcome["error"] = exc
+
+    probe = threading.Thread(target=run, daemon=True, name="upg-scheduler-probe")
+    probe.start()
+    probe.join(timeout + PROBE_MARGIN_SECONDS)
+    if outcome.get("ok"):
+        return
+    exc = outcome.get("error")
+    if exc is None or isinstance(exc, (asyncio.TimeoutError, TimeoutError)):
+        raise UserInputError(f"--scheduler {address!r}: no Dask scheduler answered within "
+                             f"{timeout:g} s (is another service listening there?)")
+    if isinstance(exc, OSError):
+        raise UserInputError(f"cannot reach Dask scheduler {address!r} ({exc})")
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    why = ("its reply is not in Dask's protocol: decoding it asked for an absurd amount of memory"
+           if isinstance(exc, MemoryError) else f"{type(exc).__name__}: {text[:200]}")
+    raise UserInputError(f"--scheduler {address!r} did not answer as a Dask scheduler ({why})")
+
+
 class _ClientExecutor(cf.Executor):
     """The Dask client's ``concurrent.futures`` executor, closing the client on shutdown."""
 
@@ -145,7 +205,8 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> cf.Executor:
     Raises
     ------
     UserInputError
-        ``jobs < 1``, or a scheduler address given without the ``dask`` extra installed.
+        ``jobs < 1``, a scheduler address given without the ``dask`` extra installed, or one
+        where no Dask scheduler answers within :data:`SCHEDULER_TIMEOUT_SECONDS`.
     """
     if jobs < 1:
         raise UserInputError(f"--jobs is {jobs}, expected at least 1")
@@ -154,8 +215,9 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> cf.Executor:
             from distributed import Client
         except ImportError:
             raise UserInputError("--scheduler needs the optional extra: pip install 'upg-theory[dask]'") from None
+        _probe_scheduler(scheduler, SCHEDULER_TIMEOUT_SECONDS)
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_SECONDS:g}s")
         except OSError as exc:
             raise UserInputError(f"cannot reach Dask scheduler {scheduler!r} ({exc})") from None
         return _ClientExecutor(client)
