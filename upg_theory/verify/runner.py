@@ -85,33 +85,106 @@ def _read_stored(path: Path, key: str, case_id: str):
 
 
 class _Progress:
-    """A tqdm bar on a terminal; otherwise one line per stage on stderr; nothing when quiet."""
+    """Progress of a stage on stderr; nothing when ``quiet``.
 
-    def __init__(self, total: int, desc: str, quiet: bool):
+    On a terminal (of non-zero width) a tqdm bar, redrawn every :attr:`REFRESH_SECONDS` so that
+    its elapsed time and estimate keep moving while a long step runs. Anywhere else (a pipe, a
+    file, CI, ``nohup``, a pseudo-terminal of zero width, where a bar would print nothing or
+    garbage) plain lines: the stage and its size, then ``k/total done, <elapsed> elapsed, about
+    <estimate> left`` at every tenth of the steps (stages of 10 steps or more) and whenever
+    :attr:`LINE_SECONDS` have passed since the last line, then the total time. The estimate is
+    the mean time per finished step times the steps left.
+    """
+
+    #: Seconds between two progress lines at least (line mode), when a step finishes.
+    LINE_SECONDS = 10.0
+    #: Line mode: one line per this fraction of the steps, for stages of :attr:`MIN_STEPS_FOR_LINES`
+    #: steps or more.
+    LINE_FRACTION = 0.1
+    MIN_STEPS_FOR_LINES = 10
+    #: Seconds between two redraws of the terminal bar.
+    REFRESH_SECONDS = 1.0
+
+    def __init__(self, total: int, desc: str, quiet: bool, clock=time.perf_counter):
         self.desc, self.total, self.quiet, self.bar = desc, total, quiet, None
-        self.t0 = time.perf_counter()
+        self.clock, self.done = clock, 0
+        self.t0 = self.last_line = clock()
+        self.every = (max(1, int(total * self.LINE_FRACTION)) if total >= self.MIN_STEPS_FOR_LINES
+                      else None)
+        self._stop = None
         if quiet or total == 0:
             return
-        if sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, desc=desc, unit="step", leave=False, file=sys.stderr)
+        if self._terminal_width() > 0:
+            self._start_bar()
         else:
-            print(f"upg-theory: {desc}: {total} to run", file=sys.stderr, flush=True)
+            self._line(f"{total} to run")
+
+    @staticmethod
+    def _terminal_width() -> int:
+        """Columns of stderr when it is a terminal, else 0 (also for a zero-width terminal)."""
+        import os
+
+        try:
+            if not sys.stderr.isatty():
+                return 0
+            return os.get_terminal_size(sys.stderr.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            return 0
+
+    def _start_bar(self) -> None:
+        import threading
+
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=self.total, desc=self.desc, unit="step", leave=False, file=sys.stderr)
+        self._stop = threading.Event()
+
+        def refresh() -> None:
+            while not self._stop.wait(self.REFRESH_SECONDS):
+                self.bar.refresh()
+
+        threading.Thread(target=refresh, daemon=True, name="upg-progress").start()
+
+    def _line(self, text: str) -> None:
+        print(f"upg-theory: {self.desc}: {text}", file=sys.stderr, flush=True)
+
+    @staticmethod
+    def _duration(seconds: float) -> str:
+        seconds = max(0.0, seconds)
+        if seconds < 60:
+            return f"{seconds:.0f} s"
+        minutes, rest = divmod(int(round(seconds)), 60)
+        return f"{minutes} min {rest:02d} s"
 
     def update(self, n: int = 1) -> None:
+        """``n`` more steps finished."""
+        self.done += n
         if self.bar is not None:
             self.bar.update(n)
+            return
+        if self.quiet or not self.total or self.done >= self.total:
+            return                                   # close() prints the total time
+        now = self.clock()
+        crossed = self.every is not None and self.done // self.every != (self.done - n) // self.every
+        if crossed or now - self.last_line >= self.LINE_SECONDS:
+            elapsed = now - self.t0
+            left = elapsed / self.done * (self.total - self.done)
+            self._line(f"{self.done}/{self.total} done, {self._duration(elapsed)} elapsed, "
+                       f"about {self._duration(left)} left")
+            self.last_line = now
 
     def close(self, ok: bool = True) -> None:
+        """End the stage: remove the bar, or print the total time (line mode, when ``ok``)."""
+        if self._stop is not None:
+            self._stop.set()
         if self.bar is not None:
             self.bar.close()
         elif ok and not self.quiet and self.total:
-            print(f"upg-theory: {self.desc}: done in {time.perf_counter() - self.t0:.0f} s",
-                  file=sys.stderr, flush=True)
+            self._line(f"done in {self._duration(self.clock() - self.t0)}")
 
 
 def _progress(total: int, desc: str, quiet: bool) -> _Progress:
+    """The progress display of one stage of ``verify`` (see :class:`_Progress`)."""
     return _Progress(total, desc, quiet)
 
 
