@@ -256,8 +256,8 @@ def _open_regular(path):
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
             raise _err(path, f"is {_file_kind(mode)}, not a regular file; only regular files are read")
-        if hasattr(os, "set_blocking"):
-            os.set_blocking(fd, True)
+        if getattr(os, "O_NONBLOCK", 0):
+            os.set_blocking(fd, True)            # reads of the regular file block as usual
         return os.fdopen(fd, "rb")
     except BaseException:
         os.close(fd)
