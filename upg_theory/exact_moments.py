@@ -1329,14 +1329,18 @@ def reinforce_moments(mdp: FiniteMDP, policy: LogLinearPolicy, horizon: int | No
 
 # ------------------------------------------------------------------------------- any rule
 def _paper_alpha(gamma: float, beta: float, q: float) -> float | None:
-    """The alpha of eqs. (12)/(13) whose (beta, 1 - p) are exactly ``(beta, q)``, else None."""
+    """The alpha of eqs. (12)/(13) whose (beta, 1 - p) are ``(beta, q)`` (to 1e-14), else None."""
     if gamma == 0.0:
         return None
     alpha = 0.0 if beta == 1.0 else math.log(beta) / math.log(gamma)
     if not (0.0 <= alpha < 1.0):
         return None
     hz = geometric_horizon(gamma, alpha)
-    return alpha if (hz.beta == beta and hz.one_minus_p == q) else None
+    # the estimators form beta and 1 - p as exp / expm1 of alpha log gamma, this module by pow:
+    # a few ulps apart, far below the 1e-12 to which the two routes agree (tests)
+    same = math.isclose(hz.beta, beta, rel_tol=1e-14) and math.isclose(hz.one_minus_p, q,
+                                                                       rel_tol=1e-14)
+    return alpha if same else None
 
 
 def _dedicated(mdp: FiniteMDP, policy: LogLinearPolicy, rule):

@@ -36,7 +36,8 @@ import numpy as np
 from tabular_mdps import FiniteMDP, LogLinearPolicy, resolvent
 from tabular_mdps.evaluation import state_kernel
 
-from .sampling import FixedHorizon, GeometricHorizon, TrajectoryRule, TwoPhaseGeometricHorizon
+from .sampling import (DiscreteHorizon, FixedHorizon, GeometricHorizon, TrajectoryRule,
+                       TwoPhaseGeometricHorizon, TwoPhaseHorizon)
 
 __all__ = ["state_score_visits", "minority_mass", "expected_score_visits"]
 
@@ -44,15 +45,6 @@ __all__ = ["state_score_visits", "minority_mass", "expected_score_visits"]
 def _discounted_visits(mdp: FiniteMDP, pi: np.ndarray, c: float) -> np.ndarray:
     """:math:`\\rho^\\top (I - c P_\\pi)^{-1}` by one transposed solve."""
     return np.asarray(resolvent(state_kernel(mdp, pi), c).solve(mdp.rho, transpose=True))
-
-
-def _fixed_visits(mdp: FiniteMDP, pi: np.ndarray, horizon: int) -> np.ndarray:
-    K = state_kernel(mdp, pi)
-    mu, total = np.asarray(mdp.rho, dtype=np.float64), np.zeros(mdp.n_states)
-    for _ in range(horizon):
-        total += mu
-        mu = np.asarray(K.T @ mu).ravel()
-    return total
 
 
 def state_score_visits(rule: TrajectoryRule, mdp: FiniteMDP, pi: np.ndarray) -> np.ndarray:
@@ -68,15 +60,34 @@ def state_score_visits(rule: TrajectoryRule, mdp: FiniteMDP, pi: np.ndarray) -> 
     """
     law = rule.horizons
     if rule.kind == "q":
-        if not isinstance(law, TwoPhaseGeometricHorizon):
+        if not isinstance(law, (TwoPhaseGeometricHorizon, TwoPhaseHorizon)):
             raise ValueError(f"a 'q' rule needs a two-phase horizon law, got {law!r}")
-        q1 = float(law.q1)
-        return q1 * _discounted_visits(mdp, pi, 1.0 - q1)
-    if isinstance(law, FixedHorizon):
-        return _fixed_visits(mdp, pi, law.horizon)
+        return _start_visits(mdp, pi, law.first)
     if isinstance(law, GeometricHorizon):
         return _discounted_visits(mdp, pi, 1.0 - float(law.q))
+    if isinstance(law, (FixedHorizon, DiscreteHorizon)):
+        return _survival_visits(mdp, pi, np.asarray(law.survival(), dtype=np.float64))
     raise ValueError(f"no visit law for horizons {law!r}")
+
+
+def _survival_visits(mdp: FiniteMDP, pi: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``sum_t weights[t] mu_t``: ``weights = P(L > t)`` gives the visits of a finite law."""
+    K = state_kernel(mdp, pi)
+    mu, total = np.asarray(mdp.rho, dtype=np.float64), np.zeros(mdp.n_states)
+    for t, w in enumerate(weights):
+        total += w * mu
+        if t + 1 < weights.shape[0]:
+            mu = np.asarray(K.T @ mu).ravel()
+    return total
+
+
+def _start_visits(mdp: FiniteMDP, pi: np.ndarray, first) -> np.ndarray:
+    """The law of the state at ``tau = H_1 - 1`` (one score term, Algorithms 4 and 7)."""
+    if isinstance(first, GeometricHorizon):
+        q1 = float(first.q)
+        return q1 * _discounted_visits(mdp, pi, 1.0 - q1)
+    surv = np.asarray(first.survival(), dtype=np.float64)
+    return _survival_visits(mdp, pi, surv - np.append(surv[1:], 0.0))
 
 
 def minority_mass(pi: np.ndarray, scores: np.ndarray) -> np.ndarray:
