@@ -252,13 +252,28 @@ def _cmd_moments(args) -> int:
            "second_moment": m.second_moment, "variance": m.variance,
            "expected_length": m.expected_length, "bias_norm": float(np.linalg.norm(bias)),
            "grad_J": grad}
-    return _emit(args, out, [
-        f"estimator        : {est.name} {params}" + (f"   ({note})" if note else ""),
-        f"E||g||^2         = {m.second_moment:.12g}",
-        f"E||g - Eg||^2    = {m.variance:.12g}",
-        f"E[length]        = {m.expected_length:.12g}",
-        f"||E g - grad J|| = {out['bias_norm']:.3e}",
-        f"E g              = {_fmt_vec(m.mean)}"])
+    lines = [f"estimator        : {est.name} {params}" + (f"   ({note})" if note else ""),
+             f"E||g||^2         = {m.second_moment:.12g}",
+             f"E||g - Eg||^2    = {m.variance:.12g}",
+             f"E[length]        = {m.expected_length:.12g}",
+             f"||E g - grad J|| = {out['bias_norm']:.3e}",
+             f"E g              = {_fmt_vec(m.mean)}"]
+    if getattr(args, "bound", False):
+        lines += _bound_lines(est, mdp, pol, m.second_moment, out)
+    return _emit(args, out, lines)
+
+
+def _bound_lines(est, mdp, pol, second_moment: float, out: dict) -> list:
+    """``nu`` of eq. (29) and ``E||g||^2 / nu`` (added to ``out``), or a line saying there is none."""
+    from .checks.estimator_check import bound_check
+
+    b = bound_check(est, mdp, pol, second_moment)
+    out["bound"] = b
+    if b is None:
+        return [f"nu (eq. 29)      : none (eq. (29) bounds ugpomdp, alpha_ugpomdp, qpgt, "
+                f"alpha_qpgt and rpg; not {est.name})"]
+    return [f"nu (eq. 29)      = {b['nu']:.12g}   ({b['family']}, G^2 and r_max at this policy)",
+            f"E||g||^2 / nu    = {b['ratio']:.6g}"]
 
 
 def _cmd_sample(args) -> int:
@@ -381,6 +396,15 @@ def _cmd_verify(args) -> int:
     return run_verify(args)
 
 
+def _cmd_check(args) -> int:
+    from .check import run_check
+
+    _check_seed(args.seed)
+    for path in args.mdp or ():
+        _check_default_horizon_cost(path)
+    return run_check(args)
+
+
 # ----------------------------------------------------------------------------- experiments
 def _cmd_experiments(args) -> int:
     from .experiments import print_summary, run_experiments
@@ -442,6 +466,8 @@ def _add_verify_parser(sub) -> None:
     p.add_argument("--quick", action="store_true", help="small suite, finishes in well under 30 s")
     p.add_argument("--jobs", type=int, default=1, help="worker processes for independent cases")
     p.add_argument("--mdp", nargs="+", metavar="FILE", help="MDP files to audit (default: the built-in suite)")
+    p.add_argument("--theta", metavar="FILE", help="policy logits (S, A) as .npy or .npz for the "
+                   "--mdp files (default: seeded Gaussian logits)")
     p.add_argument("--resume", action="store_true", help="reuse cases already finished in --out")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address, optional extra (default: local processes, see --jobs)")
@@ -496,6 +522,24 @@ def _add_moments_parser(sub) -> None:
     p = _add_command(sub, "moments", "exact mean, second moment and length of one estimator",
                      _cmd_moments)
     _add_estimator_args(p)
+    p.add_argument("--bound", action="store_true", help="also print nu of eq. (29) at this MDP and "
+                   "policy and E||g||^2 / nu (estimators eq. (29) bounds)")
+
+
+def _add_check_parser(sub) -> None:
+    """The ``check`` command (a user's estimator through verify's estimator checks)."""
+    p = _add_command(sub, "check", "run verify's estimator checks on your own estimator "
+                     "(MODULE:FACTORY)", _cmd_check)
+    p.add_argument("estimator", metavar="MODULE:FACTORY", help="a module name or .py file, a "
+                   "colon, and an estimator or a no-argument function returning one")
+    p.add_argument("--mdp", nargs="+", metavar="FILE", help="MDP files (default: the built-in "
+                   "suite of verify --quick)")
+    p.add_argument("--theta", metavar="FILE", help="policy logits (S, A) for the --mdp files "
+                   "(default: seeded Gaussian logits)")
+    p.add_argument("--out", default="upg-check", help="report folder (default: ./upg-check)")
+    p.add_argument("--n", type=_count, default=100_000, help="Monte Carlo trajectories per MDP "
+                   "(default 100000)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the Monte Carlo runs (default 0)")
 
 
 def _add_sample_parser(sub) -> None:
@@ -509,8 +553,8 @@ def _add_sample_parser(sub) -> None:
 
 #: The subcommands in the order of ``upg-theory --help``; a new command adds its
 #: ``_add_<name>_parser(sub)`` here (built with :func:`_add_command`).
-COMMANDS = (_add_verify_parser, _add_figures_parser, _add_proofs_parser, _add_exact_parser,
-            _add_moments_parser, _add_sample_parser, _add_experiments_parser)
+COMMANDS = (_add_verify_parser, _add_check_parser, _add_figures_parser, _add_proofs_parser,
+            _add_exact_parser, _add_moments_parser, _add_sample_parser, _add_experiments_parser)
 
 
 def _version() -> str:

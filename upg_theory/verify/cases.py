@@ -18,35 +18,13 @@ __all__ = ["CASE_KINDS", "execute"]
 
 def _estimator_case(params, payload, seed):
     """Exact moments vs Monte Carlo for one estimator (Lemmas 1-2, eqs. 6-13)."""
-    from tabular_mdps import policy_gradient
     from upg_theory import bounds, estimators
-    from upg_theory.score_visits import expected_score_visits
-    from upg_theory.statistics import MIN_EXPECTED_CONTRIBUTIONS, compare_to_exact
+    from upg_theory.checks.estimator_check import estimator_check
 
     mdp, pol = from_payload(payload)
     est = estimators.make(params["estimator"], **params["params"])
-    exact = est.moments(mdp, pol)
-    grad = policy_gradient(mdp, pol)
-    gnorm = float(np.linalg.norm(grad))
-    bias = np.asarray(exact.mean) - grad
-    mc = est.monte_carlo(mdp, pol, n=int(params["n"]), rng=np.random.default_rng(seed))
-    # coordinates with fewer than MIN_EXPECTED_CONTRIBUTIONS expected draws of their rare score
-    # values (exact law, not the sample's) are untestable by the CLT: see upg_theory.score_visits
-    visits = expected_score_visits(est, mdp, pol)
-    cmp = compare_to_exact(mc, exact, alpha_fw=float(params["alpha_fw"]), contributions=visits)
-    verdict = cmp.verdict
-    # The z-test of E||g||^2 is anti-conservative when ||g||^2 is very skewed (geometric horizons,
-    # see upg_theory.statistics): a rejection of that test alone, at a sample size where the
-    # first-order Edgeworth distortion of the tail exceeds the test's own level, is reported as
-    # inconclusive rather than as a disagreement of the toolkit with itself.
-    heavy_tail = bool(np.isfinite(cmp.edgeworth_one_sided)
-                      and cmp.edgeworth_one_sided > cmp.per_test_alpha / 2)
-    if cmp.rejected == ("second_moment",) and heavy_tail:
-        verdict = "inconclusive"
-    rare = [] if visits is None else [f"mean[{j}]" for j in np.flatnonzero(
-        mc.n * visits < MIN_EXPECTED_CONTRIBUTIONS)]
-    if set(cmp.untestable) - set(rare) and not cmp.rejected:
-        verdict = "inconclusive"  # rare events never drawn at this n: see statistics._ztest
+    out = estimator_check(est, mdp, pol, n=int(params["n"]), alpha_fw=float(params["alpha_fw"]),
+                          rng=np.random.default_rng(seed))
     # the expected length stated by the lemmas, beside the exact expected length of the algorithm
     name = params["estimator"]
     alpha = params["params"].get("alpha")
@@ -54,25 +32,8 @@ def _estimator_case(params, payload, seed):
         stated = float(est.params.get("horizon") or estimators.default_horizon(mdp.gamma))
     else:
         stated = float(bounds.expected_horizon(name, mdp.gamma, alpha=alpha, convention="lemma"))
-    return {
-        "mdp": params["mdp"], "label": params["label"], "estimator": name, "params": est.params, "unbiased": bool(est.unbiased),
-        "grad_norm": gnorm,
-        "exact": {"mean": exact.mean, "second_moment": exact.second_moment,
-                  "variance": exact.variance, "expected_length": exact.expected_length,
-                  "bias_norm": float(np.linalg.norm(bias)),
-                  "bias_rel": float(np.linalg.norm(bias) / gnorm) if gnorm > 0 else float(np.linalg.norm(bias))},
-        "stated_expected_horizon": stated,
-        "mc": {"n": mc.n, "mean": mc.mean, "mean_se": mc.mean_se, "second_moment": mc.second_moment,
-               "second_moment_se": mc.second_moment_se, "mean_length": mc.mean_length,
-               "mean_length_se": mc.mean_length_se},
-        "test": {"alpha_fw": cmp.alpha_fw, "per_test_alpha": cmp.per_test_alpha,
-                 "critical_z": cmp.critical_z, "max_abs_z": cmp.max_abs_z,
-                 "rejected": list(cmp.rejected), "verdict": verdict,
-                 "edgeworth_one_sided": cmp.edgeworth_one_sided, "heavy_tail_warning": heavy_tail,
-                 "untestable": [t for t in cmp.untestable if t not in rare],
-                 "rare_coordinates": rare, "min_expected_contributions": MIN_EXPECTED_CONTRIBUTIONS,
-                 "second_moment_z": cmp.test("second_moment").z, "length_z": cmp.test("length").z},
-    }
+    return {"mdp": params["mdp"], "label": params["label"], **out,
+            "stated_expected_horizon": stated}
 
 
 def _instance(payload, name):

@@ -396,7 +396,8 @@ def run_verify(args) -> int:
     if not str(args.out).strip():
         raise UserInputError("--out is empty, expected a folder for the report")
     # ---- inputs first: every bad-input error happens before any file or folder is written
-    mdps = suite.build_mdps(seed=args.seed, quick=args.quick, files=args.mdp)
+    mdps = suite.build_mdps(seed=args.seed, quick=args.quick, files=args.mdp,
+                            theta=getattr(args, "theta", None))
     check_size(mdps)
     outputs.check_output_folders(Path(args.out))
     executor = make_executor(args.jobs, args.scheduler)

@@ -49,20 +49,30 @@ def _logits(rng, S, A, scale):
     return scale * rng.standard_normal((S, A))
 
 
-def build_mdps(seed: int = 0, quick: bool = False, files=None) -> dict[str, SuiteMDP]:
+def build_mdps(seed: int = 0, quick: bool = False, files=None, theta=None) -> dict[str, SuiteMDP]:
     """The suite's MDPs, keyed by a short name; ``files`` replaces the built-in suite.
+
+    ``theta`` (a ``.npy``/``.npz`` file of logits, with ``files`` only) replaces the seeded random
+    logits of every file's policy; its shape must fit each file's (S, A).
 
     Raises a ``ValueError`` subclass naming the file for any unreadable or malformed MDP file.
     """
     from tabular_mdps import load_mdp, random_mdp
+    from tabular_mdps.io import load_theta
 
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     out: dict[str, SuiteMDP] = {}
+    if theta is not None and not files:
+        raise ValueError("--theta needs --mdp: the logits are for the MDPs of those files")
     if files:
         for i, f in enumerate(files):
             m = load_mdp(f)
             name = f"file{i}_{Path(f).stem}"
-            out[name] = SuiteMDP(name, m, _logits(rng, m.n_states, m.n_actions, 1.0), f"loaded from {f}")
+            logits = _logits(rng, m.n_states, m.n_actions, 1.0)   # drawn anyway: same seeds
+            if theta is not None:
+                logits = load_theta(theta, m.n_states, m.n_actions)
+            how = "" if theta is None else f", logits from {theta}"
+            out[name] = SuiteMDP(name, m, logits, f"loaded from {f}{how}")
         return out
     specs = [("rand_s3a2_g0.5", 3, 2, 0.5, None, 1.0)]
     if quick:
