@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .notation import (GAMMA, Y, F, G2, J_gap, Kit, L, alpha, eps, eq_str, eta, gamma, k, le_str, lt_str, m, nu,
+from .notation import (GAMMA, Y, F, G2, J_gap, Kit, L, alpha, eps, eq_str, eta, gamma, le_str, lt_str, m, nu,
                        r_max, y)
-from .primitives import (Domain, Verdict, all_hold, power_series_sum, prove_equal, prove_implication,
+from .primitives import (Domain, Verdict, all_hold, prove_equal, prove_implication,
                          prove_inequality, prove_limit, prove_order)
 from .findings import Reading
 from .registry import Registry, outcome, outcome_readings, outcome_with_correction, reading
+from .sample_complexity import (EQ51, EQ52, EQ53, HORIZON_LABELS as _HORIZON_LABELS, NU_PRINTED,
+                                expected_horizons, mean_horizon as _mean_horizon, psi_limit_profile,
+                                smoothness_L)
 from .sites import declare
 from .verdicts import HOLDS, HOLDS_LOOSELY, INCONSISTENT, REFUTED
 
@@ -35,47 +38,6 @@ _Y_P = Domain(Y.description, box=Y.box, to_positive=Y.to_positive, dependent=Y.d
               positive_parameters=_PARAMS)
 _SRC = "proof of Corollary 3, Appendix G.3"
 _sqrt_g = sp.sqrt(g)
-
-
-def smoothness_L(gg=g):
-    """Lemma 3: L = r_max (G^2 + F)/(1 - gamma)^2."""
-    return r_max * (G2 + F) / (1 - gg) ** 2
-
-
-#: nu of eq. (29) as printed (gamma = y**2 for RPG).
-NU_PRINTED = {
-    "ugpomdp": 3 * G2 * r_max**2 / (1 - g) ** 3,
-    "qpgt": 2 * G2 * r_max**2 / (1 - g) ** 4,
-    "rpg": 2 * G2 * r_max**2 / ((1 - y**2) ** 3 * (1 - y**3)),
-}
-_C = J_gap * G2 * r_max**3 * (G2 + F) / eps**4
-EQ51 = 24 * _C / (1 - g) ** 6
-EQ52 = 16 * _C / (1 - g) ** 7
-EQ53 = 16 * _C / ((1 - y**2) ** 5 * (1 - y) * (1 - y**3))
-
-
-def _mean_horizon(q):
-    """E[H] for H - 1 ~ Geom(1 - q), by the generating-function sum of (1-q) q^k (k+1)."""
-    return power_series_sum((1 - q) * q**k * (k + 1), k)[0]
-
-
-def expected_horizons():
-    """E[H] under the three readings, for UGPOMDP (gamma), Q-PGT (gamma) and RPG (y = sqrt(gamma))."""
-    eh1_q, eh2_q = _mean_horizon(g), _mean_horizon(g)
-    eh1_r, eh2_r = _mean_horizon(y**2), _mean_horizon(y)
-    return {
-        "ugpomdp": {"lemma": _mean_horizon(g), "text": 1 / (1 - g), "sampled": _mean_horizon(g)},
-        "qpgt": {"lemma": eh2_q, "text": 2 / (1 - g), "sampled": eh1_q + eh2_q - 1},
-        "rpg": {"lemma": eh2_r, "text": 2 / (1 - y), "sampled": eh1_r + eh2_r - 1},
-    }
-
-
-_HORIZON_LABELS = {
-    "ugpomdp": {"lemma": "1/(1 - gamma)", "text": "1/(1 - gamma)", "sampled": "1/(1 - gamma)"},
-    "qpgt": {"lemma": "1/(1 - gamma)", "text": "2/(1 - gamma)", "sampled": "(1 + gamma)/(1 - gamma)"},
-    "rpg": {"lemma": "1/(1 - sqrt(gamma))", "text": "2/(1 - sqrt(gamma))",
-            "sampled": "1/(1 - gamma) + sqrt(gamma)/(1 - sqrt(gamma))"},
-}
 
 
 def _eq50(estimator, horizon):
@@ -334,7 +296,6 @@ def _alpha_ugpomdp_profile():
     (50) with nu = G^2 r_max^2 f1(gamma^alpha) (29), E[H] = 1/(1-gamma^(1-alpha)) (Lemma 2), L of Lemma 3;
     the limit is psi(alpha) = (3+alpha)/((1+alpha)^2 (1-alpha)), by sympy (gamma = exp(-s), s -> 0+).
     """
-    from .figures_claims import psi_limit_profile
     return psi_limit_profile()
 
 

@@ -24,9 +24,10 @@ import mpmath as mp
 import sympy as sp
 
 from .notation import GAMMA, GAMMA_X, Y, alpha, f1_closed, f2_closed, gamma, lt_str, x, y
-from .primitives import MP_DIGITS, Domain, Verdict, all_hold, prove_equal, prove_inequality, prove_limit, prove_order
+from .primitives import MP_DIGITS, Verdict, all_hold, prove_equal, prove_inequality, prove_limit, prove_order
 from .findings import Reading
 from .registry import Outcome, Registry, outcome, outcome_readings, reading
+from .sample_complexity import REMARK10_LINES, YP, alpha_domain, psi_limit_profile
 from .sites import declare
 from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE
 
@@ -231,7 +232,7 @@ def _slope_verdict(fn, limit_coefficient, alphas, label):
 @registry.check("fig1.horizontal_contours", f"{_S42}: 'when gamma -> 1, the contour line becomes horizontal'")
 def fig1_contours():
     phi = _phi1()
-    v_phi = prove_equal(phi, (3 + alpha) / (1 + alpha) ** 2, _alpha_domain())
+    v_phi = prove_equal(phi, (3 + alpha) / (1 + alpha) ** 2, alpha_domain())
     coef = lambda a: (5 + a) / (3 * (1 + a) * (3 + a))  # -phi'/(3 phi)
     v = _slope_verdict(nu1, coef, ("0.1", "0.3", "0.5", "0.7", "0.9"), "nu1 = f1(gamma^alpha)")
     both = all_hold(v_phi, v)
@@ -243,15 +244,11 @@ def fig1_contours():
                         "relative variation in alpha, which does not vanish.")
 
 
-def _alpha_domain():
-    return Domain("0 < alpha < 1", box={alpha: (0, 1)})
-
-
 @registry.check("sec4_2.alpha_no_impact_as_gamma_to_1",
                 f"{_S42}: 'In this case [gamma -> 1], changing alpha will not have impact for the variance'")
 def no_impact():
     phi = (3 + alpha) / (1 + alpha) ** 2
-    v = prove_equal(phi / phi.subs(alpha, 0), 1, _alpha_domain())
+    v = prove_equal(phi / phi.subs(alpha, 0), 1, alpha_domain())
     return outcome("Eq(Limit(f1(gamma**alpha)/f1(1), gamma, 1), 1)", v,
                    if_refuted="lim_(gamma->1) nu1(alpha)/nu1(0) = (3+alpha)/(3(1+alpha)^2), from 1 at alpha = 0 down "
                               "to 1/3 as alpha -> 1: at every gamma the variance bound still varies by a factor up "
@@ -385,24 +382,6 @@ def fig2_optimal_table():
                            "in gamma", method, readings,
                            note="For alpha-QPGT (Fig. 7) the optimum is alpha = 0 at every gamma.")
     return dataclasses.replace(out, detail=out.detail + "\n" + "\n".join(rows))
-
-
-def psi_limit_profile():
-    """``(psi, verdict)``: psi = (3+alpha)/((1+alpha)^2 (1-alpha)) = lim_(gamma->1) (1-gamma)^4 nu1 E[H].
-
-    The limit is taken by sympy (gamma = exp(-s), s -> 0+) and compared with psi.
-    """
-    psi = (3 + alpha) / ((1 + alpha) ** 2 * (1 - alpha))
-    return psi, prove_equal(_psi_limit(), psi, _alpha_domain())
-
-
-@functools.lru_cache(maxsize=None)
-def _psi_limit():
-    """lim_(s->0+) (1-gamma)^4 nu1 E[H] at gamma = exp(-s), by sympy (pure; shared by two checks)."""
-    s = sp.Symbol("s", positive=True)
-    gg = sp.exp(-s)
-    return sp.limit((1 + gg - gg**2 - gg ** (2 + alpha)) / ((1 - gg) ** 2 * (1 - gg ** (1 + alpha)) ** 2)
-                    / (1 - gg ** (1 - alpha)) * (1 - gg) ** 4, s, 0, "+")
 
 
 def _psi_argmin():
@@ -599,7 +578,7 @@ def _fig7_sampled_reading():
     nu2_s = (1 + gs) / ((1 - gs) ** 3 * (1 - gs ** (1 + alpha)))
     eh_s = 1 / (1 - gs) + gs ** (1 - alpha) / (1 - gs ** (1 - alpha))
     profile = sp.limit(nu2_s * eh_s * (1 - gs) ** 5, s, 0, "+")
-    v_profile = prove_equal(profile, 2 * (2 - alpha) / (1 - alpha**2), _alpha_domain())
+    v_profile = prove_equal(profile, 2 * (2 - alpha) / (1 - alpha**2), alpha_domain())
     return reading("E[H] = E[H1 + H2 - 1], the length Algorithm 7 samples",
                    Verdict(not (s25 < s0), f"{_EVAL}: counterexample search at gamma = 0.99; leading-order profile by "
                            f"sympy limit ({'confirmed' if v_profile.holds else 'NOT confirmed'}: {v_profile.method})",
@@ -629,7 +608,6 @@ def fig7_increasing():
                 f"{_R10}: 'Q-PGT has lower sample complexity than RPG, independent to the choice of gamma' "
                 "(and the ratio (53)/(52) of Remark 10)")
 def qpgt_below_rpg():
-    from .remarks import REMARK10_LINES, YP
     lower = declare(sp.Lt(sp.Symbol("S_QPGT"), sp.Symbol("S_RPG")), "Q-PGT lower than RPG")
 
     def lt(a, b, dom):  # the printed comparison (a mutant may reverse it)

@@ -13,40 +13,17 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .corollary3 import EQ52, EQ53, NU_PRINTED, expected_horizons
-from .notation import G2, Y, eq_str, f2_closed, gamma, r_max, y
-from .primitives import Domain, Verdict, all_hold, prove_equal, prove_limit
+from .notation import G2, eq_str, f2_closed, gamma, r_max, y
+from .primitives import Verdict, all_hold, prove_equal, prove_limit
 from .registry import Registry, outcome, outcome_readings, reading
+from .sample_complexity import NU_PRINTED, NU_ZHANG, REMARK9_LINES, REMARK10_LINES, YP, expected_horizons
 from .sites import declare
 
 __all__ = ["registry", "REMARK9_LINES", "REMARK10_LINES", "NU_ZHANG", "YP"]
 
 registry = Registry()
 g = gamma
-YP = _YP = Domain(Y.description, box=Y.box, to_positive=Y.to_positive, dependent=Y.dependent,
-             positive_parameters=(G2, r_max))
-
-#: nu of [61, Theorem 3.4] as quoted in Remark 9.
-NU_ZHANG = G2 * r_max**2 / ((1 - y**2) ** 2 * (1 - y) ** 2)
-
-REMARK9_LINES = (
-    NU_ZHANG / NU_PRINTED["rpg"],
-    (1 - y**2) * (1 - y**3) / (2 * (1 - y) ** 2),
-    (1 - y) * (1 + y) * (1 - y + y - y**3) / (2 * (1 - y) ** 2),
-    (1 + y) * ((1 - y) + y * (1 - y**2)) / (2 * (1 - y)),
-    (1 + y) * ((1 - y) + y * (1 - y) * (1 + y)) / (2 * (1 - y)),
-    (1 + y) * (1 - y) * (1 + y * (1 + y)) / (2 * (1 - y)),
-    (1 + y) * (1 + y**2 + y) / 2,
-    (1 + 2 * y**2 + 2 * y + y**3) / 2,
-)
-REMARK10_LINES = (
-    EQ53 / EQ52.subs(g, y**2),
-    (1 - y**2) ** 2 / ((1 - y) * (1 - y**3)),
-    ((1 - y) * (1 + y)) ** 2 / ((1 - y) * (1 - y) * (1 + y + y**2)),
-    (1 + y) ** 2 / (1 + y + y**2),
-    (1 + 2 * y + y**2) / (1 + y + y**2),
-    1 + y / (1 + y + y**2),
-)
+_YP = YP
 _R9 = "Remark 9, Appendix G.1"
 _R10 = "Remark 10, Appendix G.3"
 
