@@ -110,7 +110,7 @@ def test_power_gpomdp_with_horizon_2_is_found_worse_than_ugpomdp():
 def test_null_an_estimator_against_itself_is_not_declared_better_beyond_the_level():
     """Null check: UGPOMDP vs UGPOMDP on independent seeds, 20 repetitions of the 10-vs-10 test.
 
-    The signed-rank test is exact under this null (differences symmetric about 0), so each
+    The Mann-Whitney test is exact under this null (two independent samples of one law), so each
     repetition rejects with probability <= ALPHA; P(Binom(20, 0.05) >= 5) = 0.0026, so more than
     4 rejections would mean the test is anti-conservative.
     """

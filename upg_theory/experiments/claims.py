@@ -1,8 +1,10 @@
 """The claims of Section 5 and Appendix H as tested findings (one :class:`CheckResult` each).
 
-Every claim is a family of paired comparisons (see :mod:`upg_theory.experiments.paired`) of a
-statistic of :mod:`upg_theory.experiments.curves` over the instances (MDP, γ) of the experiment.
-Holm's correction runs over the whole family, at family-wise level ``alpha_fw`` (0.05 by default).
+Every claim is a family of two-sample comparisons (see :mod:`upg_theory.experiments.twosample`)
+of a statistic of :mod:`upg_theory.experiments.curves` over the instances (MDP, γ) of the
+experiment, decided by :func:`decide`: Holm's correction over the whole family, at family-wise
+level ``alpha_fw`` (0.05 by default). The number of runs makes every family decidable, with
+power, by design (:mod:`upg_theory.experiments.power`).
 A comparison's verdict is :data:`~.verdicts.HOLDS` (significant in the claimed direction),
 :data:`~.verdicts.REFUTED` (significant in the opposite direction) or
 :data:`~.verdicts.NOT_SIGNIFICANT`; an instance's verdict combines its comparisons (worst first)
@@ -17,10 +19,10 @@ from typing import Callable
 import numpy as np
 
 from ..checks.result import CheckResult
-from . import curves, paired
+from . import curves, paired, power, twosample
 from .verdicts import HOLDS, NOT_CHECKABLE, NOT_SIGNIFICANT, REFUTED, combine
 
-__all__ = ["Claim", "CLAIMS", "statistic", "evaluate_claim", "evaluate_claims"]
+__all__ = ["Claim", "CLAIMS", "statistic", "decide", "evaluate_claim", "evaluate_claims"]
 
 #: Below this |J* - J0| (relative to max(1, |J*|)) an instance cannot rank estimators: training
 #: cannot improve on the start by more than rounding of the linear solves (~1e-12 relative).
@@ -108,16 +110,62 @@ def statistic(inst, runs: dict, labels, axis: str) -> tuple[dict, float | None]:
 def _pvalues(kind, a, b, margin):
     """``(p for the claim, p against it)`` of one comparison (before Holm)."""
     if kind == "superiority":
-        p = paired.wilcoxon_p(a, b)
+        p = twosample.mannwhitney_p(a, b)
         return p, p
     if kind == "equivalence":
-        return paired.tost_p(a, b, margin)
-    return paired.noninferiority_p(a, b, margin)
+        return twosample.welch_tost_p(a, b, margin)
+    return twosample.welch_noninferiority_p(a, b, margin)
 
 
-def _comparisons(claim, instances, results, margin):
-    """Raw rows (without Holm) of every comparison of ``claim`` that the data can test."""
+def _holm_verdicts(kind, rows, alpha_fw):
+    """Holm over ``rows`` (each with ``p_for``, ``p_against``, ``rank_biserial``), then verdicts."""
+    if kind == "superiority":
+        adj = paired.holm([r["p_for"] for r in rows])
+        for r, p in zip(rows, adj):
+            r["p_holm"] = float(p)
+            # direction of a significant two-sided rank test: the sign of P(A > B) - P(A < B)
+            r["verdict"] = (NOT_SIGNIFICANT if p > alpha_fw
+                            else HOLDS if r["rank_biserial"] > 0 else REFUTED)
+        return rows
+    adj_for = paired.holm([r["p_for"] for r in rows])
+    adj_against = paired.holm([r["p_against"] for r in rows])
+    for r, pf, pa in zip(rows, adj_for, adj_against):
+        r["p_holm"], r["p_holm_against"] = float(pf), float(pa)
+        r["verdict"] = HOLDS if pf <= alpha_fw else REFUTED if pa <= alpha_fw else NOT_SIGNIFICANT
+    return rows
+
+
+def decide(kind: str, comparisons, alpha_fw: float = 0.05, margin: float = 0.05) -> list[dict]:
+    """The shipped decision rule of one claim family.
+
+    Parameters
+    ----------
+    kind : {"superiority", "equivalence", "noninferiority"}
+    comparisons : list of (a, b)
+        The per-run statistics of the two estimators of each comparison of the family.
+    alpha_fw : float
+        Family-wise error rate (Holm over the whole family).
+    margin : float
+        Equivalence / non-inferiority margin.
+
+    Returns
+    -------
+    list of dict
+        Per comparison: effect sizes (:func:`~.twosample.summarise_two_samples`), ``p_for``,
+        ``p_against``, ``p_holm`` and ``verdict`` (holds / refuted / not significant).
+    """
     rows = []
+    for a, b in comparisons:
+        p_for, p_against = _pvalues(kind, a, b, margin)
+        rows.append({**twosample.summarise_two_samples(a, b).to_dict(),
+                     "p_for": p_for, "p_against": p_against})
+    return _holm_verdicts(kind, rows, alpha_fw)
+
+
+def _comparisons(claim, instances, results):
+    """Rows (without tests) of every comparison of ``claim`` that the data can test, and the
+    per-run statistics of the checkable ones."""
+    rows, samples = [], []
     for inst in instances:
         data = results.get(inst.key, {})
         pairs = claim.pairs(inst.gamma)
@@ -128,32 +176,23 @@ def _comparisons(claim, instances, results, margin):
             continue
         stats, budget = statistic(inst, data, sorted({x for p in pairs for x in p}), claim.axis)
         for a, b in pairs:
-            s = paired.summarise_pairs(stats[a], stats[b])
-            p_for, p_against = _pvalues(claim.kind, stats[a], stats[b], margin)
-            rows.append({"instance": inst.key, "mdp": inst.name, "gamma": inst.gamma, "a": a, "b": b,
-                         "checkable": True, "mean_a": float(np.mean(stats[a])),
-                         "mean_b": float(np.mean(stats[b])), "budget": budget, **s.to_dict(),
-                         "p_for": p_for, "p_against": p_against})
-    return rows
+            rows.append({"instance": inst.key, "mdp": inst.name, "gamma": inst.gamma, "a": a,
+                         "b": b, "checkable": True, "mean_a": float(np.mean(stats[a])),
+                         "mean_b": float(np.mean(stats[b])), "budget": budget,
+                         "sd_pooled": float(np.sqrt(0.5 * (np.var(stats[a], ddof=1)
+                                                           + np.var(stats[b], ddof=1))))})
+            samples.append((stats[a], stats[b]))
+    return rows, samples
 
 
-def _verdicts(kind, rows, alpha_fw):
-    """Holm over the family, then a verdict per row."""
+def _verdicts(kind, rows, samples, alpha_fw, margin):
+    """:func:`decide` on the checkable rows; the others are not checkable."""
     live = [r for r in rows if r["checkable"]]
-    if kind == "superiority":
-        adj = paired.holm([r["p_for"] for r in live])
-        for r, p in zip(live, adj):
-            r["p_holm"] = float(p)
-            sig = p <= alpha_fw
-            # direction of a significant two-sided signed-rank test: the sign of W+ - W-
-            r["verdict"] = (NOT_SIGNIFICANT if not sig
-                            else HOLDS if r["rank_biserial"] > 0 else REFUTED)
-    else:
-        adj_for = paired.holm([r["p_for"] for r in live])
-        adj_against = paired.holm([r["p_against"] for r in live])
-        for r, pf, pa in zip(live, adj_for, adj_against):
-            r["p_holm"], r["p_holm_against"] = float(pf), float(pa)
-            r["verdict"] = HOLDS if pf <= alpha_fw else REFUTED if pa <= alpha_fw else NOT_SIGNIFICANT
+    for r, d in zip(live, decide(kind, samples, alpha_fw, margin)):
+        r.update(d)
+    for r in live:  # the shift this family could decide with power 0.8 at this spread
+        r["detectable_shift"] = power.detectable_shift(kind, len(live), len(samples[0][0]),
+                                                       r["sd_pooled"], alpha_fw)
     for r in rows:
         if not r["checkable"]:
             r["verdict"] = NOT_CHECKABLE
@@ -161,11 +200,11 @@ def _verdicts(kind, rows, alpha_fw):
 
 
 _TESTS = {
-    "superiority": "two-sided Wilcoxon signed-rank test of the paired differences (direction from "
-                   "the rank-biserial correlation)",
-    "equivalence": "TOST: two one-sided paired t-tests of |mean difference| < margin (refuted "
+    "superiority": "two-sided exact Mann-Whitney test of the two estimators' independent runs "
+                   "(direction from the rank-biserial correlation P(A>B) - P(A<B))",
+    "equivalence": "TOST: two one-sided Welch t-tests of |mean difference| < margin (refuted "
                    "when the complement |mean difference| > margin is significant)",
-    "noninferiority": "one-sided paired t-test of mean difference > -margin (refuted when "
+    "noninferiority": "one-sided Welch t-test of mean difference > -margin (refuted when "
                       "mean difference < -margin is significant)",
 }
 
@@ -180,7 +219,7 @@ _AXES = {
 def evaluate_claim(claim: Claim, instances, results, *, alpha_fw=0.05, margin=0.05,
                    runs: int | None = None) -> CheckResult:
     """The finding of one claim on the experiment's ``results`` (see the module docstring)."""
-    rows = _verdicts(claim.kind, _comparisons(claim, instances, results, margin), alpha_fw)
+    rows = _verdicts(claim.kind, *_comparisons(claim, instances, results), alpha_fw, margin)
     per_instance = {}
     for r in rows:
         per_instance.setdefault(r["instance"], []).append(r["verdict"])
@@ -196,7 +235,8 @@ def evaluate_claim(claim: Claim, instances, results, *, alpha_fw=0.05, margin=0.
               + f" (Holm, family-wise level {alpha_fw}).")
     inputs = {"statement": claim.statement, "source": claim.source, "kind": claim.kind,
               "statistic": _AXES[claim.axis], "test": _TESTS[claim.kind], "alpha_fw": alpha_fw,
-              "runs": runs, "pairing": "run i of both estimators uses SeedSequence(seed).spawn(R)[i]"}
+              "runs": runs, "samples": "independent: every estimator has streams of its own "
+                                         "(execution.run_seeds)"}
     if claim.kind != "superiority":
         inputs["margin"] = margin
     return CheckResult(name=claim.id, inputs=inputs,

@@ -1,7 +1,7 @@
 """Running the training runs: tasks, per-run files, resume, a process pool, progress on stderr.
 
 Each task is one (instance, estimator, run) and depends only on its inputs and its seed
-(``SeedSequence(seed).spawn(R)[run]``), so results are identical for every ``--jobs`` and every
+(:func:`run_seeds`), so results are identical for every ``--jobs`` and every
 order of completion. Finished runs are written one by one (:mod:`.store`); reruns reuse them.
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import sys
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from . import store
 
-__all__ = ["RunTask", "plan", "execute", "run_task", "root_seed", "one_blas_thread"]
+__all__ = ["RunTask", "plan", "execute", "run_task", "root_seed", "run_seeds", "one_blas_thread"]
 
 
 @dataclass(frozen=True)
@@ -46,15 +47,25 @@ def root_seed(seed) -> np.random.SeedSequence:
     return np.random.SeedSequence(seed)
 
 
+def run_seeds(seed, label: str, runs: int) -> list[np.random.SeedSequence]:
+    """The ``runs`` streams of estimator ``label``: children of ``SeedSequence(seed)`` extended by
+    the CRC-32 of the label, so every estimator has streams of its own (the runs of two estimators
+    are independent samples, as the unpaired tests of :mod:`.twosample` require) and adding or
+    reordering estimators changes no other estimator's runs."""
+    root = root_seed(seed)
+    own = np.random.SeedSequence(root.entropy,
+                                 spawn_key=tuple(root.spawn_key) + (zlib.crc32(label.encode()),))
+    return own.spawn(int(runs))
+
+
 def plan(instances, protocol, seed, folder: Path | None) -> list[RunTask]:
     """Every run of the experiment, in a fixed order (``folder`` None: nothing is stored)."""
-    children = root_seed(seed).spawn(protocol.runs)
     tasks = []
     for inst in instances:
         digest = store.mdp_digest(inst.mdp)
         for cfg in protocol.estimators:
             params = cfg.params(inst.gamma)
-            for i, child in enumerate(children):
+            for i, child in enumerate(run_seeds(seed, cfg.label, protocol.runs)):
                 spec = {"mdp": digest, "gamma": inst.gamma, "estimator": cfg.name, "params": params,
                         "theta0": inst.theta0.tolist(), "eta": repr(inst.eta),
                         "K": protocol.iterations, "m": protocol.batch_size,

@@ -7,8 +7,13 @@ What transfers from Appendix H and what does not
   for α ∈ {0.25, 0.5, 0.75} (Fig. 4), Q-PGT and RPG (Fig. 5 / 10).
 * **Discount factors**: the paper's γ = 0.99 (CartPole, LunarLander, Acrobot) and γ = 0.95
   (Pendulum); every MDP is run at both.
-* **Runs**: 10 independent runs (App. H.1: "the same 10 randomly sampled seeds"); run ``i`` of
-  every estimator uses the same child ``SeedSequence(seed).spawn(R)[i]`` (paired by seed).
+* **Runs**: not the paper's 10 (App. H.1: "the same 10 randomly sampled seeds"), which cannot
+  decide a Holm family of 24 or 36 comparisons; :data:`RUNS` = 77 is the power design of
+  :mod:`upg_theory.experiments.power` (every family of the default suite -- 12, 24 and 36
+  comparisons -- decided at family-wise level 0.05 with probability >= 0.8 for a shift of 0.05
+  of normalised area at a per-run SD of 0.05), checked again before any training. Run ``i`` of
+  estimator ``e`` uses the stream :func:`~.execution.run_seeds` ``(seed, e, R)[i]``: independent
+  streams per estimator, so that the unpaired tests are exact.
 * **Evaluation**: the paper estimates the discounted return every 25 episodes with 128 test
   episodes; here :math:`J(\theta^{(k)})` is computed exactly at *every* iterate (no evaluation noise).
 * **Optimiser**: the paper uses Adam (lr 1e-3) on an MLP policy, outside its own theory (Section
@@ -26,23 +31,32 @@ What transfers from Appendix H and what does not
   step-size" (Section A). The rule uses the MDP alone (no sampling, no tuning on any estimator's
   runs), so it favours none of them, and it is invariant to the reward scale.
 * **Batch size**: the paper's 64 trajectories per iteration is cut to :data:`BATCH_SIZE` = 16 and
-  the paper's 501-10001 iterations to :data:`ITERATIONS` = 75 so that 8 estimators x 2 γ x 10
-  runs on the whole suite fit the CPU budget (10 CPU-minutes); ``--quick`` uses fewer iterations
-  and MDPs.
+  the paper's 501-10001 iterations to :data:`ITERATIONS` = 75 so that 8 estimators x 2 γ x
+  :data:`RUNS` runs on the whole suite fit an hour of CPU; ``--quick`` uses fewer iterations and
+  MDPs, and the runs its smaller families need (:data:`QUICK_RUNS`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from . import power
+
 __all__ = ["EstimatorConfig", "ESTIMATORS", "Protocol", "DEFAULT", "QUICK", "TINY", "GAMMAS",
-           "BATCH_SIZE", "ITERATIONS", "RUNS", "STEP_FACTOR", "effective_horizon"]
+           "BATCH_SIZE", "ITERATIONS", "RUNS", "QUICK_RUNS", "TINY_RUNS", "STEP_FACTOR",
+           "effective_horizon"]
 
 #: The paper's discount factors (App. H.1, Table 1).
 GAMMAS = (0.99, 0.95)
 BATCH_SIZE = 16
 ITERATIONS = 75
-RUNS = 10
+#: The power design of the default suite's families (12, 24, 36 comparisons): 77.
+RUNS = power.design_runs(power.SHIPPED_FAMILIES)
+#: ``--quick``: RiverSwim and one random MDP at two γ, 4 instances (families of 4, 8 and 12): 58.
+QUICK_RUNS = power.design_runs((("superiority", 12), ("superiority", 8), ("superiority", 4),
+                                ("equivalence", 4), ("noninferiority", 4)))
+#: The ``verify`` stage: the two Fig. 3 claims on one instance (families of 2 and 1): 29.
+TINY_RUNS = power.design_runs((("superiority", 2), ("superiority", 1)))
 STEP_FACTOR = 0.1
 
 
@@ -116,7 +130,7 @@ class Protocol:
     batch_size : int
         m, trajectories per update.
     runs : int
-        Independent runs per estimator (>= 10 for the findings).
+        Independent runs per estimator (see :mod:`~.power`; checked before any training).
     gammas : tuple of float
     estimators : tuple of EstimatorConfig
     alpha_fw : float
@@ -156,9 +170,9 @@ class Protocol:
 
 
 DEFAULT = Protocol()
-#: ``--quick``: the same estimators, γ and runs; fewer iterations (and a smaller suite).
-QUICK = Protocol(iterations=20)
+#: ``--quick``: the same estimators and γ; fewer iterations, a smaller suite and its runs.
+QUICK = Protocol(iterations=20, runs=QUICK_RUNS)
 #: The stage of ``upg-theory verify``: the claims of Fig. 3 only, few iterations.
-TINY = Protocol(iterations=25, gammas=(0.95,),
+TINY = Protocol(iterations=25, gammas=(0.95,), runs=TINY_RUNS,
                 estimators=tuple(e for e in ESTIMATORS
                                  if e.label in ("gpomdp_H", "ugpomdp", "alpha_ugpomdp_0.5")))

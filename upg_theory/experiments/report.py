@@ -35,15 +35,17 @@ def findings_table(findings) -> str:
 
 def _comparison_table(d) -> str:
     lines = ["| instance | A vs B | mean A | mean B | mean diff [95 % CI] | rank-biserial | "
-             "p (Holm) | verdict |", "|---|---|---|---|---|---|---|---|"]
+             "detectable shift | p (Holm) | verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         if not r.get("checkable", True):
-            lines.append(f"| {r['instance']} | {r['a']} vs {r['b']} | – | – | – | – | – | {display(r['verdict'])} |")
+            lines.append(f"| {r['instance']} | {r['a']} vs {r['b']} | – | – | – | – | – | – "
+                         f"| {display(r['verdict'])} |")
             continue
         lines.append(f"| {r['instance']} | {SHORT.get(r['a'], r['a'])} vs {SHORT.get(r['b'], r['b'])} "
                      f"| {_f(r['mean_a'])} | {_f(r['mean_b'])} | {_f(r['mean_diff'])} "
                      f"[{_f(r['ci95_low'])}, {_f(r['ci95_high'])}] | {_f(r['rank_biserial'], '.2f')} "
-                     f"| {_f(r['p_holm'], '.3g')} | {display(r['verdict'])} |")
+                     f"| {_f(r.get('detectable_shift'), '.3f')} | {_f(r['p_holm'], '.3g')} "
+                     f"| {display(r['verdict'])} |")
     return "\n".join(lines)
 
 
@@ -71,6 +73,21 @@ def _disagreements(tables) -> list[str]:
     return out
 
 
+def _design_text(meta: dict, p: dict) -> str:
+    """The power design sentence (see :mod:`upg_theory.experiments.power`)."""
+    d = meta.get("design")
+    if not d:
+        return ""
+    text = (f"The {p['runs']} runs are chosen so that every claim family is decided (each of its m "
+            f"comparisons declared) with probability ≥ {d['power']:g} when each has a true shift of "
+            f"{d['effect']:g} in normalised area at a per-run SD of {d['assumed_sd']:g}; the "
+            "column *detectable shift* gives the shift each family could decide at the observed "
+            "spread.")
+    for note in d.get("notes", []):
+        text += f" {note}."
+    return text
+
+
 def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
     """``EXPERIMENTS.md``."""
     p = meta["protocol"]
@@ -78,13 +95,14 @@ def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
         "# Training experiments with exact J", "",
         f"Command: `{meta['command']}` (seed {meta['seed']}). PG, eq. (10), on tabular softmax "
         f"policies from uniform logits; K = {p['iterations']} iterations, batches of m = "
-        f"{p['batch_size']} trajectories, {p['runs']} runs per estimator (run i of every estimator "
-        "uses the same child of SeedSequence(seed)), one step size per instance shared by all "
+        f"{p['batch_size']} trajectories, {p['runs']} runs per estimator (independent streams per "
+        "estimator), one step size per instance shared by all "
         f"estimators: η = {p['step_factor']:g}/‖∇²J(θ0)‖₂. J of every iterate is exact (linear solves).", "",
         "Statistic: area under the normalised exact-J curve (J − J0)/(J* − J0), per iteration or "
-        "per sampled transition up to the smallest budget of the runs compared. Paired tests across "
-        f"seeds, Holm's correction per claim at family-wise level {p['alpha_fw']}; equivalence and "
-        f"non-inferiority margin {p['margin']}. Verdicts: *holds* (significant in the claimed "
+        "per sampled transition up to the smallest budget of the runs compared. Two-sample tests of "
+        "the independent runs (exact Mann-Whitney; Welch t for TOST / non-inferiority), Holm's "
+        f"correction over each claim's whole family at family-wise level {p['alpha_fw']}; "
+        f"equivalence and non-inferiority margin {p['margin']}. " + _design_text(meta, p) + " Verdicts: *holds* (significant in the claimed "
         "direction), *refuted* (significant in the opposite direction), *no significant "
         "difference* (neither, at that level — not a refutation), *not checkable*.", "",
         "## Instances", "", "| instance | description | J0 | J* | η | ‖∇²J(θ0)‖ |", "|---|---|---|---|---|---|"]

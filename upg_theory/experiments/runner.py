@@ -22,11 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from . import claims as claims_mod
-from . import execution, outputs, protocol as protocol_mod, ranking, report, suite
+from . import execution, outputs, power, protocol as protocol_mod, ranking, report, suite
 from .training import prepare_instance
 from .verdicts import display
 
-__all__ = ["run_experiments", "print_summary", "build_instances", "collect", "analyse"]
+__all__ = ["run_experiments", "print_summary", "build_instances", "collect", "analyse",
+           "check_design"]
 
 
 def build_instances(mdps, protocol) -> list:
@@ -55,6 +56,20 @@ def analyse(instances, data, protocol, with_ranking: bool = True):
         tables = [ranking.three_way(i, data[i.key], protocol) for i in instances if i.key in data]
         found.append(ranking.ranking_finding(tables, alpha_fw=protocol.alpha_fw))
     return found, tables
+
+
+def check_design(mdps, protocol, adjust: bool = True):
+    """``(protocol, notes)`` with runs that let every claim family of this experiment reach the
+    family-wise level (:func:`~.power.check_design`); raises ``UserInputError`` for a family that
+    no number of runs can decide. Runs before anything is trained or written."""
+    from dataclasses import replace
+
+    gammas = [g for _ in mdps for g in protocol.gammas]
+    labels = protocol.labels()
+    ranked = [lab for lab in labels if ranking.bound_criterion(protocol.config(lab), 0.9) is not None]
+    fams = power.claim_families(claims_mod.CLAIMS, gammas, labels, ranked)
+    runs, notes = power.check_design(fams, protocol.runs, protocol.alpha_fw, adjust=adjust)
+    return (replace(protocol, runs=runs) if runs != protocol.runs else protocol), notes
 
 
 def _check_args(seed, jobs):
@@ -95,6 +110,9 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         mdps = suite.mdps_from_files(mdp_files)
     elif mdps is None:
         mdps = suite.quick_mdps() if quick else suite.default_mdps()
+    protocol, design_notes = check_design(mdps, protocol)
+    if design_notes and not quiet:
+        print("\n".join(design_notes), file=sys.stderr)
     out = ensure_writable_dir(out)
     instances = build_instances(mdps, protocol)
     tasks = execution.plan(instances, protocol, seed, out / "runs")
@@ -109,6 +127,8 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     outputs.write_statistics(out / "data", instances, data)
     figs = outputs.write_figures(out / "figures", instances, all_curves, protocol) if figures else []
     meta = {"seed": seed, "quick": bool(quick), "protocol": protocol.to_dict(),
+            "design": {"effect": power.EFFECT, "assumed_sd": power.ASSUMED_SD,
+                       "power": power.POWER, "notes": design_notes},
             "command": command or f"upg-theory experiments --seed {seed}" + (" --quick" if quick else ""),
             "instances": {i.key: {"mdp": i.name, "gamma": i.gamma, "description": i.description,
                                   "J0": i.J0, "J_star": i.J_star, "eta": i.eta,

@@ -1,7 +1,7 @@
 """The small version of the experiments that ``upg-theory verify`` runs as one of its cases.
 
 One small random MDP at γ = 0.95, GPOMDP / UGPOMDP / 0.5-UGPOMDP (the claims of Fig. 3),
-10 runs, nothing written: the case returns the findings as JSON, and :func:`summary_rows` turns
+:data:`~.protocol.TINY_RUNS` runs (the power design of its two families), nothing written: the case returns the findings as JSON, and :func:`summary_rows` turns
 them into rows of the verify report.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import replace
 from . import claims as claims_mod
 from . import execution, protocol as protocol_mod, suite
 from .report import summary_rows as _rows
-from .runner import build_instances, collect
+from .runner import build_instances, check_design, collect
 
 __all__ = ["verify_case", "summary_rows", "stage_protocol"]
 
@@ -26,7 +26,9 @@ def verify_case(params: dict, payload, seed) -> dict:
     """Case function of ``verify`` (``params = {"quick": bool}``): the Fig. 3 findings as JSON."""
     proto = stage_protocol(bool(params.get("quick")))
     labels = set(proto.labels())
-    instances = build_instances(suite.tiny_mdps(), proto)
+    mdps = suite.tiny_mdps()
+    proto, _ = check_design(mdps, proto)
+    instances = build_instances(mdps, proto)
     tasks = execution.plan(instances, proto, seed, None)
     results, _ = execution.execute(tasks, jobs=1, quiet=True)
     data = collect(tasks, results, proto)

@@ -1,0 +1,221 @@
+"""Power by design: every claim family of the experiments can be decided at the shipped runs.
+
+The simulations call the shipped decision rule (:func:`upg_theory.experiments.claims.decide`)
+on families of the shipped sizes with the shipped runs R (:data:`protocol.RUNS`). Per-run areas
+are drawn from normal distributions with the design's SD (:data:`power.ASSUMED_SD`); a true
+effect is a shift of :data:`power.EFFECT`.
+
+Monte Carlo rules (seeded, so each test is deterministic):
+
+* power: N_POWER = 100 families; the test asks for at least 90 decided ones. Were the power
+  only 0.8, that would happen with probability P(Binom(100, 0.8) >= 90) = 0.0057; the Monte
+  Carlo standard error of the estimate is sqrt(p(1-p)/100) <= 0.03 near p = 0.9;
+* null: N_NULL = 200 families; at most 21 may reject anywhere. At the family-wise level 0.05,
+  P(Binom(200, 0.05) > 21) = 0.00048; the standard error of the estimated FWER is 0.015.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from upg_theory.errors import UserInputError
+from upg_theory.experiments import claims, execution, power, protocol, twosample, verdicts
+from upg_theory.experiments.claims import CLAIMS
+
+ALPHA = power.ALPHA_FW
+SD = power.ASSUMED_SD
+N_POWER, MIN_DECIDED = 100, 90
+N_NULL, MAX_FALSE = 200, 21
+#: The families of the default suite (12 instances) by claim.
+SHIPPED_M = {c.id: 12 * len(c.pairs(0.99)) for c in CLAIMS}
+
+
+def _families(kind, m, shift, n_families, runs, seed):
+    """``n_families`` lists of m comparisons (a ~ N(shift, SD), b ~ N(0, SD), ``runs`` each)."""
+    rng = np.random.default_rng(seed)
+    return [[(rng.normal(shift, SD, runs), rng.normal(0.0, SD, runs)) for _ in range(m)]
+            for _ in range(n_families)]
+
+
+def _verdicts(kind, family):
+    return [r["verdict"] for r in claims.decide(kind, family, alpha_fw=ALPHA, margin=power.EFFECT)]
+
+
+def _decided(kind, m, shift, runs, seed, n=N_POWER):
+    """How many of ``n`` families have every comparison declared (the claim holds everywhere)."""
+    return sum(all(v == verdicts.HOLDS for v in _verdicts(kind, f))
+               for f in _families(kind, m, shift, n, runs, seed))
+
+
+def _false_families(kind, m, shift, seed, wrong):
+    """How many of N_NULL null families declare a verdict in ``wrong`` anywhere."""
+    return sum(any(v in wrong for v in _verdicts(kind, f))
+               for f in _families(kind, m, shift, N_NULL, protocol.RUNS, seed))
+
+
+# ----------------------------------------------------------------------------- the test itself
+def test_mann_whitney_p_is_scipy_exact_without_ties_and_asymptotic_with_ties():
+    from scipy import stats
+
+    rng = np.random.default_rng(0)
+    for n1, n2 in ((2, 2), (5, 9), (10, 10), (30, 25)):
+        a, b = rng.normal(size=n1), rng.normal(0.7, 1.0, size=n2)
+        exact = stats.mannwhitneyu(a, b, method="exact").pvalue
+        # same exact distribution, other summation order: rounding only
+        assert twosample.mannwhitney_p(a, b) == pytest.approx(exact, rel=1e-12, abs=1e-300)
+    a, b = np.repeat([0.0, 1.0, 2.0], 4), np.repeat([1.0, 2.0, 3.0], 4)
+    assert twosample.mannwhitney_p(a, b) == pytest.approx(
+        stats.mannwhitneyu(a, b, method="asymptotic").pvalue, rel=1e-12)
+    assert twosample.mannwhitney_p(np.ones(5), np.ones(5)) == 1.0
+
+
+@pytest.mark.parametrize("R", [3, 10, 77])
+def test_the_smallest_mann_whitney_p_is_two_over_the_binomial_coefficient(R):
+    separated = twosample.mannwhitney_p(np.arange(R) + R + 0.5, np.arange(R, dtype=float))
+    # complete separation is the one most extreme arrangement of each sign: 2 / C(2R, R)
+    assert separated == pytest.approx(2.0 / math.comb(2 * R, R), rel=1e-12)
+    assert power.min_pvalue("superiority", R) == pytest.approx(separated, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- decidable at all
+@pytest.mark.parametrize("claim_id", sorted(SHIPPED_M))
+def test_every_shipped_family_can_reach_alpha_at_the_shipped_runs(claim_id):
+    c = next(c for c in CLAIMS if c.id == claim_id)
+    m = SHIPPED_M[claim_id]
+    assert m * power.min_pvalue(c.kind, protocol.RUNS) <= ALPHA
+    runs, notes = power.check_design([power.Family(claim_id, c.kind, m)], protocol.RUNS, adjust=False)
+    assert runs == protocol.RUNS and notes == []
+
+
+def test_ten_paired_runs_could_never_decide_the_fig4_family_of_36():
+    """The former design: exact signed-rank, smallest p 2/2^10, Holm over 36 comparisons."""
+    assert 36 * 2.0 / 2 ** 10 > ALPHA   # 0.0703: 'no significant difference' whatever the data
+    assert 36 * power.min_pvalue("superiority", 10) <= ALPHA   # Mann-Whitney at 10 vs 10 can
+
+
+def test_the_ranking_family_of_the_default_suite_can_reach_alpha():
+    # 6 unbiased estimators, exact Kendall test: 2/6! per instance, 12 instances
+    assert 12 * power.min_pvalue("ranking", protocol.RUNS, 6) <= ALPHA
+
+
+# ----------------------------------------------------------------------------- power
+def _assert_decided(claim_id, m, seed):
+    assert SHIPPED_M[claim_id] == m
+    decided = _decided("superiority", m, power.EFFECT, protocol.RUNS, seed)
+    assert decided >= MIN_DECIDED, f"{decided}/{N_POWER} families of {m} decided"
+
+
+def test_fig9_family_of_12_can_be_decided_at_the_shipped_runs():
+    _assert_decided("fig9.ugpomdp_outperforms_gpomdp_per_interaction", 12, seed=1)
+
+
+def test_fig3_family_of_24_can_be_decided_at_the_shipped_runs():
+    _assert_decided("fig3.unbiased_outperform_gpomdp", 24, seed=2)
+
+
+def test_fig5_family_of_24_can_be_decided_at_the_shipped_runs():
+    _assert_decided("fig5.ugpomdp_outperforms_rpg_qpgt", 24, seed=6)
+
+
+def test_fig4_family_of_36_can_be_decided_at_the_shipped_runs():
+    _assert_decided("fig4.alpha075_ranking", 36, seed=3)
+
+
+def test_fig4_family_of_36_is_not_decided_at_the_former_ten_runs():
+    """The power check of the power tests: at the former 10 runs the same family is hardly ever
+    decided (so the simulation can tell an underpowered design)."""
+    assert _decided("superiority", 36, power.EFFECT, 10, seed=4, n=30) <= 3
+
+
+@pytest.mark.parametrize("kind, claim_id", [
+    ("equivalence", "fig11.gpomdp_2h_competitive"),
+    ("noninferiority", "fig12.ugpomdp_not_worse_than_gpomdp_2h_per_interaction"),
+])
+def test_fig11_fig12_families_of_12_are_decided_when_the_estimators_are_equal(kind, claim_id):
+    # equal means: the effect is the whole margin, EFFECT
+    m = SHIPPED_M[claim_id]
+    assert m == 12
+    decided = _decided(kind, m, 0.0, protocol.RUNS, seed=5)
+    assert decided >= MIN_DECIDED, f"{decided}/{N_POWER}"
+
+
+# ----------------------------------------------------------------------------- null
+@pytest.mark.parametrize("m, seed", [(12, 11), (24, 12), (36, 13)])
+def test_null_family_of_equal_estimators_rejects_at_most_at_the_fwer(m, seed):
+    false = _false_families("superiority", m, 0.0, seed, (verdicts.HOLDS, verdicts.REFUTED))
+    assert false <= MAX_FALSE, f"{false}/{N_NULL} null families of {m} rejected"
+
+
+def test_null_check_power_without_holm_the_same_simulation_fails():
+    """What the null test would catch: raw p <= alpha over 12 comparisons rejects ~46 %."""
+    rejected = sum(any(r["p_for"] <= ALPHA for r in claims.decide("superiority", f))
+                   for f in _families("superiority", 12, 0.0, N_NULL, protocol.RUNS, 11))
+    assert rejected > MAX_FALSE
+
+
+@pytest.mark.parametrize("kind, shift, wrong", [
+    # at the margin both "equivalent" (holds) and "different" (refuted) are false
+    ("equivalence", power.EFFECT, (verdicts.HOLDS,)),
+    ("equivalence", power.EFFECT, (verdicts.REFUTED,)),
+    # at -margin both "not worse" (holds) and "worse" (refuted) are false
+    ("noninferiority", -power.EFFECT, (verdicts.HOLDS,)),
+    ("noninferiority", -power.EFFECT, (verdicts.REFUTED,)),
+])
+def test_null_tost_and_noninferiority_families_of_12_err_at_most_at_the_fwer(kind, shift, wrong):
+    false = _false_families(kind, 12, shift, 21, wrong)
+    assert false <= MAX_FALSE, f"{false}/{N_NULL}"
+
+
+# ----------------------------------------------------------------------------- the design
+def test_shipped_runs_are_the_power_design_of_the_shipped_families():
+    assert protocol.RUNS == power.design_runs(power.SHIPPED_FAMILIES)
+    assert protocol.DEFAULT.runs == protocol.RUNS
+    # the largest family needs the most: Fig. 4's 36 comparisons
+    assert protocol.RUNS == power.runs_for_power("superiority", 36)
+    assert power.runs_for_power("superiority", 12) < protocol.RUNS
+
+
+def test_runs_for_power_grows_with_the_spread_and_shrinks_with_the_effect():
+    base = power.runs_for_power("superiority", 36)
+    assert power.runs_for_power("superiority", 36, sd=2 * SD) > 3 * base   # ~ sd^2
+    assert power.runs_for_power("superiority", 36, effect=2 * power.EFFECT) < base / 3
+    # detectable_shift inverts runs_for_power (normal quantiles): at R the shift is <= EFFECT
+    assert power.detectable_shift("superiority", 36, base, SD) <= power.EFFECT
+
+
+def test_a_family_that_cannot_reach_alpha_raises_the_runs_or_is_refused_in_one_line():
+    fam = [power.Family("fig4.alpha075_ranking", "superiority", 36)]
+    runs, notes = power.check_design(fam, 3)
+    assert runs == power.runs_to_decide(36) and 36 * power.min_pvalue("superiority", runs) <= ALPHA
+    assert len(notes) == 1 and "fig4.alpha075_ranking" in notes[0]
+    with pytest.raises(UserInputError) as e:
+        power.check_design(fam, 3, adjust=False)
+    msg = str(e.value)
+    p_min = power.min_pvalue("superiority", 3)
+    assert "\n" not in msg and "fig4.alpha075_ranking" in msg and "m = 36" in msg
+    assert f"{p_min:.3g}" in msg and "α = 0.05" in msg
+
+
+def test_a_ranking_family_too_large_for_kendall_is_refused_before_any_folder_is_made(tmp_path):
+    from tabular_mdps import random_mdp
+    from upg_theory.experiments import ExperimentMDP, run_experiments
+
+    # 10 MDPs x 2 gammas = 20 Kendall tests of 6 estimators: 20 * 2/720 = 0.056 > 0.05
+    mdps = [ExperimentMDP(f"m{i}", random_mdp(3, 2, gamma=0.9, rng=i), "tiny") for i in range(10)]
+    out = tmp_path / "out"
+    with pytest.raises(UserInputError, match="sec4.2.bound_ranking_predicts_training"):
+        run_experiments(out, protocol=protocol.QUICK, mdps=mdps, quiet=True, figures=False)
+    assert not out.exists()
+
+
+def test_runs_of_two_estimators_come_from_independent_streams():
+    a = execution.run_seeds(0, "ugpomdp", 3)
+    b = execution.run_seeds(0, "gpomdp_H", 3)
+    keys = {tuple(s.spawn_key) for s in a} | {tuple(s.spawn_key) for s in b}
+    assert len(keys) == 6
+    assert [s.spawn_key for s in execution.run_seeds(0, "ugpomdp", 3)] == [s.spawn_key for s in a]
+    draws = [np.random.default_rng(s).random() for s in a + b]
+    assert len(set(draws)) == 6
