@@ -26,14 +26,14 @@ from __future__ import annotations
 import numpy as np
 from scipy import optimize
 
-from tabular_mdps import SoftmaxPolicy, evaluate
+from tabular_mdps import SoftmaxPolicy
 
 from .. import bounds
 from ..distributions import t_ppf
 from ._exact import exact_moments
 from .bound_check import bound_value, make_estimator
 from .instances import softmax_sup_constants
-from .pg import run_pg_many
+from .pg import exact_point, run_pg_many
 from .result import NOT_APPLICABLE, CheckResult, combine_verdicts, describe_mdp, interval_verdict
 
 __all__ = ["UNBIASED_CONFIGS", "default_step_size", "rhs_optimal_step_size", "optimal_J", "t_interval", "convergence_check",
@@ -120,7 +120,7 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
                       level: float = 0.99, rng=None, J_star: float | None = None, G2: float | None = None,
                       F: float | None = None, form: str = "printed", bound_scale: float = 1.0,
                       compare_gpomdp: bool = True, gpomdp_horizon: int | None = None,
-                      gpomdp_match: str = "batch") -> CheckResult:
+                      gpomdp_match: str = "batch", start=None, expected_length=None) -> CheckResult:
     r"""Run PG with one unbiased estimator and compare :math:`\mathbb{E}\|\nabla J(\theta_U)\|^2` with eq. (20).
 
     Parameters
@@ -158,6 +158,13 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
         Its horizon (default ``round(1/(1-gamma))``).
     gpomdp_match : {"batch", "iterations"}
         Match the budget by GPOMDP's batch size (same K) or by its number of iterations (same m).
+    start : tuple of float, optional
+        ``(J, ||grad J||^2)`` at ``theta0`` (:func:`~upg_theory.checks.pg.exact_point`); computed
+        here when not given. :func:`convergence_suite` evaluates ``theta0`` once for all its
+        estimators, and every run of both PG series starts from that one evaluation.
+    expected_length : float, optional
+        :math:`\mathbb{E}[\ell]` of one trajectory of ``estimator`` (default: the mean of its
+        rule's horizon law; from its exact moments for other estimators).
 
     Returns
     -------
@@ -182,7 +189,8 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
         return _trivial_result(mdp, estimator, alpha)
     nu = bound_value(estimator, g, alpha, G2, r_max, form)
     eta_max = float(bounds.admissible_step_range(L, m)[1])
-    J0 = float(evaluate(mdp, SoftmaxPolicy(theta0)).J)
+    start = exact_point(mdp, SoftmaxPolicy(theta0)) if start is None else start
+    J0 = float(start[0])
     J_star = optimal_J(mdp) if J_star is None else float(J_star)
     # J* >= J0 always; a negative gap beyond rounding means a wrong J*
     if J_star < J0 - 1e-9 * max(1.0, abs(J0)):
@@ -192,8 +200,9 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
     denom = 2.0 - L * eta * (1.0 - 1.0 / m)
     rhs = float(bounds.corollary2_rhs(J_gap, eta, K, m, L, nu)) * bound_scale
     s_main, s_gp = np.random.default_rng(rng).spawn(2)
-    summ = _summarise(run_pg_many(mdp, theta0, est, eta, K, m, R, rng=s_main), level)
-    exp_len = float(exact_moments(estimator, mdp, SoftmaxPolicy(theta0), alpha).expected_length)
+    summ = _summarise(run_pg_many(mdp, theta0, est, eta, K, m, R, rng=s_main, start=start), level)
+    exp_len = (_expected_length(est, estimator, mdp, theta0, alpha) if expected_length is None
+               else float(expected_length))
     numbers = {"rhs": rhs, "rhs_optimisation_term": 2.0 * J_gap / (eta * K * denom) * bound_scale,
                "rhs_noise_term": L * nu * eta / (m * denom) * bound_scale,
                "ratio_to_rhs": summ["mean_grad_norm_sq_theta_U"] / rhs if rhs > 0 else float("inf"),
@@ -202,7 +211,7 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
                "expected_length": exp_len, "expected_transitions": K * m * exp_len}
     if compare_gpomdp:
         numbers["gpomdp"] = _gpomdp_block(mdp, theta0, eta, K, m, R, exp_len, level, s_gp,
-                                          gpomdp_horizon, gpomdp_match)
+                                          gpomdp_horizon, gpomdp_match, start)
     return CheckResult(
         name="convergence",
         inputs={"mdp": describe_mdp(mdp), "estimator": estimator, "alpha": None if alpha is None else float(alpha),
@@ -210,6 +219,16 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
                 "bound_scale": float(bound_scale), "level": float(level)},
         numbers=numbers, verdict=interval_verdict(summ["ci_low"], summ["ci_high"], rhs),
         detail=_detail(estimator, alpha, numbers, R, bound_scale, K, m))
+
+
+def _expected_length(est, estimator, mdp, theta0, alpha) -> float:
+    """:math:`\mathbb{E}[\ell]` of one trajectory: the mean of the rule's horizon law when the
+    estimator is a trajectory rule (equal, bit for bit, to its exact moments' expected length on
+    the built-in suite, and free), else from the exact moments."""
+    rule = getattr(est, "rule", None)
+    if callable(rule):
+        return float(rule(mdp).horizons.mean_length())
+    return float(exact_moments(estimator, mdp, SoftmaxPolicy(theta0), alpha).expected_length)
 
 
 def _checked_sizes(gpomdp_match, bound_scale, m, K, R) -> tuple[int, int, int]:
@@ -249,14 +268,15 @@ def _step_size(eta, eta_fraction, J_gap, K, m, L, nu, eta_max) -> float:
     return eta
 
 
-def _gpomdp_block(mdp, theta0, eta, K, m, R, exp_len, level, rng, horizon, match) -> dict:
+def _gpomdp_block(mdp, theta0, eta, K, m, R, exp_len, level, rng, horizon, match, start) -> dict:
     """GPOMDP (biased) on the same expected transition budget ``K m E[length]``, for comparison."""
     Hg = int(max(1, round(1.0 / (1.0 - mdp.gamma)))) if horizon is None else int(horizon)
     if match == "batch":
         m_g, K_g = max(1, int(round(m * exp_len / Hg))), K
     else:
         m_g, K_g = m, max(1, int(round(K * exp_len / Hg)))
-    gp = _summarise(run_pg_many(mdp, theta0, "gpomdp", eta, K_g, m_g, R, rng=rng, horizon=Hg), level)
+    gp = _summarise(run_pg_many(mdp, theta0, "gpomdp", eta, K_g, m_g, R, rng=rng, horizon=Hg,
+                                start=start), level)
     gp.pop("mean_grad_norm_sq_per_iterate")
     return {"horizon": Hg, "m": m_g, "K": K_g, "expected_transitions": float(K_g * m_g * Hg),
             "match": match, "verdict": NOT_APPLICABLE, **gp}
@@ -289,6 +309,8 @@ def convergence_suite(mdp, theta0, configs=UNBIASED_CONFIGS, *, rng=None, **kwar
     run_kwargs = dict(kwargs)
     if run_kwargs.get("J_star") is None:
         run_kwargs["J_star"] = optimal_J(mdp)   # one policy iteration serves every estimator
+    if run_kwargs.get("start") is None:         # one evaluation of theta0 serves every run
+        run_kwargs["start"] = exact_point(mdp, SoftmaxPolicy(np.asarray(theta0, dtype=np.float64)))
     results = [convergence_check(mdp, theta0, name, a, rng=s, **run_kwargs)
                for (name, a), s in zip(configs, streams)]
     rows = []

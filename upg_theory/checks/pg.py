@@ -20,7 +20,7 @@ import numpy as np
 
 from tabular_mdps import PolicyEvaluation, SoftmaxPolicy
 
-__all__ = ["PGRun", "run_pg", "run_pg_many", "resolve_estimator"]
+__all__ = ["PGRun", "run_pg", "run_pg_many", "resolve_estimator", "exact_point"]
 
 
 @dataclass(frozen=True)
@@ -79,14 +79,27 @@ def _check_int(value, name, low):
     return int(value)
 
 
-def _exact_point(mdp, pol):
-    """Exact J and ||grad J||^2 of one iterate, from one factorisation of I - gamma P_pi."""
+def exact_point(mdp, pol) -> tuple[float, float]:
+    """Exact ``(J, ||grad J||^2)`` of one iterate, from one :class:`~tabular_mdps.PolicyEvaluation`.
+
+    Parameters
+    ----------
+    mdp : tabular_mdps.FiniteMDP
+    pol : tabular_mdps.SoftmaxPolicy
+
+    Returns
+    -------
+    tuple of float
+        ``J`` and the squared norm of eq. (5)'s gradient, both from one factorisation of
+        :math:`I - \gamma P_\pi`.
+    """
     ev = PolicyEvaluation(mdp, pol)
     G = ev.gradient
     return float(ev.J), float(G @ G)
 
 
-def run_pg(mdp, theta0, estimator, eta: float, K: int, m: int = 1, rng=None, **params) -> PGRun:
+def run_pg(mdp, theta0, estimator, eta: float, K: int, m: int = 1, rng=None, *, start=None,
+           **params) -> PGRun:
     r"""Run PG (eq. 10) for ``K`` steps with a batch of ``m`` trajectories per step.
 
     Parameters
@@ -104,12 +117,21 @@ def run_pg(mdp, theta0, estimator, eta: float, K: int, m: int = 1, rng=None, **p
     m : int, default 1
         Batch size.
     rng : None, int or Generator
+    start : tuple of float, optional
+        ``(J, ||grad J||^2)`` of ``theta0`` (:func:`exact_point`), when the caller has it: runs
+        from one start share its evaluation instead of factorising again (same numbers).
     **params
         Estimator parameters (``alpha``, ``horizon``).
 
     Returns
     -------
     PGRun
+
+    Notes
+    -----
+    Work per iterate: one :class:`~tabular_mdps.PolicyEvaluation` (``J`` and the gradient from
+    one factorisation) and one batch of ``m`` trajectories, whose sampler reuses the MDP's
+    kernel tables (:func:`upg_theory.sampling.kernel_tables`) and builds only the policy's.
     """
     est = resolve_estimator(estimator, **params)
     if not (np.isfinite(eta) and eta > 0):
@@ -125,7 +147,7 @@ def run_pg(mdp, theta0, estimator, eta: float, K: int, m: int = 1, rng=None, **p
     n_transitions = 0
     for k in range(K + 1):
         pol = SoftmaxPolicy(theta)
-        J[k], g2[k] = _exact_point(mdp, pol)
+        J[k], g2[k] = start if (k == 0 and start is not None) else exact_point(mdp, pol)
         if k == K:
             break
         s = est.sample(mdp, pol, m, rng=rng)
@@ -137,8 +159,11 @@ def run_pg(mdp, theta0, estimator, eta: float, K: int, m: int = 1, rng=None, **p
 
 
 def run_pg_many(mdp, theta0, estimator, eta: float, K: int, m: int = 1, R: int = 10, rng=None,
-                **params) -> list[PGRun]:
+                *, start=None, **params) -> list[PGRun]:
     """``R`` independent runs of :func:`run_pg`, seeded by ``default_rng(rng).spawn(R)``.
+
+    The exact point of ``theta0`` is computed once (or taken from ``start``) and shared by the
+    runs.
 
     Returns
     -------
@@ -147,4 +172,8 @@ def run_pg_many(mdp, theta0, estimator, eta: float, K: int, m: int = 1, R: int =
     R = _check_int(R, "R", 1)
     est = resolve_estimator(estimator, **params)
     children = np.random.default_rng(rng).spawn(R)
-    return [run_pg(mdp, theta0, est, eta, K, m, rng=child) for child in children]
+    if start is None:
+        theta = np.asarray(theta0, dtype=np.float64)
+        if theta.shape == (mdp.n_states, mdp.n_actions):   # else run_pg names the shape
+            start = exact_point(mdp, SoftmaxPolicy(theta))
+    return [run_pg(mdp, theta0, est, eta, K, m, rng=child, start=start) for child in children]
