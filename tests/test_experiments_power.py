@@ -219,3 +219,33 @@ def test_runs_of_two_estimators_come_from_independent_streams():
     assert [s.spawn_key for s in execution.run_seeds(0, "ugpomdp", 3)] == [s.spawn_key for s in a]
     draws = [np.random.default_rng(s).random() for s in a + b]
     assert len(set(draws)) == 6
+
+
+# ----------------------------------------------------------------------------- nothing learned
+def _flat_instance_data(area_b, R=12, K=4, seed=0):
+    """An instance and runs whose normalised curves are constant: area = the constant."""
+    from upg_theory.experiments.training import Instance
+
+    inst = Instance(key="flat@g0.9", name="flat", gamma=0.9, mdp=None, theta0=np.zeros((1, 1)),
+                    eta=0.1, J0=0.0, J_star=1.0, smoothness0=1.0)
+    rng = np.random.default_rng(seed)
+    inter = np.tile(np.arange(K + 1) * 10, (R, 1))
+
+    def runs(level):
+        return (np.repeat(level + 0.01 * rng.standard_normal((R, 1)), K + 1, axis=1), inter)
+
+    return inst, {inst.key: {"gpomdp_2H": runs(area_b), "ugpomdp": runs(area_b)}}
+
+
+@pytest.mark.parametrize("claim_id", ["fig11.gpomdp_2h_competitive",
+                                      "fig12.ugpomdp_not_worse_than_gpomdp_2h_per_interaction"])
+def test_competitive_and_not_worse_cannot_be_supported_when_the_reference_learned_nothing(claim_id):
+    c = next(c for c in CLAIMS if c.id == claim_id)
+    inst, data = _flat_instance_data(area_b=0.02)   # both estimators learned 2 % of the gap
+    res = claims.evaluate_claim(c, [inst], data)
+    assert res.verdict == verdicts.NOT_CHECKABLE
+    assert "learned too little" in res.rows[0]["reason"]
+    # power check: the same comparison above the floor is decided (equal estimators: holds)
+    inst, data = _flat_instance_data(area_b=0.5)
+    assert claims.evaluate_claim(c, [inst], data).verdict == verdicts.HOLDS
+    assert claims.LEARNING_FLOOR == 2 * power.EFFECT

@@ -28,6 +28,12 @@ __all__ = ["Claim", "CLAIMS", "statistic", "decide", "evaluate_claim", "evaluate
 #: cannot improve on the start by more than rounding of the linear solves (~1e-12 relative).
 MIN_RELATIVE_GAP = 1e-9
 
+#: An equivalence or non-inferiority comparison needs a reference (the estimator B of "A is
+#: competitive with / not worse than B") that learned something: a mean normalised area of at
+#: least twice the margin. Below it, "within the margin" would allow A to lose half or more of
+#: what B learned, and two estimators that both learned nothing would be called competitive.
+LEARNING_FLOOR = 0.1
+
 
 @dataclass(frozen=True)
 class Claim:
@@ -176,6 +182,12 @@ def _comparisons(claim, instances, results):
             continue
         stats, budget = statistic(inst, data, sorted({x for p in pairs for x in p}), claim.axis)
         for a, b in pairs:
+            if claim.kind != "superiority" and float(np.mean(stats[b])) < LEARNING_FLOOR:
+                rows.append({"instance": inst.key, "a": a, "b": b, "checkable": False,
+                             "mean_b": float(np.mean(stats[b])),
+                             "reason": f"the reference {b} learned too little: mean normalised "
+                                       f"area {np.mean(stats[b]):.3f} < {LEARNING_FLOOR}"})
+                continue
             rows.append({"instance": inst.key, "mdp": inst.name, "gamma": inst.gamma, "a": a,
                          "b": b, "checkable": True, "mean_a": float(np.mean(stats[a])),
                          "mean_b": float(np.mean(stats[b])), "budget": budget,
@@ -239,6 +251,7 @@ def evaluate_claim(claim: Claim, instances, results, *, alpha_fw=0.05, margin=0.
                                          "(execution.run_seeds)"}
     if claim.kind != "superiority":
         inputs["margin"] = margin
+        inputs["learning_floor"] = LEARNING_FLOOR
     return CheckResult(name=claim.id, inputs=inputs,
                        numbers={"instances": inst_verdicts, "counts": counts,
                                 "comparisons": len(rows)},

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from .claims import LEARNING_FLOOR
 from .verdicts import SUMMARY_WORDS, display
 
 __all__ = ["SHORT", "findings_table", "ranking_table", "render_markdown", "summary_rows"]
@@ -38,8 +39,10 @@ def _comparison_table(d) -> str:
              "detectable shift | p (Holm) | verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         if not r.get("checkable", True):
-            lines.append(f"| {r['instance']} | {r['a']} vs {r['b']} | – | – | – | – | – | – "
-                         f"| {display(r['verdict'])} |")
+            why = f" ({r['reason']})" if r.get("reason") else ""
+            lines.append(f"| {r['instance']} | {SHORT.get(r['a'], r['a'])} vs "
+                         f"{SHORT.get(r['b'], r['b'])} | – | {_f(r.get('mean_b', 'nan'))} | – | – | – "
+                         f"| – | {display(r['verdict'])}{why} |")
             continue
         lines.append(f"| {r['instance']} | {SHORT.get(r['a'], r['a'])} vs {SHORT.get(r['b'], r['b'])} "
                      f"| {_f(r['mean_a'])} | {_f(r['mean_b'])} | {_f(r['mean_diff'])} "
@@ -102,7 +105,9 @@ def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
         "per sampled transition up to the smallest budget of the runs compared. Two-sample tests of "
         "the independent runs (exact Mann-Whitney; Welch t for TOST / non-inferiority), Holm's "
         f"correction over each claim's whole family at family-wise level {p['alpha_fw']}; "
-        f"equivalence and non-inferiority margin {p['margin']}. " + _design_text(meta, p) + " Verdicts: *holds* (significant in the claimed "
+        f"equivalence and non-inferiority margin {p['margin']}; an equivalence or non-inferiority "
+        f"comparison whose reference estimator's mean normalised area is below {LEARNING_FLOOR:g} "
+        "(twice the margin: it learned too little) is not checkable. " + _design_text(meta, p) + " Verdicts: *holds* (significant in the claimed "
         "direction), *refuted* (significant in the opposite direction), *no significant "
         "difference* (neither, at that level — not a refutation), *not checkable*.", "",
         "## Instances", "", "| instance | description | J0 | J* | η | ‖∇²J(θ0)‖ |", "|---|---|---|---|---|---|"]
