@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
@@ -41,17 +43,31 @@ def test_readme_quick_start_runs_and_shows_an_unbiased_estimator(capsys):
     assert 0 < ns["m"].second_moment <= ns["nu"]
 
 
-def test_readme_custom_estimator_is_rejected_as_biased(capsys):
-    from upg_theory import estimators
+_FENCE = re.compile(r"^```(\w*)\n(.*?)^```\n", flags=re.S | re.M)
 
-    ns: dict = {}
-    try:
-        exec(compile(_python_blocks()[1], "README custom estimator", "exec"), ns)
-        out = capsys.readouterr().out
-        assert out.startswith("reject at FWER 0.001")
-    finally:
-        estimators._REGISTRY.pop("double_discount", None)
-        estimators._PARAMS.pop("double_discount", None)
+
+def _examples_with_output() -> list[tuple[str, str]]:
+    """Every ``python`` block directly followed by a ``text`` block: (code, printed output)."""
+    text = README.read_text()
+    blocks = [(m.group(1), m.group(2), m.start(), m.end()) for m in _FENCE.finditer(text)]
+    return [(b1, b2) for (l1, b1, _, e1), (l2, b2, s2, _) in zip(blocks, blocks[1:])
+            if l1 == "python" and l2 == "text" and not text[e1:s2].strip()]
+
+
+def test_readme_has_the_three_worked_examples_of_testing_your_own_estimator():
+    examples = _examples_with_output()
+    assert len(examples) >= 3
+    code = "".join(c for c, _ in examples)
+    for needle in ("baseline=", "DiscreteHorizon", "enumerate_moments", "assert_unbiased"):
+        assert needle in code
+
+
+@pytest.mark.parametrize("index", range(len(_examples_with_output())))
+def test_readme_example_prints_what_the_readme_shows(index, capsys):
+    """The README's output blocks come from running its code (seeded, machine-independent)."""
+    code, shown = _examples_with_output()[index]
+    exec(compile(code, f"README example {index + 1}", "exec"), {})
+    assert capsys.readouterr().out == shown
 
 
 def test_findings_table_cells_are_shortened_at_word_boundaries():

@@ -35,8 +35,9 @@ from .sampling import (DiscreteHorizon, FixedHorizon, GeometricHorizon, HorizonL
 
 __all__ = ["enumerate_moments", "EnumeratedMoments", "MAX_PATHS", "length_distribution"]
 
-#: Default cap on the number of (path, horizon) evaluations: at ~5 microseconds of Python per
-#: evaluation plus the user's function, about ten seconds to a minute.
+#: Default cap on the number of (path, horizon) evaluations: the enumeration's own cost is about
+#: 12 microseconds per evaluation (measured with a constant function on a 2-state MDP), so about
+#: 25 s at the cap, plus the user's function's own time (Algorithm 2 in Python: ~70 us a path).
 MAX_PATHS = 2_000_000
 
 #: Lengths beyond this are never enumerated (the tail of an unbounded law must vanish before it).
@@ -186,20 +187,39 @@ class _Tree:
 
 def _evaluate(tree, estimate, policy, xs, rews, l, probs_len, acc):
     """Add every horizon of length ``l`` of the path ``xs[:l]`` to the accumulators."""
-    A = tree.A
-    x = np.asarray(xs[:l])
-    states, actions = x // A, x % A
-    for h1 in np.flatnonzero(probs_len[l - 1] > 0):
-        w = acc["p"] * probs_len[l - 1, h1]
-        hz = (l,) if probs_len.shape[1] == 1 else (int(h1) + 1, l - int(h1))
-        g = np.asarray(estimate(Path(states=states, actions=actions,
-                                     rewards=np.asarray(rews[:l], dtype=float), horizons=hz),
-                                policy), dtype=float).ravel()
+    splits = acc["splits"][l - 1]
+    if not splits:
+        return
+    x = np.array(xs[:l])
+    states, actions = np.divmod(x, tree.A)
+    rewards = np.array(rews[:l], dtype=float)
+    one_phase = probs_len.shape[1] == 1
+    for h1, prob in splits:
+        w = acc["p"] * prob
+        hz = (l,) if one_phase else (h1 + 1, l - h1)
+        g = np.asarray(estimate(Path(states=states, actions=actions, rewards=rewards,
+                                     horizons=hz), policy), dtype=float).ravel()
         if acc["mean"] is None:
             acc["mean"] = np.zeros_like(g)
         acc["mean"] += w * g
         acc["second"] += w * float(g @ g)
         acc["n"] += 1
+
+
+def _with_fixed_scores(policy):
+    """A copy of ``policy`` (same class) whose ``scores`` array is computed once, read-only.
+
+    The estimate is called once per path; the literal algorithms read ``policy.scores``, which a
+    :class:`~tabular_mdps.SoftmaxPolicy` otherwise builds anew, (S, A, S*A), on every access.
+    """
+    scores = np.asarray(policy.scores)
+    scores.setflags(write=False)
+    cls = type(policy)
+    fixed = type(cls.__name__, (cls,), {"scores": property(lambda self: scores),
+                                        "__doc__": cls.__doc__})
+    out = object.__new__(fixed)
+    out.__dict__.update(policy.__dict__)
+    return out
 
 
 def _walk(tree, estimate, policy, L: int, probs_len) -> dict:
@@ -208,7 +228,9 @@ def _walk(tree, estimate, policy, L: int, probs_len) -> dict:
     A stack entry ``(t, x, p, r)`` is the pair ``x`` at step ``t`` reached with probability ``p``,
     ``r`` being the reward of step ``t - 1`` (set by the next state it led to).
     """
-    acc = {"mean": None, "second": 0.0, "n": 0, "p": 1.0}
+    acc = {"mean": None, "second": 0.0, "n": 0, "p": 1.0,
+           "splits": [[(int(h1), float(row[h1])) for h1 in np.flatnonzero(row > 0)]
+                      for row in probs_len]}
     xs, rews = [0] * L, [0.0] * L
     stack = [(0, x, p, 0.0) for x, p in reversed(tree.starts)]
     while stack:
@@ -250,7 +272,8 @@ def enumerate_moments(mdp: FiniteMDP, policy: LogLinearPolicy, estimate, horizon
     policy : SoftmaxPolicy or LogLinearPolicy
     estimate : callable ``(path, policy) -> array (d,)``
         Any function of a recorded :class:`~upg_theory.sampling.Path` (its ``horizons`` are
-        ``(H,)`` or ``(H1, H2)`` as the sampler records them).
+        ``(H,)`` or ``(H1, H2)`` as the sampler records them). It receives a copy of ``policy``
+        of the same class whose ``scores`` are computed once.
     horizons : HorizonLaw
         One-phase (geometric, fixed, discrete) or two-phase law of such laws.
     tol : float
@@ -282,7 +305,7 @@ def enumerate_moments(mdp: FiniteMDP, policy: LogLinearPolicy, estimate, horizon
     if need > max_paths:
         raise ValueError(f"enumeration needs {need:.3g} path evaluations up to length {L}, above "
                          f"max_paths = {max_paths}; use a smaller MDP, a larger tol or Monte Carlo")
-    acc = _walk(tree, estimate, policy, L, probs_len)
+    acc = _walk(tree, estimate, _with_fixed_scores(policy), L, probs_len)
     d = policy.n_params
     mean = acc["mean"] if acc["mean"] is not None else np.zeros(d)
     return EnumeratedMoments(mean=mean, second_moment=float(acc["second"]),
