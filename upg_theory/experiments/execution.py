@@ -60,6 +60,11 @@ def run_seeds(seed, label: str, runs: int) -> list[np.random.SeedSequence]:
 
 def plan(instances, protocol, seed, folder: Path | None) -> list[RunTask]:
     """Every run of the experiment, in a fixed order (``folder`` None: nothing is stored)."""
+    from ..verify import case as verify_case
+
+    # the code that computes a run is part of its key, as for verify's cases: a rerun after an
+    # edit of any source file or a version change recomputes every run
+    code = {"version": verify_case.package_version(), "code": verify_case.code_fingerprint()}
     tasks = []
     for inst in instances:
         digest = store.mdp_digest(inst.mdp)
@@ -69,7 +74,7 @@ def plan(instances, protocol, seed, folder: Path | None) -> list[RunTask]:
                 spec = {"mdp": digest, "gamma": inst.gamma, "estimator": cfg.name, "params": params,
                         "theta0": inst.theta0.tolist(), "eta": repr(inst.eta),
                         "K": protocol.iterations, "m": protocol.batch_size,
-                        "seed": [child.entropy, list(child.spawn_key)]}
+                        "seed": [child.entropy, list(child.spawn_key)], **code}
                 tasks.append(RunTask(inst.key, cfg.label, i, inst.mdp, inst.theta0, cfg.name, params,
                                      inst.eta, protocol.iterations, protocol.batch_size,
                                      child.entropy, tuple(child.spawn_key), store.spec_hash(spec),

@@ -1,7 +1,8 @@
 """Per-run result files: deterministic ``.npz`` written atomically, reused when their spec matches.
 
 Each finished run is written to ``<out>/runs/<instance>__<estimator>__r<i>.npz`` with a hash of
-everything it depends on (MDP arrays, γ, estimator, θ0, η, K, m, seed); a rerun in the same folder
+everything it depends on (MDP arrays, γ, estimator, θ0, η, K, m, seed, and -- as for verify's
+cases -- the package version and :func:`upg_theory.verify.case.code_fingerprint`); a rerun in the same folder
 reuses every file whose hash matches and recomputes the rest, so an interrupted experiment
 resumes where it stopped. Files are written through :func:`tabular_mdps.io.atomic_write` with
 fixed zip timestamps, so the same inputs give byte-identical files.
