@@ -1,12 +1,18 @@
-"""Faults of the experiments' runner: stale run files after a code or version change."""
+"""Faults of the experiments' runner: stale run files after a code or version change, --jobs
+beyond the cores, temporary files of killed runs, workers left alive by SIGTERM / SIGKILL."""
 
 from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
 from tabular_mdps import random_mdp
-from upg_theory.experiments import ESTIMATORS, ExperimentMDP, Protocol, run_experiments
+from upg_theory.experiments import ESTIMATORS, ExperimentMDP, Protocol, execution, run_experiments
 from upg_theory.verify import case as verify_case
 
 
@@ -32,3 +38,63 @@ def test_a_rerun_after_a_code_or_version_change_reuses_no_run(tmp_path, monkeypa
     # file (or another installed version)
     monkeypatch.setattr(verify_case, what, lambda: "changed")
     assert _run(tmp_path)["counts"] == {"computed": 12, "reused": 0}
+
+
+def test_jobs_1000_starts_no_more_workers_than_the_usable_cores(tmp_path, monkeypatch):
+    from upg_theory.verify import executors
+
+    asked = []
+
+    def recording(jobs=1, scheduler=None):
+        asked.append(jobs)
+        return executors.SerialExecutor()
+
+    monkeypatch.setattr(executors, "make_executor", recording)
+    monkeypatch.setattr(execution, "usable_cores", lambda: 2)
+    proto, mdps = _tiny()
+    s = run_experiments(tmp_path, seed=1, jobs=1000, protocol=proto, mdps=mdps, quiet=True,
+                        figures=False)
+    assert asked == [2] and s["counts"]["computed"] == 12
+
+
+def test_a_rerun_sweeps_the_temporary_file_of_a_run_killed_mid_write(tmp_path):
+    _run(tmp_path)
+    stale = tmp_path / "runs" / ".tiny__g0.9__ugpomdp__r00.npz.abc123.tmp"   # atomic_write's name
+    stale.write_bytes(b"half a file")
+    victim = next((tmp_path / "runs").glob("*.npz"))
+    victim.unlink()                              # the run that was being written
+    assert _run(tmp_path)["counts"] == {"computed": 1, "reused": 11}
+    assert not list((tmp_path / "runs").glob("*.tmp"))
+
+
+_SCRIPT = """
+import sys
+import numpy as np
+from tabular_mdps import random_mdp
+from upg_theory.experiments import ESTIMATORS, ExperimentMDP, Protocol, execution, run_experiments
+proto = Protocol(iterations=400, batch_size=8, runs=40, gammas=(0.99,), grid=5,
+                 estimators=tuple(e for e in ESTIMATORS if e.label in ("gpomdp_H", "ugpomdp")))
+mdp = ExperimentMDP("m", random_mdp(6, 3, gamma=0.9, rng=np.random.default_rng(1)), "m")
+run_experiments(sys.argv[1], jobs=2, protocol=proto, mdps=[mdp], quiet=True, figures=False)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_killing_experiments_with_two_jobs_leaves_no_worker_alive(tmp_path, sig):
+    psutil = pytest.importorskip("psutil")
+    proc = subprocess.Popen([sys.executable, "-c", _SCRIPT, str(tmp_path / "out")])
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 60    # spawn-started workers import numpy/scipy: seconds
+    workers = []
+    while time.monotonic() < deadline and len(workers) < 2:
+        time.sleep(0.2)
+        workers = [c for c in parent.children(recursive=True) if "resource_tracker" not in
+                   " ".join(c.cmdline())]
+    assert len(workers) >= 2, "the pool never started"
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    # verify's workers poll their parent every PARENT_POLL_SECONDS (0.2 s) and die with it by
+    # PR_SET_PDEATHSIG: 10 s is ample on a loaded host
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    assert not alive, [p.pid for p in alive]

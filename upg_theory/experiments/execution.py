@@ -2,12 +2,17 @@
 
 Each task is one (instance, estimator, run) and depends only on its inputs and its seed
 (:func:`run_seeds`), so results are identical for every ``--jobs`` and every
-order of completion. Finished runs are written one by one (:mod:`.store`); reruns reuse them.
+order of completion. Finished runs are written one by one (:mod:`.store`); reruns reuse them
+and sweep the temporary file of a run killed mid-write. ``--jobs N`` runs on verify's process
+pool (:mod:`upg_theory.verify.executors`: workers die with the parent, SIGKILL included; SIGTERM
+and Ctrl-C kill them at once) with N capped at the usable cores and the number of runs.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import os
+import signal
 import sys
 import zlib
 from dataclasses import dataclass
@@ -17,7 +22,8 @@ import numpy as np
 
 from . import store
 
-__all__ = ["RunTask", "plan", "execute", "run_task", "root_seed", "run_seeds", "one_blas_thread"]
+__all__ = ["RunTask", "plan", "execute", "run_task", "root_seed", "run_seeds", "one_blas_thread",
+           "usable_cores", "effective_jobs", "Terminated"]
 
 
 @dataclass(frozen=True)
@@ -135,6 +141,53 @@ class _Progress:
             print(file=sys.stderr, flush=True)
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity; ``os.cpu_count()`` elsewhere)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def effective_jobs(jobs: int, n_tasks: int) -> int:
+    """Worker processes for ``n_tasks`` runs: ``jobs`` capped at the usable cores and the tasks
+    (``--jobs 1000`` starts as many workers as there are cores, not a thousand)."""
+    return max(1, min(int(jobs), usable_cores(), int(n_tasks)))
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM during the runs, handled like Ctrl-C (workers stopped, finished runs kept)."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated
+
+
+def _run_pool(todo, jobs: int, finish) -> None:
+    """The runs on verify's process pool (:func:`upg_theory.verify.executors.make_executor`):
+    workers die with the parent, even by SIGKILL; an interrupt, SIGTERM or an error kills them
+    at once (:func:`~upg_theory.verify.executors.terminate`)."""
+    from ..verify.executors import make_executor, terminate
+
+    try:
+        old = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        old = None
+    executor = make_executor(jobs)
+    try:
+        futures = {executor.submit(run_task, t): t for t in todo}
+        for fut in cf.as_completed(futures):
+            finish(futures[fut], fut.result())
+    except BaseException:
+        terminate(executor)
+        raise
+    else:
+        executor.shutdown(wait=True)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+
+
 def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
             stop_after: int | None = None) -> tuple[dict, dict]:
     """Run (or reuse) every task; returns ``(results, counts)``.
@@ -150,8 +203,12 @@ def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
         else:
             results[(t.instance, t.label, t.run)] = got
     counts = {"computed": 0, "reused": len(results)}
+    jobs = effective_jobs(jobs, len(todo))
     if todo and todo[0].path is not None:
-        Path(todo[0].path).parent.mkdir(parents=True, exist_ok=True)
+        folder = Path(todo[0].path).parent
+        folder.mkdir(parents=True, exist_ok=True)
+        for tmp in folder.glob(".*.npz.*.tmp"):   # left by a run killed mid-write (SIGKILL)
+            tmp.unlink(missing_ok=True)
     bar = _Progress(len(todo), quiet)
 
     def finish(t, value):
@@ -168,14 +225,7 @@ def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
             for t in todo:
                 finish(t, run_task(t))
         else:
-            with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {pool.submit(run_task, t): t for t in todo}
-                try:
-                    for fut in cf.as_completed(futures):
-                        finish(futures[fut], fut.result())
-                finally:
-                    for fut in futures:
-                        fut.cancel()
+            _run_pool(todo, jobs, finish)
     finally:
         bar.close()
     return results, counts
