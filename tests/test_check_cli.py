@@ -139,3 +139,17 @@ def test_moments_bound_prints_nu_and_the_ratio(tmp_path, capsys):
     code, out, _ = _run(capsys, ["moments", "--mdp", tmp_path / "m.npz", "--estimator", "gpomdp",
                                  "--bound"])
     assert code == 0 and "nu (eq. 29)      : none" in out
+
+
+def test_check_runs_the_module_file_the_readme_shows(tmp_path, capsys):
+    """The README's `cat > mine.py <<'PY' ... PY` block, written out and checked as printed."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    body = re.search(r"cat > mine\.py <<'PY'\n(.*?)\nPY\n", readme, flags=re.S).group(1)
+    (tmp_path / "mine.py").write_text(body + "\n")
+    code, out, _ = _run(capsys, ["check", f"{tmp_path / 'mine.py'}:ugpomdp_v",
+                                 "--out", tmp_path / "r"])
+    assert code == 0, out
+    assert "3 of 3 MDPs hold" in out

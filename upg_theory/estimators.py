@@ -431,8 +431,17 @@ def _densify(g) -> np.ndarray:
 class Estimator(ABC):
     """A gradient estimator: draws estimates of :math:`\\nabla J` and knows its exact moments.
 
-    Subclasses implement :meth:`_blocks` (estimates in blocks of whole random-number blocks) and
-    :meth:`moments`.
+    Most estimators are a :class:`TrajectoryEstimator` of a
+    :class:`~upg_theory.sampling.TrajectoryRule` (kinds ``tail``/``total``/``q``, any discount,
+    horizon law and baseline), which has a vectorised sampler and exact moments for free. For an
+    estimator no rule describes, subclass this class and implement
+    ``_blocks(mdp, policy, n, rng, chunk_size, block_size=BLOCK_SIZE)``: a generator of
+    ``(grads, lengths)`` pairs -- ``grads`` a dense (nb, d) array (or CSR matrix) of estimates,
+    ``lengths`` the (nb,) numbers of state-action pairs each used -- with ``n`` estimates in all,
+    drawn from ``np.random.default_rng(rng)`` (``chunk_size`` may be ignored). ``sample`` and
+    ``monte_carlo`` then work; :meth:`moments` raises ``NotImplementedError`` unless overridden
+    (:func:`upg_theory.exact_moments.enumerate_moments` gives exact moments of any function of a
+    path on small MDPs), and :mod:`upg_theory.testing` falls back to Monte Carlo.
 
     Attributes
     ----------
@@ -451,9 +460,9 @@ class Estimator(ABC):
                 ) -> Iterator[tuple[object, np.ndarray]]:
         """Yield ``(grads, lengths)`` per block, ``grads`` dense (nb, d) or CSR; ``n`` in total."""
 
-    @abstractmethod
     def moments(self, mdp, policy):
-        """Exact :class:`upg_theory.exact_moments.Moments` of one estimate."""
+        """Exact :class:`upg_theory.exact_moments.Moments` of one estimate (override to provide)."""
+        raise NotImplementedError(f"{type(self).__name__} has no exact moments")
 
     def sample(self, mdp, policy, n: int, rng=None) -> Sample:
         """``n`` independent estimates.
