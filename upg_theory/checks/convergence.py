@@ -222,7 +222,7 @@ def convergence_check(mdp, theta0, estimator: str = "ugpomdp", alpha=None, *, m:
 
 
 def _expected_length(est, estimator, mdp, theta0, alpha) -> float:
-    """:math:`\mathbb{E}[\ell]` of one trajectory: the mean of the rule's horizon law when the
+    r""":math:`\mathbb{E}[\ell]` of one trajectory: the mean of the rule's horizon law when the
     estimator is a trajectory rule (equal, bit for bit, to its exact moments' expected length on
     the built-in suite, and free), else from the exact moments."""
     rule = getattr(est, "rule", None)

@@ -80,7 +80,7 @@ def _check_int(value, name, low):
 
 
 def exact_point(mdp, pol) -> tuple[float, float]:
-    """Exact ``(J, ||grad J||^2)`` of one iterate, from one :class:`~tabular_mdps.PolicyEvaluation`.
+    r"""Exact ``(J, ||grad J||^2)`` of one iterate, from one :class:`~tabular_mdps.PolicyEvaluation`.
 
     Parameters
     ----------

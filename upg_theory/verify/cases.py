@@ -11,9 +11,23 @@ import time
 import numpy as np
 
 from .executors import pin_blas_threads
-from .suite import from_payload
+from .suite import from_payload as _from_payload
 
 __all__ = ["CASE_KINDS", "execute"]
+
+
+def from_payload(payload):
+    """``(mdp, policy)`` of a payload, the kernel as CSR where :func:`~upg_theory.verify.cost.
+    runs_sparse` says so (large sparse kernels: dense LU and dense sampling tables would grow
+    like S^3 and S^2 A); the built-in suite's MDPs stay dense, exactly as before."""
+    from .cost import runs_sparse
+
+    mdp, pol = _from_payload(payload)
+    P = payload["P"]
+    S, A = mdp.n_states, mdp.n_actions
+    if S > 2000 and runs_sparse(S, A, int(np.count_nonzero(P))):
+        mdp = mdp.to_sparse()
+    return mdp, pol
 
 
 def _estimator_case(params, payload, seed):
@@ -66,8 +80,15 @@ def _mse_budget_case(params, payload, seed):
     """Exact MSE of the averaged gradient at a fixed budget of transitions (GPOMDP(H) vs unbiased)."""
     from upg_theory.checks import mse_budget
 
+    from upg_theory.checks.mse_budget import DEFAULT_ALPHAS, default_horizons
+
     mdp, pol = from_payload(payload)
-    return {"mdp": params["mdp"], **mse_budget(mdp, pol, [float(b) for b in params["budgets"]]).to_dict()}
+    # a plan of the cost model may coarsen the grid (upg_theory.verify.cost); else the defaults
+    horizons = (default_horizons(mdp.gamma, factor=float(params["horizon_factor"]))
+                if "horizon_factor" in params else None)
+    alphas = tuple(params["alphas"]) if "alphas" in params else DEFAULT_ALPHAS
+    res = mse_budget(mdp, pol, [float(b) for b in params["budgets"]], horizons=horizons, alphas=alphas)
+    return {"mdp": params["mdp"], **res.to_dict()}
 
 
 def _convergence_case(params, payload, seed):
@@ -138,4 +159,6 @@ def execute(kind: str, params: dict, payload: dict | None, seed: np.random.SeedS
     t0 = time.perf_counter()
     with pin_blas_threads():
         result = CASE_KINDS[kind](params, payload, seed)
+    if "shrunk" in params and isinstance(result, dict):   # said in the result (and the report)
+        result = {**result, "shrunk": params["shrunk"]}
     return result, time.perf_counter() - t0

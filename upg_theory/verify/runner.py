@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import CaseError, UserInputError
 from ..jsonio import dumps, ensure_writable_dir, write_text_atomic
-from . import outputs, report, suite
+from . import cost, outputs, report, suite
 from .case import Case, mdp_digest, spec_hash
 from .cases import execute
 from .executors import SerialExecutor, make_executor, pin_blas_threads, terminate
@@ -156,6 +156,15 @@ class _Progress:
         minutes, rest = divmod(int(round(seconds)), 60)
         return f"{minutes} min {rest:02d} s"
 
+    def note(self, text: str) -> None:
+        """A line about the stage (e.g. a long case starting, with its estimate), in either mode."""
+        if self.quiet:
+            return
+        if self.bar is not None:
+            self.bar.write(f"upg-theory: {self.desc}: {text}", file=sys.stderr)
+        else:
+            self._line(text)
+
     def update(self, n: int = 1) -> None:
         """``n`` more steps finished."""
         self.done += n
@@ -188,15 +197,23 @@ def _progress(total: int, desc: str, quiet: bool) -> _Progress:
     return _Progress(total, desc, quiet)
 
 
-def _in_completion_order(executor, todo, payloads):
+#: A case estimated to take at least this many CPU seconds is named with its estimate when it
+#: starts (the built-in suite's cases take well under it, so their progress output is unchanged).
+LONG_CASE_SECONDS = 5.0
+
+
+def _in_completion_order(executor, todo, payloads, on_start=None):
     """Yield ``(item, finished future)`` for every case of ``todo``.
 
     In-process execution runs one case at a time, so that each finished case is written before
     the next starts (an interrupt then loses at most the running case); pools get every case at
     once and report them as they complete. Unfinished futures are cancelled on exit.
+    ``on_start(case)`` is called as each case is handed to the executor.
     """
     def submit(item):
         case, ss = item[0], item[1]
+        if on_start is not None:
+            on_start(case)
         return executor.submit(execute, case.kind, case.params,
                                payloads.get(case.mdp) if case.mdp else None, ss)
 
@@ -236,13 +253,16 @@ def _plan(cases, payloads, seed: int, case_dir: Path, resume: bool):
 
 def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: int = 1,
               scheduler: str | None = None, resume: bool = False, quiet: bool = True,
-              desc: str = "cases", executor: cf.Executor | None = None) -> tuple[dict, dict]:
+              desc: str = "cases", executor: cf.Executor | None = None,
+              estimates: dict | None = None) -> tuple[dict, dict]:
     """Execute ``cases`` and return ``(results by id, seconds by id)``.
 
     Finished cases are written to ``out/cases/<id>.json`` as they complete, each with the key of
     :func:`~upg_theory.verify.case.spec_hash` and a checksum of its result. With ``resume`` a stored
     file is reused only when both match; any other file is recomputed with a note naming it.
     ``executor`` (which the caller then shuts down) replaces the one ``jobs``/``scheduler`` make.
+    ``estimates`` (case id -> :class:`~upg_theory.verify.cost.Estimate`): a case estimated at
+    :data:`LONG_CASE_SECONDS` or more is named with its estimate in the progress as it starts.
     """
     own = executor is None
     if own:
@@ -253,7 +273,7 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
         for tmp in case_dir.glob(".*.json.*.tmp"):   # left by a run killed mid-write (SIGKILL)
             tmp.unlink()
         results, timings, todo = _plan(cases, payloads, seed, case_dir, resume)
-        _run_todo(executor, todo, payloads, results, timings, quiet, desc)
+        _run_todo(executor, todo, payloads, results, timings, quiet, desc, estimates or {})
     except BaseException:
         terminate(executor)
         raise
@@ -262,13 +282,23 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
     return {c.id: results[c.id] for c in cases}, timings
 
 
-def _run_todo(executor, todo, payloads, results, timings, quiet, desc) -> None:
+def _announcer(bar: _Progress, estimates: dict):
+    """``on_start`` of :func:`_in_completion_order`: names a long case and its estimate."""
+    def on_start(case) -> None:
+        est = estimates.get(case.id)
+        if est is not None and est.seconds >= LONG_CASE_SECONDS:
+            bar.note(f"starting {case.id} ({est.text()} estimated)")
+    return on_start
+
+
+def _run_todo(executor, todo, payloads, results, timings, quiet, desc, estimates) -> None:
     stop_after = int(os.environ.get(INTERRUPT_AFTER_ENV, "0") or 0)
     bar = _progress(len(todo), desc, quiet)
     finished = 0
     ok = False
     try:
-        for (case, ss, key, path), fut in _in_completion_order(executor, todo, payloads):
+        for (case, ss, key, path), fut in _in_completion_order(executor, todo, payloads,
+                                                               _announcer(bar, estimates)):
             try:
                 result, seconds = fut.result()
             except Exception as exc:  # a bug in a case, not bad input: keep the others' files
@@ -300,17 +330,37 @@ def _versions() -> dict:
     return out
 
 
-def _figures_stage(out: Path, mdps: dict, args) -> list[Path]:
+def _figure_names(mdps: dict, args) -> tuple[list[str], list[str]]:
+    """The figures to draw and notes on those the cost model refuses (an exact-data figure on
+    the first MDP estimated beyond the per-case budget, :func:`~upg_theory.verify.cost.figure_seconds`)."""
+    from figures.runner import figure_names
+
+    names = (["fig1", "fig2", "fig6", "fig7", "bias", "tightness"] if args.quick
+             else figure_names())
+    size = cost.MDPSize.of(next(iter(mdps.values())).mdp)
+    budget = _budget(args)
+    keep, notes = [], []
+    for name in names:
+        seconds = cost.figure_seconds(name, size)
+        if seconds > budget.seconds:
+            notes.append(f"figure {name}: refused, not drawn: estimated {seconds:.3g} CPU s on "
+                         f"{next(iter(mdps))} > budget {budget.seconds:g} CPU s")
+        else:
+            keep.append(name)
+    return keep, notes
+
+
+def _figures_stage(out: Path, mdps: dict, args, names=None) -> list[Path]:
     """Regenerate the paper's heatmaps and the exact-data figures into ``out/figures``.
 
     PNG only: the report shows the PNGs; print-quality PDFs (and other formats) come from
-    ``upg-theory figures --formats pdf``, which draws the same figures.
+    ``upg-theory figures --formats pdf``, which draws the same figures. ``names``: the figures
+    of :func:`_figure_names` (default: all of them).
     """
-    from figures.runner import figure_names, run_figures
+    from figures.runner import run_figures
 
     first = next(iter(mdps))
-    names = (["fig1", "fig2", "fig6", "fig7", "bias", "tightness"] if args.quick
-             else figure_names())
+    names = _figure_names(mdps, args)[0] if names is None else names
     bar = _progress(len(names), "figures", args.quiet)
     written: list[Path] = []
     ok = False
@@ -428,17 +478,53 @@ def _verify(args, mdps: dict, executor) -> int:
         raise
 
 
+def _budget(args) -> "cost.Budget":
+    """The per-case budget of this run: :data:`~upg_theory.verify.cost.QUICK_BUDGET` or
+    :data:`~upg_theory.verify.cost.FULL_BUDGET` (``args.budget_seconds`` overrides the seconds)."""
+    budget = cost.QUICK_BUDGET if args.quick else cost.FULL_BUDGET
+    seconds = getattr(args, "budget_seconds", None)
+    return budget if seconds is None else cost.Budget(float(seconds), budget.bytes)
+
+
+def plan_cases(cases, mdps: dict, args):
+    """The cost model's plan of ``cases`` (before any work): ``(cases to run, estimates by id,
+    notes)``; refused cases are left out, shrunk ones carry ``params["shrunk"]``."""
+    budget = _budget(args)
+    sizes = {name: cost.MDPSize.of(s.mdp) for name, s in mdps.items()}
+    planned = cost.plan(cases, sizes, budget)
+    notes = cost.shrink_notes(planned, budget)
+    for text in notes:
+        _note(f"cost model: {text}")
+    run = [p.case for p in planned if not p.refused]
+    return run, {p.case.id: p.estimate for p in planned}, notes
+
+
+def _cost_section(notes: list[str]) -> str:
+    """The part of ``REPORT.md`` naming shrunk and refused cases (nothing when there are none)."""
+    if not notes:
+        return ""
+    return ("\n## Cost model\n\nCases and figures estimated beyond the per-case budget before "
+            "the run (upg_theory/verify/cost.py), shrunk or left out:\n\n"
+            + "".join(f"- {t}\n" for t in notes))
+
+
 def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
     previous = outputs.read_manifest(out)   # before this run writes anything
     cases = suite.build_cases(mdps, quick=args.quick, out_dir=out / "counterexamples")
+    cases, estimates, notes = plan_cases(cases, mdps, args)
+    figure_names, figure_notes = _figure_names(mdps, args)
+    for text in figure_notes:
+        _note(f"cost model: {text}")
+    notes += figure_notes
     _check_case_paths(cases, out)
     payloads = {name: suite.payload(m) for name, m in mdps.items()}
     t0 = time.perf_counter()
     results, timings = run_cases(cases, payloads, args.seed, out, resume=args.resume,
-                                 quiet=args.quiet, desc="cases", executor=executor)
+                                 quiet=args.quiet, desc="cases", executor=executor,
+                                 estimates=estimates)
     executor.shutdown(wait=True)
     mdp_files = suite.save_mdps(mdps, out / "mdps")
-    figure_files = _figures_stage(out, mdps, args)
+    figure_files = _figures_stage(out, mdps, args, figure_names)
     own = mdp_files + figure_files
     summary = report.summarise(results, mdps)
     doc = {"meta": {"seed": args.seed, "quick": bool(args.quick), "versions": _versions(),
@@ -446,12 +532,14 @@ def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
                     "cases": [c.id for c in cases],
                     "figures": sorted(p.name for p in figure_files)},
            "summary": summary, "cases": results}
+    if notes:                                   # only when the plan changed something
+        doc["meta"]["cost_model"] = notes
     write_text_atomic(out / "results.json", dumps(doc))
     findings = report.proof_findings(results)
     write_text_atomic(out / "findings.json", dumps(findings))
     write_text_atomic(out / "timings.json", dumps({"total_seconds": time.perf_counter() - t0,
                                                     "cases": timings}))
-    write_text_atomic(out / "REPORT.md", report.render_markdown(doc, out))
+    write_text_atomic(out / "REPORT.md", report.render_markdown(doc, out) + _cost_section(notes))
     own += [out / n for n in ("results.json", "findings.json", "timings.json", "REPORT.md")]
     removed, kept = outputs.sweep_stale(out, previous, own)
     outputs.write_manifest(out, own)
