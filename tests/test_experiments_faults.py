@@ -98,3 +98,24 @@ def test_killing_experiments_with_two_jobs_leaves_no_worker_alive(tmp_path, sig)
     # PR_SET_PDEATHSIG: 10 s is ample on a loaded host
     gone, alive = psutil.wait_procs(workers, timeout=10)
     assert not alive, [p.pid for p in alive]
+
+
+class _Shape:
+    """Only the size of an MDP: the checks must refuse it before touching anything else."""
+
+    def __init__(self, S, A):
+        self.n_states, self.n_actions = S, A
+
+
+@pytest.mark.parametrize("S, A, needle", [(10 ** 6, 2, "dense copy of P"),
+                                          (2000, 4, "dense Hessian")])
+def test_an_mdp_too_large_is_refused_before_the_output_folder_is_made(tmp_path, S, A, needle):
+    from upg_theory.errors import UserInputError
+
+    proto, _ = _tiny()
+    out = tmp_path / "out"
+    with pytest.raises(UserInputError, match=needle) as e:
+        run_experiments(out, protocol=proto, mdps=[ExperimentMDP("big", _Shape(S, A), "big")],
+                        quiet=True, figures=False)
+    assert "\n" not in str(e.value) and "big" in str(e.value)
+    assert not out.exists()

@@ -110,6 +110,7 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         mdps = suite.mdps_from_files(mdp_files)
     elif mdps is None:
         mdps = suite.quick_mdps() if quick else suite.default_mdps()
+    suite.check_sizes(mdps)
     protocol, design_notes = check_design(mdps, protocol)
     if design_notes and not quiet:
         print("\n".join(design_notes), file=sys.stderr)

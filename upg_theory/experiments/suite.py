@@ -16,7 +16,13 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["ExperimentMDP", "default_mdps", "quick_mdps", "tiny_mdps", "mdps_from_files",
-           "SUITE_SEED", "expected_reward_form"]
+           "SUITE_SEED", "expected_reward_form", "check_sizes", "MAX_PARAMETERS", "MAX_DENSE_BYTES"]
+
+#: Largest S*A: the step size needs the dense Hessian, d x d float64 (134 MB at d = 4096), and
+#: its 2-norm (an SVD, O(d^3)).
+MAX_PARAMETERS = 4096
+#: Largest dense copy of P (S*A*S float64), the limit ``verify`` applies too.
+MAX_DENSE_BYTES = 1 << 30
 
 #: Seed of the random suite MDPs: the instances are fixed, whatever ``--seed`` is.
 SUITE_SEED = 20_240_531
@@ -114,6 +120,31 @@ def quick_mdps() -> list[ExperimentMDP]:
 def tiny_mdps() -> list[ExperimentMDP]:
     """The ``verify`` stage: one small random MDP."""
     return [_random("random_s5a2", 5, 2, None, 2)]
+
+
+def check_sizes(mdps) -> None:
+    """Refuse, before any folder is made or any work done, an MDP too large for the experiments.
+
+    Raises
+    ------
+    UserInputError
+        Naming the MDP, its size and what does not fit: a dense copy of P (the run keys hash it)
+        beyond :data:`MAX_DENSE_BYTES` (1 GiB, as in ``verify``), or more than
+        :data:`MAX_PARAMETERS` policy parameters (the dense Hessian of the step size).
+    """
+    from ..errors import UserInputError
+
+    for m in mdps:
+        S, A = int(m.mdp.n_states), int(m.mdp.n_actions)
+        dense = 8 * S * A * S
+        if dense > MAX_DENSE_BYTES:
+            raise UserInputError(f"{m.name} ({m.description}): S={S} A={A} is too large for the "
+                                 f"experiments, which hash a dense copy of P (S*A*S float64 = "
+                                 f"{dense / 1e9:.3g} GB; at most {MAX_DENSE_BYTES / 1e9:.3g} GB)")
+        if S * A > MAX_PARAMETERS:
+            raise UserInputError(f"{m.name} ({m.description}): S*A = {S * A} policy parameters; the "
+                                 "experiments' step size needs the dense Hessian (d x d float64 = "
+                                 f"{8 * (S * A) ** 2 / 1e9:.3g} GB), at most {MAX_PARAMETERS}")
 
 
 def mdps_from_files(files) -> list[ExperimentMDP]:
