@@ -119,3 +119,20 @@ def test_an_mdp_too_large_is_refused_before_the_output_folder_is_made(tmp_path, 
                         quiet=True, figures=False)
     assert "\n" not in str(e.value) and "big" in str(e.value)
     assert not out.exists()
+
+
+def test_an_mdp_file_says_its_own_gamma_and_the_gammas_the_runs_used(tmp_path):
+    import json
+
+    from tabular_mdps import save_mdp
+
+    f = tmp_path / "mine.npz"
+    save_mdp(random_mdp(3, 2, gamma=0.8, rng=np.random.default_rng(2)), f)
+    proto, _ = _tiny()
+    out = tmp_path / "out"
+    run_experiments(out, protocol=proto, mdp_files=[str(f)], quiet=True, figures=False)
+    meta = json.loads((out / "instances.json").read_text())["instances"]
+    (inst,) = meta.values()
+    assert inst["gamma"] == 0.9                        # the protocol's γ ran
+    assert "γ = 0.8 is not used" in inst["description"] and "γ = 0.9" in inst["description"]
+    assert "γ = 0.8 is not used" in (out / "EXPERIMENTS.md").read_text()

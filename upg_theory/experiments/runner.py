@@ -107,7 +107,7 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     protocol = protocol or (protocol_mod.QUICK if quick else protocol_mod.DEFAULT)
     # inputs first: every bad-input error happens before anything is written
     if mdp_files:
-        mdps = suite.mdps_from_files(mdp_files)
+        mdps = suite.mdps_from_files(mdp_files, protocol.gammas)
     elif mdps is None:
         mdps = suite.quick_mdps() if quick else suite.default_mdps()
     suite.check_sizes(mdps)

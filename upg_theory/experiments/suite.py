@@ -5,7 +5,7 @@ The default list uses only what :mod:`tabular_mdps` builds without optional extr
 MDP and a Garnet MDP (:func:`tabular_mdps.generators.random_mdp`) -- plus FrozenLake-v1 and
 CliffWalking-v1 when their tables can be read (:func:`tabular_mdps.from_gymnasium` with the
 optional ``gymnasium`` extra). ``--mdp FILE ...`` replaces the list. The discount factor of each
-MDP is replaced by each γ of the protocol.
+MDP is replaced by each γ of the protocol (for files, the description says so and names both).
 """
 
 from __future__ import annotations
@@ -147,13 +147,20 @@ def check_sizes(mdps) -> None:
                                  f"{8 * (S * A) ** 2 / 1e9:.3g} GB), at most {MAX_PARAMETERS}")
 
 
-def mdps_from_files(files) -> list[ExperimentMDP]:
+def mdps_from_files(files, gammas=None) -> list[ExperimentMDP]:
     """MDPs loaded from ``.npz`` / ``.json`` files (:func:`tabular_mdps.load_mdp`), named after them.
+
+    The experiments run every MDP at each γ of the protocol (``gammas``, default
+    :data:`~.protocol.GAMMAS`), not at the file's: the description says both, so the report
+    states which γ each run used.
 
     Raises the loader's one-line ``ValueError`` for an unreadable or malformed file.
     """
     from tabular_mdps import load_mdp
 
+    from .protocol import GAMMAS
+
+    used = ", ".join(f"{g:g}" for g in (gammas or GAMMAS))
     out, seen = [], set()
     for i, f in enumerate(files):
         mdp, replaced = expected_reward_form(load_mdp(f))
@@ -161,5 +168,7 @@ def mdps_from_files(files) -> list[ExperimentMDP]:
         name = stem if stem not in seen else f"{stem}_{i}"
         seen.add(name)
         out.append(ExperimentMDP(name, mdp, f"loaded from {f}"
-                                 + (" (expected rewards)" if replaced else "")))
+                                 + (" (expected rewards)" if replaced else "")
+                                 + f"; the file's γ = {mdp.gamma:g} is not used: run at the "
+                                   f"protocol's γ = {used}"))
     return out
