@@ -30,3 +30,7 @@ def describe(seconds: float) -> str:
     """One line: the reference loop's time and the host's slowdown against a quiet host."""
     return (f"host reference loop: {seconds:.2f} CPU s ({seconds / QUIET_HOST_SECONDS:.2f}x the "
             f"{QUIET_HOST_SECONDS:g} s of a quiet host; absolute seconds below scale with it)")
+
+
+if __name__ == "__main__":
+    print(describe(reference_loop_seconds()))

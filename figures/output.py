@@ -140,7 +140,8 @@ def write_data(out_dir, name, **arrays) -> list[Path]:
     return [_atomic_write(path / f"{name}.npz", lambda fh: np.savez(fh, **clean))]
 
 
-def write_csv(out_dir, name, table, header: Iterable[str] | None = None, fmt: str = "%.17g") -> list[Path]:
+def write_csv(out_dir, name, table, header: Iterable[str] | None = None,
+              fmt: str | None = None) -> list[Path]:
     """Save a 1-D or 2-D numeric table to ``<out_dir>/<name>.csv`` atomically.
 
     Parameters
@@ -153,8 +154,9 @@ def write_csv(out_dir, name, table, header: Iterable[str] | None = None, fmt: st
         1-D (written as one column) or 2-D (rows x columns) numeric array.
     header : iterable of str, optional
         Column names, written as the first line (no comment character).
-    fmt : str, default "%.17g"
-        Number format; the default round-trips float64 exactly.
+    fmt : str, optional
+        A ``%``-format for every number. Default: the shortest text that reads back as the same
+        float64 (Python's ``repr``: ``0.03``, not ``0.029999999999999999``).
 
     Returns
     -------
@@ -189,15 +191,17 @@ CSV_BLOCK_ROWS = 8192
 
 
 def _write_rows(fh, arr: np.ndarray, fmt: str, head: str) -> None:
-    """The bytes of ``np.savetxt(fh, arr, delimiter=",", fmt=fmt, header=head, comments="")``.
+    """The bytes of ``np.savetxt(fh, arr, delimiter=",", fmt=fmt, header=head, comments="")``, or
+    with ``fmt=None`` the shortest round-trip ``repr`` of every number.
 
     One ``%`` operation formats a block of rows instead of one per row (half the time for the
     40 000-row tables of the heat maps). Complex tables and multi-field formats go to
     ``np.savetxt`` itself.
     """
-    if np.iscomplexobj(arr) or fmt.count("%") != 1:
-        np.savetxt(fh, arr, delimiter=",", fmt=fmt, header=head, comments="")
+    if np.iscomplexobj(arr) or (fmt is not None and fmt.count("%") != 1):
+        np.savetxt(fh, arr, delimiter=",", fmt=fmt or "%.17g", header=head, comments="")
         return
+    fmt = "%r" if fmt is None else fmt   # repr of the Python floats/ints of tolist(): shortest
     if head:
         fh.write((head + "\n").encode("latin1"))
     row = ",".join([fmt] * arr.shape[1]) + "\n"

@@ -309,6 +309,9 @@ def test_write_data_and_csv_round_trip(tmp_path):
     np.testing.assert_array_equal(np.loadtxt(csv, delimiter=",", skiprows=1), b)
     [csv1] = output.write_csv(tmp_path, "one", a)
     np.testing.assert_array_equal(np.loadtxt(csv1, delimiter=","), a)
+    # the shortest text that round-trips: 0.03, not 0.029999999999999999 (%.17g)
+    [csv2] = output.write_csv(tmp_path, "short", np.array([0.03, 1.0 / 3.0, 2.0, np.nan]))
+    assert csv2.read_text().split() == ["0.03", "0.3333333333333333", "2.0", "nan"]
     with pytest.raises(ValueError, match="object dtype"):
         output.write_data(tmp_path, "bad", x=np.array([{}, 1], dtype=object))
     with pytest.raises(ValueError, match="header"):
@@ -318,7 +321,7 @@ def test_write_data_and_csv_round_trip(tmp_path):
     with pytest.raises(ValueError, match="format"):
         output.write_figure(heatmaps.heatmap_figure(heatmaps.heatmap_grid("fig1", alphas=[0, .5], gammas=[.9, .95])),
                             tmp_path, "f", formats=("nonsense",))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "one.csv", "t.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "one.csv", "short.csv", "t.csv"]
 
 
 # ----------------------------------------------------------------------------------------
