@@ -72,6 +72,17 @@ def check_design(mdps, protocol, adjust: bool = True):
     return (replace(protocol, runs=runs) if runs != protocol.runs else protocol), notes
 
 
+def _meta(seed, quick, protocol, design_notes, command, instances) -> dict:
+    """The contents of ``instances.json``: seed, protocol, power design, command, instances."""
+    return {"seed": seed, "quick": bool(quick), "protocol": protocol.to_dict(),
+            "design": {"effect": power.EFFECT, "assumed_sd": power.ASSUMED_SD,
+                       "power": power.POWER, "notes": design_notes},
+            "command": command or f"upg-theory experiments --seed {seed}" + (" --quick" if quick else ""),
+            "instances": {i.key: {"mdp": i.name, "gamma": i.gamma, "description": i.description,
+                                  "J0": i.J0, "J_star": i.J_star, "eta": i.eta,
+                                  "smoothness0": i.smoothness0} for i in instances}}
+
+
 def _check_args(seed, jobs):
     from ..errors import UserInputError
 
@@ -114,8 +125,8 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     protocol, design_notes = check_design(mdps, protocol)
     if design_notes and not quiet:
         print("\n".join(design_notes), file=sys.stderr)
-    out = ensure_writable_dir(out)
     instances = build_instances(mdps, protocol)
+    out = ensure_writable_dir(out)
     tasks = execution.plan(instances, protocol, seed, out / "runs")
     results, counts = execution.execute(tasks, jobs=jobs, quiet=quiet, stop_after=stop_after)
     data = collect(tasks, results, protocol)
@@ -127,13 +138,7 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         outputs.write_curve_data(out / "data", i, all_curves[i.key])
     outputs.write_statistics(out / "data", instances, data)
     figs = outputs.write_figures(out / "figures", instances, all_curves, protocol) if figures else []
-    meta = {"seed": seed, "quick": bool(quick), "protocol": protocol.to_dict(),
-            "design": {"effect": power.EFFECT, "assumed_sd": power.ASSUMED_SD,
-                       "power": power.POWER, "notes": design_notes},
-            "command": command or f"upg-theory experiments --seed {seed}" + (" --quick" if quick else ""),
-            "instances": {i.key: {"mdp": i.name, "gamma": i.gamma, "description": i.description,
-                                  "J0": i.J0, "J_star": i.J_star, "eta": i.eta,
-                                  "smoothness0": i.smoothness0} for i in instances}}
+    meta = _meta(seed, quick, protocol, design_notes, command, instances)
     outputs.write_text(out / "instances.json", dumps(meta))
     outputs.write_text(out / "findings.json", dumps([f.to_dict() for f in found]))
     outputs.write_text(out / "ranking.json", dumps(tables))
