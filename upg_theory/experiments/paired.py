@@ -1,5 +1,10 @@
 r"""Paired comparisons of two estimators across seeds, with Holm's correction.
 
+The claims no longer use the paired tests (runs of different estimators are independent samples;
+see :mod:`upg_theory.experiments.twosample` and :mod:`upg_theory.experiments.power`): this module
+keeps :func:`holm` and :func:`average_ranks`, which they use, and the paired tests for callers
+that pair their own samples.
+
 For runs paired by seed (run ``i`` of both estimators starts from the same ``SeedSequence``
 child) the differences :math:`d_i = T_i^{A} - T_i^{B}` of a statistic ``T`` are tested:
 
