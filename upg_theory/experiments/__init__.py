@@ -3,8 +3,9 @@
 The application layer's ``upg-theory experiments``: policy gradient (eq. 10) with every
 estimator of the paper on tabular softmax policies, learning curves of exact J against
 iterations and against sampled transitions, each claim of Section 5 / Appendix H as a tested
-finding (unpaired exact tests of independent runs, Holm, runs by a power design), and the three-way comparison of the estimator
-rankings predicted by the bound (ν E[H], eq. 29), by the exact moments and observed in training.
+finding (unpaired exact tests of independent runs, Holm, runs by a power design), and the
+three-way comparison of the estimator rankings predicted by the bound (ν E[H], eq. 29), by the
+exact moments and observed in training.
 
 Nothing in the library imports this package.
 """
