@@ -20,9 +20,17 @@ The former path's time on a case too large for it is extrapolated from its own f
 and marked ``~``. Printed: each case's CPU seconds, the ratios former / current, and the growth
 exponents in d fitted (least squares on log-log) over the random-MDP series. Not part of the tests.
 
+``--verify``: instead, the whole ``upg-theory verify --quick --mdp FILE`` (a child process, its CPU
+seconds from ``getrusage``) on the random MDPs of ``--sizes``, with the current code and, with
+``--previous PATH`` (a checkout of the code before, e.g. ``git worktree add /tmp/prev HEAD~1``),
+the previous code in the same run; printed: CPU seconds, the ratio previous / current, the cases
+the cost model shrank or refused (``meta.cost_model`` of ``results.json``) and whether the
+issue's targets are met (S*A = 4000: <= 2 CPU min; 16000: <= 10 CPU min).
+
 Usage::
 
     python benchmarks/bench_verify_scale.py                       # the full run (~25 CPU min)
+    python benchmarks/bench_verify_scale.py --verify --sizes 100,1000,4000 --previous /tmp/prev
     python benchmarks/bench_verify_scale.py --sizes 100,1000 --grid 0 --old-mse-max-d 400
     python benchmarks/bench_verify_scale.py --only smoothness       # a few CPU minutes
 """
@@ -52,6 +60,13 @@ def _parser():
     ap.add_argument("--n-policies", type=int, default=2, help="extra policies of the smoothness case")
     ap.add_argument("--blas-threads", type=int, default=1,
                     help="BLAS threads (0: leave the environment unchanged)")
+    ap.add_argument("--verify", action="store_true",
+                    help="time the whole 'upg-theory verify --quick --mdp' per size instead")
+    ap.add_argument("--previous", default=None,
+                    help="with --verify: a checkout of the previous code, timed in the same run")
+    ap.add_argument("--previous-max-sa", type=int, default=4000,
+                    help="with --previous: time the previous code up to this S*A only (at 16000 it "
+                         "runs dense LUs of S = 4000 for hours)")
     return ap
 
 
@@ -233,7 +248,62 @@ def report_mse(names, mse) -> None:
     print(f"  {'mse_budget (former), measured':<38} d^{k:.2f}")
 
 
+#: the issue's targets: CPU seconds of verify --quick --mdp at these S*A
+VERIFY_TARGETS = {4000: 120.0, 16000: 600.0}
+
+
+def verify_cpu(mdp_file: str, out: str, code: str | None) -> tuple[float, list]:
+    """CPU seconds (user + system, from ``getrusage``) of one ``verify --quick --mdp`` child with
+    the code of the checkout ``code`` (None: the installed one), and its cost-model notes."""
+    import json
+    import resource
+    import shutil
+    import subprocess
+
+    shutil.rmtree(out, ignore_errors=True)
+    env = dict(os.environ)
+    if code is not None:
+        env["PYTHONPATH"] = code
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run([sys.executable, "-m", "upg_theory.cli", "verify", "--quick", "--quiet",
+                    "--mdp", mdp_file, "--out", out], env=env, check=True, stdout=subprocess.DEVNULL,
+                   cwd=code or os.getcwd())
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    seconds = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    with open(os.path.join(out, "results.json")) as fh:
+        notes = json.load(fh)["meta"].get("cost_model", [])
+    return seconds, notes
+
+
+def main_verify(args) -> None:
+    """The ``--verify`` mode (module doc)."""
+    import tempfile
+
+    from tabular_mdps import save_mdp
+
+    print(describe(reference_loop_seconds()))
+    tmp = tempfile.mkdtemp(prefix="bench-verify-scale-")
+    print(f"{'S*A':>7}{'now CPU s':>11}{'previous':>10}{'ratio':>8}{'target':>8}  met  cost model")
+    for S in [int(s) for s in args.sizes.split(",") if s]:
+        path = os.path.join(tmp, f"m{4 * S}.npz")
+        save_mdp(random_mdp(S, 4, gamma=0.95, branching=3, rng=0), path)
+        now, notes = verify_cpu(path, os.path.join(tmp, f"now{S}"), None)
+        old = (verify_cpu(path, os.path.join(tmp, f"old{S}"), args.previous)[0]
+               if args.previous and 4 * S <= args.previous_max_sa else None)
+        target = VERIFY_TARGETS.get(4 * S)
+        met = "-" if target is None else ("yes" if now <= target else "NO")
+        print(f"{4 * S:>7}{now:>11.1f}{'-' if old is None else f'{old:.1f}':>10}"
+              f"{'-' if old is None else f'{old / now:.2f}':>8}{'-' if target is None else f'{target:g}':>8}"
+              f"  {met:<4} {len(notes)} note(s)", flush=True)
+        for n in notes:
+            print(f"{'':>9}{n}")
+    print(describe(reference_loop_seconds()))
+
+
 def main(args) -> None:
+    if args.verify:
+        main_verify(args)
+        return
     print(describe(reference_loop_seconds()))
     cases = make_cases([int(s) for s in args.sizes.split(",") if s], args.grid)
     names = [n for n, _, _ in cases]
