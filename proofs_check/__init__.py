@@ -11,15 +11,19 @@ Remarks 9-10, and the statements about Figs. 1, 2, 6, 7 is checked, and the floa
 
 Statuses (:mod:`proofs_check.verdicts`, legend in ``LEGEND``): ``holds``, ``holds_loosely``,
 ``misprint``, ``inconsistent``, ``refuted``, ``not_checkable``.  A claim with two natural readings
-carries both (:class:`Reading`); its status is the kinder one.  The ``bounds.*`` checks compare the
+carries each (:class:`Reading`); a reading that is the paper's own printed statement
+(``explicit``) and fails sets the status (the headline), otherwise the kindest reading does
+(:func:`~proofs_check.findings.headline_status`); every reading stays in the record and in
+:func:`readings_summary`.  The ``bounds.*`` checks compare the
 toolkit with the audit (``scope == "toolkit"``) and are reported apart from the paper's tally.
 :func:`proofs_check.mutants.run_mutants` shows that every check of a paper claim can fail.
 """
 
 from .audit import run_all
-from .findings import STATUSES, Finding, Reading
-from .report import format_table, from_json, summary, to_json, to_markdown, toolkit_summary
+from .findings import STATUSES, Finding, Reading, headline_status
+from .report import format_table, from_json, readings_summary, summary, to_json, to_markdown, toolkit_summary
 from .verdicts import LEGEND, VERDICTS, legend_markdown, legend_text
 
 __all__ = ["run_all", "Finding", "Reading", "STATUSES", "VERDICTS", "LEGEND", "legend_text", "legend_markdown",
-           "to_json", "from_json", "to_markdown", "format_table", "summary", "toolkit_summary"]
+           "to_json", "from_json", "to_markdown", "format_table", "summary", "readings_summary", "toolkit_summary",
+           "headline_status"]

@@ -143,10 +143,15 @@ def eq50():
 # the constants (51), (52), (53) under the three readings of E[H]
 # ----------------------------------------------------------------------------------------
 _READINGS = {
-    "lemma": "E[H] of Lemmas 1-2 (one horizon, 1/(1 - gamma^(1-alpha)))",
-    "text": "E[H] as stated in the proof of Corollary 3",
-    "sampled": "E[H1 + H2 - 1], the state-action pairs Algorithms 4 / 7 visit",
+    "lemma": "E[H] of Lemmas 1-2 (one horizon), as printed in the proof ('E[H] = O(1/(1-gamma)) is obtained from "
+             "Lemma 1 for UGPOMDP and Q-PGT, and E[H] = O(1/(1-sqrt(gamma))) ... from Lemma 2 for alpha-QPGT with "
+             "alpha = 1/2') and after Corollary 3",
+    "text": "E[H] as printed in the proof of Corollary 3 ('for Q-PGT in Algorithm 4, E[H] = 2/(1-gamma)'; 'for "
+            "alpha-QPGT with alpha = 1/2 in Algorithm 7, E[H] = 2/(1-sqrt(gamma))')",
+    "sampled": "E[H1 + H2 - 1], the state-action pairs Algorithms 4 / 7 visit (the audit's count; not printed)",
 }
+#: The readings that are the paper's own printed statements (a failing one heads the finding).
+_EXPLICIT = {"lemma": True, "text": True, "sampled": False}
 
 
 def _constant_reading(estimator, reading_name, printed, domain, fail_status, if_fails):
@@ -156,6 +161,7 @@ def _constant_reading(estimator, reading_name, printed, domain, fail_status, if_
     v = prove_equal(ratio, 1, domain)
     shown = _HORIZON_LABELS[estimator][reading_name]
     return reading(f"E[H] = {shown}: {_READINGS[reading_name]}", v, fail_status=fail_status,
+                   explicit=_EXPLICIT[reading_name],
                    if_holds="Recomputed (50) equals the printed constant.",
                    if_fails=f"Recomputed/printed = {sp.sstr(ratio)} exactly. {if_fails}")
 
@@ -210,9 +216,11 @@ def horizon_text_qpgt():
     sum_h = _mean_horizon(g) + _mean_horizon(g)               # E[H1 + H2], H1, H2 - 1 ~ Geom(1 - gamma)
     pairs = expected_horizons()["qpgt"]["sampled"]           # E[H1 + H2 - 1]
     readings = (
-        reading("H = H1 + H2, as the sentence defines it", prove_equal(sum_h, printed, GAMMA),
+        reading("'E[H] = 2/(1-gamma), as H = H1 + H2' (printed): H = H1 + H2, as the sentence defines it",
+                prove_equal(sum_h, printed, GAMMA), explicit=True,
                 if_holds="E[H1] = E[H2] = 1/(1-gamma) (generating-function sums), so E[H1 + H2] = 2/(1-gamma)."),
-        reading("H = the number of state-action pairs Algorithm 4 visits, H1 + H2 - 1", prove_equal(pairs, printed, GAMMA),
+        reading("H = the number of state-action pairs Algorithm 4 visits, H1 + H2 - 1 (the audit's count)",
+                prove_equal(pairs, printed, GAMMA),
                 fail_status=HOLDS_LOOSELY, factor="2/(1+gamma)",
                 if_fails="s_(H1-1) starts the Q-estimation loop and is not sampled twice, so the count is "
                          "H1 + H2 - 1 with mean (1+gamma)/(1-gamma): 2/(1-gamma) is off by one and conservative "
@@ -231,11 +239,11 @@ def horizon_text_rpg():
     printed = declare(1 / (1 - y), "E[H1] = 1/(1 - sqrt(gamma))")
     eh1 = _mean_horizon(y**2)  # H1 - 1 ~ Geom(1 - gamma) (Algorithm 7, Remark 7)
     readings = (
-        reading("E[H1] = 1/(1-sqrt(gamma)) for the H1 of Algorithm 7 (H1 - 1 ~ Geom(1 - gamma))",
-                prove_equal(eh1, printed, Y), fail_status=INCONSISTENT,
+        reading("'E[H1] = E[H2] = 1/(1-sqrt(gamma))' (printed), for the H1 of Algorithm 7 (H1 - 1 ~ Geom(1 - gamma))",
+                prove_equal(eh1, printed, Y), fail_status=INCONSISTENT, explicit=True,
                 if_fails="Algorithm 7 and Remark 7 draw H1 - 1 ~ Geom(1 - gamma), so E[H1] = 1/(1-gamma); "
                          "the sentence disagrees with the algorithm. Only E[H2] = 1/(1-sqrt(gamma))."),
-        reading("1/(1-sqrt(gamma)) as a bound of E[H1] (what the sample complexity needs)",
+        reading("1/(1-sqrt(gamma)) as a bound of E[H1] (the audit's kinder reading: what the sample complexity needs)",
                 prove_inequality(eh1, printed, Y), if_holds="1/(1-gamma) = 1/((1-sqrt(gamma))(1+sqrt(gamma))) "
                 "<= 1/(1-sqrt(gamma)): larger by the factor 1 + sqrt(gamma) <= 2; O(1/(1-sqrt(gamma))) stands."),
     )
@@ -314,8 +322,8 @@ def ugpomdp_best():
     same_order = Verdict(v_psi.holds, f"(1-gamma)^6 times alpha-UGPOMDP's (50) tends to 8 psi(alpha) C, finite and "
                                       f"non-zero on [0, 1): the same order as (51); {v_psi.method}", v_psi.detail)
     readings = (
-        reading("best order in 1/(1-gamma): no estimator of the paper has a smaller order than (1-gamma)^-6",
-                all_hold(orders, same_order),
+        reading("'the best sample complexity O(1/((1-gamma)^6 eps^4))' (printed), best order in 1/(1-gamma): no estimator of the paper has a smaller order than (1-gamma)^-6",
+                all_hold(orders, same_order), explicit=True,
                 if_holds="(51)/(52) = 3(1-gamma)/2 -> 0 and (51)/(53) -> 0 like (1-gamma); alpha-UGPOMDP shares the "
                          "order (1-gamma)^-6, alpha-QPGT has (1-gamma)^-7."),
         reading("best bound, alpha-UGPOMDP (0 < alpha < 1) among the others", Verdict(

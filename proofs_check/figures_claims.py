@@ -268,29 +268,71 @@ def ugpomdp_vs_gpomdp():
                               "(1-gamma)^-3 but differ by a factor 3 as gamma -> 1.")
 
 
+_NO_BEST = '"There is no explicit best alpha to minimize nu"'
+_IT_DEPENDS = '"and it also depends on gamma"'
+
+
+def _grid_minimisers(n: int = 100) -> list:
+    """Grid minimisers of nu1 and nu2 over alpha in {0, 1/n, ..., (n-1)/n} at each gamma of GAMMA_TABLE."""
+    with mp.workdps(MP_DIGITS):
+        grid = [mp.mpf(i) / n for i in range(n)]
+        return [(gs, grid[grid_argmin(nu1, _mpf(gs), grid)], grid[grid_argmin(nu2, _mpf(gs), grid)])
+                for gs in GAMMA_TABLE]
+
+
+def _best_alpha_moves(decreasing: Verdict) -> Verdict:
+    """Whether the alpha minimising nu over [0, 1) depends on gamma (the sentence's 'it' = the best alpha).
+
+    Proved false when nu1 and nu2 strictly decrease in alpha at every gamma (the infimum is the limit
+    alpha -> 1 whatever gamma); otherwise decided on the grid minimisers at the gammas of the table.
+    """
+    rows = _grid_minimisers()
+    table = "; ".join(f"gamma = {gs}: argmin nu1 = {_fmt(a1, 3)}, argmin nu2 = {_fmt(a2, 3)}" for gs, a1, a2 in rows)
+    if decreasing.holds is True:
+        return Verdict(False, f"nu1 and nu2 strictly decrease in alpha for every gamma ({decreasing.method})",
+                       f"grid minimisers: {table}")
+    moved = len({a1 for _, a1, _ in rows}) > 1 or len({a2 for _, _, a2 in rows}) > 1
+    return Verdict(True if moved else None, f"{_EVAL}: grid minimisers of nu1, nu2 at gamma in {GAMMA_TABLE}",
+                   f"grid minimisers: {table}", instances=len(rows) if moved else 0)
+
+
+def _no_best_alpha(decreasing: Verdict) -> Verdict:
+    """'no explicit best alpha': holds when nu strictly decreases in alpha (no minimiser on [0, 1)).
+
+    Refuted when nu strictly increases in alpha (then alpha = 0 is an explicit best); otherwise undecided.
+    """
+    if decreasing.holds is True:
+        return Verdict(True, f"nu1 and nu2 strictly decrease in alpha ({decreasing.method}): the infimum is only "
+                             "approached as alpha -> 1 and no alpha in [0, 1) attains it", decreasing.detail)
+    increasing = all_hold(prove_inequality(sp.diff(f1_closed(), x), 0, GAMMA_X, strict=True),
+                          prove_inequality(sp.diff(f2_closed(), x), 0, GAMMA_X, strict=True))
+    if increasing.holds is True:
+        return Verdict(False, f"nu1 and nu2 strictly increase in alpha ({increasing.method})",
+                       "alpha = 0 minimises nu at every gamma: an explicit best alpha")
+    return Verdict(None, f"neither monotone decrease ({decreasing.method}) nor increase ({increasing.method})",
+                   decreasing.detail)
+
+
 @registry.check("sec4_2.best_alpha_for_nu_depends_on_gamma",
                 "Section 4.2: 'There is no explicit best alpha to minimize nu and it also depends on gamma'")
 def best_alpha_nu():
-    v1 = _dx_positive(f1_closed())
-    v2 = _dx_positive(f2_closed())
-    both = all_hold(v1, v2)
-    # "it" = nu: nu depends on gamma (strictly increasing), and no alpha in [0, 1) attains its infimum
-    v_gamma = all_hold(_dgamma_positive(f1_closed()), _dgamma_positive(f2_closed() / (1 - g) ** 2))
+    decreasing = all_hold(_dx_positive(f1_closed()), _dx_positive(f2_closed()))
+    depends = all_hold(_dgamma_positive(f1_closed()), _dgamma_positive(f2_closed() / (1 - g) ** 2))
     readings = (
-        reading("'it' = the best alpha: the minimiser of nu over [0, 1) depends on gamma",
-                Verdict(None if both.holds is None else not both.holds,
-                        f"nu1 and nu2 are strictly decreasing in alpha for every gamma ({both.method})", both.detail),
+        reading(f"{_NO_BEST}: no alpha in [0, 1) minimises nu1 = f1(gamma^alpha) or nu2 = f2(gamma^alpha)/(1-gamma)^2",
+                _no_best_alpha(decreasing), explicit=True),
+        reading(f"{_IT_DEPENDS}, 'it' = the best alpha (the subject of the sentence): the minimiser of nu over "
+                "[0, 1) moves with gamma", _best_alpha_moves(decreasing), explicit=True,
                 if_fails="For both alpha-UGPOMDP and alpha-QPGT the variance bound decreases strictly in alpha at "
                          "every gamma, so its infimum is approached as alpha -> 1 whatever gamma (not attained on "
                          "[0, 1)); the same section says so for Fig. 1. The best alpha does not depend on gamma."),
-        reading("'it' = nu: no alpha in [0, 1) minimises nu (no explicit best alpha), and nu depends on gamma",
-                all_hold(both, v_gamma),
-                if_holds="nu strictly decreases in alpha (infimum only as alpha -> 1, not attained) and strictly "
-                         "increases in gamma, for nu1 = f1(gamma^alpha) and nu2 = f2(gamma^alpha)/(1-gamma)^2."),
+        reading(f"{_IT_DEPENDS}, 'it' = nu (the subject of the sentence before, 'nu depends on alpha as shown in "
+                "(29)'): nu depends on gamma", depends,
+                if_holds="nu1 = f1(gamma^alpha) and nu2 = f2(gamma^alpha)/(1-gamma)^2 strictly increase in gamma."),
     )
-    return outcome_readings("the alpha minimising nu (eq. 29) over [0, 1) depends on gamma | nu has no minimiser "
-                            "in alpha and depends on gamma",
-                            "sign of d nu/d alpha and d nu/d gamma (positivity in x = gamma^alpha)", readings)
+    return outcome_readings("no alpha in [0, 1) minimises nu (eq. 29) & the minimising alpha depends on gamma",
+                            "sign of d nu/d alpha and d nu/d gamma (positivity in x = gamma^alpha); grid "
+                            "minimisers at the gammas of the table", readings)
 
 
 @registry.check("sec4_2.qpgt_nu_larger_by_order",
@@ -366,8 +408,8 @@ def fig2_optimal_table():
     spread = f"alpha* = {_fmt(stars[0], 4)} at gamma = {GAMMA_TABLE[0]} to {_fmt(stars[-1], 4)} at {GAMMA_TABLE[-1]}"
     method = f"{_EVAL}: grid of 200 alpha then golden section to 1e-25; limit: {v_lim.method}"
     readings = (
-        reading("literal: alpha*(gamma) is not constant", Verdict(interior and increasing and v_lim.holds is True,
-                method, ""),
+        reading("literal, 'it varies w.r.t. gamma' (printed): alpha*(gamma) is not constant", Verdict(interior and increasing and v_lim.holds is True,
+                method, ""), explicit=True,
                 if_holds=f"{spread}, strictly increasing, towards sqrt(5) - 2 = 0.23607 as gamma -> 1.",
                 if_fails=f"{spread}; not strictly increasing on the table, or the limit is not sqrt(5) - 2."),
         reading(f"material: one fixed alpha loses more than {float(MATERIAL_PENALTY):.0%} of the optimum at some gamma "
@@ -424,8 +466,8 @@ def fig2_alpha_half():
             f"and tends to psi(1/2)/psi(sqrt(5)-2) = {_fmt(limit, 5)} as gamma -> 1: one alpha serves every gamma, "
             f"at most {_fmt(100 * (worst - 1), 3)}% above the optimum (alpha* ~ 0.23 at every gamma).")
     readings = (
-        Reading("low for every gamma: near the optimal sample complexity, by a factor that does not grow with gamma",
-                HOLDS if optimal else HOLDS_LOOSELY, near, "" if optimal else factor),
+        Reading("'to keep the sample complexity low for different gamma' (printed): near the optimal sample complexity, by a factor that does not grow with gamma",
+                HOLDS if optimal else HOLDS_LOOSELY, near, "" if optimal else factor, explicit=True),
         reading("a good choice among the alpha of Fig. 2: no simple choice, in particular alpha = 0 (UGPOMDP), "
                 "does better", Verdict(not zero_better, method, ""),
                 if_fails=f"alpha = 0 is better than alpha = 0.5 at every gamma checked (S(0)/S(alpha*) in "
@@ -595,9 +637,9 @@ def _fig7_sampled_reading():
 def fig7_increasing():
     h = x * f2_closed() / (x - g)
     v = prove_inequality(sp.diff(h, x), 0, GAMMA_X, strict=True)
-    lemma = reading("E[H] = 1/(1 - gamma^(1-alpha)) (Lemma 2), as Fig. 7 plots",
+    lemma = reading("'from Fig. 7 we observe' (printed): E[H] = 1/(1 - gamma^(1-alpha)) (Lemma 2), as Fig. 7 plots",
                     Verdict(v.holds, f"nu2 E[H] = x f2(x)/((1-gamma)^2 (x - gamma)) with x = gamma^alpha; d/dx < 0 "
-                                     f"({v.method}); {_ALPHA_CHAIN}", v.detail))
+                                     f"({v.method}); {_ALPHA_CHAIN}", v.detail), explicit=True)
     return outcome_readings(lt_str(0, sp.Derivative(sp.Function("f2")(g**alpha) / ((1 - g) ** 2 * sp.Symbol("E[H]")),
                                                      alpha), paper=False),
                             "sign of the alpha-derivative of nu2 E[H] under each reading of E[H]",
@@ -619,7 +661,7 @@ def qpgt_below_rpg():
     fig7 = lt(f2_closed(1, y**2) / (1 - y**2) ** 3, f2_closed(y, y**2) / ((1 - y**2) ** 2 * (1 - y)), Y)
     sampled = lt(1, (1 + y) / (1 + y**2), Y)
     readings = (
-        reading("the printed constants (52) < (53)", eqs,
+        reading("the printed constants (52) < (53)", eqs, explicit=True,
                 if_holds="(53)/(52) = 1 + sqrt(gamma)/(1 + sqrt(gamma) + gamma) > 1 for every gamma in (0, 1)."),
         reading("Fig. 7's quantity nu2 E[H] (Lemma-2 horizon), alpha = 0 against alpha = 1/2", fig7),
         reading("with the sampled horizons E[H1 + H2 - 1]", sampled,

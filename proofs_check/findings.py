@@ -4,7 +4,10 @@ A finding names the claim (``id``, ``source``, ``statement``), says how it was d
 (``method``) and what was decided (``status``, one word of :data:`~proofs_check.verdicts.VERDICTS`),
 with the particulars in ``detail`` -- for a step that fails as printed, the corrected expression
 and whether the final result still stands.  A claim with several natural readings (e.g. two
-horizons) carries one :class:`Reading` each; its ``status`` is then the kindest reading's.
+horizons) carries one :class:`Reading` each; its ``status`` (the headline) follows
+:func:`headline_status`: a reading that is the paper's own explicit statement (``explicit``, a
+sentence or display the paper prints) and fails sets the headline; otherwise the kindest reading
+does.  Kinder readings stay visible beside a failing explicit one.
 ``scope`` separates claims of the paper (``"paper"``, counted in its tally) from checks of the
 toolkit against itself (``"toolkit"``).
 """
@@ -17,7 +20,7 @@ from dataclasses import asdict, dataclass
 from .verdicts import (HOLDS, HOLDS_LOOSELY, INCONSISTENT, MISPRINT, NOT_CHECKABLE, REFUTED, VERDICTS,
                        kindest)
 
-__all__ = ["STATUSES", "HOLDS", "HOLDS_LOOSELY", "MISPRINT", "INCONSISTENT", "REFUTED", "NOT_CHECKABLE",
+__all__ = ["headline_status", "STATUSES", "HOLDS", "HOLDS_LOOSELY", "MISPRINT", "INCONSISTENT", "REFUTED", "NOT_CHECKABLE",
            "SCOPES", "LEGACY_STATUS", "Reading", "Finding"]
 
 #: The allowed values of :attr:`Finding.status`, kindest first (report order).
@@ -30,6 +33,34 @@ LEGACY_STATUS = {"verified": HOLDS, "verified_after_correction": MISPRINT}  # (a
 _ID_PATTERN = re.compile(r"^[a-z0-9_]+(\.[a-z0-9_]+)*$")
 _FIELDS = ("id", "source", "statement", "method", "status", "detail", "readings", "factor", "instances",
            "scope")
+
+
+def headline_status(readings) -> str:
+    """The headline verdict of a finding with several readings.
+
+    A decided non-``holds`` verdict of a reading marked ``explicit`` (the paper's own printed
+    sentence or display) sets the headline -- the least kind of them when several explicit
+    readings fail.  Otherwise the headline is the kindest reading's (:func:`kindest`).
+
+    Parameters
+    ----------
+    readings : iterable of Reading
+
+    Returns
+    -------
+    str
+        One of :data:`STATUSES`.
+
+    Raises
+    ------
+    ValueError
+        If ``readings`` is empty.
+    """
+    readings = tuple(readings)
+    failing = [r.status for r in readings if r.explicit and r.status not in (HOLDS, NOT_CHECKABLE)]
+    if failing:
+        return max(failing, key=VERDICTS.index)
+    return kindest(r.status for r in readings)
 
 
 def _check_status(owner: str, status) -> None:
@@ -51,17 +82,24 @@ class Reading:
         The numbers that decide it.
     factor : str
         For ``holds_loosely``: the factor / slack by which the printed value is relaxed.
+    explicit : bool
+        True when the reading is the paper's own explicit statement (a sentence or display it
+        prints, quoted in the label); False for a reading the audit adds (a kinder or a stricter
+        interpretation).  A failing explicit reading sets the finding's headline.
     """
 
     label: str
     status: str
     detail: str = ""
     factor: str = ""
+    explicit: bool = False
 
     def __post_init__(self):
         for name in ("label", "status", "detail", "factor"):
             if not isinstance(getattr(self, name), str):
                 raise ValueError(f"Reading.{name} must be a str")
+        if not isinstance(self.explicit, bool):
+            raise ValueError("Reading.explicit must be a bool")
         _check_status("Reading", self.status)
 
     @classmethod
@@ -77,7 +115,7 @@ class Reading:
             raise ValueError(f"a reading must be an object; got {type(data).__name__}")
         try:
             return cls(data["label"], LEGACY_STATUS.get(data["status"], data["status"]),
-                       data.get("detail", ""), data.get("factor", ""))
+                       data.get("detail", ""), data.get("factor", ""), data.get("explicit", False))
         except KeyError as exc:
             raise ValueError(f"reading record lacks the field {exc.args[0]!r}") from None
 
@@ -97,7 +135,7 @@ class Finding:
     method : str
         What decided the status.
     status : str
-        One of :data:`STATUSES`; with readings, the kindest of theirs.
+        One of :data:`STATUSES`; with readings, their :func:`headline_status`.
     detail : str
         Particulars: counterexample, corrected expression, whether the final result stands.
     readings : tuple of Reading
@@ -114,7 +152,7 @@ class Finding:
     Raises
     ------
     ValueError
-        If a field is invalid, or the status is not the kindest reading's.
+        If a field is invalid, or the status is not the readings' :func:`headline_status`.
     """
 
     id: str
@@ -143,9 +181,9 @@ class Finding:
         if not all(isinstance(r, Reading) for r in readings):
             raise ValueError("Finding.readings must be Reading records")
         object.__setattr__(self, "readings", readings)
-        if readings and self.status != kindest(r.status for r in readings):
-            raise ValueError(f"Finding {self.id}: status {self.status!r} is not the kindest reading's "
-                             f"({kindest(r.status for r in readings)!r})")
+        if readings and self.status != headline_status(readings):
+            raise ValueError(f"Finding {self.id}: status {self.status!r} is not the headline of its readings "
+                             f"({headline_status(readings)!r})")
 
     @property
     def headline(self) -> str:

@@ -16,6 +16,7 @@ would:
 * for a printed number :math:`v`: :math:`1-v` and :math:`v/2` for :math:`0<v<1`, else :math:`v\pm1`.
 
 :func:`run_mutants` re-runs each check once per mutant.  A mutant is *killed* when the verdict
+(the headline, or the verdict of one of the finding's readings, which the readings tally counts)
 differs from the unmutated one and is a decided verdict (a mutant that makes the check raise or
 time out is not counted as killed: it shows no ability to fail).
 """
@@ -253,6 +254,17 @@ def _candidates(sites):
     return _round_robin(per_site)
 
 
+def _changed(original, mutated) -> str:
+    """What a mutant changed to a decided verdict: ``"<headline>"``, ``"reading i: <verdict>"`` or ``""``."""
+    if mutated.status != original.status and mutated.status != NOT_CHECKABLE:
+        return mutated.status
+    if len(mutated.readings) == len(original.readings):
+        for i, (a, b) in enumerate(zip(original.readings, mutated.readings)):
+            if b.status != a.status and b.status != NOT_CHECKABLE:
+                return f"{mutated.status} (reading {i}: {a.status} -> {b.status})"
+    return ""
+
+
 def mutate_check(check: Check, mutant: Mutant, time_limit: float = MUTANT_TIME_LIMIT):
     """Run ``check`` with ``mutant`` applied; return its finding."""
     plan = Plan(target=mutant.site, slot=mutant.slot, value=mutant.value)
@@ -269,8 +281,9 @@ def score_check(check: Check, *, max_mutants: int = MAX_MUTANTS_PER_CHECK, stop_
     for mutant in _candidates(sites)[:max_mutants]:
         f = mutate_check(check, mutant, time_limit)
         label = f"site {mutant.site} ({mutant.primitive}, {mutant.slot}): {mutant.operator}: {mutant.description}"
-        if f.status != original.status and f.status != NOT_CHECKABLE:
-            killers.append(f"{label} => {f.status}")
+        change = _changed(original, f)
+        if change:
+            killers.append(f"{label} => {change}")
             if stop_at_first_kill:
                 break
         else:

@@ -14,9 +14,9 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from .findings import Finding, Reading
+from .findings import Finding, Reading, headline_status
 from .primitives import Verdict
-from .verdicts import HOLDS, HOLDS_LOOSELY, MISPRINT, NOT_CHECKABLE, REFUTED, kindest
+from .verdicts import HOLDS, HOLDS_LOOSELY, MISPRINT, NOT_CHECKABLE, REFUTED
 
 __all__ = ["Outcome", "Check", "Registry", "outcome", "outcome_with_correction", "outcome_loosely",
            "outcome_readings", "reading", "not_checkable", "run_check", "CheckTimeout", "DEFAULT_TIME_LIMIT"]
@@ -122,7 +122,7 @@ def outcome_loosely(statement: str, as_printed: Verdict, as_bound: Verdict, *, f
 
 
 def reading(label: str, verdict: Verdict, *, if_holds: str = "", if_fails: str = "",
-            fail_status: str = REFUTED, factor: str = "") -> Reading:
+            fail_status: str = REFUTED, factor: str = "", explicit: bool = False) -> Reading:
     """One reading of a claim decided by ``verdict``: holds / ``fail_status`` / not_checkable.
 
     Parameters
@@ -136,24 +136,30 @@ def reading(label: str, verdict: Verdict, *, if_holds: str = "", if_fails: str =
         The verdict when ``verdict`` fails (``refuted``, ``inconsistent``, ``holds_loosely``, ...).
     factor : str
         Reported with ``holds_loosely``.
+    explicit : bool
+        The reading is the paper's own printed sentence or display (its label quotes it); when it
+        fails it sets the headline of the finding (:func:`~proofs_check.findings.headline_status`).
     """
     if verdict.holds is True:
-        return Reading(label, HOLDS, _join(verdict.detail, if_holds))
+        return Reading(label, HOLDS, _join(verdict.detail, if_holds), explicit=explicit)
     if verdict.holds is False:
         return Reading(label, fail_status, _join(verdict.detail, if_fails),
-                       factor if fail_status == HOLDS_LOOSELY else "")
-    return Reading(label, NOT_CHECKABLE, _join(verdict.detail))
+                       factor if fail_status == HOLDS_LOOSELY else "", explicit=explicit)
+    return Reading(label, NOT_CHECKABLE, _join(verdict.detail), explicit=explicit)
 
 
 def outcome_readings(statement: str, method: str, readings, *, note: str = "") -> Outcome:
-    """Outcome of a claim with several natural readings: the headline is the kindest reading's.
+    """Outcome of a claim with several natural readings, headed by :func:`~proofs_check.findings.headline_status`.
 
-    The detail lists every reading with its verdict; ``factor`` is the headline reading's.
+    A failing reading that is the paper's explicit statement sets the headline; otherwise the
+    kindest reading does.  The detail lists every reading with its verdict (the explicit ones
+    marked "printed"); ``factor`` is the headline reading's.
     """
     readings = tuple(readings)
-    head = kindest(r.status for r in readings)
+    head = headline_status(readings)
     factor = next((r.factor for r in readings if r.status == head and r.factor), "")
-    parts = [f"Reading '{r.label}': {r.status}" + (f" (factor {r.factor})" if r.factor else "")
+    parts = [f"Reading '{r.label}'" + (" (printed)" if r.explicit else "") + f": {r.status}"
+             + (f" (factor {r.factor})" if r.factor else "")
              + (f" -- {r.detail}" if r.detail else "") for r in readings]
     return Outcome(statement, method, head, _join(*parts, note), readings=readings, factor=factor)
 

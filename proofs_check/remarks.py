@@ -45,7 +45,7 @@ def remark9_limit():
     closed = (1 + y) * (1 + y + y**2) / (1 + y**2)
     readings = (
         reading("with the nu of Part V as printed (1 + gamma relaxed to 2)",
-                prove_limit(REMARK9_LINES[-1], y, 1, target, _YP, rational=True)),
+                prove_limit(REMARK9_LINES[-1], y, 1, target, _YP, rational=True), explicit=True),
         reading("with nu = G^2 r_max^2 f2(sqrt(gamma))/(1-gamma)^2 before the relaxation",
                 all_hold(prove_equal(NU_ZHANG / nu_exact, closed, _YP),
                          prove_limit(closed, y, 1, target, _YP, rational=True)),
@@ -87,7 +87,7 @@ def remark10_limit():
     v_closed = prove_equal(ratio, closed, _YP)
     readings = (
         reading("the ratio (53)/(52) as printed (E[H] of the H2 horizon)",
-                prove_limit(REMARK10_LINES[-1], y, 1, target, _YP, rational=True)),
+                prove_limit(REMARK10_LINES[-1], y, 1, target, _YP, rational=True), explicit=True),
         reading("with E[H] = E[H1 + H2 - 1], the state-action pairs Algorithms 4 and 7 visit",
                 all_hold(v_closed, prove_limit(closed, y, 1, target, _YP, rational=True)),
                 if_fails=f"With the true expected lengths the RPG/Q-PGT ratio is (1+sqrt(gamma))/(1+gamma) "

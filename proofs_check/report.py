@@ -1,7 +1,8 @@
 """Renderers of the findings: JSON (machine-readable), Markdown (a table), plain text (a terminal).
 
 Every human-readable rendering prints the legend of the verdicts once, the findings on the
-paper's claims with their tally by verdict, and then, separately and outside that tally, the
+paper's claims with their tally -- claims counted by headline, and separately the readings of the
+claims read several ways, counted by verdict -- and then, separately and outside that tally, the
 toolkit-consistency checks (the float64 implementation against the audited expressions).
 """
 
@@ -13,7 +14,7 @@ import textwrap
 from .findings import Finding
 from .verdicts import HOLDS, legend_markdown, legend_text, tally
 
-__all__ = ["SCHEMA", "summary", "toolkit_summary", "paper_findings", "toolkit_findings", "tally_line",
+__all__ = ["SCHEMA", "summary", "readings_summary", "toolkit_summary", "paper_findings", "toolkit_findings", "tally_line",
            "to_json", "from_json", "to_markdown", "format_table"]
 
 #: Identifier of the JSON layout written by :func:`to_json`.
@@ -35,21 +36,46 @@ def summary(findings) -> dict:
     return tally(f.status for f in paper_findings(findings))
 
 
+def readings_summary(findings) -> dict:
+    """Tally by verdict of the readings of the paper's claims that carry several readings.
+
+    A claim read several ways counts once in :func:`summary` (by its headline) and once per reading
+    here, so a failing reading stays visible even when a kinder one heads the claim.
+    """
+    return tally(r.status for f in paper_findings(findings) for r in f.readings)
+
+
 def toolkit_summary(findings) -> dict:
     """Tally of the toolkit-consistency checks by verdict."""
     return tally(f.status for f in toolkit_findings(findings))
 
 
 def tally_line(findings, what: str = "claims of the paper") -> str:
-    """``"N claims of the paper: a holds, b holds_loosely, ..."`` (counts of :func:`summary`)."""
+    """``"N claims of the paper by headline: a holds, ...; R readings of the K claims read several ways: ..."``.
+
+    The first part counts findings by headline (:func:`summary`); the second, present when some
+    finding has readings, counts those readings by verdict (:func:`readings_summary`).
+    """
+    findings = list(findings)
     counts = tally(f.status for f in findings)
-    return f"{sum(counts.values())} {what}: " + ", ".join(f"{n} {s}" for s, n in counts.items())
+    line = f"{sum(counts.values())} {what} by headline: " + ", ".join(f"{n} {s}" for s, n in counts.items())
+    several = [f for f in findings if f.readings]
+    if several:
+        rc = tally(r.status for f in several for r in f.readings)
+        line += (f"; {sum(rc.values())} readings of the {len(several)} claims read several ways: "
+                 + ", ".join(f"{n} {s}" for s, n in rc.items() if n))
+    return line
 
 
 def to_json(findings) -> str:
-    """JSON ``{"schema", "summary", "toolkit_summary", "findings": [Finding.to_dict(), ...]}``."""
+    """JSON ``{"schema", "summary", "readings_summary", "toolkit_summary", "findings": [...]}``.
+
+    ``summary`` counts the paper's claims by headline, ``readings_summary`` the readings of the
+    claims read several ways by verdict; each finding is :meth:`Finding.to_dict`.
+    """
     findings = list(findings)
-    doc = {"schema": SCHEMA, "summary": summary(findings), "toolkit_summary": toolkit_summary(findings),
+    doc = {"schema": SCHEMA, "summary": summary(findings), "readings_summary": readings_summary(findings),
+           "toolkit_summary": toolkit_summary(findings),
            "findings": [f.to_dict() for f in findings]}
     return json.dumps(doc, indent=2, ensure_ascii=False)
 

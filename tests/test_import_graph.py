@@ -25,6 +25,7 @@ shrinks as the code is fixed.
 from __future__ import annotations
 
 import ast
+import warnings
 from pathlib import Path
 
 import pytest
@@ -106,7 +107,10 @@ def imports_of(source: str, current: str, is_package: bool, modules) -> tuple[se
             (inner if nested else top).update(_targets(child, current, is_package, modules))
             visit(child, nested)
 
-    visit(ast.parse(source), False)
+    with warnings.catch_warnings():  # invalid escapes in a parsed module are not this test's business
+        warnings.simplefilter("ignore")
+        tree = ast.parse(source)
+    visit(tree, False)
     return top, inner - top
 
 

@@ -85,17 +85,18 @@ REFUTED = {
 # Claims that need what the paper does not give: 0.5-UGPOMDP vs UGPOMDP upper bounds 4 % apart.
 NOT_CHECKABLE = {"sec5.half_beats_zero_per_fig2": "not_checkable"}
 
-# Claims with several natural readings: headline (the kindest) and the verdict of each reading,
-# in the order the finding lists them (each derived in tests/test_proofs_regrades.py).
+# Claims with several natural readings: headline and the verdict of each reading, in the order the
+# finding lists them (each derived in tests/test_proofs_regrades.py).  The headline is the verdict of
+# a failing reading that is the paper's own printed statement, else the kindest reading's.
 READINGS = {
-    "corollary3.eq52": ("holds", ("holds", "inconsistent", "refuted")),
-    "corollary3.eq53": ("holds", ("holds", "inconsistent", "refuted")),
+    "corollary3.eq52": ("inconsistent", ("holds", "inconsistent", "refuted")),
+    "corollary3.eq53": ("inconsistent", ("holds", "inconsistent", "refuted")),
     "corollary3.horizon_text.qpgt": ("holds", ("holds", "holds_loosely")),
-    "corollary3.horizon_text.rpg": ("holds_loosely", ("inconsistent", "holds_loosely")),
+    "corollary3.horizon_text.rpg": ("inconsistent", ("inconsistent", "holds_loosely")),
     "corollary3.ugpomdp_best_near_1": ("holds", ("holds", "refuted")),
     "remark9.limit": ("holds", ("holds", "holds")),
     "remark10.limit": ("holds", ("holds", "refuted")),
-    "sec4_2.best_alpha_for_nu_depends_on_gamma": ("holds", ("refuted", "holds")),
+    "sec4_2.best_alpha_for_nu_depends_on_gamma": ("refuted", ("holds", "refuted", "holds")),
     "fig2.optimal_alpha_vs_gamma": ("holds", ("holds", "refuted")),
     "fig2.alpha_half_good_choice": ("holds_loosely", ("holds_loosely", "refuted")),
     "fig7.sample_complexity_increasing_in_alpha": ("holds", ("holds", "refuted")),
@@ -355,10 +356,10 @@ def test_format_table_prints_the_legend_once_and_tallies_the_papers_claims(findi
     assert text.count("Verdicts:") == 1 and text.index("Verdicts:") < text.index(findings[0].id)
     paper = [f for f in findings if f.scope == "paper"]
     counts = {v: sum(f.status == v for f in paper) for v in STATUSES}
-    tally = f"{len(paper)} claims of the paper: " + ", ".join(f"{n} {v}" for v, n in counts.items())
-    assert tally in text.splitlines()
+    tally = f"{len(paper)} claims of the paper by headline: " + ", ".join(f"{n} {v}" for v, n in counts.items())
+    assert any(line.startswith(tally + "; ") and "readings of the" in line for line in text.splitlines())
     # the toolkit section comes after the paper's tally, with its own count
-    assert text.index(tally) < text.index("Toolkit consistency") < text.index("toolkit checks:")
+    assert text.index(tally) < text.index("Toolkit consistency") < text.index("toolkit checks by headline:")
 
 
 def test_summary_counts_every_finding_once(findings):

@@ -1,6 +1,7 @@
 """One verdict vocabulary with one legend: the audit, REPORT.md, the README findings table.
 
-* the legend names every verdict once, and ``kindest`` picks a finding's headline;
+* the legend names every verdict once, and ``kindest`` picks a finding's headline unless a reading
+  that the paper prints fails (tests/test_proofs_headlines.py);
 * the measurement verdicts of the checks map into the vocabulary (``inconsistent`` of a check is a
   toolkit error, not a statement of the paper);
 * REPORT.md and the README table print the legend once and only words of the vocabulary;
@@ -30,13 +31,13 @@ def test_legend_has_one_line_per_verdict_in_report_order():
     assert TOOLKIT_ERROR in legend_markdown(toolkit=True) and TOOLKIT_ERROR not in legend_markdown()
 
 
-def test_headline_is_the_kindest_decided_reading():
+def test_headline_is_the_kindest_decided_reading_when_no_printed_reading_fails():
     assert kindest(["refuted", "holds_loosely", "inconsistent"]) == "holds_loosely"
     assert kindest(["not_checkable", "refuted"]) == "refuted"
     assert kindest(["not_checkable"]) == "not_checkable"
     with pytest.raises(ValueError, match="verdict"):
         kindest(["verified"])
-    with pytest.raises(ValueError, match="kindest"):
+    with pytest.raises(ValueError, match="headline"):
         Finding("a.b", "s", "st", "m", "refuted", readings=(Reading("r1", "holds"), Reading("r2", "refuted")))
 
 

@@ -97,8 +97,8 @@ def test_proofs_prints_the_legend_once_and_a_tally_by_verdict_without_duplicates
     assert len(ids) == len(set(ids)) and not [i for i in ids if i.endswith("_horizon")]  # one row per claim
     assert {"corollary3.eq51", "corollary3.eq52", "corollary3.eq53"} <= set(ids)
     counts = {v: sum(r[0] == v for r in rows) for v in VERDICTS}
-    tally = f"{len(ids)} claims of the paper: " + ", ".join(f"{n} {v}" for v, n in counts.items())
-    assert tally in out.splitlines()
+    tally = f"{len(ids)} claims of the paper by headline: " + ", ".join(f"{n} {v}" for v, n in counts.items())
+    assert any(line == tally or line.startswith(tally + "; ") for line in out.splitlines())
 
 
 def test_proofs_mutants_json_goes_through_the_atomic_writer(capsys, tmp_path, monkeypatch):

@@ -137,14 +137,15 @@ def test_qpgt_horizon_sentence_holds_as_h1_plus_h2_and_loosely_as_a_pair_count(b
     assert _factor_value(f.readings[1].factor, 0.5) == pytest.approx(float(2 / (1 + g)), rel=1e-12)
 
 
-def test_rpg_horizon_sentence_disagrees_with_algorithm_7_and_holds_as_a_bound(by_id):
+def test_rpg_horizon_sentence_disagrees_with_algorithm_7_headed_inconsistent_and_holds_as_a_bound(by_id):
     g = Fraction(1, 4)   # sqrt(gamma) = 1/2
     eh1 = _mean_geometric(g)                 # Algorithm 7: H1 - 1 ~ Geom(1 - gamma)
     printed = 1 / (1 - Fraction(1, 2))       # 1/(1 - sqrt(gamma)) = 2
     assert eh1 < printed and abs(printed / eh1 - Fraction(3, 2)) < Fraction(1, 10**100)  # 1 + sqrt(gamma)
     f = by_id["corollary3.horizon_text.rpg"]
-    assert f.status == "holds_loosely" and [r.status for r in f.readings] == ["inconsistent", "holds_loosely"]
-    assert _factor_value(f.factor, 0.25) == pytest.approx(1.5, rel=1e-12)
+    assert f.status == "inconsistent" and [r.status for r in f.readings] == ["inconsistent", "holds_loosely"]
+    assert [r.explicit for r in f.readings] == [True, False]   # the printed sentence heads the finding
+    assert _factor_value(f.readings[1].factor, 0.25) == pytest.approx(1.5, rel=1e-12)
 
 
 def _eq50_over_printed(nu, eh, printed_power, g):
@@ -152,7 +153,7 @@ def _eq50_over_printed(nu, eh, printed_power, g):
     return 8 * nu * eh / (1 - g) ** 2 / (16 / (1 - g) ** printed_power)
 
 
-def test_eq52_is_one_finding_whose_readings_follow_the_horizon(by_id):
+def test_eq52_is_headed_inconsistent_because_the_proof_prints_2_over_1_minus_gamma(by_id):
     g = Fraction(3, 10)
     nu = 2 / (1 - g) ** 4                                    # Q-PGT row of (29), G = r_max = 1
     ratios = {"lemma": _eq50_over_printed(nu, 1 / (1 - g), 7, g),
@@ -160,11 +161,12 @@ def test_eq52_is_one_finding_whose_readings_follow_the_horizon(by_id):
               "sampled": _eq50_over_printed(nu, (1 + g) / (1 - g), 7, g)}
     assert ratios == {"lemma": 1, "text": 2, "sampled": 1 + g}
     f = by_id["corollary3.eq52"]
-    assert f.status == "holds" and [r.status for r in f.readings] == ["holds", "inconsistent", "refuted"]
+    assert f.status == "inconsistent" and [r.status for r in f.readings] == ["holds", "inconsistent", "refuted"]
+    assert [r.explicit for r in f.readings] == [True, True, False]   # Lemma 1 and the proof's 2/(1-gamma)
     assert not [x for x in by_id if x.startswith("corollary3.eq52.") and "horizon" in x]
 
 
-def test_eq53_is_one_finding_whose_readings_follow_the_horizon(by_id):
+def test_eq53_is_headed_inconsistent_because_the_proof_prints_2_over_1_minus_sqrt_gamma(by_id):
     y = Fraction(1, 3)                                       # sqrt(gamma)
     g = y * y
     nu = 2 / ((1 - g) ** 3 * (1 - y**3))                     # RPG row of (29)
@@ -173,7 +175,7 @@ def test_eq53_is_one_finding_whose_readings_follow_the_horizon(by_id):
     ratios = {k: 8 * nu * v / (1 - g) ** 2 / printed for k, v in eh.items()}
     assert ratios["lemma"] == 1 and ratios["text"] == 2 and ratios["sampled"] == (1 + y + y**2) / (1 + y)
     f = by_id["corollary3.eq53"]
-    assert f.status == "holds" and [r.status for r in f.readings] == ["holds", "inconsistent", "refuted"]
+    assert f.status == "inconsistent" and [r.status for r in f.readings] == ["holds", "inconsistent", "refuted"]
 
 
 def _psi(a):
@@ -228,13 +230,16 @@ def test_fig7_monotone_with_the_lemma_horizon_but_not_with_the_sampled_one(by_id
 # ------------------------------------------------------------------------------------------
 # Section 4.2 and Fig. 2
 # ------------------------------------------------------------------------------------------
-def test_best_alpha_for_nu_is_refuted_as_the_minimiser_and_holds_as_nu(by_id):
+def test_best_alpha_for_nu_is_headed_refuted_as_the_sentence_says_the_best_alpha_depends_on_gamma(by_id):
     for gs in GAMMAS:
         g = mp.mpf(gs)
         d_alpha = [mp.diff(lambda a: f1_printed(g**a, g), mp.mpf(a) / 10) for a in range(1, 10)]
         assert all(d < 0 for d in d_alpha)          # nu decreases in alpha at every gamma
     f = by_id["sec4_2.best_alpha_for_nu_depends_on_gamma"]
-    assert f.status == "holds" and [r.status for r in f.readings] == ["refuted", "holds"]
+    # "no explicit best alpha" holds; "it [the best alpha] also depends on gamma" is refuted and, being
+    # the printed sentence, heads the finding; "it" = nu (depends on gamma) stays visible as a reading
+    assert f.status == "refuted" and [r.status for r in f.readings] == ["holds", "refuted", "holds"]
+    assert [r.explicit for r in f.readings] == [True, True, False]
 
 
 def test_optimal_alpha_varies_literally_but_not_materially(by_id):
