@@ -97,8 +97,54 @@ def test_ten_paired_runs_could_never_decide_the_fig4_family_of_36():
 
 
 def test_the_ranking_family_of_the_default_suite_can_reach_alpha():
-    # 6 unbiased estimators, exact Kendall test: 2/6! per instance, 12 instances
-    assert 12 * power.min_pvalue("ranking", protocol.RUNS, 6) <= ALPHA
+    # one pooled exact test of 6 unbiased estimators' orders on 12 instances: 2/(6!)^12
+    assert power.min_pvalue("ranking", protocol.RUNS, 6, 12) <= ALPHA
+    fams = power.claim_families(CLAIMS, [0.99, 0.95] * 6, [e.label for e in protocol.ESTIMATORS],
+                                ["u", "u.25", "u.5", "u.75", "q", "rpg"])
+    assert {f.claim: f.m for f in fams} == {**SHIPPED_M, "sec4.2.bound_ranking_predicts_training": 1}
+
+
+def _table(order_bound, order_train):
+    """A three-way table whose bound and training orders are the given label orders."""
+    from upg_theory.experiments import ranking
+
+    g_bound = {k: -i for i, k in enumerate(order_bound)}
+    train = {k: -i for i, k in enumerate(order_train)}
+    return {"tau_bound_training": ranking.kendall(g_bound, train)}
+
+
+def test_pooled_ranking_test_is_the_exact_distribution_of_the_discordant_pairs():
+    from itertools import permutations
+
+    from upg_theory.experiments import ranking
+
+    labels = ("a", "b", "c")
+    perms = list(permutations(labels))
+    observed = [_table(labels, ("a", "c", "b")), _table(labels, ("b", "a", "c"))]   # 1 + 1 = 2
+    S = ranking.pooled_kendall(observed)["discordant"]
+    # brute force over all 6 x 6 pairs of training orders: P(total discordant <= 2), doubled
+    totals = [len(_table(labels, p)["tau_bound_training"]["discordant"])
+              + len(_table(labels, q)["tau_bound_training"]["discordant"]) for p in perms for q in perms]
+    lower, upper = np.mean([t <= S for t in totals]), np.mean([t >= S for t in totals])
+    assert ranking.pooled_kendall(observed)["p"] == pytest.approx(min(1.0, 2 * min(lower, upper)),
+                                                                 rel=1e-12)
+
+
+def test_ranking_claim_is_decided_when_every_instance_agrees_and_not_on_random_orders():
+    from upg_theory.experiments import ranking
+
+    labels = tuple("abcdef")
+    same = [_table(labels, labels) for _ in range(4)]
+    assert ranking.pooled_kendall(same)["p"] == pytest.approx(2.0 / math.factorial(6) ** 4)
+    # null: training orders uniformly random; the pooled test may reject in at most 21 of 200
+    rng = np.random.default_rng(8)
+    false = sum(ranking.pooled_kendall([_table(labels, tuple(rng.permutation(labels)))
+                                        for _ in range(12)])["p"] <= ALPHA for _ in range(N_NULL))
+    assert false <= MAX_FALSE
+    # power: orders that agree up to one adjacent swap on each of 12 instances are decided,
+    # though no instance has tau = 1 (Holm over per-instance Kendall tests could not)
+    swapped = [_table(labels, ("b", "a", "c", "d", "e", "f")) for _ in range(12)]
+    assert ranking.pooled_kendall(swapped)["p"] <= ALPHA
 
 
 # ----------------------------------------------------------------------------- power
@@ -199,15 +245,19 @@ def test_a_family_that_cannot_reach_alpha_raises_the_runs_or_is_refused_in_one_l
     assert f"{p_min:.3g}" in msg and "α = 0.05" in msg
 
 
-def test_a_ranking_family_too_large_for_kendall_is_refused_before_any_folder_is_made(tmp_path):
+def test_a_ranking_family_that_cannot_reach_alpha_is_refused_before_any_folder_is_made(tmp_path):
     from tabular_mdps import random_mdp
-    from upg_theory.experiments import ExperimentMDP, run_experiments
+    from upg_theory.experiments import ExperimentMDP, Protocol, run_experiments
 
-    # 10 MDPs x 2 gammas = 20 Kendall tests of 6 estimators: 20 * 2/720 = 0.056 > 0.05
-    mdps = [ExperimentMDP(f"m{i}", random_mdp(3, 2, gamma=0.9, rng=i), "tiny") for i in range(10)]
+    # 3 unbiased estimators on one instance: the orders' exact test has p_min = 2/3! = 0.33
+    labels = ("ugpomdp", "alpha_ugpomdp_0.25", "alpha_ugpomdp_0.5")
+    proto = Protocol(iterations=2, batch_size=2, runs=5, gammas=(0.9,), grid=5,
+                     estimators=tuple(e for e in protocol.ESTIMATORS if e.label in labels))
+    mdps = [ExperimentMDP("m", random_mdp(3, 2, gamma=0.9, rng=0), "tiny")]
     out = tmp_path / "out"
-    with pytest.raises(UserInputError, match="sec4.2.bound_ranking_predicts_training"):
-        run_experiments(out, protocol=protocol.QUICK, mdps=mdps, quiet=True, figures=False)
+    with pytest.raises(UserInputError, match="sec4.2.bound_ranking_predicts_training") as e:
+        run_experiments(out, protocol=proto, mdps=mdps, quiet=True, figures=False)
+    assert "m = 1" in str(e.value) and "0.333" in str(e.value) and "\n" not in str(e.value)
     assert not out.exists()
 
 

@@ -8,7 +8,8 @@ Holm's step-down method at family-wise error rate :data:`ALPHA_FW`
    :math:`p_{\min}` is the smallest p-value the test can return: :math:`2/\binom{2R}{R}` for the
    exact two-sided Mann-Whitney test of R runs against R (:func:`min_pvalue`; the former paired
    signed-rank test had :math:`2/2^R`: with R = 10, 0.00195, so a family of 36 could never be
-   decided), :math:`2/n!` for the exact Kendall test of n estimators (the ranking claim; R does
+   decided), :math:`2/(n!)^k` for the pooled exact test of the orders of n estimators on k
+   instances (the ranking claim, :func:`upg_theory.experiments.ranking.pooled_kendall`; R does
    not change it), 0 for the t-tests of TOST / non-inferiority.
 2. **Power**: the family is *decided* -- every one of its m comparisons declared -- with
    probability at least :data:`POWER` = 0.8 when every comparison has a true effect of the
@@ -61,20 +62,23 @@ SHIPPED_FAMILIES = (("superiority", 12), ("superiority", 24), ("superiority", 36
 
 @dataclass(frozen=True)
 class Family:
-    """One claim's family of comparisons: ``kind``, size ``m``; ``n_ranked`` for the Kendall test."""
+    """One claim's family of comparisons: ``kind``, size ``m``; for the ranking claim (one pooled
+    test, m = 1) the number of estimators ranked and of instances."""
 
     claim: str
     kind: str
     m: int
     n_ranked: int = 0
+    instances: int = 1
 
 
-def min_pvalue(kind: str, runs: int, n_ranked: int = 0) -> float:
-    """Smallest p-value of the test of ``kind`` ("ranking": exact Kendall of ``n_ranked`` items)."""
+def min_pvalue(kind: str, runs: int, n_ranked: int = 0, instances: int = 1) -> float:
+    """Smallest p-value of the test of ``kind`` ("ranking": the pooled exact test of the orders of
+    ``n_ranked`` estimators on ``instances`` instances)."""
     if kind == "superiority":
         return mannwhitney_min_p(runs, runs)
-    if kind == "ranking":
-        return min(1.0, 2.0 / math.factorial(n_ranked))
+    if kind == "ranking":  # the pooled exact test over the instances (ranking.pooled_kendall)
+        return min(1.0, 2.0 / math.factorial(n_ranked) ** instances)
     return 0.0
 
 
@@ -129,7 +133,7 @@ def claim_families(claims, gammas_of_instances, labels, ranked_labels=()) -> lis
     """The family of every claim whose estimators are all in ``labels``, over the instances.
 
     ``gammas_of_instances`` lists the γ of each instance; ``ranked_labels`` are the estimators
-    the ranking claim orders (Kendall family: one test per instance).
+    the ranking claim orders (one pooled exact test over the instances).
     """
     labels = set(labels)
     out = []
@@ -140,8 +144,8 @@ def claim_families(claims, gammas_of_instances, labels, ranked_labels=()) -> lis
             out.append(Family(c.id, c.kind, m))
     n = len(ranked_labels)
     if n >= 3 and gammas_of_instances:
-        out.append(Family("sec4.2.bound_ranking_predicts_training", "ranking",
-                          len(gammas_of_instances), n))
+        out.append(Family("sec4.2.bound_ranking_predicts_training", "ranking", 1, n,
+                          len(gammas_of_instances)))
     return out
 
 
@@ -157,7 +161,7 @@ def check_design(families, runs: int, alpha: float = ALPHA_FW, adjust: bool = Tr
 
     notes = []
     for f in families:
-        p = min_pvalue(f.kind, runs, f.n_ranked)
+        p = min_pvalue(f.kind, runs, f.n_ranked, f.instances)
         if f.m * p <= alpha:
             continue
         line = (f"claim {f.claim}: a family of m = {f.m} comparisons cannot reach α = {alpha:g} "

@@ -13,8 +13,11 @@ r"""Three rankings of the estimators per instance: the bound, the exact moments,
 
 Lower criterion = better for the first two, higher area = better for training. Agreement is
 Kendall's τ between the predicted and the observed orders (τ = 1: the same order), with the
-discordant pairs listed. The finding "the bound's ranking predicts training" tests τ(bound,
-training) > 0 per instance (exact two-sided Kendall test, Holm over the instances).
+discordant pairs listed. The finding "the bound's ranking predicts training" is decided by one
+exact test over the instances (:func:`pooled_kendall`: the total of discordant pairs under
+independent uniformly random orders), whose smallest p-value is :math:`2/(n!)^k` for k instances
+of n estimators; Holm over per-instance Kendall tests (smallest p :math:`2/n!` each) would need
+τ = 1 on every instance it rejects, and these per-instance verdicts are kept as description.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from .claims import checkable
 from .verdicts import HOLDS, NOT_CHECKABLE, NOT_SIGNIFICANT, REFUTED, combine
 
 __all__ = ["bound_criterion", "moment_criterion", "training_scores", "kendall", "three_way",
-           "ranking_finding"]
+           "ranking_finding", "pooled_kendall"]
 
 
 def bound_criterion(cfg, gamma: float) -> float | None:
@@ -76,10 +79,51 @@ def kendall(x: dict, y: dict) -> dict:
     res = stats.kendalltau(a, b)
     disc = [[keys[i], keys[j]] for i in range(len(keys)) for j in range(i + 1, len(keys))
             if (a[i] - a[j]) * (b[i] - b[j]) < 0]
+    tied = sum(1 for i in range(len(keys)) for j in range(i + 1, len(keys))
+               if (a[i] - a[j]) * (b[i] - b[j]) == 0)
     tau = float(res.statistic)
     p = float(res.pvalue) if np.isfinite(res.pvalue) else 1.0
     return {"tau": tau if np.isfinite(tau) else float("nan"), "p": p, "n": len(keys),
-            "discordant": disc}
+            "discordant": disc, "tied": tied}
+
+
+def _mahonian(n: int) -> np.ndarray:
+    """P(inversions = k) of a uniformly random permutation of n items, k = 0..n(n-1)/2."""
+    counts = np.ones(1)
+    for k in range(1, n + 1):
+        counts = np.convolve(counts, np.ones(k))
+    return counts / counts.sum()
+
+
+def pooled_kendall(tables: list[dict]) -> dict | None:
+    r"""One exact test of "the bound's order predicts training" over every instance.
+
+    The statistic is the total number of discordant pairs :math:`S = \sum_i D_i` (equivalently
+    the pair-weighted mean τ); under the null, each instance's training order is a uniformly
+    random permutation independent of the others, so :math:`D_i` has the Mahonian distribution
+    and :math:`S` their convolution. Two-sided p-value; smallest :math:`2/\prod_i n_i!` (12
+    instances of 6 estimators: 1e-34), where Holm over per-instance Kendall tests needs τ = 1.
+    None when an order has ties (the null distribution would differ) or nothing is checkable.
+    """
+    taus = [t["tau_bound_training"] for t in tables]
+    if not taus or any(k.get("tied", 0) for k in taus):
+        return None
+    dist = np.ones(1)
+    for k in taus:
+        dist = np.convolve(dist, _mahonian(k["n"]))
+    S = sum(len(k["discordant"]) for k in taus)
+    pairs = sum(k["n"] * (k["n"] - 1) // 2 for k in taus)
+    p = min(1.0, 2.0 * min(dist[:S + 1].sum(), dist[S:].sum()))
+    return {"discordant": S, "pairs": pairs, "tau": 1.0 - 2.0 * S / pairs, "p": float(p),
+            "instances": len(taus)}
+
+
+def _pooled_verdict(pooled, alpha_fw: float) -> str:
+    if pooled is None:
+        return NOT_CHECKABLE
+    if pooled["p"] > alpha_fw:
+        return NOT_SIGNIFICANT
+    return HOLDS if pooled["tau"] > 0 else REFUTED
 
 
 def _order(scores: dict) -> list[str]:
@@ -130,20 +174,29 @@ def ranking_finding(tables: list[dict], alpha_fw: float = 0.05) -> CheckResult:
                      "order_training": t["order_training"],
                      "discordant_bound_training": t["tau_bound_training"]["discordant"],
                      "verdict": v})
-    overall = combine(verdicts.values())
+    pooled = pooled_kendall(live)
+    # one exact test over the instances decides the claim; per-instance verdicts (Holm) describe
+    overall = combine(verdicts.values()) if pooled is None else _pooled_verdict(pooled, alpha_fw)
     taus_m = [r["tau_moments_training"] for r in rows if np.isfinite(r["tau_moments_training"])]
     taus_b = [r["tau_bound_training"] for r in rows if np.isfinite(r["tau_bound_training"])]
     detail = ("Kendall τ between the order predicted by ν E[H] (unbiased estimators) and the order "
               f"by training: mean {np.mean(taus_b) if taus_b else float('nan'):.2f}; between the "
               "exact E||g - ∇J||² E[ℓ] order (all estimators) and training: mean "
-              f"{np.mean(taus_m) if taus_m else float('nan'):.2f}.")
+              f"{np.mean(taus_m) if taus_m else float('nan'):.2f}."
+              + ("" if pooled is None else
+                 f" Pooled over {pooled['instances']} instance(s): {pooled['discordant']} of "
+                 f"{pooled['pairs']} pairs discordant (τ = {pooled['tau']:.2f}), exact p = "
+                 f"{pooled['p']:.3g}."))
     return CheckResult(
         name="sec4.2.bound_ranking_predicts_training",
         inputs={"statement": "The sample complexity analysis (ν E[H], § 4.2 and Fig. 2) predicts "
                              "which estimator trains best",
                 "source": "Section 5 ('validates the sample complexity analysis in § 4.2 and Fig. 2')",
-                "test": "exact two-sided Kendall τ test of τ(bound, training) per instance, Holm",
+                "test": "exact two-sided test of the discordant pairs of the bound's and the "
+                        "training order summed over the instances (Mahonian null, independent "
+                        "instances); per instance: exact Kendall τ tests, Holm",
                 "alpha_fw": alpha_fw},
-        numbers={"instances": verdicts, "mean_tau_bound_training": float(np.mean(taus_b)) if taus_b else None,
+        numbers={"instances": verdicts, "pooled": pooled,
+                 "mean_tau_bound_training": float(np.mean(taus_b)) if taus_b else None,
                  "mean_tau_moments_training": float(np.mean(taus_m)) if taus_m else None},
         verdict=overall, detail=detail, rows=tuple(rows))
