@@ -114,3 +114,17 @@ def test_every_printed_reading_quotes_the_paper(regraded):
         for r in f.readings:
             if r.explicit:
                 assert "'" in r.label or '"' in r.label or "printed" in r.label, (f.id, r.label)
+
+
+def test_verify_summary_heads_a_claim_by_its_failing_printed_reading_and_tallies_the_readings():
+    from upg_theory.verify.report import summarise
+    f = Finding("a.two", "eq. (52)", "s", "m", INCONSISTENT,
+                readings=(Reading("Lemma horizon", HOLDS), Reading("text horizon", INCONSISTENT, explicit=True)))
+    rows = {r["id"]: r for r in summarise({"proofs": {"findings": [f.to_dict()]}})}
+    assert rows["proofs.a.two"]["verdict"] == INCONSISTENT
+    assert rows["proofs.a.two"]["numbers"] == "Lemma horizon: holds | text horizon (printed): inconsistent"
+    audit = rows["proofs.audit"]
+    assert audit["verdict"] == "tally"
+    assert audit["numbers"] == ("1 claims: 0 holds, 0 holds_loosely, 0 misprint, 1 inconsistent, "
+                                "0 refuted, 0 not_checkable (by headline); 2 readings of the 1 claims read several ways: "
+                                "1 holds, 1 inconsistent")

@@ -75,12 +75,13 @@ _FINDINGS = [
 ]
 
 
-def test_report_prints_the_legend_once_and_only_vocabulary_words(tmp_path):
+def test_report_counts_the_audit_in_a_tally_row_and_prints_the_legend_once(tmp_path):
     rows = summarise({"proofs": {"findings": _FINDINGS}})
-    assert {r["verdict"] for r in rows} <= set(VERDICTS)
+    assert {r["verdict"] for r in rows if r["id"] != "proofs.audit"} <= set(VERDICTS)
     audit = next(r for r in rows if r["id"] == "proofs.audit")
-    assert audit["verdict"] == "misprint"                       # the worst of holds, holds_loosely, misprint
-    assert "3 claims" in audit["numbers"]                       # the toolkit row is not a claim
+    assert audit["verdict"] == "tally"                          # a count of the claims, not a verdict on them
+    assert audit["numbers"].startswith("3 claims: 1 holds, 1 holds_loosely, 1 misprint")
+    assert "worst" not in audit["claim"]                        # the toolkit row is not a claim
     assert {r["id"] for r in rows} == {"proofs.audit", "proofs.a.loose", "proofs.a.typo"}
     md = render_markdown(_doc(rows, _FINDINGS), tmp_path)
     assert md.count("## How to read the verdicts") == 1

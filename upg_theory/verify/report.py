@@ -256,6 +256,22 @@ def _mixed_readings(finding: dict) -> bool:
     return any(r.get("status") != finding["status"] for r in finding.get("readings") or [])
 
 
+#: The word of the proofs aggregate row: a count of the audited claims, not a verdict on them.
+PROOFS_TALLY = "tally"
+
+
+def _proofs_tally_text(paper: list) -> str:
+    """``"N claims: ... (by headline); R readings of the K claims read several ways: ..."``."""
+    status = [_v.LEGACY.get(x["status"], x["status"]) for x in paper]
+    text = _v.tally_text(status) + " (by headline)"
+    several = [x for x in paper if x.get("readings")]
+    if several:
+        counts = _v.tally(_v.LEGACY.get(r["status"], r["status"]) for x in several for r in x["readings"])
+        text += (f"; {sum(counts.values())} readings of the {len(several)} claims read several ways: "
+                 + ", ".join(f"{n} {k}" for k, n in counts.items() if n))
+    return text
+
+
 def _proof_rows(results):
     f = proof_findings(results)
     if not f:
@@ -263,11 +279,10 @@ def _proof_rows(results):
     paper = [x for x in f if x.get("scope", "paper") == "paper"]
     status = [_v.LEGACY.get(x["status"], x["status"]) for x in paper]
     bad = [(x, s) for x, s in zip(paper, status) if s != _v.HOLDS or _mixed_readings(x)]
-    decided = [s for s in status if s != _v.NOT_CHECKABLE]
-    rows = [_row("proofs.audit", "The paper's derivations and statements, audited symbolically: the worst verdict "
-                 "(each claim that does not simply hold, in some reading, has its own row)",
-                 "Lemmas 1-2, 7; Theorem 8; Cor. 3; Remarks 9-10; Sec. 4.2/5",
-                 max(decided, key=_v.VERDICTS.index) if decided else NOT_APPLICABLE, _v.tally_text(status))]
+    rows = [_row("proofs.audit", "The paper's derivations and statements, audited symbolically: the count of the "
+                 "claims by headline, not a verdict (each claim that does not simply hold, in some reading, has "
+                 "its own row)", "Lemmas 1-2, 7; Theorem 8; Cor. 3; Remarks 9-10; Sec. 4.2/5",
+                 PROOFS_TALLY, _proofs_tally_text(paper))]
     for x, s in bad:
         rows.append(_row(f"proofs.{x['id']}", _first_sentence(x["source"]), f"proofs_check {x['id']}",
                          s, _first_sentence(_readings_text(x) or x["detail"], 300)))
@@ -275,8 +290,12 @@ def _proof_rows(results):
 
 
 def _readings_text(finding: dict) -> str:
-    """``"reading: verdict | reading: verdict"`` of a finding with several readings ("" if none)."""
-    return " | ".join(f"{r['label']}: {_v.LEGACY.get(r['status'], r['status'])}"
+    """``"reading: verdict | reading (printed): verdict"`` of a finding with several readings ("" if none).
+
+    A reading that is the paper's own printed statement is marked "(printed)"; a failing one heads the finding.
+    """
+    return " | ".join(f"{r['label']}{' (printed)' if r.get('explicit') else ''}: "
+                      f"{_v.LEGACY.get(r['status'], r['status'])}"
                       + (f" (factor {r['factor']})" if r.get("factor") else "")
                       for r in finding.get("readings") or [])
 
@@ -409,7 +428,10 @@ VERDICT_LEGEND = (
      tuple(_v.LEGEND.items()) + tuple(_v.TOOLKIT_LEGEND.items())
      + (("no significant difference", "a training comparison (upg-theory experiments) finds no "
                                       "significant difference at its family-wise level: not a "
-                                      "refutation"),)),
+                                      "refutation"),
+        (PROOFS_TALLY, "not a verdict: the row counts the symbolically audited claims by headline "
+                       "(and the readings of the claims read several ways by verdict); each claim that "
+                       "does not simply hold has its own row"))),
     ("Sections (one verdict per check)", (
         ("holds", "the inequality or claim holds (exactly, or at the stated confidence)"),
         ("violated", "the inequality or claim fails (exactly, or at the stated confidence)"),
@@ -686,7 +708,7 @@ def _proofs_section(cases: dict) -> list[str]:
     toolkit = [x for x in f if x.get("scope", "paper") != "paper"]
     listed = [x for x in f if x["status"] not in _PROOF_PASSING_STATUSES or _mixed_readings(x)]
     lines = ["## Symbolic audit of the derivations (proofs_check)", "",
-             f"{_v.tally_text(x['status'] for x in paper)}"
+             f"{_proofs_tally_text(paper)}"
              + (f"; toolkit consistency (upg_theory.bounds against the audit, not claims of the paper): "
                 f"{_v.tally(x['status'] for x in toolkit)[_v.HOLDS]}/{len(toolkit)} hold" if toolkit else "")
              + f". The {len(listed)} that do not simply hold (in some reading) are listed; every "
