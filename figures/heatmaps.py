@@ -298,10 +298,32 @@ def heatmap_grid(kind, alphas=None, gammas=None, eh_convention="lemma") -> Heatm
 # figure
 # ----------------------------------------------------------------------------------------
 def _sci_label(value):
-    """Contour label ``m×10ᵉ`` in plain text (no mathtext parsing), two significant digits."""
+    """Contour label ``m×10ᵉ`` in plain text (no mathtext parsing), two significant digits.
+
+    The mantissa is rounded before the exponent is fixed, so 9.99e3 reads ``1.0×10⁴``, never
+    ``10.0×10³``; a whole mantissa drops its ``.0`` (``2×10⁵``).
+    """
     exponent = int(math.floor(math.log10(value)))
-    mantissa = value / 10.0**exponent
-    return f"{mantissa:.1f}×10{superscript(exponent)}"
+    mantissa = round(value / 10.0**exponent, 1)
+    if mantissa >= 10.0:
+        mantissa, exponent = mantissa / 10.0, exponent + 1
+    text = f"{mantissa:.0f}" if mantissa == int(mantissa) else f"{mantissa:.1f}"
+    return f"{text}×10{superscript(exponent)}"
+
+
+def round_levels(vmin: float, vmax: float, n: int) -> np.ndarray:
+    """At most ``n`` contour levels strictly inside (vmin, vmax) at round numbers 1, 2, 5 x 10^k.
+
+    When more round numbers fit than ``n``, every k-th is kept (evenly spread on the log scale);
+    with fewer than two, the levels fall back to ``n`` log-spaced values.
+    """
+    lo, hi = math.floor(math.log10(vmin)), math.ceil(math.log10(vmax))
+    cands = np.array([m * 10.0**e for e in range(lo, hi + 1) for m in (1.0, 2.0, 5.0)])
+    inside = cands[(cands > vmin * (1 + 1e-9)) & (cands < vmax * (1 - 1e-9))]
+    if inside.size < 2:
+        return np.geomspace(vmin, vmax, n + 2)[1:-1]
+    step = max(1, math.ceil(inside.size / n))
+    return inside[::step]
 
 
 #: Colour of the arg-min curve of figs 2 and 7 (drawn with a black edge, so it shows on any colour).
@@ -429,8 +451,9 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
     mesh.set_in_layout(False)  # inside the axes by construction; its bounding box is costly to compute
     cbar = fig.colorbar(mesh, ax=ax)
     cbar.set_label(grid.quantity + r"  ($G = r_{\max} = 1$)")
+    edge = 0.01 * (g[-1] - g[0])     # a line within 1% of the range would lie on the frame
     for gm, color in MARKED_GAMMAS:
-        if g[0] <= gm <= g[-1]:
+        if g[0] + edge < gm < g[-1] - edge:
             ax.axhline(gm, color=color, linewidth=1.4, linestyle="--", label=rf"$\gamma = {gm}$")
     if grid.argmin_alpha is not None:
         _draw_argmin(ax, grid.argmin_alpha, g)
@@ -439,11 +462,14 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
     ax.set_xlim(a[0], a[-1])
     ax.set_ylim(g[0], g[-1])
     ax.set_title(grid.title, fontsize=8)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="lower left", fontsize=7, facecolor="0.6", framealpha=0.9)
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:   # below the axes: it never covers the data, the arg-min curve or its markers
+        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.12),
+                  ncols=len(handles), fontsize=7, facecolor="0.6", framealpha=1.0)  # grey: the
+        # white gamma = 0.95 line shows on it
     plain_log_tick_labels(fig)  # before the layout is fixed: the tick labels set its margins
     if vmax > vmin * (1.0 + 1e-9):
-        _draw_contours(fig, ax, a, g, v, np.geomspace(vmin, vmax, n_contours + 2)[1:-1])
+        _draw_contours(fig, ax, a, g, v, round_levels(vmin, vmax, n_contours))
     return fig
 
 

@@ -347,8 +347,36 @@ def test_contour_labels_lie_inside_the_axes(kind):
         # the extent is measured by the renderer on the final layout; 0.5 px allows for rounding
         assert (box.x0 >= frame.x0 - 0.5 and box.x1 <= frame.x1 + 0.5
                 and box.y0 >= frame.y0 - 0.5 and box.y1 <= frame.y1 + 0.5), (t.get_text(), box, frame)
-    legend = ax.get_legend().get_window_extent(renderer)
-    assert not any(t.get_window_extent(renderer).overlaps(legend) for t in labels)
+    # the legend is below the axes, so neither the contour labels nor the data lie under it
+    box = ax.get_legend().get_window_extent(renderer)
+    assert box.y1 <= frame.y0 and not any(t.get_window_extent(renderer).overlaps(box)
+                                          for t in labels)
+
+
+def test_contour_labels_never_read_ten_point_zero():
+    """The reported label '10.0×10³': the mantissa is rounded before the exponent is chosen."""
+    assert heatmaps._sci_label(9.99e3) == "1×10⁴"
+    assert heatmaps._sci_label(2.04e5) == "2×10⁵"
+    assert heatmaps._sci_label(3.26e5) == "3.3×10⁵"
+    for v in np.geomspace(1.0, 1e12, 997):
+        mant = heatmaps._sci_label(v).split("×")[0]
+        assert 1.0 <= float(mant) < 10.0, v
+
+
+def test_contour_levels_are_round_numbers_inside_the_range():
+    levels = heatmaps.round_levels(3.3e4, 1.2e14, 8)
+    assert 2 <= len(levels) <= 8 and np.all((levels > 3.3e4) & (levels < 1.2e14))
+    mantissas = levels / 10.0 ** np.floor(np.log10(levels))
+    assert set(np.round(mantissas, 12)) <= {1.0, 2.0, 5.0}
+
+
+def test_reference_lines_on_the_frame_are_not_drawn():
+    """gamma = 0.99 at the top edge of a grid ending at 0.99 would hide under the frame."""
+    grid = heatmaps.heatmap_grid("fig1", alphas=np.linspace(0, 0.9, 10),
+                                 gammas=np.linspace(0.9, 0.99, 10))
+    ax = heatmaps.heatmap_figure(grid).axes[0]
+    drawn = [ln.get_ydata()[0] for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+    assert drawn == [0.95]
 
 
 def _argmin_pixels(fig):

@@ -214,7 +214,9 @@ def test_write_csv_writes_the_bytes_of_numpy_savetxt(tmp_path_factory, table, fm
 def test_write_csv_is_exact_across_block_boundaries(tmp_path):
     rng = np.random.default_rng(3)
     table = rng.lognormal(0.0, 5.0, size=(output.CSV_BLOCK_ROWS * 2 + 3, 3))
-    [path] = output.write_csv(tmp_path, "big", table, header=("gamma", "alpha", "value"))
+    [path] = output.write_csv(tmp_path, "big", table, header=("gamma", "alpha", "value"),
+                              fmt="%.17g")
     assert path.read_bytes() == _savetxt_bytes(table, "%.17g", "gamma,alpha,value")
-    # the default format round-trips float64 exactly
+    # the default format (shortest repr) round-trips float64 exactly, across block boundaries
+    [path] = output.write_csv(tmp_path, "big", table, header=("gamma", "alpha", "value"))
     np.testing.assert_array_equal(np.loadtxt(path, delimiter=",", skiprows=1), table)
