@@ -5,10 +5,12 @@ the case's parameters; its coefficients were measured, not simulated (see *Calib
 any case runs, :func:`plan` estimates every case against a :class:`Budget`; a case whose estimate
 exceeds it is **shrunk** (fewer Monte Carlo samples, policies, PG iterations or runs, a shorter
 horizon grid), the change recorded in its parameters (``params["shrunk"]``, copied into its result
-and listed in ``REPORT.md``), or **refused** up front (a note on stderr naming the case and
-its estimate): it does not run, and the report lists it with its estimate. Cases within budget are left exactly as
-the suite built them, so the built-in suite (whose largest case is estimated well under a second
-of work on the MDP) runs unchanged and writes the same ``results.json``.
+and listed in ``REPORT.md``), or **refused** up front (a note on stderr naming the case and its
+estimate): it does not run, and the report lists it with its estimate. The exact-data figures
+drawn on the first MDP (:func:`figure_seconds`) are planned the same way. Cases within budget are
+left exactly as the suite built them, so the built-in suite (its largest case is estimated at
+about 1 CPU s with ``--quick`` and 10 CPU s without, against budgets of 30 and 180) runs
+unchanged and writes the same ``results.json``.
 
 Units of work
 -------------
@@ -47,6 +49,11 @@ logits, S = 100, 1000 (dense) and 4000 (CSR), and the case seconds of ``verify -
   ``K_GP`` = log(27 / 0.14) / log(10) = 2.29.
 * Fixed costs (no MDP): the proof audit 7 s, tightness 2 s, experiments 1.2 s, stochastic rewards
   1 s (the cases of ``verify --quick``).
+* Checked against whole runs of ``verify --quick --mdp`` at S A = 4000 (load average 7-9): the
+  estimator cases were estimated at 1.4-8.1 s (measured 1.7-6.4 s on a lighter load), mse_budget
+  at 30 s (34 s), convergence at 42 s (28 s at K = 50, R = 2 in the issue; 50 s wall loaded);
+  the figures ``bias`` and ``tightness``, estimated at 115 and 246 s, took over 7 CPU min together
+  in the previous version.
 
 The estimates are meant to be right within a factor of about two (the host's speed alone varies
 by 1.6x within a minute); the budgets leave that margin.
