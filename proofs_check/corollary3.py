@@ -143,12 +143,9 @@ def eq50():
 # the constants (51), (52), (53) under the three readings of E[H]
 # ----------------------------------------------------------------------------------------
 _READINGS = {
-    "lemma": "E[H] of Lemmas 1-2 (one horizon), as printed in the proof ('E[H] = O(1/(1-gamma)) is obtained from "
-             "Lemma 1 for UGPOMDP and Q-PGT, and E[H] = O(1/(1-sqrt(gamma))) ... from Lemma 2 for alpha-QPGT with "
-             "alpha = 1/2') and after Corollary 3",
-    "text": "E[H] as printed in the proof of Corollary 3 ('for Q-PGT in Algorithm 4, E[H] = 2/(1-gamma)'; 'for "
-            "alpha-QPGT with alpha = 1/2 in Algorithm 7, E[H] = 2/(1-sqrt(gamma))')",
-    "sampled": "E[H1 + H2 - 1], the state-action pairs Algorithms 4 / 7 visit (the audit's count; not printed)",
+    "lemma": "one horizon, 'obtained from Lemma 1' / 'from Lemma 2' as the proof and the text after Corollary 3 print",
+    "text": "'E[H] = 2/(1-gamma)' / '2/(1-sqrt(gamma)), as H = H1 + H2', as the proof of Corollary 3 prints",
+    "sampled": "E[H1 + H2 - 1], the pairs Algorithms 4 / 7 visit (the audit's count)",
 }
 #: The readings that are the paper's own printed statements (a failing one heads the finding).
 _EXPLICIT = {"lemma": True, "text": True, "sampled": False}
@@ -216,7 +213,7 @@ def horizon_text_qpgt():
     sum_h = _mean_horizon(g) + _mean_horizon(g)               # E[H1 + H2], H1, H2 - 1 ~ Geom(1 - gamma)
     pairs = expected_horizons()["qpgt"]["sampled"]           # E[H1 + H2 - 1]
     readings = (
-        reading("'E[H] = 2/(1-gamma), as H = H1 + H2' (printed): H = H1 + H2, as the sentence defines it",
+        reading("'E[H] = 2/(1-gamma), as H = H1 + H2': H = H1 + H2, as the sentence defines it",
                 prove_equal(sum_h, printed, GAMMA), explicit=True,
                 if_holds="E[H1] = E[H2] = 1/(1-gamma) (generating-function sums), so E[H1 + H2] = 2/(1-gamma)."),
         reading("H = the number of state-action pairs Algorithm 4 visits, H1 + H2 - 1 (the audit's count)",
@@ -239,7 +236,7 @@ def horizon_text_rpg():
     printed = declare(1 / (1 - y), "E[H1] = 1/(1 - sqrt(gamma))")
     eh1 = _mean_horizon(y**2)  # H1 - 1 ~ Geom(1 - gamma) (Algorithm 7, Remark 7)
     readings = (
-        reading("'E[H1] = E[H2] = 1/(1-sqrt(gamma))' (printed), for the H1 of Algorithm 7 (H1 - 1 ~ Geom(1 - gamma))",
+        reading("'E[H1] = E[H2] = 1/(1-sqrt(gamma))' for the H1 of Algorithm 7 (H1 - 1 ~ Geom(1 - gamma))",
                 prove_equal(eh1, printed, Y), fail_status=INCONSISTENT, explicit=True,
                 if_fails="Algorithm 7 and Remark 7 draw H1 - 1 ~ Geom(1 - gamma), so E[H1] = 1/(1-gamma); "
                          "the sentence disagrees with the algorithm. Only E[H2] = 1/(1-sqrt(gamma))."),
@@ -322,7 +319,7 @@ def ugpomdp_best():
     same_order = Verdict(v_psi.holds, f"(1-gamma)^6 times alpha-UGPOMDP's (50) tends to 8 psi(alpha) C, finite and "
                                       f"non-zero on [0, 1): the same order as (51); {v_psi.method}", v_psi.detail)
     readings = (
-        reading("'the best sample complexity O(1/((1-gamma)^6 eps^4))' (printed), best order in 1/(1-gamma): no estimator of the paper has a smaller order than (1-gamma)^-6",
+        reading("'the best sample complexity O(1/((1-gamma)^6 eps^4))' as the best order: no estimator of the paper has a smaller order than (1-gamma)^-6",
                 all_hold(orders, same_order), explicit=True,
                 if_holds="(51)/(52) = 3(1-gamma)/2 -> 0 and (51)/(53) -> 0 like (1-gamma); alpha-UGPOMDP shares the "
                          "order (1-gamma)^-6, alpha-QPGT has (1-gamma)^-7."),

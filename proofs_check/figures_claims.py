@@ -268,8 +268,8 @@ def ugpomdp_vs_gpomdp():
                               "(1-gamma)^-3 but differ by a factor 3 as gamma -> 1.")
 
 
-_NO_BEST = '"There is no explicit best alpha to minimize nu"'
-_IT_DEPENDS = '"and it also depends on gamma"'
+_NO_BEST = '"no explicit best alpha to minimize nu"'
+_IT_DEPENDS = '"it also depends on gamma"'
 
 
 def _grid_minimisers(n: int = 100) -> list:
@@ -319,15 +319,15 @@ def best_alpha_nu():
     decreasing = all_hold(_dx_positive(f1_closed()), _dx_positive(f2_closed()))
     depends = all_hold(_dgamma_positive(f1_closed()), _dgamma_positive(f2_closed() / (1 - g) ** 2))
     readings = (
-        reading(f"{_NO_BEST}: no alpha in [0, 1) minimises nu1 = f1(gamma^alpha) or nu2 = f2(gamma^alpha)/(1-gamma)^2",
+        reading(f"{_NO_BEST}: no alpha in [0, 1) minimises nu1 or nu2",
                 _no_best_alpha(decreasing), explicit=True),
-        reading(f"{_IT_DEPENDS}, 'it' = the best alpha (the subject of the sentence): the minimiser of nu over "
-                "[0, 1) moves with gamma", _best_alpha_moves(decreasing), explicit=True,
+        reading(f"{_IT_DEPENDS}, 'it' = the best alpha (the sentence's subject): the minimiser moves with gamma",
+                _best_alpha_moves(decreasing), explicit=True,
                 if_fails="For both alpha-UGPOMDP and alpha-QPGT the variance bound decreases strictly in alpha at "
                          "every gamma, so its infimum is approached as alpha -> 1 whatever gamma (not attained on "
                          "[0, 1)); the same section says so for Fig. 1. The best alpha does not depend on gamma."),
-        reading(f"{_IT_DEPENDS}, 'it' = nu (the subject of the sentence before, 'nu depends on alpha as shown in "
-                "(29)'): nu depends on gamma", depends,
+        reading(f"{_IT_DEPENDS}, 'it' = nu (subject of the sentence before, 'nu depends on alpha'): nu depends "
+                "on gamma", depends,
                 if_holds="nu1 = f1(gamma^alpha) and nu2 = f2(gamma^alpha)/(1-gamma)^2 strictly increase in gamma."),
     )
     return outcome_readings("no alpha in [0, 1) minimises nu (eq. 29) & the minimising alpha depends on gamma",
@@ -408,7 +408,7 @@ def fig2_optimal_table():
     spread = f"alpha* = {_fmt(stars[0], 4)} at gamma = {GAMMA_TABLE[0]} to {_fmt(stars[-1], 4)} at {GAMMA_TABLE[-1]}"
     method = f"{_EVAL}: grid of 200 alpha then golden section to 1e-25; limit: {v_lim.method}"
     readings = (
-        reading("literal, 'it varies w.r.t. gamma' (printed): alpha*(gamma) is not constant", Verdict(interior and increasing and v_lim.holds is True,
+        reading("literal, 'it varies w.r.t. gamma': alpha*(gamma) is not constant", Verdict(interior and increasing and v_lim.holds is True,
                 method, ""), explicit=True,
                 if_holds=f"{spread}, strictly increasing, towards sqrt(5) - 2 = 0.23607 as gamma -> 1.",
                 if_fails=f"{spread}; not strictly increasing on the table, or the limit is not sqrt(5) - 2."),
@@ -466,7 +466,7 @@ def fig2_alpha_half():
             f"and tends to psi(1/2)/psi(sqrt(5)-2) = {_fmt(limit, 5)} as gamma -> 1: one alpha serves every gamma, "
             f"at most {_fmt(100 * (worst - 1), 3)}% above the optimum (alpha* ~ 0.23 at every gamma).")
     readings = (
-        Reading("'to keep the sample complexity low for different gamma' (printed): near the optimal sample complexity, by a factor that does not grow with gamma",
+        Reading("'to keep the sample complexity low for different gamma': near the optimal sample complexity, by a factor that does not grow with gamma",
                 HOLDS if optimal else HOLDS_LOOSELY, near, "" if optimal else factor, explicit=True),
         reading("a good choice among the alpha of Fig. 2: no simple choice, in particular alpha = 0 (UGPOMDP), "
                 "does better", Verdict(not zero_better, method, ""),
@@ -637,7 +637,7 @@ def _fig7_sampled_reading():
 def fig7_increasing():
     h = x * f2_closed() / (x - g)
     v = prove_inequality(sp.diff(h, x), 0, GAMMA_X, strict=True)
-    lemma = reading("'from Fig. 7 we observe' (printed): E[H] = 1/(1 - gamma^(1-alpha)) (Lemma 2), as Fig. 7 plots",
+    lemma = reading("'from Fig. 7 we observe': E[H] = 1/(1 - gamma^(1-alpha)) (Lemma 2), as Fig. 7 plots",
                     Verdict(v.holds, f"nu2 E[H] = x f2(x)/((1-gamma)^2 (x - gamma)) with x = gamma^alpha; d/dx < 0 "
                                      f"({v.method}); {_ALPHA_CHAIN}", v.detail), explicit=True)
     return outcome_readings(lt_str(0, sp.Derivative(sp.Function("f2")(g**alpha) / ((1 - g) ** 2 * sp.Symbol("E[H]")),
