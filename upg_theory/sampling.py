@@ -287,48 +287,6 @@ class GeometricHorizon(HorizonLaw):
         return f"GeometricHorizon(q={self.q!r})"
 
 
-class TwoPhaseGeometricHorizon(HorizonLaw):
-    r"""The two horizons of Algorithms 4 and 7: :math:`H_1 - 1 \sim \mathrm{Geom}(q_1)`,
-    :math:`H_2 - 1 \sim \mathrm{Geom}(q_2)`, drawn in that order (all ``H_1`` of a block, then
-    all ``H_2``).
-
-    The trajectory visits ``L = H_1 + H_2 - 1`` pairs; rewards count from ``tau = H_1 - 1``.
-    """
-
-    n_phases = 2
-
-    def __init__(self, q1: float, q2: float):
-        self.q1 = _check_success(q1, "q1")
-        self.q2 = _check_success(q2, "q2")
-
-    def draw(self, rng, n):
-        h1 = rng.geometric(self.q1, size=n)
-        h2 = rng.geometric(self.q2, size=n)
-        return np.stack([h1, h2], axis=1).astype(np.int64, copy=False)
-
-    def lengths(self, horizons):
-        return horizons[:, 0] + horizons[:, 1] - 1
-
-    def starts(self, horizons):
-        return horizons[:, 0] - 1
-
-    def mean_length(self):
-        return 1.0 / self.q1 + 1.0 / self.q2 - 1.0
-
-    @property
-    def first(self) -> "GeometricHorizon":
-        """The law of ``H_1``."""
-        return GeometricHorizon(self.q1)
-
-    @property
-    def second(self) -> "GeometricHorizon":
-        """The law of ``H_2``."""
-        return GeometricHorizon(self.q2)
-
-    def __repr__(self):
-        return f"TwoPhaseGeometricHorizon(q1={self.q1!r}, q2={self.q2!r})"
-
-
 class DiscreteHorizon(HorizonLaw):
     r"""A horizon law of the user's own with finite support: :math:`P(H = h) = \mathrm{pmf}[h-1]`.
 
@@ -409,6 +367,42 @@ class TwoPhaseHorizon(HorizonLaw):
 
     def __repr__(self):
         return f"TwoPhaseHorizon({self.first!r}, {self.second!r})"
+
+
+class TwoPhaseGeometricHorizon(TwoPhaseHorizon):
+    r"""The two horizons of Algorithms 4 and 7: :math:`H_1 - 1 \sim \mathrm{Geom}(q_1)`,
+    :math:`H_2 - 1 \sim \mathrm{Geom}(q_2)`, drawn in that order (all ``H_1`` of a block, then
+    all ``H_2``).
+
+    The trajectory visits ``L = H_1 + H_2 - 1`` pairs; rewards count from ``tau = H_1 - 1``. The
+    :class:`TwoPhaseHorizon` of two :class:`GeometricHorizon` laws, with their success
+    probabilities as attributes.
+    """
+
+    def __init__(self, q1: float, q2: float):
+        self.q1 = _check_success(q1, "q1")
+        self.q2 = _check_success(q2, "q2")
+
+    def draw(self, rng, n):
+        h1 = rng.geometric(self.q1, size=n)
+        h2 = rng.geometric(self.q2, size=n)
+        return np.stack([h1, h2], axis=1).astype(np.int64, copy=False)
+
+    def mean_length(self):
+        return 1.0 / self.q1 + 1.0 / self.q2 - 1.0
+
+    @property
+    def first(self) -> "GeometricHorizon":
+        """The law of ``H_1``."""
+        return GeometricHorizon(self.q1)
+
+    @property
+    def second(self) -> "GeometricHorizon":
+        """The law of ``H_2``."""
+        return GeometricHorizon(self.q2)
+
+    def __repr__(self):
+        return f"TwoPhaseGeometricHorizon(q1={self.q1!r}, q2={self.q2!r})"
 
 
 _KINDS = ("tail", "total", "q")
