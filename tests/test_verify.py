@@ -347,16 +347,24 @@ def _modules():
     return mods
 
 
-APPLICATION = ("upg_theory.cli", "upg_theory.verify", "upg_theory.experiments")
+APPLICATION = ("upg_theory.cli", "upg_theory.verify", "upg_theory.experiments", "upg_theory.check")
+
+
+def _is_application(module: str) -> bool:
+    """In the application layer (``upg_theory.check`` is; ``upg_theory.checks`` is library)."""
+    return any(module == p or module.startswith(p + ".") for p in APPLICATION)
 
 
 def test_the_library_never_imports_the_application_layer():
     mods = _modules()
     for name, (path, package) in mods.items():
-        if name.startswith(APPLICATION):
+        if _is_application(name):
             continue
-        bad = {m for m in _imports(path, package) if m.startswith(APPLICATION)}
+        bad = {m for m in _imports(path, package) if _is_application(m)}
         assert not bad, f"{name} imports {bad}"
+    # power check: upg_theory.checks is library, and importing the check command from it is caught
+    assert not _is_application("upg_theory.checks.estimator_check")
+    assert _is_application("upg_theory.check") and _is_application("upg_theory.verify.runner")
 
 
 def test_the_verify_modules_have_no_import_cycle():
