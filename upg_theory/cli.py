@@ -437,7 +437,7 @@ def _add_experiments_parser(sub) -> None:
                                          "Section 5 claims", _cmd_experiments)
     p.add_argument("--out", default="upg-experiments", help="output folder (default: ./upg-experiments)")
     p.add_argument("--seed", type=int, default=0, help="root seed of all randomness (default 0)")
-    p.add_argument("--quick", action="store_true", help="two MDPs, 20 iterations (under a CPU-minute)")
+    p.add_argument("--quick", action="store_true", help="two MDPs, 20 iterations, the runs their smaller families need (about 1-2 minutes with --jobs 2)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (results do not depend on it)")
     p.add_argument("--mdp", nargs="+", metavar="FILE",
                    help="MDP files to train on (default: the built-in list)")
