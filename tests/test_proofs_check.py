@@ -13,6 +13,7 @@ The full audit runs once per module (fixture) and prints its run time.
 from __future__ import annotations
 
 import json
+import re
 import sys
 import time
 import types
@@ -579,3 +580,17 @@ def test_verdicts_do_not_depend_on_the_optional_gmp_arithmetic():
     assert (runs["gmp"]["ground"], runs["gmp"]["mpmath"]) == ("gmpy", "gmpy")
     assert (runs["python"]["ground"], runs["python"]["mpmath"]) == ("python", "python")
     assert json.loads(runs["gmp"]["findings"]) and runs["gmp"]["findings"] == runs["python"]["findings"]
+
+
+_PAPER_PLACE = re.compile(r"\b(eqs?\.|Section|Lemmas?|Remark|Appendix|Theorem|Figs?\.|Algorithm|Corollary|Proposition|"
+                          r"Assumption)")
+
+
+def test_every_claim_of_the_paper_cites_where_the_paper_makes_it_and_toolkit_findings_say_they_are_the_toolkits(findings):
+    paper = [f for f in findings if f.scope == "paper"]
+    toolkit = [f for f in findings if f.scope == "toolkit"]
+    assert paper and toolkit
+    assert [f.id for f in paper if not _PAPER_PLACE.search(f.source)] == []
+    assert [f.id for f in toolkit if "upg_theory.bounds" not in f.source] == []
+    text = format_table(findings)
+    assert text.index("Toolkit consistency") > max(text.index(f.id) for f in paper)
