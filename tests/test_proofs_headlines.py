@@ -128,3 +128,13 @@ def test_verify_summary_heads_a_claim_by_its_failing_printed_reading_and_tallies
     assert audit["numbers"] == ("1 claims: 0 holds, 0 holds_loosely, 0 misprint, 1 inconsistent, "
                                 "0 refuted, 0 not_checkable (by headline); 2 readings of the 1 claims read several ways: "
                                 "1 holds, 1 inconsistent")
+
+
+def test_report_legend_tells_the_two_uses_of_inconsistent_apart_and_explains_tally():
+    from upg_theory.verify.report import VERDICT_LEGEND
+    (summary_title, summary_words), (_, section_words) = VERDICT_LEGEND
+    summary_words, section_words = dict(summary_words), dict(section_words)
+    assert "two statements of the paper disagree" in summary_words[INCONSISTENT]
+    assert "Monte Carlo" in section_words[INCONSISTENT] and "toolkit" in section_words[INCONSISTENT]
+    assert summary_words["tally"].startswith("not a verdict")
+    assert "no significant difference" in summary_words

@@ -437,7 +437,9 @@ VERDICT_LEGEND = (
         ("violated", "the inequality or claim fails (exactly, or at the stated confidence)"),
         ("inconclusive", "the confidence interval straddles the bound, or the Monte Carlo test is "
                          "not trustworthy at this sample size (heavy tails, rare events never drawn)"),
-        ("inconsistent", "a Monte Carlo interval misses the exact value"),
+        ("inconsistent", "in a section table: a Monte Carlo interval misses the exact value, a finding "
+                         "about the toolkit (toolkit_error in the summary), not two statements of the paper "
+                         "disagreeing as in the summary"),
         ("counterexample", "the search found an instance on which a bound of the paper fails"),
         ("no_counterexample", "the search found no instance on which the bound fails"),
         ("not_applicable", "the claim does not apply to this configuration"),
