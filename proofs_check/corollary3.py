@@ -143,9 +143,14 @@ def eq50():
 # the constants (51), (52), (53) under the three readings of E[H]
 # ----------------------------------------------------------------------------------------
 _READINGS = {
-    "lemma": "one horizon, 'obtained from Lemma 1' / 'from Lemma 2' as the proof and the text after Corollary 3 print",
-    "text": "'E[H] = 2/(1-gamma)' / '2/(1-sqrt(gamma)), as H = H1 + H2', as the proof of Corollary 3 prints",
-    "sampled": "E[H1 + H2 - 1], the pairs Algorithms 4 / 7 visit (the audit's count)",
+    "lemma": {"qpgt": "one horizon, 'E[H] = O(1/(1-gamma)) is obtained from Lemma 1 for UGPOMDP and Q-PGT', as the "
+                      "proof prints",
+              "rpg": "one horizon, 'E[H] = O(1/(1-sqrt(gamma))) is obtained from Lemma 2 for alpha-QPGT with "
+                     "alpha = 1/2', as the proof prints"},
+    "text": {"qpgt": "'for Q-PGT in Algorithm 4, E[H] = 2/(1-gamma), as H = H1 + H2', as the proof prints",
+             "rpg": "'for alpha-QPGT with alpha = 1/2 in Algorithm 7, E[H] = 2/(1-sqrt(gamma))', as the proof prints"},
+    "sampled": {"qpgt": "E[H1 + H2 - 1], the pairs Algorithm 4 visits (the audit's count)",
+                "rpg": "E[H1 + H2 - 1], the pairs Algorithm 7 visits (the audit's count)"},
 }
 #: The readings that are the paper's own printed statements (a failing one heads the finding).
 _EXPLICIT = {"lemma": True, "text": True, "sampled": False}
@@ -157,7 +162,7 @@ def _constant_reading(estimator, reading_name, printed, domain, fail_status, if_
     ratio = sp.factor(sp.cancel(recomputed / printed))
     v = prove_equal(ratio, 1, domain)
     shown = _HORIZON_LABELS[estimator][reading_name]
-    return reading(f"E[H] = {shown}: {_READINGS[reading_name]}", v, fail_status=fail_status,
+    return reading(f"E[H] = {shown}: {_READINGS[reading_name][estimator]}", v, fail_status=fail_status,
                    explicit=_EXPLICIT[reading_name],
                    if_holds="Recomputed (50) equals the printed constant.",
                    if_fails=f"Recomputed/printed = {sp.sstr(ratio)} exactly. {if_fails}")
