@@ -102,7 +102,8 @@ MIN_HORIZON_FACTOR = 1.0
 
 @dataclass(frozen=True)
 class Budget:
-    """What one case may cost: CPU ``seconds`` and resident ``bytes`` (beyond the MDP's copy)."""
+    """What one case may cost: CPU ``seconds`` and resident ``bytes`` (its copies of the MDP
+    included)."""
 
     seconds: float
     bytes: int
@@ -187,12 +188,16 @@ def _default_horizon(gamma: float) -> int:
 
 
 def _working_bytes(z: MDPSize) -> int:
-    """Peak bytes of a case's solves and sampling tables (dense LU, alias tables, a few (SA)^2
-    blocks of the moments on dense kernels; O(nnz) and O(S A) vectors on sparse ones)."""
+    """Peak bytes of a case: the payload's dense kernel and the model rebuilt from it (two dense
+    S A S copies, as every case receives the MDP), then its solves and sampling tables (dense
+    LU, alias tables, a few (SA)^2 blocks of the moments on dense kernels; O(nnz) and O(S A)
+    vectors on sparse ones). At S A = 16000 (S = 4000) this gives 1.1 GB; the whole
+    ``verify --quick --mdp`` run peaked at 3.3 GB resident (main process and case together)."""
     d = z.S * z.A
+    copies = 2 * 8 * z.S * d
     if z.sparse:
-        return int(200 * z.nnz + 4000 * d)
-    return int(8 * (3 * z.S * z.S * z.A + 4 * z.S * z.S + 2 * d * d))
+        return int(copies + 200 * z.nnz + 4000 * d)
+    return int(copies + 8 * (3 * z.S * z.S * z.A + 4 * z.S * z.S + 2 * d * d))
 
 
 #: exact moments of one configuration, in evaluations ``E`` (measured at S = 1000: UGPOMDP
