@@ -260,6 +260,9 @@ def test_the_readme_command_table_lists_every_option(command):
     for action in sub._actions:
         if isinstance(action, argparse._HelpAction):
             continue
+        if not action.option_strings:    # a positional argument: its metavar is in the row
+            assert action.metavar in rows[command], f"README's row of {command} misses {action.metavar}"
+            continue
         long = max(action.option_strings, key=len)
         assert re.search(re.escape(long) + r"(?![\w-])", rows[command]), \
             f"README's row of {command} misses {long}"
