@@ -9,18 +9,17 @@ one asks exactly what the unmutated run asked.  :func:`memoised` answers a repea
 table instead of deciding it again.
 
 The memo sits *below* :func:`proofs_check.sites.mutable`: sites are still numbered and mutated on
-every call; only the decision of identical (possibly mutated) arguments is shared.  The key
-includes whether a mutation run is active (:func:`~proofs_check.primitives.prove_equal` orders
-its steps differently there), and a call with an argument that cannot be keyed (unhashable) is
-decided afresh.  Exceptions (and time-outs) are never stored.
+every call; only the decision of identical (possibly mutated) arguments is shared.  The audit
+and its mutation runs decide by the same route in the same order, so a verdict stored by one is
+the verdict of the other; a call with an argument that cannot be keyed (unhashable) is decided
+afresh.  Exceptions (and time-outs) are never stored.
 """
 
 from __future__ import annotations
 
 import functools
+import inspect
 from collections import OrderedDict
-
-from .sites import active_plan
 
 __all__ = ["memoised", "memo_key", "clear_memo", "memo_info", "MEMO_SIZE"]
 
@@ -57,11 +56,16 @@ def memoised(fn):
     """Decorator: answer repeated calls of the pure primitive ``fn`` from a table."""
     table: OrderedDict = OrderedDict()
     _TABLES[fn.__qualname__] = table
+    sig = inspect.signature(fn)
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
-            key = (active_plan() is not None, memo_key(args), memo_key(tuple(sorted(kwargs.items()))))
+            # keyed on the bound arguments, defaults applied: a call spelling a default (as a
+            # mutation site does) is the same question as one leaving it out
+            bound = sig.bind(*args, **kwargs)
+            bound.apply_defaults()
+            key = memo_key(tuple(bound.arguments.items()))
             hash(key)
         except TypeError:
             return fn(*args, **kwargs)

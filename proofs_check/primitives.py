@@ -6,9 +6,10 @@ disproof) or ``None`` (undecided) -- with a ``method`` string saying what decide
 
 Decision order
 --------------
-* Identities: a canonical form of ``lhs - rhs`` is ``0``: the numerator of ``together(.)``
-  expanded in a polynomial ring (``numerator(together(.))``); else a 50-digit mpmath evaluation
-  on the domain looks for a counterexample; else ``cancel(together(.))``,
+* Identities: a 50-digit mpmath evaluation at the first three grid points looks for a
+  counterexample (the cheap search, first in the audit and in its mutation runs alike); then a
+  canonical form of ``lhs - rhs`` is ``0``: the numerator of ``together(.)`` expanded in a
+  polynomial ring (``numerator(together(.))``); else the rest of the grid is searched; else ``cancel(together(.))``,
   ``cancel(expand_power_exp(expand(.)))`` for symbolic exponents, caller-supplied substitutions,
   ``simplify``; else agreement on the numeric grid is reported as such.
 * Inequalities ``lesser <= greater``: after a substitution mapping positive variables onto the
@@ -33,7 +34,7 @@ from sympy.polys.domains import QQ
 from sympy.polys.rings import PolyRing, sring
 
 from .memo import memoised
-from .sites import active_plan, mutable
+from .sites import mutable
 
 __all__ = [
     "MP_DIGITS",
@@ -379,8 +380,9 @@ def _equal_counterexample(lhs, rhs, domain, n, limit=None):
 def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify: bool = True) -> Verdict:
     """Decide ``lhs == rhs`` on ``domain``.
 
-    Order: the numerator of ``together(lhs - rhs)`` is 0; a 50-digit numeric search for a
-    counterexample (a relative difference above 1e-30 refutes); the heavier canonical forms
+    Order (the same in the audit and in its mutation runs): a 50-digit numeric search for a
+    counterexample at the first three grid points; the numerator of ``together(lhs - rhs)`` is 0;
+    the rest of the numeric search for a counterexample (a relative difference above 1e-30 refutes); the heavier canonical forms
     (``cancel``) and ``extra``;
     :func:`sympy.simplify`; finally agreement on the grid is reported as numeric confirmation.
 
@@ -401,12 +403,12 @@ def prove_equal(lhs, rhs, domain: Domain, *, extra=(), n: int = 6, use_simplify:
     """
     lhs, rhs = domain.prepare(lhs), domain.prepare(rhs)
     diff = lhs - rhs
-    if active_plan() is not None:
-        # a mutation run: most mutants are false, and a counterexample at the first grid points is
-        # found long before cancel() finishes on a large non-zero rational function (same verdict)
-        refuted = _equal_counterexample(lhs, rhs, domain, n, limit=3)[0]
-        if refuted is not None:
-            return refuted
+    # the cheap counterexample search comes first, in the audit and in its mutation runs alike:
+    # a false identity is refuted at the first grid points long before a canonical form finishes
+    # on a large non-zero rational function (the full search below finds the same first point)
+    refuted = _equal_counterexample(lhs, rhs, domain, n, limit=3)[0]
+    if refuted is not None:
+        return refuted
     label = canonical_zero(diff, _STRATEGIES[:1])
     if label:
         return Verdict(True, f"{label} of lhs - rhs == 0")

@@ -7,8 +7,10 @@
   in a ring is ``Poly(expand(.))``, and what is not a polynomial is left to sympy;
 * series: term-by-term sympy summation equals summing the whole series, and a divergent term sends
   the sum back to the whole series;
-* memoisation: a repeated primitive call returns the stored verdict, keys tell ``0.5`` from ``1/2``
-  and a mutation run from a plain one, and a mutated site is still decided afresh.
+* one decision route: the audit and its mutation runs decide an identity in the same order, the
+  cheap counterexample search first (a false identity never reaches a canonical form);
+* memoisation: a repeated primitive call returns the stored verdict, keys tell ``0.5`` from
+  ``1/2``, a mutation run shares the audit's verdicts, and a mutated site is still decided afresh.
 """
 
 from __future__ import annotations
@@ -151,7 +153,7 @@ def test_a_repeated_decision_is_answered_from_the_memo():
     assert info["hits"] == 1 and info["misses"] == 1
 
 
-def test_memo_keys_tell_types_and_mutation_runs_apart():
+def test_memo_keys_tell_types_apart_and_a_mutation_run_shares_the_audits_verdicts():
     assert memo.memo_key(0.5) != memo.memo_key(sp.Rational(1, 2))
     assert memo.memo_key(1) != memo.memo_key(sp.Integer(1))
     assert memo.memo_key(GAMMA) == memo.memo_key(GAMMA.__class__(**GAMMA.__dict__))
@@ -159,7 +161,29 @@ def test_memo_keys_tell_types_and_mutation_runs_apart():
     prove_equal(x + p, p + x, XP)
     with use_plan(Plan()):
         prove_equal(x + p, p + x, XP)
-    assert memo.memo_info()["misses"] == 2  # the mutation run decides afresh
+    assert memo.memo_info()["misses"] == 1  # one route, so one stored verdict serves both
+
+
+def _false_identity():
+    """A false identity whose canonical forms are costly: a large non-zero rational difference."""
+    big = sum((c + 1) * x**c * p ** (7 - c) for c in range(8)) / ((1 - x) ** 5 * (1 - x * p) ** 4)
+    return big, big + x**3 / (1 - p) ** 2
+
+
+def test_the_audit_refutes_a_false_identity_by_the_cheap_search_before_any_canonical_form(monkeypatch):
+    import proofs_check.primitives as primitives
+
+    def no_canonical_form(*_args, **_kwargs):
+        raise AssertionError("a canonical form was tried before the cheap counterexample search")
+
+    monkeypatch.setattr(primitives, "canonical_zero", no_canonical_form)
+    lhs, rhs = _false_identity()
+    memo.clear_memo()
+    plain = prove_equal(lhs, rhs, XP)
+    memo.clear_memo()
+    with use_plan(Plan()):
+        mutated = prove_equal(lhs, rhs, XP)
+    assert plain.holds is False and plain == mutated  # the same route, the same verdict and point
 
 
 def test_a_mutated_site_is_decided_afresh_and_can_still_fail():
