@@ -139,30 +139,113 @@ def _check_fixed_horizon_cost(mdp, H: int) -> None:
             f"{_gb(memory)} and {operations:.2g} operations ({_limits()}); use a smaller horizon")
 
 
-def _check_default_horizon_cost(path: str) -> None:
-    """Refuse, before ``verify`` loads or runs anything, an MDP file whose default horizon cannot run.
-
-    ``verify`` runs REINFORCE, GPOMDP and PGT at ``round(1/(1-gamma))`` (a billion steps at
-    ``gamma = 1 - 1e-9``); the file's S, A and gamma are read without loading it
-    (:func:`tabular_mdps.io.peek_mdp`). A file that cannot be read is left to the loader, which
-    names its problem.
-    """
+def _peek_sizes(path: str):
+    """``(S, A, gamma)`` of an MDP file read from its headers (:func:`tabular_mdps.io.peek_mdp`),
+    or None when it cannot be read that way (the loader then names the problem)."""
     from tabular_mdps.io import peek_mdp
-
-    from .estimators import default_horizon
 
     found = peek_mdp(path)
     if found is None or not 0.0 <= found[2] < 1.0:
+        return None
+    return found
+
+
+def _check_trajectory_length(path: str, n: int) -> None:
+    """Refuse, before anything is loaded, a file on which ``check``'s Monte Carlo cannot finish.
+
+    ``check`` runs only the user's estimator (verify's fixed-horizon estimators are not run, so
+    their default-horizon recursions are not checked); the cost of its exact moments is the
+    rule's own. Its ``n`` trajectories are bounded like ``sample``'s (:data:`MAX_TRANSITIONS`)
+    at the discount's horizon ``round(1/(1-gamma))``, the expected length of every estimator of
+    the paper up to a small factor (a billion steps at ``gamma = 1 - 1e-9``); a rule with a
+    horizon of its own is the user's responsibility.
+    """
+    from .estimators import default_horizon
+
+    found = _peek_sizes(path)
+    if found is None:
         return
-    S, A, gamma = found
-    H = default_horizon(gamma)
-    memory, operations = _fixed_horizon_cost(S, A, H)
-    if not _fits(memory, operations):
+    H = default_horizon(found[2])
+    transitions = float(n) * H
+    if transitions > MAX_TRANSITIONS:
         raise UserInputError(
-            f"{path}: verify runs reinforce, gpomdp and pgt at the default horizon "
-            f"round(1/(1-gamma)) = {H} (gamma = {gamma!r}), whose exact recursions on S={S} A={A} "
-            f"need about {_gb(memory)} and {operations:.2g} operations ({_limits()}); use a "
-            "smaller gamma, or `upg-theory moments --horizon` for one estimator")
+            f"{path}: --n {n} trajectories at about round(1/(1-gamma)) = {H} transitions each "
+            f"(gamma = {found[2]!r}) is about {transitions:.2g} transitions, at most "
+            f"{MAX_TRANSITIONS:.0e} per run; use a smaller gamma or --n")
+
+
+#: Kinds of verify's cases on an MDP file that check the paper's estimators; ``smoothness``
+#: (a few exact evaluations of J) fits almost any file and is not counted.
+_ESTIMATOR_KINDS = ("estimator", "bounds", "mse_budget", "convergence")
+
+
+def _cheapest_sizes(S: int, A: int, gamma: float) -> tuple:
+    """The sizes a file of ``S`` states and ``A`` actions can have whatever its kernel holds.
+
+    Every row of ``P`` has a nonzero, so ``nnz >= S A``: the cost model's estimates grow with
+    ``nnz`` on CSR kernels and do not read it on dense ones, so a case refused at both sizes is
+    refused at the file's actual size.
+    """
+    from .verify import cost
+
+    return (cost.MDPSize(S, A, S * A, gamma), cost.MDPSize(S, A, S * A * S, gamma))
+
+
+def _horizon_tables_fit(case, S: int, A: int, gamma: float) -> bool:
+    """Whether the per-horizon tables of ``case``'s GPOMDP recursion fit :data:`MAX_MEMORY_BYTES`.
+
+    The fixed-horizon estimator cases and ``mse_budget`` (whose grid reaches at least the
+    default horizon) keep ``(H + 1)``-row tables (:func:`_fixed_horizon_cost`) that the cost
+    model does not count; at ``gamma = 1 - 1e-9`` they alone need hundreds of GB.
+    """
+    from .estimators import default_horizon
+
+    fixed = case.kind == "mse_budget" or (
+        case.kind == "estimator" and case.params.get("estimator") in ("reinforce", "gpomdp", "pgt"))
+    return not fixed or _fixed_horizon_cost(S, A, default_horizon(gamma))[0] <= MAX_MEMORY_BYTES
+
+
+def _check_verify_cost(paths, args) -> None:
+    """Refuse, before anything is loaded, a ``--mdp`` file on which no estimator case could run.
+
+    The file's S, A and gamma are read from its headers; verify's cases of the file are planned
+    by its cost model (:mod:`upg_theory.verify.cost`, the run's budget) at the cheapest sizes of
+    :func:`_cheapest_sizes`. When every case that checks an estimator (:data:`_ESTIMATOR_KINDS`)
+    is refused at both, or needs per-horizon tables beyond :data:`MAX_MEMORY_BYTES`
+    (:func:`_horizon_tables_fit`), the run could audit none of them: one line naming the file, its cheapest
+    case and the budget. Otherwise the cost model decides case by case once the file is loaded
+    (shrunk or refused cases are listed in the report). A file that cannot be read this way is
+    left to the loader.
+    """
+    from .estimators import default_horizon
+    from .verify import cost, suite
+    from .verify.runner import _budget
+
+    budget = _budget(args)
+    names = [f"file{i}_{Path(p).stem}" for i, p in enumerate(paths)]
+    cases = suite.build_cases(dict.fromkeys(names), quick=bool(args.quick))
+    for path, name in zip(paths, names):
+        found = _peek_sizes(path)
+        if found is None:
+            continue
+        mine = [c for c in cases if c.mdp == name and c.kind in _ESTIMATOR_KINDS]
+        plans = [min((cost.plan_case(c, z, budget) for z in _cheapest_sizes(*found)),
+                     key=lambda p: (p.refused, p.estimate.seconds)) for c in mine]
+        if not plans or not all(p.refused or not _horizon_tables_fit(p.case, *found)
+                                for p in plans):
+            continue
+        low = min(plans, key=lambda p: p.estimate.seconds)
+        S, A, gamma = found
+        H = default_horizon(gamma)
+        why = (f"is estimated at {low.estimate.text()} at its smallest" if low.refused else
+               f"needs {_gb(_fixed_horizon_cost(S, A, H)[0])} of per-horizon tables (limit "
+               f"{_gb(MAX_MEMORY_BYTES)})")
+        raise UserInputError(
+            f"{path}: no estimator case of verify fits on S={S} A={A} gamma={gamma!r} (default "
+            f"horizon round(1/(1-gamma)) = {H}; budget {budget.seconds:g} CPU s, "
+            f"{_gb(budget.bytes)} per case): the cheapest, "
+            f"{low.case.id.replace(name, Path(path).stem)}, {why}; use a smaller MDP or gamma, "
+            "a larger --budget, or `upg-theory moments` for one estimator")
 
 
 def _check_sample_cost(args, est, mdp, params) -> None:
@@ -391,8 +474,8 @@ def _cmd_figures(args) -> int:
 def _cmd_verify(args) -> int:
     from .verify import run_verify
 
-    for path in args.mdp or ():
-        _check_default_horizon_cost(path)
+    if args.mdp:
+        _check_verify_cost(args.mdp, args)
     return run_verify(args)
 
 
@@ -401,7 +484,7 @@ def _cmd_check(args) -> int:
 
     _check_seed(args.seed)
     for path in args.mdp or ():
-        _check_default_horizon_cost(path)
+        _check_trajectory_length(path, args.n)
     return run_check(args)
 
 
