@@ -230,8 +230,12 @@ class MCConvergenceData(FigureData):
     error : (k, p) ndarray
         :math:`\|\bar g_n - \nabla J\|` of the running mean of the first ``n`` samples.
     band : (k, p) ndarray
-        Exact :math:`\sqrt{\mathbb{E}\|\bar g_n - \nabla J\|^2} = \sqrt{\|b\|^2 + \mathrm{Var}/n}`;
-        equal to :math:`\sqrt{\mathrm{Var}/n}` for the unbiased estimators.
+        Exact :math:`\sqrt{\mathbb{E}\|\bar g_n - \nabla J\|^2} = \sqrt{\|b\|^2 + \mathrm{Var}/n}`
+        (the RMS-error curve); equal to :math:`\sqrt{\mathrm{Var}/n}` for the unbiased estimators.
+    band_low, band_high : (k, p) ndarray
+        The shaded band :math:`\|b\| \pm \sqrt{\mathrm{Var}/n}` (lower edge clipped at 0): by
+        the triangle inequality the error lies in it whenever :math:`\|\bar g_n - \mathbb{E}g\|`
+        is at most its RMS value :math:`\sqrt{\mathrm{Var}/n}`; from 0 when unbiased.
     variance : (k,) ndarray
         :math:`\mathrm{Var} = \mathbb{E}\|g\|^2 - \|\mathbb{E}g\|^2`, exact.
     bias_norm : (k,) ndarray
@@ -247,6 +251,8 @@ class MCConvergenceData(FigureData):
     n: np.ndarray
     error: np.ndarray
     band: np.ndarray
+    band_low: np.ndarray
+    band_high: np.ndarray
     variance: np.ndarray
     bias_norm: np.ndarray
     unbiased: np.ndarray
@@ -602,7 +608,7 @@ def mc_convergence_data(mdp: FiniteMDP | None = None, policy=None, n: int = 20_0
     est_mod = _estimators()
     grad = np.asarray(policy_gradient(mdp, policy), dtype=np.float64)
     ks = _checkpoints(n, n_points)
-    errors, bands, variances, biases, unbiased = [], [], [], [], []
+    errors, bands, sds, variances, biases, unbiased = [], [], [], [], [], []
     for (name, params, _label), child in zip(specs, children):
         est = est_mod.make(name, **({"backend": MC_BACKEND} | params))
         mom = est.moments(mdp, policy)
@@ -612,20 +618,57 @@ def mc_convergence_data(mdp: FiniteMDP | None = None, policy=None, n: int = 20_0
         running = np.cumsum(grads, axis=0)[ks - 1] / ks[:, None]
         errors.append(np.linalg.norm(running - grad, axis=1))
         bands.append(np.sqrt(b * b + max(var, 0.0) / ks))
+        sds.append(np.sqrt(max(var, 0.0) / ks))
         variances.append(var)
         biases.append(b)
         unbiased.append(bool(getattr(est, "unbiased", name != "gpomdp")))
     title = (r"Monte Carlo convergence: $\|\bar g_n - \nabla J\|$ vs exact "
-             r"$\sqrt{\|b\|^2 + \mathrm{Var}/n}$, Var $= E\|g\|^2 - \|Eg\|^2$ (Lemmas 1-2)")
+             r"$\sqrt{\|b\|^2 + \mathrm{Var}/n}$, Var $= \mathbb{E}\|g\|^2 - \|\mathbb{E}g\|^2$ (Lemmas 1-2)")
+    centre, sd = np.array(biases)[:, None], np.array(sds)
     return MCConvergenceData(title=title, labels=np.array([s[2] for s in specs]),
                              names=np.array([s[0] for s in specs]), n=ks,
                              error=np.array(errors), band=np.array(bands),
+                             band_low=np.maximum(centre - sd, 0.0), band_high=centre + sd,
                              variance=np.array(variances), bias_norm=np.array(biases),
                              unbiased=np.array(unbiased), seed=seed)
 
 
+def _mc_panel_axes(fig, k: int):
+    """``k`` panels in rows of at most three, the last row centred: no empty panel.
+
+    Each panel spans two columns of a grid six columns wide, so a short last row starts one
+    column in per missing panel.
+    """
+    ncols = min(3, k)
+    nrows = int(math.ceil(k / ncols))
+    gs = fig.add_gridspec(nrows, 2 * ncols)
+    axes = []
+    for i in range(k):
+        row, col = divmod(i, ncols)
+        in_row = min(ncols, k - row * ncols)
+        start = 2 * col + (ncols - in_row)
+        axes.append(fig.add_subplot(gs[row, start:start + 2]))
+    return axes
+
+
+def _mc_ylim(data: MCConvergenceData) -> tuple[float, float]:
+    """Shared y range: a factor 2 (0.3 decades) beyond every drawn positive value."""
+    values = np.concatenate([data.error.ravel(), data.band.ravel(), data.band_high.ravel(),
+                             data.band_low.ravel()])
+    positive = values[values > 0]
+    if positive.size == 0:
+        return 1e-12, 1.0
+    return float(positive.min()) / 2.0, float(positive.max()) * 2.0
+
+
 def mc_convergence_figure(data: MCConvergenceData) -> Figure:
-    """One log-log panel per estimator: running-mean error and the exact RMS-error curve.
+    r"""One log-log panel per estimator: running-mean error, exact RMS error and ±√(Var/n) band.
+
+    The shaded band is :math:`\|b\| \pm \sqrt{\mathrm{Var}/n}` (``data.band_low`` to
+    ``data.band_high``), from 0 (the bottom of the panel) for the unbiased estimators; the
+    dashed curve is the exact RMS error :math:`\sqrt{\|b\|^2 + \mathrm{Var}/n}`. Panels come in
+    rows of three with the last row centred (no empty panel) and share one legend below them;
+    the seed is named once, in the title.
 
     Parameters
     ----------
@@ -637,30 +680,29 @@ def mc_convergence_figure(data: MCConvergenceData) -> Figure:
     """
     k = len(data.labels)
     ncols = min(3, k)
-    nrows = int(math.ceil(k / ncols))
-    fig = _new_figure(4.0 * ncols, 3.3 * nrows)
-    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
-    for i, ax in enumerate(axes):
-        if i >= k:
-            ax.set_visible(False)
-            continue
-        err, band = data.error[i], data.band[i]
-        positive = np.concatenate([err[err > 0], band[band > 0]])
-        floor = float(positive.min()) / 3.0 if positive.size else 1e-12
-        ax.fill_between(data.n, floor, band, color="C0", alpha=0.15, lw=0,
-                        label="below the exact RMS error (shaded)")
-        ax.loglog(data.n, band, "--", color="C0",
-                  label=(r"exact $\sqrt{\mathrm{Var}/n}$" if data.unbiased[i]
-                         else r"exact $\sqrt{\|b\|^2+\mathrm{Var}/n}$"))
-        ax.loglog(data.n, np.maximum(err, floor), "-", color="C1", lw=1.2,
-                  label=r"$\|\bar g_n - \nabla J\|$ (samples)")
+    fig = _new_figure(4.0 * ncols, 3.1 * int(math.ceil(k / ncols)) + 0.6)
+    lo, hi = _mc_ylim(data)
+    handles = {}
+    for i, ax in enumerate(_mc_panel_axes(fig, k)):
+        ax.set_yscale("log")
+        ax.set_xscale("log")
+        ax.set_ylim(lo, hi)
+        h = ax.fill_between(data.n, np.maximum(data.band_low[i], lo), data.band_high[i],
+                            color="C0", alpha=0.18, lw=0)
+        handles.setdefault(r"exact $\|b\| \pm \sqrt{\mathrm{Var}/n}$ (from 0 when unbiased)", h)
+        [h] = ax.plot(data.n, data.band[i], "--", color="C0")
+        handles.setdefault(r"exact RMS error $\sqrt{\|b\|^2+\mathrm{Var}/n}$", h)
+        [h] = ax.plot(data.n, np.maximum(data.error[i], lo), "-", color="C1", lw=1.2)
+        handles.setdefault(r"$\|\bar g_n - \nabla J\|$ (samples)", h)
         if not data.unbiased[i] and data.bias_norm[i] > 0:
-            ax.axhline(data.bias_norm[i], color="C3", lw=0.8, ls=":", label=r"$\|b\|$")
+            h = ax.axhline(data.bias_norm[i], color="C3", lw=0.8, ls=":")
+            handles.setdefault(r"$\|b\|$ (biased estimators)", h)
         ax.set_title(str(data.labels[i]), fontsize=9)
         ax.set_xlabel("trajectories $n$")
         ax.set_ylabel("error")
-        ax.legend(fontsize=7)
-    seed_txt = f" (seed {data.seed})" if data.seed >= 0 else ""
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncols=len(handles), fontsize=8)
+    seed_txt = f", one run, seed {data.seed}" if data.seed >= 0 else ", one run"
     fig.suptitle(data.title + seed_txt, fontsize=10)
     plain_log_tick_labels(fig)
     return fig

@@ -442,12 +442,14 @@ def test_mc_convergence_band_has_a_legend_entry(mc):
     fig = ef.mc_convergence_figure(mc)
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert len(panels) == len(mc.labels)
+    [legend] = fig.legends  # one legend below the panels, shared by all
+    legend_texts = [t.get_text() for t in legend.get_texts()]
+    bands = [(h, t) for h, t in zip(legend.legend_handles, legend_texts)
+             if isinstance(h, PolyCollection) or type(h).__name__ == "Rectangle"]
+    assert len(bands) == 1 and r"\pm" in bands[0][1]
+    assert any("RMS" in t for t in legend_texts)
     for ax in panels:
-        handles, labels = ax.get_legend_handles_labels()
-        bands = [(h, lab) for h, lab in zip(handles, labels) if isinstance(h, PolyCollection)]
-        assert len(bands) == 1 and "RMS" in bands[0][1]
-        legend_texts = [t.get_text() for t in ax.get_legend().get_texts()]
-        assert bands[0][1] in legend_texts
+        assert sum(isinstance(c, PolyCollection) for c in ax.collections) == 1
 
 
 # ----------------------------------------------------------------------------------------

@@ -1,0 +1,176 @@
+"""Legibility of the exact-data figures and Fig. 7: what each figure claims to draw, no legend
+over the data, no marker cut by the frame, no text outside the canvas.
+
+Every check measures the figure as written (:func:`figures.output.write_figure`, layout fixed at
+the PNG resolution :data:`figures.layout.SAVE_DPI`) in display pixels of that resolution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.collections import PolyCollection
+from matplotlib.lines import Line2D
+from matplotlib.text import Text
+
+from figures import exact_figures as ef
+from figures import heatmaps, layout, output
+
+#: The MC figure's sample size here: enough for every checkpoint decade, small enough to be quick.
+N_MC = 2000
+
+
+@pytest.fixture(scope="module")
+def mdp_pol():
+    mdp = ef.default_mdp()
+    return mdp, ef.default_policy(mdp)
+
+
+@pytest.fixture(scope="module")
+def mc(mdp_pol):
+    return ef.mc_convergence_data(*mdp_pol, n=N_MC, rng=0, n_points=30)
+
+
+def _build(name, mdp_pol, mc):
+    """The figure ``name`` with its default options (smaller grids where it is slow)."""
+    mdp, pol = mdp_pol
+    if name == "mc_convergence":
+        return ef.mc_convergence_figure(mc)
+    if name == "tightness":
+        return ef.tightness_figure(ef.tightness_data(mdp, pol, n_alpha=6, n_gamma=6))
+    if name == "fig7":
+        grid = heatmaps.heatmap_grid("fig7", alphas=heatmaps.default_alphas(30),
+                                     gammas=heatmaps.default_gammas(30))
+        return heatmaps.heatmap_figure(grid)
+    return ef.EXACT_FIGURES[name].figure(ef.EXACT_FIGURES[name].data(mdp=mdp, policy=pol))
+
+
+def _written(fig, tmp_path, name):
+    output.write_figure(fig, tmp_path, name, formats=("png",))
+    return fig
+
+
+# ----------------------------------------------------------------------------------------
+# geometry helpers (display pixels at SAVE_DPI)
+# ----------------------------------------------------------------------------------------
+#: Points per segment when a drawn line is checked against a legend box: at 40 points a segment
+#: of the longest possible length (the canvas width, ~1700 px) is sampled every ~40 px, and every
+#: legend here is taller than that is wide apart, so a line crossing a legend leaves a sample in it.
+_SAMPLES_PER_SEGMENT = 40
+
+
+def _drawn_points(line, ax, renderer):
+    """Display coordinates of a line's vertices and of points along its segments, as drawn
+    (points outside the axes frame dropped when the line is clipped to it)."""
+    xy = line.get_transform().transform(np.asarray(line.get_xydata(), dtype=float))
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    if line.get_linestyle() not in ("None", "", " ") and len(xy) > 1:
+        t = np.linspace(0.0, 1.0, _SAMPLES_PER_SEGMENT)[:, None, None]
+        xy = np.concatenate([xy, (xy[:-1] * (1 - t) + xy[1:] * t).reshape(-1, 2)])
+    if line.get_clip_on():
+        frame = ax.get_window_extent(renderer)
+        xy = xy[frame.contains_points(xy) if hasattr(frame, "contains_points") else
+                (xy[:, 0] >= frame.x0) & (xy[:, 0] <= frame.x1)
+                & (xy[:, 1] >= frame.y0) & (xy[:, 1] <= frame.y1)]
+    return xy
+
+
+def _marker_radius_px(line, dpi):
+    if line.get_marker() in (None, "", "None", " "):
+        return 0.0
+    return 0.5 * line.get_markersize() * dpi / 72.0
+
+
+def _legends(fig):
+    out = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    return out + list(fig.legends)
+
+
+def _covered_data(fig, renderer):
+    """(legend text, line label) of every data point, line or marker a legend box covers."""
+    hits = []
+    for legend in _legends(fig):
+        # shrunk by 1 px: a point on the legend's anti-aliased border is not covered by it
+        box = legend.get_window_extent(renderer).padded(-1.0)
+        for ax in fig.axes:
+            for line in ax.lines:
+                if not line.get_visible():
+                    continue
+                r = _marker_radius_px(line, fig.dpi)
+                pts = _drawn_points(line, ax, renderer)
+                inside = ((pts[:, 0] > box.x0 - r) & (pts[:, 0] < box.x1 + r)
+                          & (pts[:, 1] > box.y0 - r) & (pts[:, 1] < box.y1 + r))
+                if np.any(inside):
+                    hits.append((legend.get_texts()[0].get_text(), line.get_label()))
+    return hits
+
+
+def _tick_label_ids(fig):
+    ids = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                ids.update((id(tick.label1), id(tick.label2)))
+    return ids
+
+
+def _clipped_texts(fig, renderer):
+    """Every drawn text whose box leaves the canvas by more than 0.5 px (rounding of the
+    measurement): titles, legend entries, contour labels one by one; tick labels and axis labels
+    through each axis's drawn extent (matplotlib keeps label objects of ticks it does not draw,
+    outside the view, so they are not checked one by one)."""
+    canvas = fig.bbox
+    ticks = _tick_label_ids(fig)
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in fig.findobj(Text)
+             if id(t) not in ticks and t.get_visible() and t.get_text().strip()
+             and (t.axes is None or t.axes.get_visible())]
+    boxes += [(f"{ax.get_label() or ax.get_title()} {axis.axis_name}-axis", axis.get_tightbbox(renderer))
+              for ax in fig.axes if ax.get_visible() for axis in (ax.xaxis, ax.yaxis)]
+    return [what for what, box in boxes if box is not None and (
+        box.x0 < -0.5 or box.y0 < -0.5 or box.x1 > canvas.x1 + 0.5 or box.y1 > canvas.y1 + 0.5)]
+
+
+LEGIBLE = ["mc_convergence", "mse_budget", "bias", "tightness", "fig7"]
+
+
+@pytest.mark.parametrize("name", LEGIBLE)
+def test_no_legend_overlaps_the_markers_and_no_text_is_clipped(name, mdp_pol, mc, tmp_path):
+    fig = _written(_build(name, mdp_pol, mc), tmp_path, name)
+    with layout.at_dpi(fig, layout.SAVE_DPI):
+        renderer = fig.canvas.get_renderer()
+        covered = _covered_data(fig, renderer)
+        clipped = _clipped_texts(fig, renderer)
+    assert not covered, (name, covered)
+    assert not clipped, (name, clipped)
+
+
+# ----------------------------------------------------------------------------------------
+# mc_convergence
+# ----------------------------------------------------------------------------------------
+def test_mc_convergence_band_is_plus_minus_sqrt_var_over_n(mc, tmp_path):
+    fig = _written(ef.mc_convergence_figure(mc), tmp_path, "mc")
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(panels) == len(mc.labels)
+    for k, ax in enumerate(panels):
+        [band] = [c for c in ax.collections if isinstance(c, PolyCollection)]
+        verts = band.get_paths()[0].vertices
+        sd = np.sqrt(mc.variance[k] / mc.n)
+        bottom = ax.get_ylim()[0]
+        # fill_between's outline visits every n twice: its top and bottom are the band's edges
+        upper = np.array([verts[verts[:, 0] == x, 1].max() for x in mc.n])
+        lower = np.array([verts[verts[:, 0] == x, 1].min() for x in mc.n])
+        # drawn values are the data's float64 numbers (no arithmetic in between): 1e-12 relative
+        np.testing.assert_allclose(upper, mc.bias_norm[k] + sd, rtol=1e-12)
+        np.testing.assert_allclose(lower, np.maximum(mc.bias_norm[k] - sd, bottom), rtol=1e-12)
+        np.testing.assert_allclose(mc.band_high[k], mc.bias_norm[k] + sd, rtol=1e-12)
+        np.testing.assert_allclose(mc.band_low[k], np.maximum(mc.bias_norm[k] - sd, 0.0), rtol=1e-12)
+    labels = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+    assert any(r"\pm \sqrt{\mathrm{Var}/n}" in lab for lab in labels)
+
+
+def test_mc_convergence_names_its_seed_once_and_has_no_empty_panel(mc, tmp_path):
+    fig = _written(ef.mc_convergence_figure(mc), tmp_path, "mc")
+    texts = [t.get_text() for t in fig.findobj(Text) if t.get_visible()]
+    assert sum("seed" in t for t in texts) == 1
+    assert all(ax.get_visible() for ax in fig.axes)
+    assert len(fig.axes) == len(mc.labels)
