@@ -308,3 +308,16 @@ def test_average_ranks_are_scipy_rankdata_including_ties(values, scale):
 def test_average_ranks_power_check_a_tie_ranked_in_order_differs():
     # two equal values must share rank 1.5; ranking them 1 and 2 is what the check must catch
     assert paired.average_ranks([3.0, 3.0, 7.0]).tolist() == [1.5, 1.5, 3.0]
+
+
+def test_report_and_instances_file_state_the_step_of_every_estimator_and_its_rule(tiny_runs):
+    import json
+
+    _, proto, outs = tiny_runs
+    meta = json.loads((outs["a"] / "instances.json").read_text())
+    inst = meta["instances"]["tiny@g0.9"]
+    assert inst["step_rule"] == "tuned" and set(inst["steps"]) == set(proto.labels())
+    for s in inst["steps"].values():
+        assert s["factor"] in proto.step_grid and len(s["tuning_scores"]) == len(proto.step_grid)
+    md = (outs["a"] / "EXPERIMENTS.md").read_text()
+    assert "## Step sizes" in md and "rule *tuned*" in md

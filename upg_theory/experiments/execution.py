@@ -44,6 +44,7 @@ class RunTask:
     seed_key: tuple
     spec_hash: str
     path: str | None
+    theta_every: int = 0
 
 
 def root_seed(seed) -> np.random.SeedSequence:
@@ -60,12 +61,23 @@ def run_seeds(seed, label: str, runs: int) -> list[np.random.SeedSequence]:
     reordering estimators changes no other estimator's runs."""
     root = root_seed(seed)
     own = np.random.SeedSequence(root.entropy,
-                                 spawn_key=tuple(root.spawn_key) + (zlib.crc32(label.encode()),))
+                                 spawn_key=tuple(root.spawn_key) + (label_key(label),))
     return own.spawn(int(runs))
 
 
-def plan(instances, protocol, seed, folder: Path | None) -> list[RunTask]:
-    """Every run of the experiment, in a fixed order (``folder`` None: nothing is stored)."""
+def label_key(label: str) -> int:
+    """The spawn-key element of estimator ``label``: the CRC-32 of its name."""
+    return zlib.crc32(label.encode())
+
+
+def plan(instances, protocol, seed, folder: Path | None, *, runs: int | None = None,
+         seeds=run_seeds, tag: str = "") -> list[RunTask]:
+    """Every run of the experiment, in a fixed order (``folder`` None: nothing is stored).
+
+    Each estimator trains with its own step :meth:`~.training.Instance.eta_for`. ``runs``,
+    ``seeds`` and ``tag`` (appended to the label in the file name) serve the tuning runs of
+    :mod:`.stepsize`; the defaults are the evaluation runs.
+    """
     from ..verify import case as verify_case
 
     # the code that computes a run is part of its key, as for verify's cases: a rerun after an
@@ -76,16 +88,20 @@ def plan(instances, protocol, seed, folder: Path | None) -> list[RunTask]:
         digest = store.mdp_digest(inst.mdp)
         for cfg in protocol.estimators:
             params = cfg.params(inst.gamma)
-            for i, child in enumerate(run_seeds(seed, cfg.label, protocol.runs)):
+            eta = inst.eta_for(cfg.label)
+            name = cfg.label + (f"__{tag}" if tag else "")   # tuning: one label per grid point
+            for i, child in enumerate(seeds(seed, cfg.label, protocol.runs if runs is None else runs)):
                 spec = {"mdp": digest, "gamma": inst.gamma, "estimator": cfg.name, "params": params,
-                        "theta0": inst.theta0.tolist(), "eta": repr(inst.eta),
+                        "theta0": inst.theta0.tolist(), "eta": repr(eta),
                         "K": protocol.iterations, "m": protocol.batch_size,
+                        "theta_every": protocol.theta_every,
                         "seed": [child.entropy, list(child.spawn_key)], **code}
-                tasks.append(RunTask(inst.key, cfg.label, i, inst.mdp, inst.theta0, cfg.name, params,
-                                     inst.eta, protocol.iterations, protocol.batch_size,
+                tasks.append(RunTask(inst.key, name, i, inst.mdp, inst.theta0, cfg.name, params,
+                                     eta, protocol.iterations, protocol.batch_size,
                                      child.entropy, tuple(child.spawn_key), store.spec_hash(spec),
                                      None if folder is None
-                                     else str(store.run_path(folder, inst.key, cfg.label, i))))
+                                     else str(store.run_path(folder, inst.key, name, i)),
+                                     protocol.theta_every))
     return tasks
 
 
@@ -102,7 +118,8 @@ def one_blas_thread():
 
 
 def run_task(task: RunTask):
-    """Train one run; returns ``(J, interactions)``. Module level so process pools can pickle it."""
+    """Train one run; returns ``(J, interactions, theta_iterations, thetas)`` (see
+    :class:`~.training.RunTrace`). Module level so process pools can pickle it."""
     from .. import estimators
     from .training import train
 
@@ -111,8 +128,9 @@ def run_task(task: RunTask):
     # would carry its spawn counter from one run to the next (results would depend on the order)
     seed = np.random.SeedSequence(task.seed_entropy, spawn_key=task.seed_key)
     with one_blas_thread():
-        tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, seed)
-    return tr.J, tr.interactions
+        tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, seed,
+                   theta_every=task.theta_every)
+    return tr.J, tr.interactions, tr.theta_iterations, tr.thetas
 
 
 class _Progress:
@@ -192,7 +210,7 @@ def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
             stop_after: int | None = None) -> tuple[dict, dict]:
     """Run (or reuse) every task; returns ``(results, counts)``.
 
-    ``results[(instance, label, run)] = (J, interactions)``; ``counts = {"computed", "reused"}``.
+    ``results[(instance, label, run)] = (J, interactions, theta_iterations, thetas)``; ``counts = {"computed", "reused"}``.
     ``stop_after`` (testing aid) raises ``KeyboardInterrupt`` after that many computed runs.
     """
     results, todo = {}, []

@@ -60,6 +60,7 @@ def write_curve_data(folder: Path, inst, c: dict) -> list[Path]:
               "labels": np.array(c["labels"]), "J0": np.float64(inst.J0),
               "J_star": np.float64(inst.J_star), "eta": np.float64(inst.eta)}
     for lab in c["labels"]:
+        arrays[f"{lab}__eta"] = np.float64(inst.eta_for(lab))
         for key, src in (("iter", c["by_iteration"]), ("inter", c["by_interaction"])):
             for q in ("mean", "low", "high"):
                 arrays[f"{lab}__{key}_{q}"] = src[lab][q]

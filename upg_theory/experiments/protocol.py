@@ -21,15 +21,21 @@ What transfers from Appendix H and what does not
   tabular softmax policy started at uniform logits :math:`\theta^{(0)} = 0` -- the setting of the
   theorems.
 * **Step size** (does not transfer: lr 1e-3 of Adam has no meaning for plain PG on a tabular
-  policy): one η per MDP and γ, *shared by all estimators* (as the paper shares its lr),
-  :math:`\eta = c/\|\nabla^2 J(\theta^{(0)})\|_2` with :data:`STEP_FACTOR` c = 0.1: a tenth of
-  the classical step 1/L of exact gradient ascent, with L the exact local smoothness constant at
-  the start. Lemma 3's L is a global bound, orders of magnitude larger, so the admissible steps
-  of Corollary 2, :math:`\eta < 2/(L(1-1/m))`, would not move the policy in any affordable number
-  of iterations; c = 1 drives the noisy estimators into near-deterministic suboptimal policies
-  within a few iterations (softmax saturation), and the paper itself uses "a very small
-  step-size" (Section A). The rule uses the MDP alone (no sampling, no tuning on any estimator's
-  runs), so it favours none of them, and it is invariant to the reward scale.
+  policy): the scale is :math:`\eta_0 = c/\|\nabla^2 J(\theta^{(0)})\|_2` with
+  :data:`STEP_FACTOR` c = 0.1: a tenth of the classical step 1/L of exact gradient ascent, with L
+  the exact local smoothness constant at the start. Lemma 3's L is a global bound, orders of
+  magnitude larger, so the admissible steps of Corollary 2, :math:`\eta < 2/(L(1-1/m))`, would
+  not move the policy in any affordable number of iterations; c = 1 drives the noisy estimators
+  into near-deterministic suboptimal policies within a few iterations (softmax saturation), and
+  the paper itself uses "a very small step-size" (Section A). A step *shared* by all estimators
+  is not neutral: at :math:`\theta^{(0)}` Q-PGT's
+  :math:`\mathbb{E}\|g-\nabla J\|^2` is about 100 times UGPOMDP's, and Corollary 3 sets η
+  through ν, which depends on the estimator. So by default (``step_rule = "tuned"``) each
+  estimator gets its own step, :math:`c_e/\|\nabla^2 J(\theta^{(0)})\|_2` with :math:`c_e` the
+  best of the grid (0.01, 0.03, 0.1, 0.3) by the mean per-iteration area of 3 tuning runs per
+  grid point on seeds disjoint from the evaluation seeds (:mod:`~.stepsize`: 12 tuning runs per
+  instance and estimator, deterministic, reported). ``step_rule = "shared"`` restores the one
+  step :math:`\eta_0` for all.
 * **Batch size**: the paper's 64 trajectories per iteration is cut to :data:`BATCH_SIZE` = 16 and
   the paper's 501-10001 iterations to :data:`ITERATIONS` = 75 so that 8 estimators x 2 γ x
   :data:`RUNS` runs on the whole suite fit an hour of CPU; ``--quick`` uses fewer iterations and
@@ -40,10 +46,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import power
+from . import power, stepsize
 
 __all__ = ["EstimatorConfig", "ESTIMATORS", "Protocol", "DEFAULT", "QUICK", "TINY", "GAMMAS",
-           "BATCH_SIZE", "ITERATIONS", "RUNS", "QUICK_RUNS", "TINY_RUNS", "STEP_FACTOR",
+           "BATCH_SIZE", "ITERATIONS", "RUNS", "QUICK_RUNS", "TINY_RUNS", "STEP_FACTOR", "THETA_EVERY",
            "effective_horizon"]
 
 #: The paper's discount factors (App. H.1, Table 1).
@@ -58,6 +64,8 @@ QUICK_RUNS = power.design_runs((("superiority", 12), ("superiority", 8), ("super
 #: The ``verify`` stage: the two Fig. 3 claims on one instance (families of 2 and 1): 29.
 TINY_RUNS = power.design_runs((("superiority", 2), ("superiority", 1)))
 STEP_FACTOR = 0.1
+#: Run files keep θ of every 5th iterate and the last (16 of the 76 iterates at K = 75).
+THETA_EVERY = 5
 
 
 def effective_horizon(gamma: float, factor: int = 1) -> int:
@@ -140,7 +148,16 @@ class Protocol:
     grid : int
         Points of the interaction axis of the curves.
     step_factor : float
-        η = step_factor / ||∇²J(θ0)||₂.
+        The base step η0 = step_factor / ||∇²J(θ0)||₂ (every estimator's under ``"shared"``).
+    step_rule : str
+        ``"tuned"`` (each estimator's step from ``step_grid`` by its own tuning runs,
+        :mod:`~.stepsize`) or ``"shared"`` (η0 for all).
+    step_grid : tuple of float
+        Factors c of the tuned steps c / ||∇²J(θ0)||₂.
+    tuning_runs : int
+        Tuning runs per (instance, estimator, c), on streams disjoint from the evaluation runs.
+    theta_every : int
+        Run files keep θ of every ``theta_every``-th iterate and the last (0: none).
     """
 
     iterations: int = ITERATIONS
@@ -152,6 +169,10 @@ class Protocol:
     margin: float = 0.05
     grid: int = 201
     step_factor: float = STEP_FACTOR
+    step_rule: str = "tuned"
+    step_grid: tuple = stepsize.GRID
+    tuning_runs: int = stepsize.TUNING_RUNS
+    theta_every: int = THETA_EVERY
 
     def labels(self) -> tuple[str, ...]:
         return tuple(e.label for e in self.estimators)
@@ -166,7 +187,9 @@ class Protocol:
         return {"iterations": self.iterations, "batch_size": self.batch_size, "runs": self.runs,
                 "gammas": list(self.gammas), "estimators": list(self.labels()),
                 "alpha_fw": self.alpha_fw, "margin": self.margin, "grid": self.grid,
-                "step_factor": self.step_factor}
+                "step_factor": self.step_factor, "step_rule": self.step_rule,
+                "step_grid": list(self.step_grid), "tuning_runs": self.tuning_runs,
+                "theta_every": self.theta_every}
 
 
 DEFAULT = Protocol()

@@ -7,7 +7,8 @@ import math
 from .claims import LEARNING_FLOOR
 from .verdicts import SUMMARY_WORDS, display
 
-__all__ = ["SHORT", "findings_table", "ranking_table", "render_markdown", "summary_rows"]
+__all__ = ["SHORT", "findings_table", "ranking_table", "step_table", "render_markdown",
+           "summary_rows"]
 
 #: Short estimator names of the ranking table.
 SHORT = {"gpomdp_H": "G(H)", "gpomdp_2H": "G(2H)", "ugpomdp": "U", "alpha_ugpomdp_0.25": "U.25",
@@ -66,6 +67,32 @@ def ranking_table(tables) -> str:
     return "\n".join(lines)
 
 
+def _step_text(p: dict) -> str:
+    """The step-size rule in one sentence (``p``: the protocol's dict)."""
+    if p.get("step_rule", "shared") == "shared":
+        return (f"One step size per instance shared by all estimators: η = "
+                f"{p['step_factor']:g}/‖∇²J(θ0)‖₂.")
+    grid = ", ".join(f"{c:g}" for c in p["step_grid"])
+    return (f"Each estimator has a step of its own (rule *tuned*, `upg_theory.experiments.stepsize`): "
+            f"η = c/‖∇²J(θ0)‖₂ with c the best of ({grid}) by the mean per-iteration area of "
+            f"{p['tuning_runs']} tuning runs per grid point, on seeds disjoint from the evaluation "
+            "runs (ties: the smaller step); the chosen c of every estimator is in *Step sizes*.")
+
+
+def step_table(meta: dict) -> str:
+    """The chosen factor c (η = c/‖∇²J(θ0)‖₂) of every estimator and instance."""
+    insts = meta["instances"]
+    labels = list(meta["protocol"]["estimators"])
+    lines = ["| instance | rule | " + " | ".join(SHORT.get(x, x) for x in labels) + " |",
+             "|---|---|" + "---|" * len(labels)]
+    for key, d in insts.items():
+        steps = d.get("steps", {})
+        cells = [f"{steps[lab]['factor']:g} ({steps[lab]['eta']:.3g})" if lab in steps else "–"
+                 for lab in labels]
+        lines.append(f"| {key} | {d.get('step_rule', 'shared')} | " + " | ".join(cells) + " |")
+    return ("Chosen c and, in brackets, η = c/‖∇²J(θ0)‖₂.\n\n" + "\n".join(lines))
+
+
 def _disagreements(tables) -> list[str]:
     out = []
     for t in tables:
@@ -99,8 +126,7 @@ def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
         f"Command: `{meta['command']}` (seed {meta['seed']}). PG, eq. (10), on tabular softmax "
         f"policies from uniform logits; K = {p['iterations']} iterations, batches of m = "
         f"{p['batch_size']} trajectories, {p['runs']} runs per estimator (independent streams per "
-        "estimator), one step size per instance shared by all "
-        f"estimators: η = {p['step_factor']:g}/‖∇²J(θ0)‖₂. J of every iterate is exact (linear solves).", "",
+        f"estimator). {_step_text(p)} J of every iterate is exact (linear solves).", "",
         "Statistic: area under the normalised exact-J curve (J − J0)/(J* − J0), per iteration or "
         "per sampled transition up to the smallest budget of the runs compared. Two-sample tests of "
         "the independent runs (exact Mann-Whitney; Welch t for TOST / non-inferiority), Holm's "
@@ -114,7 +140,8 @@ def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
     for i in instances:
         lines.append(f"| {i.key} | {i.description} | {i.J0:.4g} | {i.J_star:.4g} | {i.eta:.3g} "
                      f"| {i.smoothness0:.3g} |")
-    lines += ["", "## Findings", "", findings_table(findings), ""]
+    lines += ["", "## Step sizes", "", step_table(meta), ""]
+    lines += ["## Findings", "", findings_table(findings), ""]
     for f in findings:
         d = f.to_dict()
         lines += [f"### {d['name']}: {display(d['verdict'])}", "", d["detail"], "",

@@ -2,13 +2,14 @@
 
 Output folder::
 
-    runs/          one .npz per (instance, estimator, run), reused by a rerun (resume)
+    runs/          one .npz per (instance, estimator, run), reused by a rerun (resume);
+                   runs/tuning/ the tuning runs of the step sizes (:mod:`.stepsize`)
     data/          curves_<instance>.npz, curves_<instance>_{iterations,interactions}.csv,
                    statistics.csv
     figures/       learning_<fig>_g<gamma>.png (cf. Figs. 3, 4, 5, 9, 11, 12)
     findings.json  one CheckResult per claim + the ranking finding
     ranking.json   the three-way comparison per instance
-    instances.json J0, J*, step size per instance
+    instances.json J0, J*, the step of every estimator (and its tuning scores) per instance
     EXPERIMENTS.md the report
 
 Everything but the figures is byte-identical for the same ``--seed`` (whatever ``--jobs``).
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import claims as claims_mod
-from . import execution, outputs, power, protocol as protocol_mod, ranking, report, suite
+from . import execution, outputs, power, protocol as protocol_mod, ranking, report, stepsize, suite
 from .training import prepare_instance
 from .verdicts import display
 
@@ -72,15 +73,20 @@ def check_design(mdps, protocol, adjust: bool = True):
     return (replace(protocol, runs=runs) if runs != protocol.runs else protocol), notes
 
 
-def _meta(seed, quick, protocol, design_notes, command, instances) -> dict:
-    """The contents of ``instances.json``: seed, protocol, power design, command, instances."""
+def _meta(seed, quick, protocol, design_notes, command, instances, steps=None) -> dict:
+    """The contents of ``instances.json``: seed, protocol, power design, command, instances and
+    the step of every estimator (``steps``: the choices of :func:`~.stepsize.tune_instances`)."""
     return {"seed": seed, "quick": bool(quick), "protocol": protocol.to_dict(),
             "design": {"effect": power.EFFECT, "assumed_sd": power.ASSUMED_SD,
                        "power": power.POWER, "notes": design_notes},
             "command": command or f"upg-theory experiments --seed {seed}" + (" --quick" if quick else ""),
             "instances": {i.key: {"mdp": i.name, "gamma": i.gamma, "description": i.description,
                                   "J0": i.J0, "J_star": i.J_star, "eta": i.eta,
-                                  "smoothness0": i.smoothness0} for i in instances}}
+                                  "smoothness0": i.smoothness0, "step_rule": i.step_rule,
+                                  "steps": {lab: {"factor": ch.factor, "eta": ch.eta,
+                                                  "tuning_scores": [list(x) for x in ch.scores]}
+                                            for lab, ch in (steps or {}).get(i.key, {}).items()}}
+                          for i in instances}}
 
 
 def _check_args(seed, jobs):
@@ -127,6 +133,9 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         print("\n".join(design_notes), file=sys.stderr)
     instances = build_instances(mdps, protocol)
     out = ensure_writable_dir(out)
+    instances, steps, tuning = stepsize.tune_instances(instances, protocol, seed,
+                                                       out / "runs" / "tuning", jobs=jobs,
+                                                       quiet=quiet)
     tasks = execution.plan(instances, protocol, seed, out / "runs")
     results, counts = execution.execute(tasks, jobs=jobs, quiet=quiet, stop_after=stop_after)
     data = collect(tasks, results, protocol)
@@ -138,14 +147,14 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         outputs.write_curve_data(out / "data", i, all_curves[i.key])
     outputs.write_statistics(out / "data", instances, data)
     figs = outputs.write_figures(out / "figures", instances, all_curves, protocol) if figures else []
-    meta = _meta(seed, quick, protocol, design_notes, command, instances)
+    meta = _meta(seed, quick, protocol, design_notes, command, instances, steps)
     outputs.write_text(out / "instances.json", dumps(meta))
     outputs.write_text(out / "findings.json", dumps([f.to_dict() for f in found]))
     outputs.write_text(out / "ranking.json", dumps(tables))
     outputs.write_text(out / "EXPERIMENTS.md",
                        report.render_markdown(meta, instances, found, tables, [p.name for p in figs]))
     return {"out": out, "findings": found, "tables": tables, "counts": counts,
-            "figures": figs, "instances": instances}
+            "tuning_counts": tuning, "steps": steps, "figures": figs, "instances": instances}
 
 
 def print_summary(summary: dict, stream=None) -> None:

@@ -1,7 +1,8 @@
 """The small version of the experiments that ``upg-theory verify`` runs as one of its cases.
 
 One small random MDP at γ = 0.95, GPOMDP / UGPOMDP / 0.5-UGPOMDP (the claims of Fig. 3),
-:data:`~.protocol.TINY_RUNS` runs (the power design of its two families), nothing written: the case returns the findings as JSON, and :func:`summary_rows` turns
+:data:`~.protocol.TINY_RUNS` runs (the power design of its two families) after the step-size
+tuning of :mod:`.stepsize` (36 short tuning runs), nothing written: the case returns the findings as JSON, and :func:`summary_rows` turns
 them into rows of the verify report.
 """
 
@@ -10,7 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from . import claims as claims_mod
-from . import execution, protocol as protocol_mod, suite
+from . import execution, protocol as protocol_mod, stepsize, suite
 from .report import summary_rows as _rows
 from .runner import build_instances, check_design, collect
 
@@ -29,6 +30,7 @@ def verify_case(params: dict, payload, seed) -> dict:
     mdps = suite.tiny_mdps()
     proto, _ = check_design(mdps, proto)
     instances = build_instances(mdps, proto)
+    instances, _, _ = stepsize.tune_instances(instances, proto, seed)
     tasks = execution.plan(instances, proto, seed, None)
     results, _ = execution.execute(tasks, jobs=1, quiet=True)
     data = collect(tasks, results, proto)

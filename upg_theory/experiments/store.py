@@ -22,7 +22,7 @@ __all__ = ["FORMAT_VERSION", "npz_bytes", "write_npz", "read_npz", "spec_hash", 
            "run_path", "load_run", "save_run"]
 
 #: Bumped whenever the meaning of a run file changes (old files are then recomputed).
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
@@ -83,18 +83,24 @@ def run_path(folder: Path, instance_key: str, label: str, run: int) -> Path:
 
 
 def load_run(path: Path, expected_hash: str):
-    """``(J, interactions)`` of a stored run whose spec hash matches, else None."""
+    """``(J, interactions, theta_iterations, thetas)`` of a stored run whose spec hash matches,
+    else None (format 2: the kept iterates θ are stored, see :class:`~.training.RunTrace`)."""
     if not Path(path).exists():
         return None
     z = read_npz(path)
     if z is None or "spec_hash" not in z or z["spec_hash"].shape != () \
             or str(z["spec_hash"].item()) != expected_hash:
         return None
-    if "J" not in z or "interactions" not in z:
+    if any(k not in z for k in ("J", "interactions", "theta_iterations", "thetas")):
         return None
-    return z["J"].astype(np.float64), z["interactions"].astype(np.int64)
+    return (z["J"].astype(np.float64), z["interactions"].astype(np.int64),
+            z["theta_iterations"].astype(np.int64), z["thetas"].astype(np.float64))
 
 
-def save_run(path: Path, h: str, J, interactions) -> None:
+def save_run(path: Path, h: str, J, interactions, theta_iterations=(), thetas=()) -> None:
+    """Write one run: ``J``, ``interactions`` and the kept iterates ``thetas`` (n, S, A) with
+    their indices ``theta_iterations`` (n,)."""
     write_npz(path, {"spec_hash": np.array(h), "J": np.asarray(J, dtype=np.float64),
-                     "interactions": np.asarray(interactions, dtype=np.int64)})
+                     "interactions": np.asarray(interactions, dtype=np.int64),
+                     "theta_iterations": np.asarray(theta_iterations, dtype=np.int64),
+                     "thetas": np.asarray(thetas, dtype=np.float64)})

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Instance", "prepare_instance", "step_size", "RunTrace", "train"]
+__all__ = ["Instance", "prepare_instance", "step_size", "RunTrace", "train", "kept_iterations"]
 
 
 @dataclass(frozen=True)
@@ -30,11 +30,16 @@ class Instance:
     theta0 : ndarray (S, A)
         Initial logits (zero: the uniform policy).
     eta : float
-        Step size of every estimator on this instance (:func:`step_size`).
+        The base step :math:`c/\|\nabla^2 J(\theta^{(0)})\|_2` (:func:`step_size`): the step of
+        every estimator under the ``"shared"`` rule.
     J0, J_star : float
         :math:`J(\theta^{(0)})` and :math:`J^*` (policy iteration).
     smoothness0 : float
         :math:`\|\nabla^2 J(\theta^{(0)})\|_2`.
+    etas : tuple of (label, float)
+        Per-estimator steps (:mod:`.stepsize`); an estimator not listed uses ``eta``.
+    step_rule : str
+        The rule that set ``etas``: ``"tuned"`` or ``"shared"``.
     """
 
     key: str
@@ -47,6 +52,12 @@ class Instance:
     J_star: float
     smoothness0: float
     description: str = ""
+    etas: tuple = ()
+    step_rule: str = "shared"
+
+    def eta_for(self, label: str) -> float:
+        """The step of estimator ``label`` on this instance."""
+        return float(dict(self.etas).get(label, self.eta))
 
     @property
     def gap(self) -> float:
@@ -86,13 +97,25 @@ class RunTrace:
 
     ``interactions[k]`` is the number of transitions sampled before iterate ``k`` was reached
     (``interactions[0] = 0``): iterate ``k`` is the policy in force from ``interactions[k]`` on.
+    ``thetas`` (n, S, A) are the iterates ``theta_iterations`` (n,) kept by ``train(...,
+    theta_every=k)``: every k-th and the last (empty when ``theta_every = 0``).
     """
 
     J: np.ndarray
     interactions: np.ndarray
+    theta_iterations: np.ndarray = None
+    thetas: np.ndarray = None
 
 
-def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed) -> RunTrace:
+def kept_iterations(K: int, every: int) -> np.ndarray:
+    """Iterates whose θ a run keeps: ``0, every, 2 every, ...`` and ``K`` (none if ``every < 1``)."""
+    if every < 1:
+        return np.zeros(0, dtype=np.int64)
+    return np.unique(np.append(np.arange(0, K + 1, every), K)).astype(np.int64)
+
+
+def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
+          theta_every: int = 0) -> RunTrace:
     """Run PG (eq. 10) for ``K`` updates with batches of ``m`` trajectories.
 
     Parameters
@@ -104,6 +127,8 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed) -> RunTrace:
     K, m : int
     seed : SeedSequence, int or Generator
         The run's stream (``np.random.default_rng(seed)``).
+    theta_every : int, optional
+        Keep θ of every ``theta_every``-th iterate and the last (0: none).
 
     Returns
     -------
@@ -115,12 +140,16 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed) -> RunTrace:
     theta = np.array(theta0, dtype=np.float64)
     J = np.empty(K + 1)
     inter = np.zeros(K + 1, dtype=np.int64)
+    keep = kept_iterations(K, int(theta_every))
+    thetas = np.empty((len(keep),) + theta.shape)
     for k in range(K + 1):
         pol = SoftmaxPolicy(theta)
         J[k] = float(PolicyEvaluation(mdp, pol).J)
+        if k in keep:
+            thetas[int(np.searchsorted(keep, k))] = theta
         if k == K:
             break
         s = estimator.sample(mdp, pol, m, rng=rng)
         inter[k + 1] = inter[k] + int(np.sum(s.lengths))
         theta = theta + eta * np.mean(s.grads, axis=0).reshape(theta.shape)
-    return RunTrace(J=J, interactions=inter)
+    return RunTrace(J=J, interactions=inter, theta_iterations=keep, thetas=thetas)
