@@ -1,6 +1,6 @@
 """Throughput of the vectorised trajectory engine against the RNG ceiling and a per-step loop.
 
-Run: ``python benchmarks/bench_sampling.py [--scale 1.0] [--repeat 3] [--backends numpy,numba]``
+Run: ``python benchmarks/bench_sampling.py [--scale 1.0] [--repeat 3] [--backends numpy,numba] [--pg-step]``
 
 In one run, in process CPU seconds (the machine may be shared; ratios taken in one run are what
 count), it prints
@@ -19,7 +19,12 @@ count), it prints
   pairs of back-to-back measurements (RNG, then engine), so a burst of load from other processes
   affects both sides of a pair;
 * the cold compile time of the numba kernels: CPU seconds of a child process that runs every
-  kernel once with an empty numba cache, minus the same run with the cache filled.
+  kernel once with an empty numba cache, minus the same run with the cache filled;
+* with ``--pg-step`` (only that section), the CPU time of one PG iteration -- a new policy, its
+  sampler and a batch of :data:`PG_BATCH` UGPOMDP trajectories, then the step ``theta += eta g``
+  -- on ``random_mdp(1000, 4, gamma=0.95, branching=3)``: with the per-MDP tables kept
+  (:func:`upg_theory.sampling.kernel_tables`, as the engine runs) and with the kernel's compiled
+  table dropped before every iterate (as it was rebuilt per policy before), and their ratio.
 
 BLAS is limited to one thread before numpy loads (the engine uses no BLAS; the exact quantities of
 the setup do), unless ``OPENBLAS_NUM_THREADS`` is already set.
@@ -46,7 +51,8 @@ from tabular_mdps import SoftmaxPolicy, random_mdp  # noqa: E402
 from upg_theory import estimators  # noqa: E402
 from upg_theory.sampling import resolve_backend  # noqa: E402
 
-__all__ = ["raw_random_rate", "engine_rate", "loop_rate", "cold_compile_seconds", "main"]
+__all__ = ["raw_random_rate", "engine_rate", "loop_rate", "cold_compile_seconds", "pg_step_seconds",
+           "main"]
 
 CLOCK = time.process_time
 
@@ -57,6 +63,8 @@ ESTIMATORS = (("ugpomdp", {}), ("alpha_ugpomdp", {"alpha": 0.5}), ("qpgt", {}),
               ("alpha_qpgt", {"alpha": 0.5}), ("rpg", {}), ("gpomdp", {}), ("pgt", {}),
               ("reinforce", {}))
 TARGETS = {"50x5 g0.99": 0.06, "200x8 g0.9": 0.02}
+#: trajectories per PG batch and iterations timed in the ``--pg-step`` section
+PG_BATCH, PG_ITERATIONS = 4, 200
 
 
 def raw_random_rate(size: int = 2**22, rounds: int = 2) -> float:
@@ -150,6 +158,40 @@ def _case(label, S, A, gamma, n, repeat, backends):
     return mdp, pol, out
 
 
+def pg_step_seconds(mdp, iterations: int = PG_ITERATIONS, rebuild: bool = False,
+                    backend: str = "auto") -> float:
+    """CPU seconds per PG iteration (new policy, its sampler, a batch, the step) on ``mdp``.
+
+    ``rebuild``: drop the kernel's compiled table before every iterate, so each sampler rebuilds
+    the per-MDP work (what every iterate paid before the table was kept per MDP).
+    """
+    from upg_theory.sampling import kernel_tables
+
+    est = estimators.make("ugpomdp", backend=backend)
+    theta = np.random.default_rng(2).standard_normal((mdp.n_states, mdp.n_actions))
+    est.sample(mdp, SoftmaxPolicy(theta), PG_BATCH, rng=0)     # warm-up: tables, kernels
+    tab = kernel_tables(mdp)
+    t0 = CLOCK()
+    for k in range(iterations):
+        if rebuild:
+            tab._compiled_state = None
+        g = est.sample(mdp, SoftmaxPolicy(theta), PG_BATCH, rng=k).grads.mean(axis=0)
+        theta = theta + 1e-3 * g.reshape(theta.shape)
+    return (CLOCK() - t0) / iterations
+
+
+def pg_step_section(repeat: int) -> None:
+    """Print the ``--pg-step`` section (module doc): best of ``repeat`` for each mode."""
+    mdp = random_mdp(1000, 4, gamma=0.95, branching=3, rng=0)
+    kept = min(pg_step_seconds(mdp) for _ in range(repeat))
+    rebuilt = min(pg_step_seconds(mdp, rebuild=True) for _ in range(repeat))
+    print(f"PG iteration on random_mdp(1000, 4, gamma=0.95, branching=3), batch {PG_BATCH} "
+          f"ugpomdp, backend {resolve_backend('auto')}, best of {repeat} x {PG_ITERATIONS}:")
+    print(f"  per-MDP tables kept:              {kept * 1e3:7.2f} ms per iteration")
+    print(f"  kernel's table rebuilt per policy: {rebuilt * 1e3:7.2f} ms per iteration")
+    print(f"  ratio rebuilt / kept:              {rebuilt / kept:7.2f}x")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scale", type=float, default=1.0, help="multiplies the trajectory counts")
@@ -157,7 +199,12 @@ def main(argv=None) -> int:
     ap.add_argument("--loop-trajectories", type=int, default=200)
     ap.add_argument("--backends", default=None,
                     help="comma-separated engine backends (default: numpy and, if installed, numba)")
+    ap.add_argument("--pg-step", action="store_true",
+                    help="only the PG-iteration section at S = 1000 (tables kept vs rebuilt)")
     args = ap.parse_args(argv)
+    if args.pg_step:
+        pg_step_section(args.repeat)
+        return 0
     have_numba = resolve_backend("auto") == "numba"
     backends = (args.backends.split(",") if args.backends
                 else ["numpy", "numba"] if have_numba else ["numpy"])

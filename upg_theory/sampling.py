@@ -777,13 +777,40 @@ class _KernelTables:
         self.rewards = np.ascontiguousarray(mdp.r, dtype=np.float64).ravel()
         self.rho = np.asarray(mdp.rho, dtype=np.float64)
         self.rho_cdf = _CdfSampler(self.rho)
+        self.transition_rewards = bool(mdp.has_transition_rewards)
         self._state = None
+        self._compiled_state = None
 
     @property
     def state(self) -> _AliasSampler:
         if self._state is None:
             self._state = _AliasSampler(self.Pp, self.Pc, self.Rp)
         return self._state
+
+    def compiled_state(self, E) -> tuple:
+        """:attr:`state` as the first table's arguments of ``_engine_numba.forward`` (module
+        ``E``), built on first use and kept: the int32 copy of its aliases (``S A K`` entries,
+        4.5 ms of a 6 ms PG batch at S = 1000 when it was rebuilt per policy) is per MDP."""
+        if self._compiled_state is None:
+            self._compiled_state = _first_table_args(self.state, E.TWO_STAGE,
+                                                     self.transition_rewards, E)
+        return self._compiled_state
+
+
+def _first_table_args(t1: _AliasSampler, mode: int, trans: bool, E) -> tuple:
+    """``(K1, thr1, prob1, out1, alias1, direct1, extra1)`` of ``_engine_numba.forward`` for the
+    first (joint or next-state) table ``t1`` in ``mode``; ``trans``: rewards on transitions."""
+    f64, i64 = np.float64, np.int64
+    none_f = np.empty(0)
+    thr = t1.threshold if mode == E.JOINT_PAIRS else none_f
+    extra = t1.extra_out if trans else none_f
+    # tables whose kept value is the column itself: only the aliases (int32) are looked up
+    direct = mode != E.JOINT_TRANSITIONS and not trans and t1.direct and t1.K < 2**31
+    alias = (t1.out.reshape(-1, 2)[:, 0].astype(np.int32) if direct
+             else np.empty(0, dtype=np.int32))
+    a = E.as_kernel_array
+    return (int(t1.K), a(thr, f64), a(t1.prob, f64), a(t1.out, i64), a(alias, np.int32),
+            bool(direct), a(extra, f64))
 
 
 _TABLES: "weakref.WeakKeyDictionary[FiniteMDP, _KernelTables]" = weakref.WeakKeyDictionary()
@@ -895,29 +922,27 @@ class TrajectorySampler:
                 int(cdf.last)) + act
 
     def _compiled_tables(self) -> tuple:
-        """The sampling tables as the arguments of ``_engine_numba.forward`` (fixed dtypes)."""
+        """The sampling tables as the arguments of ``_engine_numba.forward`` (fixed dtypes).
+
+        Two-stage sampling reads the kernel's table as prepared once per MDP
+        (:meth:`_KernelTables.compiled_state`); only the policy's action table is converted here.
+        """
         E = _compiled_kernels()
         f64, i64 = np.float64, np.int64
         none_f, none_i = np.empty(0), np.empty(0, dtype=i64)
         trans = bool(self.transition_rewards)
         K2, prob2, out2 = 0, none_f, none_i
         if self.n_uniforms == 1:
-            t1 = self._next
             mode = E.JOINT_TRANSITIONS if trans else E.JOINT_PAIRS
+            first = _first_table_args(self._next, mode, trans, E)
         else:
-            t1, t2 = self._state, self._action
             mode = E.TWO_STAGE
+            first = self.tables.compiled_state(E)
+            t2 = self._action
             K2, prob2, out2 = t2.K, t2.prob, t2.out
-        thr = t1.threshold if mode == E.JOINT_PAIRS else none_f
-        extra = t1.extra_out if trans else none_f
-        # tables whose kept value is the column itself: only the aliases (int32) are looked up
-        direct = mode != E.JOINT_TRANSITIONS and not trans and t1.direct and t1.K < 2**31
-        alias = (t1.out.reshape(-1, 2)[:, 0].astype(np.int32) if direct
-                 else np.empty(0, dtype=np.int32))
         a = E.as_kernel_array
-        return (int(mode), trans, int(t1.K), a(thr, f64), a(t1.prob, f64), a(t1.out, i64),
-                a(alias, np.int32), bool(direct), a(extra, f64), int(K2), a(prob2, f64),
-                a(out2, i64), a(self.rewards, f64))
+        return ((int(mode), trans) + first
+                + (int(K2), a(prob2, f64), a(out2, i64), a(self.rewards, f64)))
 
     # --------------------------------------------------------------- public API
     def run(self, rule: TrajectoryRule, n: int, rng=None, *, chunk_size: int | None = None,
