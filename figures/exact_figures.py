@@ -782,48 +782,70 @@ def mse_budget_data(mdp: FiniteMDP | None = None, policy=None, budgets=None, hor
     idx = np.array([g_index[int(h)] for h in H_scan])
     scan = np.array([_mse(g_bias[k] ** 2, g_var[k], float(H_all[k]), B) for k in idx])
     best = np.argmin(scan, axis=0)
-    title = (r"MSE per budget of $B$ transitions: $\|b\|^2 + \mathrm{Var}\,E[\mathrm{length}]/B$ "
-             r"(eq. 32, $m = B/E[\mathrm{length}]$)")
+    title = (r"MSE per budget of $B$ transitions: $\|b\|^2 + \mathrm{Var}\,\mathbb{E}[\mathrm{length}]/B$ "
+             r"(eq. 32, $m = B/\mathbb{E}[\mathrm{length}]$)")
     return MSEBudgetData(title=title, budget=B, labels=np.array(labels),
                          mse=np.array(rows), bias_sq=np.array(b2s), variance=np.array(vs),
                          expected_length=np.array(lens), scan_horizon=H_scan, scan_mse=scan,
                          best_horizon=H_scan[best], best_mse=scan[best, np.arange(B.size)])
 
 
-#: Styles of the non-GPOMDP curves of ``mse_budget``: (colour, line style, marker), in order of
-#: the labels; curves that nearly coincide (Q-PGT and RPG, the UGPOMDP family) differ in all three.
-MSE_STYLES = (("C0", "-", "o"), ("C1", "--", "s"), ("C2", "-.", "^"), ("C3", ":", "v"),
-              ("C4", "--", "P"), ("C5", "-.", "X"), ("C6", ":", "D"), ("C8", "-", "*"))
-# markers per curve; each curve starts its markers at a different offset so that markers of
-# coinciding curves sit at different budgets
-_MSE_MARKERS_PER_CURVE = 7
+#: Most series (curves, or points of one dot chart) drawn in one panel of ``mse_budget``.
+MSE_MAX_SERIES_PER_PANEL = 6
 
 
-def _mse_styles(labels):
-    """(colour, line style, marker, markevery) of each curve of ``mse_budget``, all triples distinct."""
+def _is_gpomdp(label) -> bool:
+    return str(label).startswith("GPOMDP")
+
+
+def _mse_curves_panel(ax, data: MSEBudgetData) -> None:
+    """GPOMDP(H) at its horizons, its best H per budget and UGPOMDP: MSE against budget."""
     import matplotlib
 
-    labels = [str(lab) for lab in labels]
-    n_g = sum(lab.startswith("GPOMDP") for lab in labels)
+    g_rows = [k for k, lab in enumerate(data.labels) if _is_gpomdp(lab)]
     greys = matplotlib.colormaps["Greys"]
-    out, g_i, u_i = [], 0, 0
-    for lab in labels:
-        if lab.startswith("GPOMDP"):
-            out.append((greys(0.4 + 0.6 * g_i / max(1, n_g - 1)), "-", "None", None))
-            g_i += 1
-        else:
-            colour, ls, marker = MSE_STYLES[u_i % len(MSE_STYLES)]
-            out.append((colour, ls, marker, u_i))
-            u_i += 1
-    return out, u_i
+    for i, k in enumerate(g_rows):
+        ax.loglog(data.budget, data.mse[k], "-", lw=1.3, label=str(data.labels[k]),
+                  color=greys(0.35 + 0.65 * i / max(1, len(g_rows) - 1)))
+    ax.loglog(data.budget, data.best_mse, ":", color="C3", lw=1.8, label="GPOMDP, best $H$ per budget")
+    for k, lab in enumerate(data.labels):
+        if str(lab) == "UGPOMDP":
+            ax.loglog(data.budget, data.mse[k], "--", color="C0", lw=1.8, label="UGPOMDP (unbiased)")
+    ax.set_xlabel("budget $B$ (transitions)")
+    ax.set_ylabel(r"MSE $\mathbb{E}\|\hat G_B - \nabla J\|^2$")
+    ax.set_title("(a) truncated GPOMDP($H$) against UGPOMDP", fontsize=9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncols=2, fontsize=7)
+
+
+def _mse_unbiased_panel(ax, data: MSEBudgetData) -> None:
+    r"""Dot chart of :math:`B \cdot \mathrm{MSE} = \mathrm{Var}\,\mathbb{E}[L]` of the unbiased rows.
+
+    Their MSE curves are parallel lines :math:`\mathrm{Var}\,\mathbb{E}[L]/B` that nearly
+    coincide on a log-log plot; the constant itself tells them apart.
+    """
+    rows = [k for k, lab in enumerate(data.labels) if not _is_gpomdp(lab)]
+    value = data.variance[rows] * data.expected_length[rows]
+    pos = np.arange(len(rows))[::-1]
+    ax.semilogx(value, pos, "o", color="C0", ms=6)
+    for v, y in zip(value, pos):
+        ax.annotate(f"{v:,.0f}", (v, y), xytext=(6, 0), textcoords="offset points", va="center",
+                    fontsize=7)
+    ax.set_yticks(pos, [str(data.labels[k]) for k in rows], fontsize=8)
+    ax.set_ylim(pos.min() - 0.6, pos.max() + 0.6)
+    lo, hi = float(value.min()), float(value.max())
+    ax.set_xlim(lo / 2.0, hi * 4.0)  # room for the value printed right of each dot
+    ax.set_xlabel(r"$B\cdot$MSE $= \mathrm{Var}\,\mathbb{E}[\mathrm{length}]$")
+    ax.set_title("(b) unbiased: MSE $= \\mathrm{Var}\\,\\mathbb{E}[\\mathrm{length}]/B$", fontsize=9)
 
 
 def mse_budget_figure(data: MSEBudgetData) -> Figure:
-    """Log-log MSE against budget (left) and GPOMDP's MSE-optimal horizon against budget (right).
+    r"""MSE against budget in three small panels, at most six series each.
 
-    GPOMDP(H) curves are grey; each other estimator has its own colour, line style and marker,
-    with markers at staggered budgets, so curves that coincide (Q-PGT and RPG on many MDPs, the
-    UGPOMDP family) stay distinguishable.
+    (a) GPOMDP(H) at the drawn horizons, GPOMDP at its MSE-optimal H per budget, and UGPOMDP;
+    (b) the unbiased estimators' constant :math:`B\cdot\mathrm{MSE} = \mathrm{Var}\,\mathbb{E}[L]`
+    as a dot chart (their MSE curves are parallel and nearly coincide, e.g. Q-PGT and RPG);
+    (c) GPOMDP's MSE-optimal horizon against budget. Every row of ``data`` is drawn once, in (a)
+    or (b).
 
     Parameters
     ----------
@@ -833,28 +855,18 @@ def mse_budget_figure(data: MSEBudgetData) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = _new_figure(11.0, 4.6)
-    ax, ax2 = fig.subplots(1, 2, width_ratios=[2.2, 1.0])
-    styles, n_marked = _mse_styles(data.labels)
-    q = data.budget.size
-    step = max(1, q // _MSE_MARKERS_PER_CURVE)
-    for label, row, (colour, ls, marker, slot) in zip(data.labels, data.mse, styles):
-        kw = {}
-        if slot is not None:
-            offset = (slot * step) // max(1, n_marked)
-            kw = dict(marker=marker, markevery=(offset, step), markersize=5, markerfacecolor="none",
-                      markeredgewidth=1.1, zorder=3 + (n_marked - slot) * 0.01)
-        ax.loglog(data.budget, row, linestyle=ls, color=colour, lw=1.2 if slot is None else 1.5,
-                  label=str(label), **kw)
-    ax.loglog(data.budget, data.best_mse, ":", color="k", lw=1.2, label="GPOMDP, best H per budget")
-    ax.set_xlabel("budget $B$ (transitions)")
-    ax.set_ylabel(r"MSE $E\|\hat G_B - \nabla J\|^2$")
-    ax.legend(fontsize=7, ncol=2)
-    ax.set_title(data.title, fontsize=9)
+    fig = _new_figure(13.0, 4.9)
+    ax, ax_u, ax2 = fig.subplots(1, 3, width_ratios=[1.5, 1.1, 1.0])
+    _mse_curves_panel(ax, data)
+    if any(not _is_gpomdp(lab) for lab in data.labels):
+        _mse_unbiased_panel(ax_u, data)
+    else:
+        ax_u.set_visible(False)
     ax2.semilogx(data.budget, data.best_horizon, "k.-", ms=3)
     ax2.set_xlabel("budget $B$ (transitions)")
     ax2.set_ylabel("MSE-optimal GPOMDP horizon $H$")
-    ax2.set_title(r"$\arg\min_H$ MSE of GPOMDP($H$)", fontsize=9)
+    ax2.set_title(r"(c) $\arg\min_H$ MSE of GPOMDP($H$)", fontsize=9)
+    fig.suptitle(data.title, fontsize=10)
     plain_log_tick_labels(fig)
     return fig
 

@@ -414,26 +414,30 @@ def _marker_indices(line, n):
     return set(range(start, n, step))
 
 
-def test_mse_budget_curves_are_distinguishable(mdp_pol):
+def test_mse_budget_draws_every_row_once_with_distinct_styles(mdp_pol):
     mdp, pol = mdp_pol
     data = ef.mse_budget_data(mdp, pol)  # the default 61 budgets, as drawn in the README
     fig = ef.mse_budget_figure(data)
-    ax = fig.axes[0]
-    lines = [ln for ln in ax.lines if not ln.get_label().startswith("_")]
-    assert {ln.get_label() for ln in lines} >= {str(lab) for lab in data.labels}
+    curves, dots = fig.axes[0], fig.axes[1]
+    lines = [ln for ln in curves.lines if not ln.get_label().startswith("_")]
     styles = [_style(ln) for ln in lines]
     assert len(set(styles)) == len(styles)  # distinct (colour, line style, marker) triples
-    # Q-PGT and RPG (and the UGPOMDP family) nearly coincide on this MDP ...
-    row = {str(lab): r for lab, r in zip(data.labels, data.mse)}
-    assert np.max(np.abs(np.log(row["Q-PGT"] / row[r"RPG ($\alpha$-QPGT, $\alpha$=1/2)"]))) < 0.2
-    # ... so every non-GPOMDP curve carries markers, at budgets no other curve marks
-    marked = [ln for ln in lines if not ln.get_label().startswith("GPOMDP")]
-    assert len(marked) == len(data.labels) - sum(str(lab).startswith("GPOMDP") for lab in data.labels)
-    idx = [_marker_indices(ln, data.budget.size) for ln in marked]
-    assert all(idx)
-    for i in range(len(idx)):
-        for j in range(i + 1, len(idx)):
-            assert not (idx[i] & idx[j]), (marked[i].get_label(), marked[j].get_label())
+    drawn = {ln.get_label(): ln.get_ydata() for ln in lines}
+    unbiased = [k for k, lab in enumerate(data.labels) if not str(lab).startswith("GPOMDP")]
+    for k, lab in enumerate(data.labels):
+        if str(lab).startswith("GPOMDP"):
+            np.testing.assert_array_equal(drawn[str(lab)], data.mse[k])  # panel (a): the row itself
+    np.testing.assert_array_equal(drawn["GPOMDP, best $H$ per budget"], data.best_mse)
+    # panel (b): the unbiased rows as their constant B * MSE = Var E[L], one dot each, labelled
+    [dot_line] = dots.lines
+    np.testing.assert_array_equal(dot_line.get_xdata(),
+                                  data.variance[unbiased] * data.expected_length[unbiased])
+    labels = [t.get_text() for t in dots.get_yticklabels()]
+    assert labels == [str(data.labels[k]) for k in unbiased]
+    for k in unbiased:
+        # unbiased rows are Var E[L] / B up to bias^2 ~ 1e-30 (rounding): the dot is the row
+        np.testing.assert_allclose(data.mse[k] * data.budget,
+                                   data.variance[k] * data.expected_length[k], rtol=1e-12)
 
 
 def test_mc_convergence_band_has_a_legend_entry(mc):

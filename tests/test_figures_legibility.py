@@ -174,3 +174,18 @@ def test_mc_convergence_names_its_seed_once_and_has_no_empty_panel(mc, tmp_path)
     assert sum("seed" in t for t in texts) == 1
     assert all(ax.get_visible() for ax in fig.axes)
     assert len(fig.axes) == len(mc.labels)
+
+
+# ----------------------------------------------------------------------------------------
+# mse_budget
+# ----------------------------------------------------------------------------------------
+def test_mse_budget_has_at_most_six_series_per_panel(mdp_pol, tmp_path):
+    data = ef.mse_budget_data(*mdp_pol)
+    fig = _written(ef.mse_budget_figure(data), tmp_path, "mse")
+    for ax in fig.axes:
+        series = [ln for ln in ax.lines if ln.get_visible()]
+        # a line with a marker but no line style is a dot chart: each of its points is a series
+        count = sum(len(ln.get_xdata()) if ln.get_linestyle() in ("None", "") and ax is fig.axes[1]
+                    else 1 for ln in series)
+        assert count <= ef.MSE_MAX_SERIES_PER_PANEL == 6, (ax.get_title(), count)
+    assert sum(ax.get_visible() for ax in fig.axes) >= 2  # small multiples, not one crowded panel
