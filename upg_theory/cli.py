@@ -471,9 +471,16 @@ def _cmd_figures(args) -> int:
     return EXIT_OK
 
 
+def _check_budget(seconds) -> None:
+    """Refuse a ``--budget`` that is not a positive finite number of seconds."""
+    if seconds is not None and not (np.isfinite(seconds) and seconds > 0):
+        raise UserInputError(f"--budget is {seconds!r}, expected a positive number of CPU seconds")
+
+
 def _cmd_verify(args) -> int:
     from .verify import run_verify
 
+    _check_budget(getattr(args, "budget_seconds", None))
     if args.mdp:
         _check_verify_cost(args.mdp, args)
     return run_verify(args)
@@ -554,6 +561,11 @@ def _add_verify_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="reuse cases already finished in --out")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address, optional extra (default: local processes, see --jobs)")
+    p.add_argument("--budget", dest="budget_seconds", type=float, metavar="SECONDS",
+                   help="estimated CPU seconds each case may take: the cost model shrinks a case "
+                   "estimated above it (fewer samples, iterations, a shorter grid) or refuses it "
+                   "when even its smallest form does not fit, before anything runs (default: 30 "
+                   "with --quick, 180 without; memory stays 2 GiB / 4 GiB per case)")
 
 
 def _add_figures_parser(sub) -> None:
