@@ -212,10 +212,11 @@ def _check_verify_cost(paths, args) -> None:
     by its cost model (:mod:`upg_theory.verify.cost`, the run's budget) at the cheapest sizes of
     :func:`_cheapest_sizes`. When every case that checks an estimator (:data:`_ESTIMATOR_KINDS`)
     is refused at both, or needs per-horizon tables beyond :data:`MAX_MEMORY_BYTES`
-    (:func:`_horizon_tables_fit`), the run could audit none of them: one line naming the file, its cheapest
-    case and the budget. Otherwise the cost model decides case by case once the file is loaded
-    (shrunk or refused cases are listed in the report). A file that cannot be read this way is
-    left to the loader.
+    (:func:`_horizon_tables_fit`), the run could audit none of them: one line naming the file,
+    its cheapest case and the budget. Otherwise the cost model decides case by case once the
+    file is loaded (shrunk or refused cases are listed in the report). A file that cannot be
+    read this way is left to the loader. The files' suite names follow
+    :func:`upg_theory.verify.suite.build_mdps` (``file<i>_<stem>``), which fix the cases' ids.
     """
     from .estimators import default_horizon
     from .verify import cost, suite
