@@ -505,8 +505,28 @@ def bias_data(mdp: FiniteMDP | None = None, policy=None, horizons=None) -> BiasD
                     grad_norm=gnorm, gamma=float(gamma))
 
 
+#: Colour of the rounding-level line of ``bias`` (black: it must show between UGPOMDP's markers).
+ROUNDING_COLOR = "black"
+#: UGPOMDP's bias is drawn as markers only, about this many across the horizon axis.
+_UGPOMDP_MARKERS = 12
+
+
+def _bias_ylim(data: BiasData) -> tuple[float, float]:
+    """A decade below the lowest drawn level (so no level sits on the frame) to 3 x the top."""
+    values = np.concatenate([data.bias_gpomdp, data.reference,
+                             [data.bias_ugpomdp, data.rounding_level]])
+    positive = values[np.isfinite(values) & (values > 0)]
+    return float(positive.min()) / 10.0, float(positive.max()) * 3.0
+
+
 def bias_figure(data: BiasData) -> Figure:
-    """Bias of GPOMDP against H on a log axis, the γ^H reference and UGPOMDP's rounding-level bias.
+    r"""Bias of GPOMDP against H on a log axis, the γ^H reference and UGPOMDP's rounding-level bias.
+
+    UGPOMDP's bias (constant in H) is drawn as red markers without a line, above the black dotted
+    rounding level :math:`\epsilon_{\mathrm{mach}}\|\nabla J\|`, so the rounding level shows
+    between the markers even where the two coincide. The y range ends a decade below the lowest
+    level, so neither lies on the frame. A bias of exactly 0 is named in the legend and drawn at
+    the bottom of the axes.
 
     Parameters
     ----------
@@ -518,21 +538,26 @@ def bias_figure(data: BiasData) -> Figure:
     """
     fig = _new_figure(7.0, 4.6)
     ax = fig.subplots()
-    floor = data.rounding_level
-    ax.semilogy(data.horizon, np.maximum(data.bias_gpomdp, floor * 1e-3), "o-", ms=3,
-                label=r"GPOMDP($H$): $\|E[g_H] - \nabla J\|$ (exact)")
-    ax.semilogy(data.horizon, np.maximum(data.reference, floor * 1e-3), "--", color="gray",
-                label=r"$\gamma^{H}$ (scaled to agree at $H = 1$)")
-    level = max(data.bias_ugpomdp, floor)
-    ax.axhline(level, color="C3", lw=1.5,
-               label=f"UGPOMDP: bias {data.bias_ugpomdp:.1e} (zero up to rounding)")
-    ax.axhline(floor, color="k", lw=0.6, ls=":",
-               label=r"rounding level $\epsilon_{mach}\|\nabla J\|$")
+    lo, hi = _bias_ylim(data)
+    ax.set_ylim(lo, hi)
+    positive = np.where(data.bias_gpomdp > 0, data.bias_gpomdp, np.nan)
+    ax.semilogy(data.horizon, positive, "o-", ms=3,
+                label=r"GPOMDP($H$): $\|\mathbb{E}[g_H] - \nabla J\|$ (exact)")
+    ax.semilogy(data.horizon, np.where(data.reference > 0, data.reference, np.nan), "--",
+                color="gray", label=r"$\gamma^{H}$ (scaled to agree at $H = 1$)")
+    ax.axhline(data.rounding_level, color=ROUNDING_COLOR, lw=1.0, ls=":", zorder=2.5,
+               label=r"rounding level $\epsilon_{\mathrm{mach}}\|\nabla J\|$")
+    level = data.bias_ugpomdp if data.bias_ugpomdp > 0 else lo
+    step = max(1, data.horizon.size // _UGPOMDP_MARKERS)
+    txt = f"{data.bias_ugpomdp:.1e}" if data.bias_ugpomdp > 0 else "exactly 0 (drawn at the bottom)"
+    ax.plot(data.horizon, np.full(data.horizon.size, level), linestyle="None", marker="s",
+            ms=5, color="C3", markevery=(step // 2, step), zorder=3, clip_on=False,
+            label=f"UGPOMDP: bias {txt} (zero up to rounding)")
     ax.set_xlabel("horizon $H$")
     ax.set_ylabel(r"$\|$bias$\|$")
     ax.set_title(f"{data.title}\n" + rf"$\gamma$ = {data.gamma:g}, $\|\nabla J\|$ = {data.grad_norm:.3g}",
                  fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     plain_log_tick_labels(fig)
     return fig
 

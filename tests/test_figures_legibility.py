@@ -189,3 +189,38 @@ def test_mse_budget_has_at_most_six_series_per_panel(mdp_pol, tmp_path):
                     else 1 for ln in series)
         assert count <= ef.MSE_MAX_SERIES_PER_PANEL == 6, (ax.get_title(), count)
     assert sum(ax.get_visible() for ax in fig.axes) >= 2  # small multiples, not one crowded panel
+
+
+# ----------------------------------------------------------------------------------------
+# bias
+# ----------------------------------------------------------------------------------------
+def _png(fig, tmp_path, name):
+    from matplotlib.image import imread
+
+    [path] = output.write_figure(fig, tmp_path, name, formats=("png",))
+    return imread(path)
+
+
+@pytest.mark.parametrize("where", ["as computed", "on the rounding level", "exactly zero"])
+def test_bias_rounding_level_line_shows_beside_ugpomdp(mdp_pol, tmp_path, where):
+    import dataclasses
+
+    data = ef.bias_data(*mdp_pol)
+    if where != "as computed":  # the worst cases: UGPOMDP's bias on the rounding level, or 0
+        value = data.rounding_level if where == "on the rounding level" else 0.0
+        data = dataclasses.replace(data, bias_ugpomdp=value)
+    fig = ef.bias_figure(data)
+    img = _png(fig, tmp_path, "bias")
+    ax = fig.axes[0]
+    with layout.at_dpi(fig, layout.SAVE_DPI):
+        frame = ax.get_window_extent(fig.canvas.get_renderer()).frozen()  # pixels at SAVE_DPI
+        y = ax.transData.transform((1.0, data.rounding_level))[1]
+    assert y > frame.y0 + 5  # off the frame: 5 px = the frame (1 px) plus a marker's half height
+    height = img.shape[0]
+    # the 1-px dotted line straddles at most two pixel rows (anti-aliasing): take the darker one
+    rows = [int(height - y - 0.5) + d for d in (-1, 0, 1)]
+    cols = slice(int(frame.x0) + 3, int(frame.x1) - 3)  # inside the frame, off its 1-px edges
+    dark = [np.mean(np.all(img[r, cols, :3] < 0.35, axis=1)) for r in rows]  # near-black pixels
+    # a dotted line is dark on about half its length; 0.25 leaves room for the red markers on it
+    # and for the GPOMDP curve crossing it, and fails if a red line is drawn over it
+    assert max(dark) > 0.25, (where, dark)
