@@ -131,8 +131,12 @@ def _order(scores: dict) -> list[str]:
     return sorted(scores, key=lambda k: (-scores[k], k))
 
 
-def three_way(inst, runs: dict, protocol) -> dict:
-    """The three rankings on one instance and their pairwise Kendall τ."""
+def three_way(inst, runs: dict, protocol, path: dict | None = None) -> dict:
+    """The three rankings on one instance and their pairwise Kendall τ.
+
+    ``path`` (:func:`~.path_moments.path_table`) adds the order by the exact moments along the
+    training paths (``order_path``) and its τ against training (``tau_path_training``).
+    """
     labels = [lab for lab in protocol.labels() if lab in runs]
     cfgs = {lab: protocol.config(lab) for lab in labels}
     bound = {lab: bound_criterion(cfgs[lab], inst.gamma) for lab in labels}
@@ -142,7 +146,12 @@ def three_way(inst, runs: dict, protocol) -> dict:
     # "predicted goodness": minus the criterion, so that higher is better everywhere
     g_bound = {k: -v for k, v in bound.items()}
     g_mom = {k: -v["criterion"] for k, v in moments.items()}
-    return {"instance": inst.key, "mdp": inst.name, "gamma": inst.gamma, "budget": budget,
+    extra = {}
+    if path and path.get("geomean_mse_x_length"):
+        g_path = {k: -v for k, v in path["geomean_mse_x_length"].items() if k in train}
+        extra = {"order_path": _order(g_path), "tau_path_training": kendall(g_path, train),
+                 "tau_moments_path": kendall(g_mom, g_path)}
+    return {**extra, "instance": inst.key, "mdp": inst.name, "gamma": inst.gamma, "budget": budget,
             "bound": bound, "moments": moments, "training": train,
             "order_bound": _order(g_bound), "order_moments": _order(g_mom),
             "order_training": _order(train),

@@ -7,7 +7,8 @@ import math
 from .claims import LEARNING_FLOOR
 from .verdicts import SUMMARY_WORDS, display
 
-__all__ = ["SHORT", "findings_table", "ranking_table", "step_table", "render_markdown",
+__all__ = ["SHORT", "findings_table", "ranking_table", "path_findings_table", "step_table",
+           "render_markdown",
            "summary_rows"]
 
 #: Short estimator names of the ranking table.
@@ -54,17 +55,34 @@ def _comparison_table(d) -> str:
 
 
 def ranking_table(tables) -> str:
-    """The three-way comparison: orders (best first) and Kendall τ per instance."""
-    lines = ["| MDP | γ | by bound ν·E[H] | by exact E‖g−∇J‖²·E[ℓ] | by training | τ(bound, train) "
-             "| τ(moments, train) | τ(bound, moments) |", "|---|---|---|---|---|---|---|---|"]
+    """The three-way comparison: orders (best first) and Kendall τ per instance, the exact
+    moments at θ0 and (when computed) along the training paths."""
+    lines = ["| MDP | γ | by bound ν·E[H] | by exact E‖g−∇J‖²·E[ℓ] at θ0 | along the path "
+             "| by training | τ(bound, train) | τ(θ0 moments, train) | τ(path moments, train) "
+             "| τ(bound, θ0 moments) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for t in tables:
-        o = {k: " > ".join(SHORT.get(x, x) for x in t[k])
-             for k in ("order_bound", "order_moments", "order_training")}
+        o = {k: " > ".join(SHORT.get(x, x) for x in t.get(k, ["–"]))
+             for k in ("order_bound", "order_moments", "order_path", "order_training")}
+        tp = t.get("tau_path_training", {}).get("tau", float("nan"))
         lines.append(f"| {t['mdp']} | {t['gamma']:g} | {o['order_bound']} | {o['order_moments']} "
-                     f"| {o['order_training']} | {_f(t['tau_bound_training']['tau'], '.2f')} "
-                     f"| {_f(t['tau_moments_training']['tau'], '.2f')} "
+                     f"| {o['order_path']} | {o['order_training']} "
+                     f"| {_f(t['tau_bound_training']['tau'], '.2f')} "
+                     f"| {_f(t['tau_moments_training']['tau'], '.2f')} | {_f(tp, '.2f')} "
                      f"| {_f(t['tau_bound_moments']['tau'], '.2f')} |")
     return "\n".join(lines)
+
+
+def path_findings_table(path_findings) -> str:
+    """The exact-moment findings (:func:`~.path_moments.pair_findings`), one row per instance."""
+    lines = ["| statement | source | instance | Var·E[ℓ] ratio at θ0 | ratio range on the path "
+             "| share of path policies below 1 | verdict |", "|---|---|---|---|---|---|---|"]
+    for f in path_findings:
+        for k, v in f["instances"].items():
+            lo, hi = f["ratio_range"][k]
+            lines.append(f"| {f['statement']} | {f['source']} | {k} | {_f(f['ratio_theta0'][k])} "
+                         f"| {_f(lo)}–{_f(hi)} | {_f(f['share_below_1'][k], '.2f')} | {v} |")
+    overall = "; ".join(f"{f['source']}: **{f['overall']}**" for f in path_findings)
+    return "\n".join(lines) + f"\n\nOverall: {overall}."
 
 
 def _step_text(p: dict) -> str:
@@ -118,8 +136,8 @@ def _design_text(meta: dict, p: dict) -> str:
     return text
 
 
-def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
-    """``EXPERIMENTS.md``."""
+def render_markdown(meta: dict, instances, findings, tables, figures, path_findings=None) -> str:
+    """``EXPERIMENTS.md`` (``path_findings``: :func:`~.path_moments.pair_findings`)."""
     p = meta["protocol"]
     lines = [
         "# Training experiments with exact J", "",
@@ -158,6 +176,15 @@ def render_markdown(meta: dict, instances, findings, tables, figures) -> str:
     dis = _disagreements(tables)
     if dis:
         lines += ["Where the exact moments and training disagree:", ""] + dis + [""]
+    if path_findings:
+        lines += ["## Exact moments along the path", "",
+                  "Path policies: the kept iterates θ(k), k = 0, 15, 30, ... and the last, of the "
+                  "first 2 runs of every estimator (`path_moments.json`); at each, every "
+                  "estimator's exact Var·E[ℓ] and E‖g − ∇J‖²·E[ℓ]. 'Along the path' in the table "
+                  "above orders by the geometric mean of E‖g − ∇J‖²·E[ℓ] over the path policies "
+                  "after θ0. Below, the ratio a/b of exact Var·E[ℓ] (a better where < 1): "
+                  "exact values, so a statement holds everywhere, fails everywhere or depends on θ.",
+                  "", path_findings_table(path_findings), ""]
     if figures:
         lines += ["## Figures", ""] + [f"- [{f}](figures/{f})" for f in figures] + [""]
     return "\n".join(lines)

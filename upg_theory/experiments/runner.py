@@ -8,7 +8,10 @@ Output folder::
                    statistics.csv
     figures/       learning_<fig>_g<gamma>.png (cf. Figs. 3, 4, 5, 9, 11, 12)
     findings.json  one CheckResult per claim + the ranking finding
-    ranking.json   the three-way comparison per instance
+    ranking.json   the three-way comparison per instance (bound, exact moments at θ0 and along
+                   the path, training)
+    path_moments.json exact Var·E[ℓ], MSE·E[ℓ] at θ0 and the path policies; the exact-moment
+                   findings of Remark 10 and "0.5-UGPOMDP outperforms UGPOMDP"
     instances.json J0, J*, the step of every estimator (and its tuning scores) per instance
     EXPERIMENTS.md the report
 
@@ -23,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from . import claims as claims_mod
-from . import execution, outputs, power, protocol as protocol_mod, ranking, report, stepsize, suite
+from . import (execution, outputs, path_moments, power, protocol as protocol_mod, ranking, report,
+               stepsize, suite)
 from .training import prepare_instance
 from .verdicts import display
 
@@ -48,13 +52,18 @@ def collect(tasks, results, protocol) -> dict:
                 for lab, rs in v.items()} for k, v in out.items()}
 
 
-def analyse(instances, data, protocol, with_ranking: bool = True):
-    """``(findings, ranking tables)`` of collected data."""
+def analyse(instances, data, protocol, with_ranking: bool = True, paths=None):
+    """``(findings, ranking tables)`` of collected data.
+
+    ``paths`` (tables of :func:`~.path_moments.path_table` by instance key) add the order by the
+    exact moments along the training paths and its τ against training to each ranking table.
+    """
     found = claims_mod.evaluate_claims(instances, data, alpha_fw=protocol.alpha_fw,
                                        margin=protocol.margin, runs=protocol.runs)
     tables = []
     if with_ranking:
-        tables = [ranking.three_way(i, data[i.key], protocol) for i in instances if i.key in data]
+        tables = [ranking.three_way(i, data[i.key], protocol, (paths or {}).get(i.key))
+                  for i in instances if i.key in data]
         found.append(ranking.ranking_finding(tables, alpha_fw=protocol.alpha_fw))
     return found, tables
 
@@ -139,7 +148,11 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     tasks = execution.plan(instances, protocol, seed, out / "runs")
     results, counts = execution.execute(tasks, jobs=jobs, quiet=quiet, stop_after=stop_after)
     data = collect(tasks, results, protocol)
-    found, tables = analyse(instances, data, protocol)
+    with execution.one_blas_thread():   # exact moments: the same rounding on every machine
+        thetas = path_moments.collect_thetas(tasks, results)
+        paths = {i.key: path_moments.path_table(i, thetas[i.key], protocol) for i in instances}
+    found, tables = analyse(instances, data, protocol, paths=paths)
+    pair_found = path_moments.pair_findings(list(paths.values()))
     all_curves = {i.key: outputs.instance_curves(i, data[i.key], protocol.labels(), protocol.grid)
                   for i in instances}
     (out / "data").mkdir(exist_ok=True)
@@ -151,9 +164,13 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     outputs.write_text(out / "instances.json", dumps(meta))
     outputs.write_text(out / "findings.json", dumps([f.to_dict() for f in found]))
     outputs.write_text(out / "ranking.json", dumps(tables))
+    outputs.write_text(out / "path_moments.json",
+                       dumps({"findings": pair_found, "instances": list(paths.values())}))
     outputs.write_text(out / "EXPERIMENTS.md",
-                       report.render_markdown(meta, instances, found, tables, [p.name for p in figs]))
+                       report.render_markdown(meta, instances, found, tables, [p.name for p in figs],
+                                              pair_found))
     return {"out": out, "findings": found, "tables": tables, "counts": counts,
+            "path_findings": pair_found, "paths": paths,
             "tuning_counts": tuning, "steps": steps, "figures": figs, "instances": instances}
 
 
