@@ -21,7 +21,7 @@ from .notation import (GAMMA, Y, F, G2, J_gap, Kit, L, alpha, eps, eq_str, eta, 
 from .primitives import (Domain, Verdict, all_hold, prove_equal, prove_implication,
                          prove_inequality, prove_limit, prove_order)
 from .findings import Reading
-from .registry import Registry, outcome, outcome_readings, outcome_with_correction, reading
+from .registry import Registry, loose_factor, outcome, outcome_readings, outcome_with_correction, reading
 from .sample_complexity import (EQ51, EQ52, EQ53, HORIZON_LABELS as _HORIZON_LABELS, NU_PRINTED,
                                 expected_horizons, mean_horizon as _mean_horizon, psi_limit_profile,
                                 smoothness_L)
@@ -88,29 +88,45 @@ def eq49():
     return _equivalence(lhs_gap, eps**2 / (2 * L * nu * Kit), rhs_gap, st)
 
 
+#: The conclusion the proof of Corollary 3 prints for the batch size: m <= BATCH_BOUND.
+BATCH_BOUND = 2 * nu / eps**2
+
+
+def _conclusion_sufficient(premise, conclusion):
+    """Whether the printed ``conclusion`` m <= C(nu, eps) implies ``premise`` for every m > 1.
+
+    Encoded by positivity: m = 1 + d and, solving C(nu, eps) = m + c for nu, every point with
+    1 < m <= C is reached by some d > 0, c >= 0 (``None`` when C cannot be solved for nu).
+    """
+    c, d = sp.symbols("c d", positive=True)
+    solved = [s for s in sp.solve(sp.Eq(conclusion.rhs, m + c), nu) if s.is_positive is not False]
+    if len(solved) != 1:
+        return Verdict(None, "sympy solve", f"the conclusion {conclusion} cannot be solved for nu")
+    suff_dom = Domain(f"m > 1, {conclusion}", box={m: (1, 6), nu: (1, 3)},
+                      to_positive={m: 1 + d, nu: solved[0].subs(m, 1 + d)}, positive_parameters=(eps, L))
+    return prove_inequality(premise.lhs, premise.rhs, suff_dom)
+
+
 @registry.check("corollary3.batch_condition",
                 f"{_SRC}: eps^2 m/(2 L nu) <= 1/(L(1-1/m)) implies m <= 2 nu/eps^2")
 def batch_condition():
     premise = sp.Le(eps**2 * m / (2 * L * nu), 1 / (L * (1 - 1 / m)))
-    conclusion = sp.Le(m, 2 * nu / eps**2)
+    conclusion = sp.Le(m, BATCH_BOUND)
     dom = Domain("m > 1, L, nu, eps > 0", box={m: (1, 6), nu: (sp.Rational(1, 4), 3), eps: (sp.Rational(1, 4), 2),
                                                L: (sp.Rational(1, 4), 3)})
     printed = prove_implication(premise, conclusion, dom, n=6)
     exact = prove_equal(1 / (L * (1 - 1 / m)) - eps**2 * m / (2 * L * nu),
                         m * (2 * nu - eps**2 * (m - 1)) / (2 * L * nu * (m - 1)), dom)
-    # sufficiency: m = 1 + d (d > 0) and nu = eps^2 (m + c)/2 (c >= 0) encode m <= 2 nu/eps^2
-    c, d = sp.symbols("c d", positive=True)
-    suff_dom = Domain("m > 1, m <= 2 nu/eps^2", box={m: (1, 6), nu: (1, 3)},
-                      to_positive={m: 1 + d, nu: eps**2 * (1 + d + c) / 2}, positive_parameters=(eps, L))
-    sufficient = prove_inequality(premise.lhs, premise.rhs, suff_dom)
-    corrected = all_hold(exact, sufficient)
+    # the stated correction: the printed conclusion is sufficient for the premise (checked, not assumed)
+    corrected = all_hold(exact, _conclusion_sufficient(premise, conclusion))
+    bound = sp.sstr(conclusion)
     return outcome_with_correction(
         f"Implies({premise}, {conclusion})", printed, corrected,
         correction="for m > 1 the step-size condition is equivalent to m <= 1 + 2 nu/eps^2 "
                    "(1/(L(1-1/m)) - eps^2 m/(2 L nu) = m (2 nu - eps^2 (m-1))/(2 L nu (m-1))); "
-                   "m <= 2 nu/eps^2 is sufficient for it, not implied by it: the arrow must point the "
+                   f"{bound} is sufficient for it, not implied by it: the arrow must point the "
                    "other way",
-        consequence="The corollary only needs sufficiency (the chosen m <= 2 nu/eps^2 makes eta admissible), "
+        consequence=f"The corollary only needs sufficiency (the chosen {bound} makes eta admissible), "
                     "so the result stands; the admissible batch range is in fact up to 1 + 2 nu/eps^2.")
 
 
@@ -223,7 +239,7 @@ def horizon_text_qpgt():
                 if_holds="E[H1] = E[H2] = 1/(1-gamma) (generating-function sums), so E[H1 + H2] = 2/(1-gamma)."),
         reading("H = the number of state-action pairs Algorithm 4 visits, H1 + H2 - 1 (the audit's count)",
                 prove_equal(pairs, printed, GAMMA),
-                fail_status=HOLDS_LOOSELY, factor="2/(1+gamma)",
+                fail_status=HOLDS_LOOSELY, factor=loose_factor(printed, pairs),
                 if_fails="s_(H1-1) starts the Q-estimation loop and is not sampled twice, so the count is "
                          "H1 + H2 - 1 with mean (1+gamma)/(1-gamma): 2/(1-gamma) is off by one and conservative "
                          "(larger by 2/(1+gamma) -> 1); O(1/(1-gamma)) is unaffected."),

@@ -79,18 +79,23 @@ def f2_positive():
     return outcome(lt_str(0, f2_closed(), paper=False), prove_inequality(0, f2_closed(), GAMMA_X, strict=True))
 
 
-def _row_vs_limit(limit, printed, factor, slack):
+#: The printed alpha -> 0 rows of eq. (29) (times G^2 r_max^2): UGPOMDP and Q-PGT.
+UGPOMDP_ROW = 3 / (1 - g) ** 3
+QPGT_ROW = 2 / (1 - g) ** 4
+
+
+def _row_vs_limit(limit, printed, slack):
     dom = Domain(GAMMA.description + ", G^2 r_max^2 = 1", box=GAMMA.box, to_positive=GAMMA.to_positive)
     return outcome_loosely(eq_str(sp.Limit(sp.Symbol("nu_alpha_row"), sp.Symbol("alpha"), 0), printed, paper=False),
                            prove_equal(limit, printed, dom), prove_inequality(limit, printed, dom),
-                           factor=factor, slack=slack)
+                           printed=printed, exact=limit, slack=slack)
 
 
 @registry.check("f1f2.eq29.ugpomdp_row_vs_alpha0_limit",
                 "eq. (29): the UGPOMDP row against the alpha-UGPOMDP row as alpha -> 0 (eqs. (33), (60))")
 def ugpomdp_row_vs_limit():
     return _row_vs_limit(
-        F1_AT_1, 3 / (1 - g) ** 3, "3/(1+2*gamma)",
+        F1_AT_1, UGPOMDP_ROW,
         "lim_(alpha->0) f1(gamma^alpha) = f1(1) = (1+2 gamma)/(1-gamma)^3, the value of Part I's series before "
         "(60) drops -2/(1-gamma)^2; the UGPOMDP row prints 3/(1-gamma)^3 (slack 2/(1-gamma)^2, times G^2 r_max^2). "
         "Both rows are valid bounds, the alpha-row's limit is the tighter one; the factor tends to 1 as "
@@ -101,7 +106,7 @@ def ugpomdp_row_vs_limit():
                 "eq. (29): the Q-PGT row against the alpha-QPGT row as alpha -> 0 (eqs. (37), (59))")
 def qpgt_row_vs_limit():
     return _row_vs_limit(
-        F2_AT_1 / (1 - g) ** 2, 2 / (1 - g) ** 4, "2/(1+gamma)",
+        F2_AT_1 / (1 - g) ** 2, QPGT_ROW,
         "lim_(alpha->0) f2(gamma^alpha)/(1-gamma)^2 = (1+gamma)/(1-gamma)^4, the value of Part II's series before "
         "(59) drops -1/(1-gamma); the Q-PGT row prints 2/(1-gamma)^4 (slack 1/(1-gamma)^3, times G^2 r_max^2). "
         "Both rows are valid bounds, the alpha-row's limit is the tighter one; the order is unaffected")

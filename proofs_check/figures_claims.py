@@ -29,7 +29,7 @@ from .findings import Reading
 from .registry import Outcome, Registry, outcome, outcome_readings, reading
 from .sample_complexity import REMARK10_LINES, YP, alpha_domain, psi_limit_profile
 from .sites import declare
-from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE
+from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE, REFUTED
 
 __all__ = ["registry", "psi_limit_profile", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
            "sample_complexity_2_sampled", "optimal_alpha", "grid_argmin", "GRID_SCREEN_MARGIN", "GAMMA_TABLE"]
@@ -436,15 +436,23 @@ def _psi_argmin():
                        f"d log psi/d alpha has numerator {sp.sstr(num)}, root in (0,1): {roots}")
 
 
+def _sc1_or_inf(a, gg):
+    """:func:`sample_complexity_1`, ``inf`` where E[H] diverges (alpha = 1)."""
+    try:
+        return sample_complexity_1(a, gg)
+    except ZeroDivisionError:
+        return mp.inf
+
+
 def _half_vs_optimum():
     """At 16 gamma with 1 - gamma log-spaced in [1e-6, 0.1]: S(1/2)/S*, S(0)/S*, and whether S(0) < S(1/2)."""
-    half = declare("0.5", "alpha = 0.5")
+    half = declare(HALF, "alpha = 0.5")
     ratios, zero_ratios, zero_better = [], [], True
     with mp.workdps(MP_DIGITS):
         for e in range(0, 16):
             gg = 1 - mp.mpf("0.1") * mp.mpf(10) ** (-mp.mpf(e) / 3)
             _, best = optimal_alpha(sample_complexity_1, gg, n=50)
-            s_half, s_zero = sample_complexity_1(mp.mpf(half), gg), sample_complexity_1(mp.mpf(0), gg)
+            s_half, s_zero = _sc1_or_inf(mp.mpf(half), gg), sample_complexity_1(mp.mpf(0), gg)
             ratios.append((gg, s_half / best))
             zero_ratios.append(s_zero / best)
             zero_better = zero_better and s_zero < s_half
@@ -457,17 +465,18 @@ def fig2_alpha_half():
     ratios, zero_ratios, zero_better = _half_vs_optimum()
     worst_g, worst = max(ratios, key=lambda r: r[1])
     least = min(r for _, r in ratios)
-    with mp.workdps(MP_DIGITS):
-        limit = _psi(mp.mpf("0.5")) / _psi(mp.sqrt(5) - 2)
+    limit = _half_limit_ratio()
     optimal = worst - 1 < mp.mpf("1e-12")  # the golden-section minimum is accurate to ~1e-25 relative
     factor = _fmt(worst, 5)
+    # "a factor that does not grow with gamma": the ratio's limit as gamma -> 1 is finite
+    status = HOLDS if optimal else HOLDS_LOOSELY if mp.isfinite(limit) else REFUTED
     method = f"{_EVAL} at {len(ratios)} values of gamma with 1-gamma log-spaced in [1e-6, 0.1]"
     near = (f"S(0.5)/S(alpha*) lies in [{_fmt(least, 5)}, {_fmt(worst, 5)}] (largest at gamma = {_fmt(worst_g, 4)}) "
             f"and tends to psi(1/2)/psi(sqrt(5)-2) = {_fmt(limit, 5)} as gamma -> 1: one alpha serves every gamma, "
             f"at most {_fmt(100 * (worst - 1), 3)}% above the optimum (alpha* ~ 0.23 at every gamma).")
     readings = (
         Reading("'to keep the sample complexity low for different gamma': near the optimal sample complexity, by a factor that does not grow with gamma",
-                HOLDS if optimal else HOLDS_LOOSELY, near, "" if optimal else factor, explicit=True),
+                status, near, factor if status == HOLDS_LOOSELY else "", explicit=True),
         reading("a good choice among the alpha of Fig. 2: no simple choice, in particular alpha = 0 (UGPOMDP), "
                 "does better", Verdict(not zero_better, method, ""),
                 if_fails=f"alpha = 0 is better than alpha = 0.5 at every gamma checked (S(0)/S(alpha*) in "
@@ -480,6 +489,19 @@ def fig2_alpha_half():
 
 def _psi(a):
     return (3 + a) / ((1 + a) ** 2 * (1 - a))
+
+
+#: The alpha the sentence of Section 4.2 calls a good choice.
+HALF = "0.5"
+
+
+def _half_limit_ratio():
+    """lim_(gamma->1) S(HALF)/S(alpha*) = psi(HALF)/psi(sqrt(5) - 2), ``inf`` when psi(HALF) diverges."""
+    with mp.workdps(MP_DIGITS):
+        a = mp.mpf(HALF)
+        if a >= 1:
+            return mp.inf
+        return _psi(a) / _psi(mp.sqrt(5) - 2)
 
 
 @registry.check("fig2.worst_as_alpha_to_1",
@@ -541,22 +563,32 @@ def pendulum():
                               "formulas of Fig. 2 do not support the explanation of the Pendulum result.")
 
 
+#: The sentence's ranking (alpha of the better estimator, alpha of the worse): 0.5-UGPOMDP beats UGPOMDP.
+HALF_VS_ZERO = ("0.5", "0")
+
+
 @registry.check("sec5.half_beats_zero_per_fig2",
                 f"{_S5}: '0.5-UGPOMDP outperforms UGPOMDP on Acrobot (gamma = 0.99) and Pendulum (gamma = 0.95), "
                 "which validates the sample complexity analysis in Section 4.2 and Fig. 2'")
 def half_vs_zero():
+    better, worse = HALF_VS_ZERO
     rows, gaps = [], []
     for gs in ("0.99", "0.95"):
-        gg, vals, printed0 = _sc_table(gs, alphas=("0", "0.5"))
-        gaps.append((gs, vals["0.5"] / vals["0"] - 1, vals["0.5"] / printed0 - 1))
+        gg, vals, printed0 = _sc_table(gs, alphas=(worse, better))
+        gaps.append((gs, vals[better] / vals[worse] - 1, vals[better] / printed0 - 1))
         rows.append(_fmt_sc(gg, vals, printed0))
-    gap_txt = "; ".join(f"gamma = {gs}: nu1 E[H] at alpha = 0.5 is {_fmt(100 * gap, 3)}% "
-                        f"{'above' if gap > 0 else 'below'} alpha = 0's ({_fmt(100 * gp, 3)}% against the printed "
-                        f"UGPOMDP nu)" for gs, gap, gp in gaps)
-    return Outcome("Lt(S1(0.5, gamma), S1(0, gamma)) for gamma in (0.99, 0.95)", _EVAL, NOT_CHECKABLE,
+    gap_txt = "; ".join(f"gamma = {gs}: nu1 E[H] at alpha = {better} is {_fmt(100 * abs(gap), 3)}% "
+                        f"{'above' if gap > 0 else 'below'} alpha = {worse}'s ({_fmt(100 * gp, 3)}% against the "
+                        f"printed UGPOMDP nu)" for gs, gap, gp in gaps)
+    statement = f"Lt(S1({better}, gamma), S1({worse}, gamma)) for gamma in (0.99, 0.95)"
+    if all(gap < 0 for _, gap, _ in gaps):
+        # the analysis of Fig. 2 predicts the observed ranking at both gamma: it is consistent with it
+        return Outcome(statement, _EVAL, HOLDS, f"{gap_txt}: Fig. 2's nu1 E[H] ranks the two as the experiment "
+                       "does at both gamma. " + "; ".join(rows))
+    return Outcome(statement, _EVAL, NOT_CHECKABLE,
                    f"{gap_txt}. A gap of a few per cent between two upper bounds cannot rank the estimators they "
                    "bound: a bound says nothing about how far below it the true value lies (here the gap even "
-                   "favours alpha = 0), so the experiment can "
+                   f"favours alpha = {worse}), so the experiment can "
                    "neither validate nor contradict Fig. 2; that needs the estimators' actual second moments or "
                    "sample complexities, which the paper does not give. " + "; ".join(rows))
 
@@ -608,6 +640,10 @@ def qpgt_variance():
     return outcome("Lt(nu_RPG, nu_QPGT) (printed rows of (29) and f2(gamma**alpha)/(1 - gamma)**2)", v)
 
 
+#: lim (1-gamma)^5 nu2 E[H1 + H2 - 1] as gamma -> 1 (alpha-QPGT, the length Algorithm 7 samples).
+FIG7_SAMPLED_PROFILE = 2 * (2 - alpha) / (1 - alpha**2)
+
+
 def _fig7_sampled_reading():
     with mp.workdps(MP_DIGITS):
         gg = _mpf("0.99")
@@ -620,9 +656,11 @@ def _fig7_sampled_reading():
     nu2_s = (1 + gs) / ((1 - gs) ** 3 * (1 - gs ** (1 + alpha)))
     eh_s = 1 / (1 - gs) + gs ** (1 - alpha) / (1 - gs ** (1 - alpha))
     profile = sp.limit(nu2_s * eh_s * (1 - gs) ** 5, s, 0, "+")
-    v_profile = prove_equal(profile, 2 * (2 - alpha) / (1 - alpha**2), alpha_domain())
+    v_profile = prove_equal(profile, FIG7_SAMPLED_PROFILE, alpha_domain())
+    # the explanation of a failure rests on the profile: unconfirmed, the reading is not decided
+    holds = not (s25 < s0) if v_profile.holds is True else None
     return reading("E[H] = E[H1 + H2 - 1], the length Algorithm 7 samples",
-                   Verdict(not (s25 < s0), f"{_EVAL}: counterexample search at gamma = 0.99; leading-order profile by "
+                   Verdict(holds, f"{_EVAL}: counterexample search at gamma = 0.99; leading-order profile by "
                            f"sympy limit ({'confirmed' if v_profile.holds else 'NOT confirmed'}: {v_profile.method})",
                            f"(1-gamma)^5 nu2 E[H1+H2-1] at gamma = 0.99: alpha = 0: {_fmt(s0 * (1 - gg) ** 5, 6)}, "
                            f"alpha = 0.25: {_fmt(s25 * (1 - gg) ** 5, 6)}, alpha = 0.5: {_fmt(s5 * (1 - gg) ** 5, 6)}; "

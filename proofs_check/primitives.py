@@ -105,6 +105,9 @@ class Domain:
     positive_parameters : tuple
         Further symbols that are positive but otherwise free (e.g. :math:`r_{\max}`, :math:`G^2`);
         they are allowed in the polynomials of the positivity argument and sampled in ``(0, 3)``.
+    closed : tuple
+        Variables of ``box`` whose interval is closed: the grid also takes both endpoints (e.g.
+        :math:`u_t = \pm1` in :math:`r_t = r_{\max} u_t`, the premise :math:`|r_t| \le r_{\max}` attained).
     """
 
     description: str
@@ -113,11 +116,13 @@ class Domain:
     to_positive: dict = field(default_factory=dict)
     dependent: dict = field(default_factory=dict)
     positive_parameters: tuple = ()
+    closed: tuple = ()
 
     def memo_key(self) -> tuple:
         """Hashable identity of the domain (dict fields in their order: the grid follows it)."""
         return (self.description, tuple(self.box.items()), tuple(self.integers.items()),
-                tuple(self.to_positive.items()), tuple(self.dependent.items()), tuple(self.positive_parameters))
+                tuple(self.to_positive.items()), tuple(self.dependent.items()), tuple(self.positive_parameters),
+                tuple(self.closed))
 
     def prepare(self, expr):
         """Sympify ``expr`` and apply :attr:`dependent`."""
@@ -145,7 +150,8 @@ class Domain:
         """Grid points (dicts of mpmath numbers), generated lazily.
 
         Each continuous variable gets the ``n`` midpoints of a uniform partition and the points at
-        relative distance 1e-3 and 1e-6 from both ends (to probe ``alpha -> 0``, ``gamma -> 1``);
+        relative distance 1e-3 and 1e-6 from both ends (to probe ``alpha -> 0``, ``gamma -> 1``),
+        and both ends themselves when the variable is in :attr:`closed`;
         positive parameters get three values; integer variables every value of their range.  If the
         full product exceeds ``max_points``, a deterministic Kronecker (golden-ratio) selection of
         ``max_points`` points of the product is used instead.
@@ -161,6 +167,8 @@ class Domain:
                 else:
                     us = [mp.mpf(2 * i + 1) / (2 * n) for i in range(n)]
                     us += [mp.mpf("1e-3"), mp.mpf("1e-6"), 1 - mp.mpf("1e-3"), 1 - mp.mpf("1e-6")]
+                    if s in self.closed:
+                        us += [mp.mpf(0), mp.mpf(1)]
                 axes.append([lo_m + (hi_m - lo_m) * u for u in us])
                 syms.append(s)
             for s, (lo, hi) in self.integers.items():

@@ -14,12 +14,14 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
+import sympy as sp
+
 from .findings import Finding, Reading, headline_status
 from .primitives import Verdict
 from .verdicts import HOLDS, HOLDS_LOOSELY, MISPRINT, NOT_CHECKABLE, REFUTED
 
 __all__ = ["Outcome", "Check", "Registry", "outcome", "outcome_with_correction", "outcome_loosely",
-           "outcome_readings", "reading", "not_checkable", "run_check", "CheckTimeout", "DEFAULT_TIME_LIMIT"]
+           "loose_factor",            "outcome_readings", "reading", "not_checkable", "run_check", "CheckTimeout", "DEFAULT_TIME_LIMIT"]
 
 #: Seconds one check may take before it is stopped and reported ``not_checkable``.
 DEFAULT_TIME_LIMIT = 60.0
@@ -98,13 +100,43 @@ def outcome_with_correction(statement: str, printed: Verdict, corrected: Verdict
                          f"({correction}) fails too ({corrected.detail}).", note))
 
 
-def outcome_loosely(statement: str, as_printed: Verdict, as_bound: Verdict, *, factor: str, slack: str,
-                    note: str = "") -> Outcome:
-    """Outcome of a printed "=" (or constant) that may really be a valid "<=" relaxed by ``factor``.
+def loose_factor(printed, exact, back=None) -> str:
+    """The factor printed/exact as a simplified ratio, written in ascending powers (``3/(1+2*gamma)``).
+
+    Parameters
+    ----------
+    printed, exact : sympy expressions
+        The printed value and the exact one it relaxes.
+    back : dict, optional
+        Substitution applied to the ratio before it is written (e.g. ``{y: sqrt(gamma)}``).
+    """
+    ratio = sp.factor(sp.cancel(sp.together(printed / exact)))
+    if back:
+        ratio = sp.factor(sp.cancel(sp.together(ratio.subs(back))))
+    num, den = sp.fraction(ratio)
+    return _ascending(num) if den == 1 else f"{_ascending(num, True)}/{_ascending(den, True)}"
+
+
+def _ascending(expr, group=False) -> str:
+    """``expr`` as a sum in ascending powers of its one generator, parenthesised if a sum and ``group``."""
+    gens = sorted(expr.free_symbols, key=str)
+    if len(gens) != 1 or not expr.is_polynomial(gens[0]):
+        text = sp.sstr(expr)
+        return f"({text})" if group and expr.is_Add else text
+    terms = sorted(sp.Poly(expr, gens[0]).terms())
+    parts = [sp.sstr(c * gens[0] ** e) for (e,), c in terms]
+    text = "+".join(parts).replace("+-", "-")
+    return f"({text})" if group and len(parts) > 1 else text
+
+
+def outcome_loosely(statement: str, as_printed: Verdict, as_bound: Verdict, *, printed, exact, slack: str,
+                    back=None, note: str = "") -> Outcome:
+    """Outcome of a printed "=" (or constant) that may really be a valid "<=" relaxed by a factor.
 
     ``as_printed`` holds: holds.  It fails and ``as_bound`` (the printed value as an upper bound of
-    the exact one) holds: holds_loosely, reporting ``factor`` (printed / exact) and ``slack`` (what
-    the relaxation drops).  Both fail: refuted.  Anything undecided: not_checkable.
+    the exact one) holds: holds_loosely, reporting the factor printed/exact, computed from
+    ``printed`` and ``exact`` by :func:`loose_factor` (``back`` as there), and ``slack`` (what the
+    relaxation drops).  Both fail: refuted.  Anything undecided: not_checkable.
     """
     method = f"as printed: {as_printed.method}; as a bound: {as_bound.method}"
     if as_printed.holds is True:
@@ -113,6 +145,7 @@ def outcome_loosely(statement: str, as_printed: Verdict, as_bound: Verdict, *, f
     if as_printed.holds is None or as_bound.holds is None:
         return Outcome(statement, method, NOT_CHECKABLE, _join(as_printed.detail, as_bound.detail, note))
     if as_bound.holds is True:
+        factor = loose_factor(printed, exact, back)
         return Outcome(statement, method, HOLDS_LOOSELY,
                        _join(f"Not an equality ({as_printed.detail})." if as_printed.detail else
                              "Not an equality.", f"A valid upper bound, larger by the factor {factor}.", slack, note),

@@ -60,19 +60,36 @@ def remark9_limit():
                 "Section 4.2 (end): 'our RPG sample complexity result is better in terms of the order of "
                 "1/(1-gamma) thanks to the tighter bound of nu' (compared to [61])")
 def remark9_order():
-    # "better in terms of the order of 1/(1-gamma)": nu_61/nu_RPG grows like (1-gamma)^-gain with gain >= 1,
-    # i.e. (1-gamma)^gain nu_61/nu_RPG has a finite non-zero limit; 1 - gamma ~ 2(1 - sqrt(gamma)) as gamma -> 1
+    # "better in terms of the order of 1/(1-gamma)": nu_61/nu_RPG grows like (1-gamma)^-order with
+    # order >= gain; 1 - gamma ~ 2(1 - sqrt(gamma)) as gamma -> 1, so the order is taken in 1 - sqrt(gamma)
     gain = declare(1, "gain in the order of 1/(1-gamma)")
-    ratio = NU_ZHANG / NU_PRINTED["rpg"]
-    scaled = sp.limit(sp.cancel(ratio * (1 - y) ** gain), y, 1, "-")
-    v = Verdict(bool(scaled.is_finite and scaled.is_positive), "sympy limit of (1-sqrt(gamma))^gain nu_61/nu_RPG "
-                f"(gain = {gain}) as gamma -> 1-", f"(1-sqrt(gamma))^{gain} nu_61/nu_RPG -> {scaled}")
+    order = order_gain(NU_ZHANG / NU_PRINTED["rpg"], y)
+    v = Verdict(bool(order >= gain), "order of nu_61/nu_RPG in 1/(1-sqrt(gamma)) as gamma -> 1-, "
+                f"lim log(ratio)/log(1/(1-sqrt(gamma))) (claimed gain >= {gain})",
+                f"order gain {order}: nu_61/nu_RPG grows like (1-sqrt(gamma))^-k with k = {order}")
     return outcome(eq_str(sp.Limit(sp.Symbol("nu_61") / sp.Symbol("nu_RPG"), g, 1), sp.oo, paper=False), v,
                    if_refuted="The ratio of the two nu tends to 3 (Remark 9): both are Theta((1-gamma)^-4) "
                               "(nu_[61] ~ 4 G^2 r_max^2/(1-gamma)^4, nu ~ (4/3) G^2 r_max^2/(1-gamma)^4), so the tighter "
                               "nu improves the sample complexity by a constant factor, not by an order of 1/(1-gamma). "
                               "(The sample complexity of [61] itself is not restated in the paper, so a gain from "
                               "elsewhere cannot be checked here.)")
+
+
+def order_gain(ratio, var):
+    r"""The order :math:`\lim_{v\to1^-}\log(\text{ratio})/\log(1/(1-v))` of ``ratio`` at ``var`` -> 1-.
+
+    For a rational function it is the multiplicity of the root 1 of the denominator minus that of
+    the numerator; otherwise the limit is taken by sympy (``oo`` allowed, e.g. for exponential growth).
+    """
+    num, den = sp.fraction(sp.cancel(sp.together(ratio)))
+    if num.is_polynomial(var) and den.is_polynomial(var):
+        def multiplicity(poly_expr):
+            poly, count = sp.Poly(poly_expr, var), 0
+            while not poly.is_zero and poly.eval(1) == 0:
+                poly, count = sp.div(poly, sp.Poly(var - 1, var))[0], count + 1
+            return count
+        return sp.Integer(multiplicity(den) - multiplicity(num))
+    return sp.limit(sp.log(ratio) / sp.log(1 / (1 - var)), var, 1, "-")
 
 
 _register_chain("remark10", REMARK10_LINES, _R10)

@@ -117,18 +117,40 @@ def _cauchy_schwarz_verdict(weights):
                    v.detail)
 
 
+_U = sp.symbols("u0:4", real=True)       # r_t = r_max u_t, u_t in [-1, 1]
+_W = sp.symbols("w0:4", nonnegative=True)  # e_t = G^2 w_t, w_t in [0, 1]
+#: Where the positive parameters r_max and G^2 are sampled: on both sides of 1.
+_PARAMETER_RANGE = (sp.Rational(1, 4), sp.Integer(4))
+
+
 def _r_bound_domain(n, with_x=False):
-    box = {r: (sp.Integer(-1), sp.Integer(1)) for r in _R[:n]}
-    box[r_max] = (sp.Integer(1), sp.Integer(2))
-    to_pos = {r: r_max * (c - 1) / (c + 1) for r, c in zip(_R[:n], _C)}
+    """The premise |r_t| <= r_max in full: r_t = r_max u_t, u_t in [-1, 1] (endpoints too), r_max in [1/4, 4]."""
+    box = {u: (sp.Integer(-1), sp.Integer(1)) for u in _U[:n]}
+    box[r_max] = _PARAMETER_RANGE
+    to_pos = {u: (c - 1) / (c + 1) for u, c in zip(_U[:n], _C)}
     if with_x:
         box[x] = (sp.Integer(0), sp.Integer(1))
         to_pos[x] = 1 / (1 + sp.Symbol("a", positive=True))
     return Domain("|r_t| <= r_max" + (", 0 < x < 1" if with_x else ""), box=box, to_positive=to_pos,
-                  positive_parameters=(r_max,))
+                  dependent={r: r_max * u for r, u in zip(_R[:n], _U)}, positive_parameters=(r_max,),
+                  closed=tuple(_U[:n]))
 
 
-_RMAX_NOTE = "Instance with {n} rewards; |r_t| <= r_max parametrised as r_t = r_max (c_t - 1)/(c_t + 1), c_t > 0."
+def _e_bound_domain(n, with_x=False):
+    """The premise 0 <= e_t <= G^2 in full: e_t = G^2 w_t, w_t in [0, 1] (endpoints too), G^2 in [1/4, 4]."""
+    box = {w: (sp.Integer(0), sp.Integer(1)) for w in _W[:n]}
+    box[G2] = _PARAMETER_RANGE
+    to_pos = {w: 1 / (1 + c) for w, c in zip(_W[:n], _C)}
+    if with_x:
+        box[x] = (sp.Integer(0), sp.Integer(1))
+        to_pos[x] = 1 / (1 + sp.Symbol("a", positive=True))
+    return Domain(("0 < x < 1, " if with_x else "") + "0 <= e_t <= G^2", box=box, to_positive=to_pos,
+                  dependent={e: G2 * w for e, w in zip(_E[:n], _W)}, positive_parameters=(G2,),
+                  closed=tuple(_W[:n]))
+
+
+_RMAX_NOTE = ("Instance with {n} rewards; |r_t| <= r_max sampled in full as r_t = r_max u_t, u_t in [-1, 1], r_max "
+              "in [1/4, 4] (u_t = (c_t - 1)/(c_t + 1), c_t > 0, for the positivity argument).")
 
 
 # ----------------------------------------------------------------------------------------
@@ -223,13 +245,13 @@ def part1_r_max():
 def part1_assumption5():
     n = 3
     e_terms = sum(sum(_E[tp] for tp in range(tt + 1)) for tt in range(n))
-    dom = Domain("0 < e_t <= G^2", box={e: (0, 1) for e in _E[:n]},
-                 to_positive={e: G2 / (1 + c) for e, c in zip(_E[:n], _C)}, positive_parameters=(G2,))
+    dom = _e_bound_domain(n)
     st = le_str(sp.Sum(sp.Sum(sp.Symbol("e_tp"), (sp.Symbol("tp"), 0, t)), (t, 0, k)),
                 G2 * sp.Sum(t + 1, (t, 0, k)), paper=False)
     return outcome(st, prove_inequality(e_terms, G2 * sum(tt + 1 for tt in range(n)), dom),
-                   note=f"Instance k = {n - 1}; e_t = E||grad log pi(a_t|s_t)||^2 <= G^2 parametrised as "
-                        "e_t = G^2/(1 + c_t).", instances=1)
+                   note=f"Instance k = {n - 1}; e_t = E||grad log pi(a_t|s_t)||^2 <= G^2 sampled in full as "
+                        "e_t = G^2 w_t, w_t in [0, 1], G^2 in [1/4, 4] (w_t = 1/(1 + c_t) for the positivity "
+                        "argument).", instances=1)
 
 
 @registry.check("theorem8.part1.inner_sum", f"eq. (33), eighth line: sum_(t=0)^k (t+1) = (k+1)(k+2)/2, Part I of {_G1}")
@@ -388,10 +410,7 @@ def part3_line7():
 @registry.check("theorem8.part3.eq39.line8", f"eq. (39), eighth line (eq. 18 / Lemma 5), {_PART3}")
 def part3_line8():
     n = 3
-    dom = Domain("0 < x < 1, 0 < e_t <= G^2", box={x: (0, 1), **{e: (0, 1) for e in _E[:n]}},
-                 to_positive={x: 1 / (1 + sp.Symbol("a", positive=True)),
-                              **{e: G2 / (1 + c) for e, c in zip(_E[:n], _C)}},
-                 positive_parameters=(G2,))
+    dom = _e_bound_domain(n, with_x=True)
     lhs = sum(x**tt * sum(_E[tp] for tp in range(tt + 1)) for tt in range(n))
     rhs = G2 * sum(x**tt * (tt + 1) for tt in range(n))
     st = le_str(sp.Sum(x**t * sp.Sum(sp.Symbol("e_tp"), (sp.Symbol("tp"), 0, t)), (t, 0, k)),
@@ -637,19 +656,23 @@ for _i in range(1, len(_PART5_LINES)):
                  _part5_step(_i))
 
 
+#: Part V's printed nu over G^2 r_max^2, 2/((1-gamma)^3 (1-gamma sqrt(gamma))), in y = sqrt(gamma).
+PART5_NU = 2 / ((1 - y**2) ** 3 * (1 - y**3))
+
+
 @registry.check("theorem8.part5.nu",
                 f"Part V: 'in this case we have nu = 2G^2 r_max^2/((1-gamma)^3(1-gamma sqrt(gamma)))', and the RPG row "
                 f"of eq. (29) against the alpha-QPGT row at alpha = 1/2, {_PART5}")
 def part5_nu():
     exact = G2 * r_max**2 * _PART5_LINES[-1] / (1 - y**2) ** 2
-    printed = 2 * G2 * r_max**2 / ((1 - y**2) ** 3 * (1 - y**3))
+    printed = G2 * r_max**2 * PART5_NU
     dom = Domain(Y.description, box={**Y.box, G2: (sp.Rational(1, 2), 3), r_max: (sp.Rational(1, 2), 3)},
                  to_positive=Y.to_positive, dependent=Y.dependent, positive_parameters=(G2, r_max))
     st = eq_str(G2 * r_max**2 * sp.Function("f2")(sp.sqrt(g)) / (1 - g) ** 2,
                 2 * G2 * r_max**2 / ((1 - g) ** 3 * (1 - g * sp.sqrt(g))), paper=False)
     return outcome_loosely(
         st, prove_equal(exact, printed, dom), prove_inequality(exact, printed, dom),
-        factor="2/(1+gamma)",
+        printed=printed, exact=exact, back={y: sp.sqrt(gamma)},
         slack="G^2 r_max^2 f2(sqrt(gamma))/(1-gamma)^2 = (1+gamma) G^2 r_max^2/((1-gamma)^3(1-gamma sqrt(gamma))); "
               "Part V and the RPG row of (29) replace 1 + gamma by 2, so the table (29) is not single-valued at "
               "alpha = 1/2 (the alpha-QPGT row is the tighter value). The factor tends to 1 as gamma -> 1 and "
