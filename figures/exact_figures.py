@@ -401,11 +401,77 @@ def tightness_data(mdp: FiniteMDP | None = None, policy=None, alphas=None, gamma
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio_u = m_u / nu_u
         ratio_q = m_q / nu_q
-    title = (r"Tightness of Theorem 8: exact $E\|g\|^2/\nu$, "
+    title = (r"Tightness of Theorem 8: exact $\mathbb{E}\|g\|^2/\nu$, "
              r"$\nu$ of eq. (29) with $f_1$ (30) and $f_2$ (31)")
     return TightnessData(title=title, alpha=a, gamma=g, second_moment_ugpomdp=m_u, nu_ugpomdp=nu_u,
                          ratio_ugpomdp=ratio_u, second_moment_qpgt=m_q, nu_qpgt=nu_q,
                          ratio_qpgt=ratio_q, G2=float(G2), r_max=float(r_max))
+
+
+#: Fewest labelled ticks on a colour bar of ``tightness``.
+MIN_COLORBAR_TICKS = 5
+
+
+def colorbar_ticks(lo: float, hi: float, n_min: int = MIN_COLORBAR_TICKS) -> np.ndarray:
+    """Round tick values in ``[lo, hi]``, at least ``n_min`` of them where the range allows.
+
+    Over a decade or more: 1, 2, 5 x 10^k (then 1, 2, 3, 5, 7 x 10^k, then every integer
+    mantissa, if too few); within a decade: evenly spaced round numbers (``MaxNLocator``).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The colour scale's limits, ``0 < lo < hi``.
+    n_min : int
+
+    Returns
+    -------
+    ndarray
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    if hi / lo >= 10.0:
+        decades = np.arange(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+        for mantissas in ((1, 2, 5), (1, 2, 3, 5, 7), tuple(range(1, 10))):
+            t = np.array([m * 10.0 ** k for k in decades for m in mantissas])
+            t = t[(t >= lo * (1 - 1e-9)) & (t <= hi * (1 + 1e-9))]
+            if t.size >= n_min:
+                return t
+        return t
+    for nbins in range(n_min + 1, 3 * n_min):
+        t = MaxNLocator(nbins=nbins, steps=[1, 2, 5, 10]).tick_values(lo, hi)
+        t = t[(t >= lo * (1 - 1e-9)) & (t <= hi * (1 + 1e-9))]
+        if t.size >= n_min:
+            return t
+    return t
+
+
+def _tick_text(values: np.ndarray) -> list[str]:
+    """The shortest ``%g`` labels that tell the ticks apart (×10ᵏ outside [10⁻³, 10⁴))."""
+    from .ticks import superscript
+
+    def one(v, digits):
+        if v == 0 or 1e-3 <= abs(v) < 1e4:
+            return f"{v:.{digits}g}"
+        k = math.floor(math.log10(abs(v)))
+        return f"{v / 10.0 ** k:.{digits}g}×10{superscript(k)}"
+
+    for digits in range(1, 17):
+        labels = [one(float(v), digits) for v in values]
+        if len(set(labels)) == len(labels):
+            return labels
+    return labels
+
+
+def _set_colorbar_ticks(bar, lo: float, hi: float) -> None:
+    """Label the colour bar at :func:`colorbar_ticks` (no minor ticks)."""
+    from matplotlib.ticker import FixedFormatter, FixedLocator, NullLocator
+
+    t = colorbar_ticks(lo, hi)
+    axis = bar.ax.yaxis
+    axis.set_major_locator(FixedLocator(t))
+    axis.set_major_formatter(FixedFormatter(_tick_text(t)))
+    axis.set_minor_locator(NullLocator())
 
 
 def tightness_figure(data: TightnessData) -> Figure:
@@ -421,8 +487,8 @@ def tightness_figure(data: TightnessData) -> Figure:
     """
     fig = _new_figure(11.0, 4.4)
     axes = fig.subplots(1, 2)
-    panels = [(data.ratio_ugpomdp, r"$\alpha$-UGPOMDP: $E\|g\|^2 / (G^2 r_{max}^2 f_1(\gamma^\alpha))$"),
-              (data.ratio_qpgt, r"$\alpha$-QPGT: $E\|g\|^2 / (G^2 r_{max}^2 f_2(\gamma^\alpha)/(1-\gamma)^2)$")]
+    panels = [(data.ratio_ugpomdp, r"$\alpha$-UGPOMDP: $\mathbb{E}\|g\|^2 / (G^2 r_{\max}^2 f_1(\gamma^\alpha))$"),
+              (data.ratio_qpgt, r"$\alpha$-QPGT: $\mathbb{E}\|g\|^2 / (G^2 r_{\max}^2 f_2(\gamma^\alpha)/(1-\gamma)^2)$")]
     for ax, (ratio, label) in zip(axes, panels):
         finite = ratio[np.isfinite(ratio) & (ratio > 0)]
         lo = float(finite.min()) if finite.size else 1e-3
@@ -438,7 +504,8 @@ def tightness_figure(data: TightnessData) -> Figure:
             mesh = ax.scatter(np.broadcast_to(data.alpha, ratio.shape),
                               np.broadcast_to(data.gamma[:, None], ratio.shape), c=ratio,
                               norm=LogNorm(vmin=lo, vmax=hi), cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label=r"$E\|g\|^2/\nu$")
+        bar = fig.colorbar(mesh, ax=ax, label=r"$\mathbb{E}\|g\|^2/\nu$")
+        _set_colorbar_ticks(bar, lo, hi)
         ax.set_xlabel(r"$\alpha$")
         ax.set_ylabel(r"$\gamma$")
         ax.set_title(f"{label}\nmax ratio {hi:.3g}", fontsize=9)

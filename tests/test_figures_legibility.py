@@ -224,3 +224,62 @@ def test_bias_rounding_level_line_shows_beside_ugpomdp(mdp_pol, tmp_path, where)
     # a dotted line is dark on about half its length; 0.25 leaves room for the red markers on it
     # and for the GPOMDP curve crossing it, and fails if a red line is drawn over it
     assert max(dark) > 0.25, (where, dark)
+
+
+# ----------------------------------------------------------------------------------------
+# tightness and the notation of expectation
+# ----------------------------------------------------------------------------------------
+def _colorbar_axes(fig):
+    return [ax for ax in fig.axes if hasattr(ax, "_colorbar")]
+
+
+def test_tightness_colour_bars_have_at_least_five_labelled_ticks(mdp_pol, tmp_path):
+    data = ef.tightness_data(*mdp_pol)  # the default 25 x 25 grid, as in the README
+    fig = _written(ef.tightness_figure(data), tmp_path, "tightness")
+    bars = _colorbar_axes(fig)
+    assert len(bars) == 2
+    for bar in bars:
+        lo, hi = sorted(bar.get_ylim())
+        ticks = [(v, t.get_text()) for v, t in zip(bar.get_yticks(), bar.get_yticklabels())
+                 if lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9) and t.get_text()]
+        assert len(ticks) >= ef.MIN_COLORBAR_TICKS == 5, ticks
+        assert len({t for _, t in ticks}) == len(ticks)  # no two ticks read the same
+
+
+@pytest.mark.parametrize("lo, hi", [(0.0593, 0.0851), (0.111, 0.1232), (3e-4, 2.0), (0.9, 80.0)])
+def test_colorbar_ticks_are_round_and_inside_the_range(lo, hi):
+    t = ef.colorbar_ticks(lo, hi)
+    assert t.size >= 5 and np.all((t >= lo) & (t <= hi))
+    # round: at most three significant digits (0.112, 0.114, ...; 1e-12: float rounding of the
+    # locator's multiples of its step)
+    assert all(float(f"{v:.3g}") == pytest.approx(v, rel=1e-12) for v in t)
+    assert np.all(np.diff(t) > 0)
+
+
+#: E written as a plain letter before [ or \| (mathtext), i.e. not \mathbb{E} and not in a word.
+_PLAIN_E = __import__("re").compile(r"(?<![A-Za-z{])E\s*(\[|\\\||\\\\\|)")
+
+
+def _all_figures(mdp_pol, mc):
+    from figures.learning_curves import learning_curves_figure
+
+    out = {name: _build(name, mdp_pol, mc) for name in ef.EXACT_FIGURES}
+    for kind in heatmaps.KINDS:
+        out[kind] = heatmaps.heatmap_figure(heatmaps.heatmap_grid(
+            kind, alphas=heatmaps.default_alphas(12), gammas=heatmaps.default_gammas(12)))
+    x = np.arange(10.0)
+    out["learning_curves"] = learning_curves_figure(
+        [{"title": "t", "x": x, "J_star": 1.0, "curves": {"ugpomdp": {"mean": x, "low": x, "high": x}}}],
+        ["ugpomdp"], title="learning curves")
+    return out
+
+
+def test_every_figure_writes_expectation_as_blackboard_e(mdp_pol, mc):
+    plain, blackboard = [], 0
+    for name, fig in _all_figures(mdp_pol, mc).items():
+        for text in fig.findobj(Text):
+            s = text.get_text()
+            plain += [(name, s)] if _PLAIN_E.search(s) else []
+            blackboard += s.count(r"\mathbb{E}")
+    assert not plain, plain
+    assert blackboard > 0  # the pattern is looked for in texts that do contain expectations
