@@ -96,14 +96,17 @@ def _conclusion_sufficient(premise, conclusion):
     """Whether the printed ``conclusion`` m <= C(nu, eps) implies ``premise`` for every m > 1.
 
     Encoded by positivity: m = 1 + d and, solving C(nu, eps) = m + c for nu, every point with
-    1 < m <= C is reached by some d > 0, c >= 0 (``None`` when C cannot be solved for nu).
+    1 < m <= C is reached by some d > 0, c >= 0, and the numeric fallback samples (d, c) (``None``
+    when C cannot be solved for nu).
     """
     c, d = sp.symbols("c d", positive=True)
     solved = [s for s in sp.solve(sp.Eq(conclusion.rhs, m + c), nu) if s.is_positive is not False]
     if len(solved) != 1:
         return Verdict(None, "sympy solve", f"the conclusion {conclusion} cannot be solved for nu")
-    suff_dom = Domain(f"m > 1, {conclusion}", box={m: (1, 6), nu: (1, 3)},
-                      to_positive={m: 1 + d, nu: solved[0].subs(m, 1 + d)}, positive_parameters=(eps, L))
+    # the grid samples the region itself (m = 1 + d, nu from m + c = C), endpoints c = 0 (m = C) included
+    suff_dom = Domain(f"m > 1, {conclusion}", box={d: (0, 6), c: (0, 3)}, closed=(c,),
+                      dependent={m: 1 + d, nu: solved[0].subs(m, 1 + d)}, to_positive={d: d, c: c},
+                      positive_parameters=(eps, L))
     return prove_inequality(premise.lhs, premise.rhs, suff_dom)
 
 
