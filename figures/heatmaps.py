@@ -459,7 +459,10 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
         _draw_argmin(ax, grid.argmin_alpha, g)
     ax.set_xlabel(r"$\alpha$")
     ax.set_ylabel(r"$\gamma$")
-    ax.set_xlim(a[0], a[-1])
+    margin = _left_margin(grid, a)
+    if margin > 0:
+        ax.set_facecolor("0.85")  # the strip alpha < 0 (no data) in grey, not white
+    ax.set_xlim(a[0] - margin, a[-1])
     ax.set_ylim(g[0], g[-1])
     ax.set_title(grid.title, fontsize=8)
     handles, labels = ax.get_legend_handles_labels()
@@ -473,12 +476,26 @@ def heatmap_figure(grid: HeatmapGrid, figsize=(6.4, 4.8), n_contours: int = 8) -
     return fig
 
 
+#: Room left of alpha = 0 when the arg-min curve lies on that edge, as a fraction of the alpha
+#: range: 2.5 % of an axes ~4.7 in wide is ~8 pt, more than a diamond's half width with its
+#: edge (3.4 pt) plus the black stroke of the line (1.7 pt), so curve and markers clear the spine.
+ARGMIN_EDGE_MARGIN = 0.025
+
+
+def _left_margin(grid, a) -> float:
+    """Extra alpha range left of ``a[0]`` (0 unless the arg-min curve lies on the left edge)."""
+    if grid.argmin_alpha is None or not np.all(grid.argmin_alpha <= a[0]):
+        return 0.0
+    return ARGMIN_EDGE_MARGIN * float(a[-1] - a[0])
+
+
 def _draw_argmin(ax, alpha_star, g):
     """The minimising alpha per gamma, on top of the frame, with black-edged markers.
 
-    On Fig. 7 the minimiser is alpha = 0 for every gamma, i.e. on the left edge of the axes: the
-    curve is drawn above the frame (``clip_on=False``, high z-order) with markers half outside the
-    axes, so it stays visible there.
+    On Fig. 7 the minimiser is alpha = 0 for every gamma, the left edge of the grid: the axes then
+    start :data:`ARGMIN_EDGE_MARGIN` of the alpha range left of 0 (the strip alpha < 0 shows the
+    axes' grey background: no data), so the curve and its diamonds lie wholly inside the frame,
+    clear of the spine, drawn above everything else.
     """
     from matplotlib import patheffects
 

@@ -393,19 +393,21 @@ def _argmin_pixels(fig):
 
 def test_fig7_argmin_curve_on_the_alpha_zero_edge_is_visible():
     grid = heatmaps.heatmap_grid("fig7", alphas=PAPER_ALPHAS, gammas=PAPER_GAMMAS)
-    assert np.all(grid.argmin_alpha == 0.0)  # the curve lies on the frame (Remark 10)
+    assert np.all(grid.argmin_alpha == 0.0)  # the curve lies on the grid's edge (Remark 10)
     fig = heatmaps.heatmap_figure(grid)
     ax = fig.axes[0]
     [line] = [ln for ln in ax.lines if ln.get_color() == heatmaps.ARGMIN_COLOR]
-    assert line.get_marker() not in (None, "", "None") and not line.get_clip_on()
+    assert line.get_marker() not in (None, "", "None")
     assert line.get_zorder() > ax.spines["left"].get_zorder()
     mask, box, height = _argmin_pixels(fig)
     top, bottom = int(height - box.y1), int(height - box.y0)
     cols = np.flatnonzero(mask[top:bottom].any(axis=0))
     left = int(round(box.x0))
-    # visible outside the frame (on the white margin) by at least 3 px, and at least 6 px wide in all
-    assert cols.min() <= left - 3 and cols.max() - cols.min() + 1 >= 6
+    # wholly inside the frame, clear of the spine (1 px wide at 100 dpi, plus 1 px anti-aliasing),
+    # and at least 6 px wide in all (the diamonds)
+    assert cols.min() >= left + 2 and cols.max() - cols.min() + 1 >= 6
     # and along most of the gamma range, not only at one marker (the black edges of the markers
     # interrupt the colour every ~50 px)
-    rows = np.flatnonzero(mask[top:bottom, max(0, left - 3):left + 4].any(axis=1))
+    x0 = int(round(ax.transData.transform((0.0, 0.9))[0]))
+    rows = np.flatnonzero(mask[top:bottom, x0 - 3:x0 + 4].any(axis=1))
     assert rows.size >= 0.7 * (bottom - top)

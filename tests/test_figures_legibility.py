@@ -283,3 +283,25 @@ def test_every_figure_writes_expectation_as_blackboard_e(mdp_pol, mc):
             blackboard += s.count(r"\mathbb{E}")
     assert not plain, plain
     assert blackboard > 0  # the pattern is looked for in texts that do contain expectations
+
+
+# ----------------------------------------------------------------------------------------
+# Fig. 7
+# ----------------------------------------------------------------------------------------
+def test_fig7_diamonds_at_alpha_zero_lie_wholly_inside_the_frame(mdp_pol, mc, tmp_path):
+    fig = _written(_build("fig7", mdp_pol, mc), tmp_path, "fig7")
+    ax = fig.axes[0]
+    [line] = [ln for ln in ax.lines if ln.get_color() == heatmaps.ARGMIN_COLOR]
+    assert np.all(line.get_xdata() == 0.0)
+    with layout.at_dpi(fig, layout.SAVE_DPI):
+        renderer = fig.canvas.get_renderer()
+        frame = ax.get_window_extent(renderer).frozen()
+        x = ax.transData.transform(np.column_stack([line.get_xdata(), line.get_ydata()]))[:, 0]
+        spine = ax.spines["left"].get_linewidth() * fig.dpi / 72.0
+        # a diamond's half width plus half its edge line, in pixels
+        half = (line.get_markersize() / 2 + line.get_markeredgewidth() / 2) * fig.dpi / 72.0
+        # the line's black stroke (path effect) is 3.4 pt wide
+        stroke = 3.4 / 2 * fig.dpi / 72.0
+    # the markers and the stroked line clear the spine (its full width, not half: anti-aliasing)
+    assert np.all(x - half >= frame.x0 + spine), (x[0] - half, frame.x0)
+    assert np.all(x - stroke >= frame.x0 + spine)
