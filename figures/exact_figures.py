@@ -15,15 +15,18 @@ equation or lemma it shows, and a *figure builder* turning that dataclass into a
     :math:`H`, beside :math:`\gamma^H` scaled to agree at :math:`H = 1`, and the bias of UGPOMDP
     (eq. 11), which is zero (Lemma 1) up to rounding.
 ``mc_convergence``
-    The running-mean error :math:`\|\bar g_n - \nabla J\|` of seeded samples of each estimator
+    The running-mean error :math:`\|\bar g_n - \nabla J\|` of one seeded run of each estimator
     against :math:`n`, beside the exact root-mean-square error
-    :math:`\sqrt{\|b\|^2 + \mathrm{Var}/n}` (:math:`= \sqrt{\mathrm{Var}/n}` when unbiased), with
+    :math:`\sqrt{\|b\|^2 + \mathrm{Var}/n}` (:math:`= \sqrt{\mathrm{Var}/n}` when unbiased) and the
+    shaded band :math:`\|b\| \pm \sqrt{\mathrm{Var}/n}` (from 0 when unbiased), with
     :math:`\mathrm{Var} = \mathbb{E}\|g\|^2 - \|\mathbb{E} g\|^2` from the exact moments.
 ``mse_budget``
     The mean squared error of the gradient averaged over a budget of :math:`B` transitions,
     :math:`\|b\|^2 + \mathrm{Var}\,\mathbb{E}[\text{length}]/B` (the batch form of eq. (32) with
     :math:`m = B/\mathbb{E}[\text{length}]` trajectories), for GPOMDP(H) at several H, UGPOMDP,
-    α-UGPOMDP, Q-PGT and RPG; with the H that minimises GPOMDP's error at each budget.
+    α-UGPOMDP, Q-PGT and RPG; with the H that minimises GPOMDP's error at each budget. Drawn as
+    small multiples of at most six series: GPOMDP(H) against UGPOMDP, the unbiased estimators'
+    constant :math:`B\cdot\mathrm{MSE}`, and the optimal H.
 
 Each figure has its own small default grid (``tightness``: 25 x 25 cells; ``bias``: up to 100
 horizons; ``mc_convergence``: 20 000 trajectories per estimator; ``mse_budget``: 61 budgets); the
