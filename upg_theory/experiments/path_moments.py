@@ -13,7 +13,8 @@ The *path policies* of an instance are the kept iterates :math:`\theta^{(k)}`, k
 :data:`PATH_EVERY` (and the last), of the first :data:`PATH_RUNS` runs of *every* estimator; at
 each, every estimator's criteria are computed, so the estimators are compared at the same
 policies -- the policies training actually visits, not only :math:`\theta^{(0)}`. Cost: at
-K = 75, 6 iterates x 2 runs x 8 sources = 96 policies per instance, 8 exact moments each.
+K = 75, 5 iterates after θ0 x 2 runs x 8 sources = 80 policies per instance (and θ0),
+8 exact moments each (about 0.3 s per policy on the largest suite MDP, CliffWalking).
 
 The ranking along the path orders the estimators by the geometric mean of
 :math:`\mathrm{MSE}\cdot\mathbb{E}[\ell]` over the path policies after θ0. Two statements are

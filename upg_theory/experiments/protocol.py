@@ -32,8 +32,8 @@ What transfers from Appendix H and what does not
   :math:`\mathbb{E}\|g-\nabla J\|^2` is about 100 times UGPOMDP's, and Corollary 3 sets η
   through ν, which depends on the estimator. So by default (``step_rule = "tuned"``) each
   estimator gets its own step, :math:`c_e/\|\nabla^2 J(\theta^{(0)})\|_2` with :math:`c_e` the
-  best of the grid (0.01, 0.03, 0.1, 0.3) by the mean per-iteration area of 3 tuning runs per
-  grid point on seeds disjoint from the evaluation seeds (:mod:`~.stepsize`: 12 tuning runs per
+  best of the grid (0.01, 0.03, 0.1, 0.3, 1) by the mean per-iteration area of 3 tuning runs
+  per grid point on seeds disjoint from the evaluation seeds (:mod:`~.stepsize`: 15 tuning runs per
   instance and estimator, deterministic, reported). ``step_rule = "shared"`` restores the one
   step :math:`\eta_0` for all.
 * **Batch size**: the paper's 64 trajectories per iteration is cut to :data:`BATCH_SIZE` = 16 and

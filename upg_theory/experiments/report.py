@@ -105,10 +105,13 @@ def step_table(meta: dict) -> str:
              "|---|---|" + "---|" * len(labels)]
     for key, d in insts.items():
         steps = d.get("steps", {})
-        cells = [f"{steps[lab]['factor']:g} ({steps[lab]['eta']:.3g})" if lab in steps else "–"
-                 for lab in labels]
+        grid = meta["protocol"].get("step_grid", [])
+        edge = {min(grid, default=None), max(grid, default=None)} if len(grid) > 1 else set()
+        cells = [f"{steps[lab]['factor']:g}{'*' if steps[lab]['factor'] in edge and d.get('step_rule') == 'tuned' else ''}"
+                 f" ({steps[lab]['eta']:.3g})" if lab in steps else "–" for lab in labels]
         lines.append(f"| {key} | {d.get('step_rule', 'shared')} | " + " | ".join(cells) + " |")
-    return ("Chosen c and, in brackets, η = c/‖∇²J(θ0)‖₂.\n\n" + "\n".join(lines))
+    return ("Chosen c and, in brackets, η = c/‖∇²J(θ0)‖₂; * marks a choice at an end of the grid "
+            "(a better step may lie outside it).\n\n" + "\n".join(lines))
 
 
 def _disagreements(tables) -> list[str]:

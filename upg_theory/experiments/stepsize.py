@@ -6,7 +6,8 @@ One step size for every estimator favours the low-variance ones: at :math:`\thet
 each estimator on its own:
 
 * **grid**: :math:`\eta = c/\|\nabla^2 J(\theta^{(0)})\|_2` for each factor ``c`` of
-  :data:`GRID` = (0.01, 0.03, 0.1, 0.3) (steps about 3x apart; 0.1 is the former shared step);
+  :data:`GRID` = (0.01, 0.03, 0.1, 0.3, 1) (steps about 3x apart; 0.1 is the former shared
+  step; with 0.01-0.3 only, most estimators chose 0.3 on the ``--quick`` suite, so 1 was added);
 * **tuning runs**: :data:`TUNING_RUNS` = 3 runs per (instance, estimator, c), with the protocol's
   K and m, on the streams :func:`tuning_seeds` -- children of a root that extends the estimator's
   evaluation root by :data:`TUNING_TAG`, so their spawn keys are one element longer than every
@@ -15,7 +16,7 @@ each estimator on its own:
 * **score**: the mean per-iteration area of the normalised exact-J curve of the tuning runs (the
   statistic of the per-iteration claims); the best score wins, a tie goes to the smaller step.
 
-Cost: ``len(GRID) * TUNING_RUNS`` = 12 runs per (instance, estimator), i.e. 16 % of the 77
+Cost: ``len(GRID) * TUNING_RUNS`` = 15 runs per (instance, estimator), i.e. 19 % of the 77
 evaluation runs of the default protocol. The choice depends only on the MDP, the estimator, the
 protocol and ``--seed``, so a rerun makes the same choice. The rule ``"shared"`` keeps one step
 ``step_factor / ||∇²J(θ0)||`` for all estimators (the former protocol).
@@ -33,7 +34,7 @@ __all__ = ["GRID", "TUNING_RUNS", "TUNING_TAG", "RULES", "tuning_seeds", "StepCh
            "tuning_tasks", "choose", "tune_instances"]
 
 #: Multiples c of 1/||∇²J(θ0)||₂ tried per estimator.
-GRID = (0.01, 0.03, 0.1, 0.3)
+GRID = (0.01, 0.03, 0.1, 0.3, 1.0)
 #: Tuning runs per grid point.
 TUNING_RUNS = 3
 #: Extra spawn-key element of the tuning root (a CRC-32 is < 2**32, run indices are small).
