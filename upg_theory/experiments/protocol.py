@@ -25,8 +25,9 @@ What transfers from Appendix H and what does not
   :data:`STEP_FACTOR` c = 0.1: a tenth of the classical step 1/L of exact gradient ascent, with L
   the exact local smoothness constant at the start. Lemma 3's L is a global bound, orders of
   magnitude larger, so the admissible steps of Corollary 2, :math:`\eta < 2/(L(1-1/m))`, would
-  not move the policy in any affordable number of iterations; c = 1 drives the noisy estimators
-  into near-deterministic suboptimal policies within a few iterations (softmax saturation), and
+  not move the policy in any affordable number of iterations; c = 1 shared by all drove the noisy
+  estimators into near-deterministic suboptimal policies within a few iterations (softmax
+  saturation), so the tuning keeps it only where an estimator's tuning runs gain from it; and
   the paper itself uses "a very small step-size" (Section A). A step *shared* by all estimators
   is not neutral: at :math:`\theta^{(0)}` Q-PGT's
   :math:`\mathbb{E}\|g-\nabla J\|^2` is about 100 times UGPOMDP's, and Corollary 3 sets η

@@ -82,6 +82,16 @@ def check_design(mdps, protocol, adjust: bool = True):
     return (replace(protocol, runs=runs) if runs != protocol.runs else protocol), notes
 
 
+def _analyse_runs(tasks, results, instances, protocol):
+    """``(data, findings, ranking tables, path tables, exact-moment findings)`` of the runs."""
+    data = collect(tasks, results, protocol)
+    with execution.one_blas_thread():   # exact moments: the same rounding on every machine
+        thetas = path_moments.collect_thetas(tasks, results)
+        paths = {i.key: path_moments.path_table(i, thetas[i.key], protocol) for i in instances}
+    found, tables = analyse(instances, data, protocol, paths=paths)
+    return data, found, tables, paths, path_moments.pair_findings(list(paths.values()))
+
+
 def _meta(seed, quick, protocol, design_notes, command, instances, steps=None) -> dict:
     """The contents of ``instances.json``: seed, protocol, power design, command, instances and
     the step of every estimator (``steps``: the choices of :func:`~.stepsize.tune_instances`)."""
@@ -147,12 +157,7 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
                                                        quiet=quiet)
     tasks = execution.plan(instances, protocol, seed, out / "runs")
     results, counts = execution.execute(tasks, jobs=jobs, quiet=quiet, stop_after=stop_after)
-    data = collect(tasks, results, protocol)
-    with execution.one_blas_thread():   # exact moments: the same rounding on every machine
-        thetas = path_moments.collect_thetas(tasks, results)
-        paths = {i.key: path_moments.path_table(i, thetas[i.key], protocol) for i in instances}
-    found, tables = analyse(instances, data, protocol, paths=paths)
-    pair_found = path_moments.pair_findings(list(paths.values()))
+    data, found, tables, paths, pair_found = _analyse_runs(tasks, results, instances, protocol)
     all_curves = {i.key: outputs.instance_curves(i, data[i.key], protocol.labels(), protocol.grid)
                   for i in instances}
     (out / "data").mkdir(exist_ok=True)
