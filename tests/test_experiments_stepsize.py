@@ -64,3 +64,21 @@ def test_shared_rule_gives_every_estimator_the_base_step():
     assert counts["computed"] == 0
     assert {tuned[0].eta_for(e.label) for e in proto.estimators} == {inst.eta}
     assert all(c.factor == proto.step_factor for c in choices[inst.key].values())
+
+
+def test_nu_rule_scales_each_step_by_one_over_nu_as_corollary_3():
+    from dataclasses import replace
+
+    from upg_theory import bounds
+
+    inst = prepare_instance("tiny", random_mdp(4, 2, gamma=0.9, rng=np.random.default_rng(7)), 0.9)
+    proto = Protocol(gammas=(0.9,), step_rule="nu")
+    tuned, choices, counts = stepsize.tune_instances([inst], proto, seed=0)
+    ch = choices[inst.key]
+    assert counts["computed"] == 0
+    # eta_Q / eta_U = nu_U / nu_Q (eq. 29 as printed); only rounding of one division differs
+    ratio = bounds.nu("ugpomdp", 0.9) / bounds.nu("qpgt", 0.9)
+    assert ch["qpgt"].eta / ch["ugpomdp"].eta == pytest.approx(ratio, rel=1e-12)
+    assert ch["gpomdp_H"].eta == inst.eta                 # no nu: the base step
+    assert max(c.eta for c in ch.values()) == pytest.approx(inst.eta, rel=1e-15)
+    assert tuned[0].step_rule == "nu" and replace(proto, step_rule="shared").step_rule == "shared"

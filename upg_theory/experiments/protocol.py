@@ -152,7 +152,8 @@ class Protocol:
         The base step η0 = step_factor / ||∇²J(θ0)||₂ (every estimator's under ``"shared"``).
     step_rule : str
         ``"tuned"`` (each estimator's step from ``step_grid`` by its own tuning runs,
-        :mod:`~.stepsize`) or ``"shared"`` (η0 for all).
+        :mod:`~.stepsize`), ``"shared"`` (η0 for all) or ``"nu"`` (η0 ν_min/ν_e, Corollary 3's
+        η ∝ 1/ν; η0 for GPOMDP).
     step_grid : tuple of float
         Factors c of the tuned steps c / ||∇²J(θ0)||₂.
     tuning_runs : int

@@ -90,6 +90,10 @@ def _step_text(p: dict) -> str:
     if p.get("step_rule", "shared") == "shared":
         return (f"One step size per instance shared by all estimators: η = "
                 f"{p['step_factor']:g}/‖∇²J(θ0)‖₂.")
+    if p["step_rule"] == "nu":
+        return (f"Each estimator has a step of its own (rule *nu*, Corollary 3's η ∝ 1/ν): "
+                f"η = {p['step_factor']:g}·ν_min/ν_e/‖∇²J(θ0)‖₂ with ν of eq. (29), "
+                f"{p['step_factor']:g}/‖∇²J(θ0)‖₂ for GPOMDP (no ν); see *Step sizes*.")
     grid = ", ".join(f"{c:g}" for c in p["step_grid"])
     return (f"Each estimator has a step of its own (rule *tuned*, `upg_theory.experiments.stepsize`): "
             f"η = c/‖∇²J(θ0)‖₂ with c the best of ({grid}) by the mean per-iteration area of "
@@ -107,7 +111,7 @@ def step_table(meta: dict) -> str:
         steps = d.get("steps", {})
         grid = meta["protocol"].get("step_grid", [])
         edge = {min(grid, default=None), max(grid, default=None)} if len(grid) > 1 else set()
-        cells = [f"{steps[lab]['factor']:g}{'*' if steps[lab]['factor'] in edge and d.get('step_rule') == 'tuned' else ''}"
+        cells = [f"{steps[lab]['factor']:.3g}{'*' if steps[lab]['factor'] in edge and d.get('step_rule') == 'tuned' else ''}"
                  f" ({steps[lab]['eta']:.3g})" if lab in steps else "–" for lab in labels]
         lines.append(f"| {key} | {d.get('step_rule', 'shared')} | " + " | ".join(cells) + " |")
     return ("Chosen c and, in brackets, η = c/‖∇²J(θ0)‖₂; * marks a choice at an end of the grid "

@@ -19,7 +19,8 @@ each estimator on its own:
 Cost: ``len(GRID) * TUNING_RUNS`` = 15 runs per (instance, estimator), i.e. 19 % of the 77
 evaluation runs of the default protocol. The choice depends only on the MDP, the estimator, the
 protocol and ``--seed``, so a rerun makes the same choice. The rule ``"shared"`` keeps one step
-``step_factor / ||∇²J(θ0)||`` for all estimators (the former protocol).
+``step_factor / ||∇²J(θ0)||`` for all estimators (the former protocol); the rule ``"nu"``
+(:func:`nu_steps`, no runs) scales it by :math:`\nu_{\min}/\nu_e`, Corollary 3's η ∝ 1/ν.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 from . import curves, execution
 
 __all__ = ["GRID", "TUNING_RUNS", "TUNING_TAG", "RULES", "tuning_seeds", "StepChoice",
-           "tuning_tasks", "choose", "tune_instances"]
+           "tuning_tasks", "choose", "nu_steps", "tune_instances"]
 
 #: Multiples c of 1/||∇²J(θ0)||₂ tried per estimator.
 GRID = (0.01, 0.03, 0.1, 0.3, 1.0)
@@ -40,7 +41,7 @@ TUNING_RUNS = 3
 #: Extra spawn-key element of the tuning root (a CRC-32 is < 2**32, run indices are small).
 TUNING_TAG = 2**32 + 7
 #: Step-size rules of :class:`~.protocol.Protocol`.
-RULES = ("tuned", "shared")
+RULES = ("tuned", "shared", "nu")
 
 
 def tuning_seeds(seed, label: str, runs: int) -> list[np.random.SeedSequence]:
@@ -103,16 +104,43 @@ def choose(inst, scores: dict) -> StepChoice:
                       scores=tuple((float(c), float(s)) for c, s in items))
 
 
+def nu_steps(inst, protocol) -> dict:
+    r"""Rule ``"nu"``: :math:`\eta_e = \eta_0\,\nu_{\min}/\nu_e`, as Corollary 3's
+    :math:`\eta \propto 1/\nu` (ν of eq. 29 at the instance's γ, :func:`upg_theory.bounds.nu`).
+
+    :math:`\eta_0` = ``step_factor / ||∇²J(θ0)||`` goes to the estimator of smallest ν; an estimator
+    without ν (GPOMDP, biased) gets :math:`\eta_0`. No runs; ``StepChoice.factor`` is
+    :math:`c\,\nu_{\min}/\nu_e`.
+    """
+    from .. import bounds
+
+    nus = {e.label: (bounds.nu(e.name, inst.gamma, alpha=e.alpha)
+                     if e.name in ("ugpomdp", "alpha_ugpomdp", "qpgt", "alpha_qpgt", "rpg") else None)
+           for e in protocol.estimators}
+    low = min((v for v in nus.values() if v is not None), default=None)
+    out = {}
+    for lab, v in nus.items():
+        c = protocol.step_factor * (1.0 if v is None else low / v)
+        out[lab] = StepChoice(float(c), _eta(inst, c), ())
+    return out
+
+
 def tune_instances(instances, protocol, seed, folder=None, jobs: int = 1, quiet: bool = True):
     """``(instances with per-estimator steps, choices, counts)`` under ``protocol.step_rule``.
 
     ``choices[instance][label]`` is a :class:`StepChoice` (``"shared"``: the single factor
     ``protocol.step_factor`` with no scores). ``counts`` are those of the tuning runs.
     """
+    if protocol.step_rule not in RULES:
+        raise ValueError(f"step_rule is {protocol.step_rule!r}, expected one of {RULES}")
     if protocol.step_rule == "shared":
         ch = {i.key: {e.label: StepChoice(protocol.step_factor, i.eta, ()) for e in protocol.estimators}
               for i in instances}
         return list(instances), ch, {"computed": 0, "reused": 0}
+    if protocol.step_rule == "nu":
+        ch = {i.key: nu_steps(i, protocol) for i in instances}
+        return ([replace(i, etas=tuple((lab, c.eta) for lab, c in ch[i.key].items()), step_rule="nu")
+                 for i in instances], ch, {"computed": 0, "reused": 0})
     pairs = tuning_tasks(instances, protocol, seed, folder)
     results, counts = execution.execute([t for _, _, t in pairs], jobs=jobs, quiet=quiet)
     by_inst = {i.key: i for i in instances}
