@@ -78,3 +78,19 @@ def test_findings_table_cells_are_shortened_at_word_boundaries():
     assert short == "alpha beta gamma …"          # never "delt…"
     assert len(short) <= 20
     assert _cell(text, 100) == text.replace("|", "\\|")
+
+
+def test_the_findings_legend_explains_every_verdict_word_its_table_uses():
+    from upg_theory.verify.readme import END, START, TABLE_WORDS, findings_table
+
+    block = README.read_text().split(START, 1)[1].split(END, 1)[0]
+    used = set(re.findall(r"^\|[^\n]*\| \*\*([^*]+)\*\* \|", block, flags=re.M))
+    legend = set(re.findall(r"^- \*\*([^*]+)\*\* —", block, flags=re.M))
+    assert used and used <= legend, used - legend
+    # the generator adds a non-verdict word's line exactly when a row uses it (power check)
+    doc = {"meta": {"seed": 0, "quick": False, "versions": {}},
+           "summary": [{"claim": "c", "source": "s", "verdict": "no significant difference",
+                        "numbers": "n"}]}
+    assert f"- **no significant difference** — {TABLE_WORDS['no significant difference']}" \
+        in findings_table(doc)
+    assert "- **tally**" not in findings_table(doc)

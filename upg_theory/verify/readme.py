@@ -31,12 +31,28 @@ def _cell(text: str, limit: int) -> str:
     return t.replace("|", "\\|")
 
 
+#: Words of the summary table that are not verdicts on a claim, with their meaning.
+TABLE_WORDS = {
+    "tally": "not a verdict: the row of the symbolic audit counts its claims by headline (and "
+             "the readings of the claims read several ways by verdict)",
+    "no significant difference": "a training claim whose test did not reject at its family's "
+                                 "error rate; the shift the design could detect is given",
+}
+
+
+def _legend(summary) -> str:
+    """The verdicts' legend plus a line for each non-verdict word the table uses."""
+    used = {LEGACY.get(r["verdict"], r["verdict"]) for r in summary}
+    extra = [f"- **{w}** — {m}" for w, m in TABLE_WORDS.items() if w in used]
+    return "\n".join([legend_markdown(toolkit=True)] + extra)
+
+
 def findings_table(doc: dict, limit: int = 220) -> str:
     """The legend of the verdicts, then a Markdown table of the summary rows of a ``results.json``."""
     meta = doc["meta"]
     lines = [f"From `upg-theory verify --seed {meta['seed']}{' --quick' if meta['quick'] else ''}` "
              f"(upg-theory {meta['versions'].get('upg-theory')}); the full tables are in the report.", "",
-             legend_markdown(toolkit=True), "",
+             _legend(doc["summary"]), "",
              "| claim | source | verdict | numbers |", "|---|---|---|---|"]
     for r in doc["summary"]:
         verdict = LEGACY.get(r["verdict"], r["verdict"])  # results.json of earlier versions
