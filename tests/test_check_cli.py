@@ -153,3 +153,17 @@ def test_check_runs_the_module_file_the_readme_shows(tmp_path, capsys):
                                  "--out", tmp_path / "r"])
     assert code == 0, out
     assert "3 of 3 MDPs hold" in out
+
+
+@pytest.mark.parametrize("name", ["results.json", "REPORT.md"])
+def test_check_never_overwrites_a_file_it_did_not_write(module, tmp_path, capsys, name):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / name).write_text("my own notes\n")
+    code, _, err = _run(capsys, ["check", f"{module}:ugpomdp_v", "--out", out])
+    assert code == 2 and "was not written by upg-theory check" in err
+    assert (out / name).read_text() == "my own notes\n"
+    # a report of an earlier check in the same folder is its own: rewritten without complaint
+    (out / name).unlink()
+    assert _run(capsys, ["check", f"{module}:ugpomdp_v", "--out", out])[0] == 0
+    assert _run(capsys, ["check", f"{module}:ugpomdp_v", "--out", out])[0] == 0

@@ -130,10 +130,35 @@ def _markdown(spec: str, rows: list, fwer: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _is_own(path: Path) -> bool:
+    """Whether ``path`` is absent or a file an earlier ``check`` wrote (never a link)."""
+    if not (path.exists() or path.is_symlink()):
+        return True
+    if path.is_symlink() or not path.is_file():
+        return False
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096).decode("utf-8", "replace")
+    except OSError:
+        return False
+    if path.name == "REPORT.md":
+        return head.startswith("# upg-theory check: ")
+    return head.lstrip().startswith("{") and '"cases"' in head and '"estimator"' in head
+
+
+def _check_targets(out: Path) -> None:
+    """Refuse, before any work, to overwrite a file in ``out`` that ``check`` did not write."""
+    for name in ("results.json", "REPORT.md"):
+        if not _is_own(out / name):
+            raise UserInputError(f"{out / name} exists and was not written by upg-theory check; "
+                                 "move it or choose another --out")
+
+
 def run_check(args) -> int:
     """The ``upg-theory check`` command (see module doc); returns the exit code."""
     if args.n < 2:
         raise UserInputError(f"--n is {args.n}, expected at least 2 trajectories")
+    _check_targets(Path(args.out))
     est = load_factory(args.estimator)
     cases = _cases(args)
     out = ensure_writable_dir(args.out)
