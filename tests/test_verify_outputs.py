@@ -8,6 +8,7 @@ import json
 import pytest
 
 from upg_theory.cli import main
+from upg_theory.errors import UserInputError
 from upg_theory.verify import outputs
 
 
@@ -105,3 +106,47 @@ def test_a_second_verify_on_the_same_folder_is_refused(tmp_path, capsys):
     assert not (out / "cases").exists()
     with outputs.lock_output(out):   # released when the holder ends: it can be taken again
         pass
+
+
+@pytest.mark.parametrize("rel", ["REPORT.md", "results.json", "figures/fig1.png", "mdps/chain.npz"])
+def test_verify_never_overwrites_a_file_it_did_not_write(tmp_path, capsys, rel):
+    """A user's REPORT.md (or a same-named figure or MDP) in --out is refused before any work."""
+    out = tmp_path / "paper"
+    (out / rel).parent.mkdir(parents=True, exist_ok=True)
+    (out / rel).write_text("the user's own")
+    assert main(["verify", "--quick", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and rel in err and "would overwrite 1 file" in err
+    assert (out / rel).read_text() == "the user's own"
+    assert not (out / "cases").exists()                  # refused before any case ran
+
+
+def test_verify_refuses_to_overwrite_its_own_report_once_edited(earlier_run, capsys):
+    """A report an earlier run wrote is replaced only while it is what that run wrote."""
+    report = earlier_run / "REPORT.md"
+    text = report.read_text()
+    report.write_text(text + "\nmy remarks\n")
+    try:
+        assert main(["verify", "--quick", "--quiet", "--seed", "3", "--resume",
+                     "--out", str(earlier_run)]) == 2
+        assert "REPORT.md" in capsys.readouterr().err
+        assert report.read_text().endswith("my remarks\n")
+    finally:
+        report.write_text(text)                          # the fixture's run owns it again
+
+
+def test_files_written_before_a_stop_stay_owned(tmp_path):
+    """The manifest is written after each stage and carries the earlier run's entries over, so
+    a run stopped after writing mdps/ does not make the next run refuse its own files."""
+    out = tmp_path / "out"
+    (out / "mdps").mkdir(parents=True)
+    (out / "REPORT.md").write_text("earlier report")
+    outputs.write_manifest(out, [out / "REPORT.md"])
+    (out / "mdps" / "m.npz").write_text("this run's")
+    outputs.write_manifest(out, [out / "mdps" / "m.npz"], keep=outputs.read_manifest(out))
+    previous = outputs.read_manifest(out)
+    assert sorted(previous) == ["REPORT.md", "mdps/m.npz"]
+    outputs.check_targets(out, previous, ["m"], [])      # both are ours: no refusal
+    (out / "mdps" / "m.theta.npy").write_text("a stranger")
+    with pytest.raises(UserInputError, match=r"1 file\(s\).*mdps/m\.theta\.npy"):
+        outputs.check_targets(out, previous, ["m"], [])

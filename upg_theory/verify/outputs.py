@@ -26,8 +26,9 @@ from pathlib import Path
 from ..errors import UserInputError
 from ..jsonio import dumps, write_text_atomic
 
-__all__ = ["MANIFEST_NAME", "LOCK_NAME", "OUTPUT_FOLDERS", "check_output_folders", "lock_output",
-           "read_manifest", "write_manifest", "sweep_stale"]
+__all__ = ["MANIFEST_NAME", "LOCK_NAME", "OUTPUT_FOLDERS", "REPORT_FILES", "check_output_folders",
+           "lock_output", "read_manifest", "write_manifest", "sweep_stale", "planned_targets",
+           "check_targets"]
 
 #: The manifest of the files the last run wrote (relative paths and their SHA-256).
 MANIFEST_NAME = ".upg-theory-manifest.json"
@@ -37,6 +38,9 @@ LOCK_NAME = ".upg-theory.lock"
 
 #: The sub-folders ``verify`` writes into.
 OUTPUT_FOLDERS = ("cases", "mdps", "figures", "counterexamples")
+
+#: The report files ``verify`` writes at the top of ``--out``.
+REPORT_FILES = ("results.json", "findings.json", "timings.json", "REPORT.md")
 
 _MANIFEST_MAX_BYTES = 16 << 20   # a manifest lists a few hundred names: anything larger is not ours
 
@@ -109,11 +113,16 @@ def read_manifest(out: Path) -> dict[str, str]:
     return {k: v for k, v in files.items() if isinstance(k, str) and isinstance(v, str)}
 
 
-def write_manifest(out: Path, written) -> Path:
-    """Record ``written`` (paths inside ``out``) with their SHA-256 in the manifest, atomically."""
+def write_manifest(out: Path, written, keep: dict[str, str] | None = None) -> Path:
+    """Record ``written`` (paths inside ``out``) with their SHA-256 in the manifest, atomically.
+
+    ``keep`` -- entries of an earlier manifest to carry over (a run records what it has written
+    so far after each stage, so a run stopped half-way still owns the files it wrote).
+    """
     out = Path(out)
-    files = {Path(p).relative_to(out).as_posix(): _sha256(Path(p)) for p in written}
-    return write_text_atomic(out / MANIFEST_NAME, dumps({"files": files}))
+    files = dict(keep or {})
+    files.update({Path(p).relative_to(out).as_posix(): _sha256(Path(p)) for p in written})
+    return write_text_atomic(out / MANIFEST_NAME, dumps({"files": dict(sorted(files.items()))}))
 
 
 def _inside(out: Path, rel: str) -> Path | None:
@@ -180,3 +189,44 @@ def sweep_stale(out: Path, previous: dict[str, str], written, folders=("mdps", "
             if rel not in now and rel not in previous and not path.name.startswith("."):
                 kept.append(rel)
     return removed, sorted(set(kept))
+
+
+def planned_targets(out: Path, mdp_names, figure_names) -> list[Path]:
+    """The existing paths of ``out`` that this run's outputs would replace.
+
+    The report files (:data:`REPORT_FILES`), ``mdps/<name>.npz`` and ``mdps/<name>.theta.npy``
+    of every MDP, and every file of ``figures/`` named ``<figure>.<ext>`` for a figure the run
+    draws. Paths that do not exist are left out: writing them loses nothing.
+    """
+    out = Path(out)
+    paths = [out / n for n in REPORT_FILES]
+    paths += [out / "mdps" / f"{n}{ext}" for n in mdp_names for ext in (".npz", ".theta.npy")]
+    folder = out / "figures"
+    if folder.is_dir() and not folder.is_symlink():
+        names = set(figure_names)
+        paths += sorted(p for p in folder.iterdir() if p.name.split(".", 1)[0] in names)
+    return [p for p in paths if p.exists() or p.is_symlink()]
+
+
+def check_targets(out: Path, previous: dict[str, str], mdp_names, figure_names) -> None:
+    """Refuse, before any work, to replace a file of ``out`` that no earlier run wrote.
+
+    A path this run would write is free when it does not exist, or when the earlier run's
+    manifest (``previous``) records it and it is still that run's unchanged regular file.
+
+    Raises
+    ------
+    UserInputError
+        Naming the first few such files (a user's own, an edited report, a link).
+    """
+    out = Path(out)
+    strangers = []
+    for path in planned_targets(out, mdp_names, figure_names):
+        rel = path.relative_to(out).as_posix()
+        if rel not in previous or _removable(out, rel, previous[rel]) is None:
+            strangers.append(rel)
+    if strangers:
+        shown = ", ".join(strangers[:5]) + (", ..." if len(strangers) > 5 else "")
+        raise UserInputError(
+            f"verify would overwrite {len(strangers)} file(s) in {out} that no earlier verify "
+            f"recorded as its own, or that changed since: {shown}; move them or choose another --out")

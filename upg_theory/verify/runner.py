@@ -517,6 +517,7 @@ def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
         _note(f"cost model: {text}")
     notes += figure_notes
     _check_case_paths(cases, out)
+    outputs.check_targets(out, previous, mdps, figure_names)
     payloads = {name: suite.payload(m) for name, m in mdps.items()}
     t0 = time.perf_counter()
     results, timings = run_cases(cases, payloads, args.seed, out, resume=args.resume,
@@ -524,8 +525,10 @@ def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
                                  estimates=estimates)
     executor.shutdown(wait=True)
     mdp_files = suite.save_mdps(mdps, out / "mdps")
+    outputs.write_manifest(out, mdp_files, keep=previous)     # owned even if stopped from here
     figure_files = _figures_stage(out, mdps, args, figure_names)
     own = mdp_files + figure_files
+    outputs.write_manifest(out, own, keep=previous)
     summary = report.summarise(results, mdps)
     doc = {"meta": {"seed": args.seed, "quick": bool(args.quick), "versions": _versions(),
                     "mdps": {n: suite.describe(m) for n, m in mdps.items()},
