@@ -184,3 +184,41 @@ def test_verify_through_a_pipe_prints_progress_lines(tmp_path):
     progress = [LINE.match(x) for x in lines if LINE.match(x)]
     assert len(progress) >= 3, lines
     assert [int(m.group(1)) for m in progress] == sorted(int(m.group(1)) for m in progress)
+
+
+def test_the_estimate_left_weighs_steps_by_the_cost_model_not_by_their_count(monkeypatch):
+    """The reported stall: nine quick cases then one long one showed 90 % and '1 s left'."""
+    read_fd, write_fd = os.pipe()
+    try:
+        stream = _stderr_on(monkeypatch, write_fd)
+        clock = _Clock()
+        work = [1.0] * 9 + [91.0]                   # estimated CPU s: the last case is 91 % of it
+        bar = runner._Progress(10, "cases", quiet=False, clock=clock, work=work)
+        for w in work[:9]:
+            clock.now += w
+            bar.update(1, work=w)
+        assert bar.fraction() == pytest.approx(0.09, abs=1e-12)
+        # 9 s for 9 % of the work: 91 s left (a count would say 1 s); exact arithmetic, so 1e-9
+        assert bar.seconds_left() == pytest.approx(91.0, rel=1e-9)
+        stream.flush()
+        text = _drain(read_fd)
+    finally:
+        os.close(read_fd)
+        os.close(write_fd)
+    last = [x for x in text.splitlines() if LINE.match(x)][-1]
+    assert LINE.match(last).group(4) == "1 min 31 s", text
+
+
+def test_a_single_running_step_is_credited_with_its_time_up_to_a_share_of_its_estimate():
+    clock = _Clock()
+    bar = runner._Progress(2, "cases", quiet=True, clock=clock, work=[10.0, 10.0])
+    bar.start("a", 10.0)
+    clock.now += 5.0
+    assert bar.fraction() == pytest.approx(0.25, abs=1e-12)      # 5 of 20 estimated seconds
+    clock.now += 100.0                                           # overran its estimate
+    assert bar.fraction() == pytest.approx(0.45, abs=1e-12)      # capped at 0.9 of its 10 s
+    bar.start("b", 10.0)                                         # two at once (a pool): no credit
+    assert bar.fraction() == 0.0
+    bar.update(1, work=10.0, key="a")
+    bar.update(1, work=10.0, key="b")
+    assert bar.fraction() == 1.0

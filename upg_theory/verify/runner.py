@@ -30,6 +30,7 @@ from . import cost, outputs, report, suite
 from .case import Case, mdp_digest, spec_hash
 from .cases import execute
 from .executors import SerialExecutor, make_executor, pin_blas_threads, terminate
+from .progress import Progress as _Progress
 
 __all__ = ["Case", "run_cases", "run_verify", "INTERRUPT_AFTER_ENV", "MAX_DENSE_BYTES"]
 
@@ -84,117 +85,9 @@ def _read_stored(path: Path, key: str, case_id: str):
     return doc, None
 
 
-class _Progress:
-    """Progress of a stage on stderr; nothing when ``quiet``.
-
-    On a terminal (of non-zero width) a tqdm bar, redrawn every :attr:`REFRESH_SECONDS` so that
-    its elapsed time and estimate keep moving while a long step runs. Anywhere else (a pipe, a
-    file, CI, ``nohup``, a pseudo-terminal of zero width, where a bar would print nothing or
-    garbage) plain lines: the stage and its size, then ``k/total done, <elapsed> elapsed, about
-    <estimate> left`` at every tenth of the steps (stages of 10 steps or more) and whenever
-    :attr:`LINE_SECONDS` have passed since the last line, then the total time. The estimate is
-    the mean time per finished step times the steps left.
-    """
-
-    #: Seconds between two progress lines at least (line mode), when a step finishes.
-    LINE_SECONDS = 10.0
-    #: Line mode: one line per this fraction of the steps, for stages of :attr:`MIN_STEPS_FOR_LINES`
-    #: steps or more.
-    LINE_FRACTION = 0.1
-    MIN_STEPS_FOR_LINES = 10
-    #: Seconds between two redraws of the terminal bar.
-    REFRESH_SECONDS = 1.0
-
-    def __init__(self, total: int, desc: str, quiet: bool, clock=time.perf_counter):
-        self.desc, self.total, self.quiet, self.bar = desc, total, quiet, None
-        self.clock, self.done = clock, 0
-        self.t0 = self.last_line = clock()
-        self.every = (max(1, int(total * self.LINE_FRACTION)) if total >= self.MIN_STEPS_FOR_LINES
-                      else None)
-        self._stop = None
-        if quiet or total == 0:
-            return
-        if self._terminal_width() > 0:
-            self._start_bar()
-        else:
-            self._line(f"{total} to run")
-
-    @staticmethod
-    def _terminal_width() -> int:
-        """Columns of stderr when it is a terminal, else 0 (also for a zero-width terminal)."""
-        import os
-
-        try:
-            if not sys.stderr.isatty():
-                return 0
-            return os.get_terminal_size(sys.stderr.fileno()).columns
-        except (AttributeError, ValueError, OSError):
-            return 0
-
-    def _start_bar(self) -> None:
-        import threading
-
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=self.total, desc=self.desc, unit="step", leave=False, file=sys.stderr)
-        self._stop = threading.Event()
-
-        def refresh() -> None:
-            while not self._stop.wait(self.REFRESH_SECONDS):
-                self.bar.refresh()
-
-        threading.Thread(target=refresh, daemon=True, name="upg-progress").start()
-
-    def _line(self, text: str) -> None:
-        print(f"upg-theory: {self.desc}: {text}", file=sys.stderr, flush=True)
-
-    @staticmethod
-    def _duration(seconds: float) -> str:
-        seconds = max(0.0, seconds)
-        if seconds < 60:
-            return f"{seconds:.0f} s"
-        minutes, rest = divmod(int(round(seconds)), 60)
-        return f"{minutes} min {rest:02d} s"
-
-    def note(self, text: str) -> None:
-        """A line about the stage (e.g. a long case starting, with its estimate), in either mode."""
-        if self.quiet:
-            return
-        if self.bar is not None:
-            self.bar.write(f"upg-theory: {self.desc}: {text}", file=sys.stderr)
-        else:
-            self._line(text)
-
-    def update(self, n: int = 1) -> None:
-        """``n`` more steps finished."""
-        self.done += n
-        if self.bar is not None:
-            self.bar.update(n)
-            return
-        if self.quiet or not self.total or self.done >= self.total:
-            return                                   # close() prints the total time
-        now = self.clock()
-        crossed = self.every is not None and self.done // self.every != (self.done - n) // self.every
-        if crossed or now - self.last_line >= self.LINE_SECONDS:
-            elapsed = now - self.t0
-            left = elapsed / self.done * (self.total - self.done)
-            self._line(f"{self.done}/{self.total} done, {self._duration(elapsed)} elapsed, "
-                       f"about {self._duration(left)} left")
-            self.last_line = now
-
-    def close(self, ok: bool = True) -> None:
-        """End the stage: remove the bar, or print the total time (line mode, when ``ok``)."""
-        if self._stop is not None:
-            self._stop.set()
-        if self.bar is not None:
-            self.bar.close()
-        elif ok and not self.quiet and self.total:
-            self._line(f"done in {self._duration(self.clock() - self.t0)}")
-
-
-def _progress(total: int, desc: str, quiet: bool) -> _Progress:
-    """The progress display of one stage of ``verify`` (see :class:`_Progress`)."""
-    return _Progress(total, desc, quiet)
+def _progress(total: int, desc: str, quiet: bool, work=None) -> _Progress:
+    """The progress display of one stage of ``verify`` (see :class:`~.progress.Progress`)."""
+    return _Progress(total, desc, quiet, work=work)
 
 
 #: A case estimated to take at least this many CPU seconds is named with its estimate when it
@@ -282,9 +175,17 @@ def run_cases(cases: list[Case], payloads: dict, seed: int, out: Path, *, jobs: 
     return {c.id: results[c.id] for c in cases}, timings
 
 
+def _work(case, estimates: dict) -> float:
+    """The cost model's estimated CPU seconds of ``case`` (one second when it has none)."""
+    est = estimates.get(case.id)
+    return est.seconds if est is not None else 1.0
+
+
 def _announcer(bar: _Progress, estimates: dict):
-    """``on_start`` of :func:`_in_completion_order`: names a long case and its estimate."""
+    """``on_start`` of :func:`_in_completion_order`: starts the case's share of the progress and
+    names a long case with its estimate."""
     def on_start(case) -> None:
+        bar.start(case.id, _work(case, estimates))
         est = estimates.get(case.id)
         if est is not None and est.seconds >= LONG_CASE_SECONDS:
             bar.note(f"starting {case.id} ({est.text()} estimated)")
@@ -293,7 +194,7 @@ def _announcer(bar: _Progress, estimates: dict):
 
 def _run_todo(executor, todo, payloads, results, timings, quiet, desc, estimates) -> None:
     stop_after = int(os.environ.get(INTERRUPT_AFTER_ENV, "0") or 0)
-    bar = _progress(len(todo), desc, quiet)
+    bar = _progress(len(todo), desc, quiet, work=[_work(item[0], estimates) for item in todo])
     finished = 0
     ok = False
     try:
@@ -310,7 +211,7 @@ def _run_todo(executor, todo, payloads, results, timings, quiet, desc, estimates
             results[case.id] = result
             timings[case.id] = seconds
             finished += 1
-            bar.update(1)
+            bar.update(1, work=_work(case, estimates), key=case.id)
             if stop_after and finished >= stop_after:
                 raise KeyboardInterrupt
         ok = True
@@ -361,16 +262,19 @@ def _figures_stage(out: Path, mdps: dict, args, names=None) -> list[Path]:
 
     first = next(iter(mdps))
     names = _figure_names(mdps, args)[0] if names is None else names
-    bar = _progress(len(names), "figures", args.quiet)
+    size = cost.MDPSize.of(mdps[first].mdp)
+    work = {name: cost.figure_seconds(name, size) for name in names}
+    bar = _progress(len(names), "figures", args.quiet, work=list(work.values()))
     written: list[Path] = []
     ok = False
     try:
         for name in names:
+            bar.start(name, work[name])
             written += run_figures(out=out / "figures", only=[name],
                                    formats="png",
                                    grid=60 if args.quick else 200,
                                    mdp_path=str(out / "mdps" / f"{first}.npz"), seed=args.seed)
-            bar.update(1)
+            bar.update(1, work=work[name], key=name)
         ok = True
     finally:
         bar.close(ok)
