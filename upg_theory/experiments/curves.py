@@ -9,8 +9,13 @@ With :math:`\hat J^{(k)} = (J^{(k)} - J^{(0)})/(J^* - J^{(0)})` (0 at the start,
   of the iterate in force after ``t`` transitions (a step function; Figs. 9 and 12). ``B`` is the
   smallest total of the runs compared, so that every run covers ``[0, B]``.
 
-Both lie in (-inf, 1]; 1 means optimal from the first step. The curves are summarised by the mean
-over runs and a 95 % t-confidence band (the paper's "95 % confidence interval").
+Both lie in :math:`[\hat J_{\min}, 1]`, :math:`\hat J_{\min} = (J_{\min} - J^{(0)})/(J^* - J^{(0)}) \le 0`
+with :math:`J_{\min} = \min_\pi J(\pi)` (:func:`worst_value`); 1 means optimal from the first
+step. The curves are summarised by the mean over runs and a 95 % t-confidence band (the paper's
+"95 % confidence interval"); the figures draw the normalised curves (:func:`normalised_curves`),
+whose band is clipped to the attainable range :math:`[\hat J_{\min}, 1]`: the mean of the runs
+lies in that range, so the clipped interval covers it whenever the t-interval does (the same
+coverage).
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ import numpy as np
 from ..distributions import t_ppf
 
 __all__ = ["normalise", "auc_iterations", "auc_interactions", "step_values", "band",
-           "iteration_curves", "interaction_curves"]
+           "iteration_curves", "interaction_curves", "worst_value", "clipped_band",
+           "normalised_curves", "transitions_per_iteration"]
 
 
 def normalise(J, J0: float, J_star: float) -> np.ndarray:
@@ -85,3 +91,39 @@ def interaction_curves(J, interactions, grid) -> dict:
     v = step_values(J, interactions, grid)
     m, lo, hi = band(v)
     return {"mean": m, "low": lo, "high": hi}
+
+
+def worst_value(mdp) -> float:
+    r""":math:`J_{\min} = \min_\pi \rho^\top V^\pi = -\max_\pi \rho^\top V^\pi_{-r}`: the optimal value of
+    the same MDP with negated rewards (:func:`tabular_mdps.optimal_value`), negated."""
+    from tabular_mdps import optimal_value
+
+    return 0.0 - float(optimal_value(mdp.with_rewards(-np.asarray(mdp.r)), method="pi").J_star)
+
+
+def clipped_band(values, low: float, high: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`band` with the interval clipped to ``[low, high]`` (NaN stays NaN)."""
+    mean, lo, hi = band(values)
+    return mean, np.clip(lo, low, high), np.clip(hi, low, high)
+
+
+def normalised_curves(J, J0: float, J_star: float, J_min: float, interactions=None,
+                      grid=None) -> dict:
+    """``{"mean", "low", "high"}`` of the normalised curves :func:`normalise` of ``J`` (R, K+1).
+
+    Against the iteration, or -- with ``interactions`` (R, K+1) and ``grid`` -- against the
+    number of sampled transitions (the step curves of :func:`step_values`; NaN where a run has
+    ended). The 95 % t-band is clipped to ``[normalise(J_min), 1]`` (:func:`clipped_band`).
+    """
+    Jn = normalise(J, J0, J_star)
+    if interactions is not None:
+        Jn = step_values(Jn, interactions, grid)
+    low = float(normalise(J_min, J0, J_star))
+    m, lo, hi = clipped_band(Jn, min(low, 1.0), 1.0)
+    return {"mean": m, "low": lo, "high": hi}
+
+
+def transitions_per_iteration(interactions) -> float:
+    """Mean number of sampled transitions per iteration of runs ``interactions`` (R, K+1)."""
+    c = np.atleast_2d(np.asarray(interactions, dtype=np.float64))
+    return float(c[:, -1].mean() / (c.shape[1] - 1))

@@ -26,11 +26,22 @@ import numpy as np
 
 from ..checks.result import CheckResult
 from . import curves, paired
+from .claims import budget as _budget
 from .claims import checkable
 from .verdicts import HOLDS, NOT_CHECKABLE, NOT_SIGNIFICANT, REFUTED, combine
 
-__all__ = ["bound_criterion", "moment_criterion", "training_scores", "kendall", "three_way",
+__all__ = ["QUOTE", "NOTE", "bound_criterion", "moment_criterion", "training_scores", "kendall",
+           "three_way",
            "ranking_finding", "pooled_kendall"]
+
+
+#: The sentence the ranking finding formalises (verbatim, Section 5).
+QUOTE = ("This suggests that our theoretical results for the variance and the sample complexity "
+         "analysis well support our empirical results.")
+#: Why it has one reading only.
+NOTE = ("Per transition only: ν E[H] is the bound on the transitions needed (Corollary 3); per "
+        "iteration, at a fixed batch, the bound would be ν alone, which the sentence does not "
+        "speak of.")
 
 
 def bound_criterion(cfg, gamma: float) -> float | None:
@@ -59,7 +70,7 @@ def moment_criterion(cfg, inst) -> dict:
 
 def training_scores(inst, runs: dict, labels) -> tuple[dict, float]:
     """Mean per-interaction area of every label at the common budget (the smallest run total)."""
-    budget = float(min(runs[lab][1][:, -1].min() for lab in labels))
+    budget = _budget(runs, labels)
     out = {}
     for lab in labels:
         Jn = curves.normalise(runs[lab][0], inst.J0, inst.J_star)
@@ -201,6 +212,9 @@ def ranking_finding(tables: list[dict], alpha_fw: float = 0.05) -> CheckResult:
         inputs={"statement": "The sample complexity analysis (ν E[H], § 4.2 and Fig. 2) predicts "
                              "which estimator trains best",
                 "source": "Section 5 ('validates the sample complexity analysis in § 4.2 and Fig. 2')",
+                "reading": "per transition",
+                "quote": [QUOTE],
+                "note": NOTE,
                 "test": "exact two-sided test of the discordant pairs of the bound's and the "
                         "training order summed over the instances (Mahonian null, independent "
                         "instances); per instance: exact Kendall τ tests, Holm",

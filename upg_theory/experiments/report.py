@@ -7,7 +7,7 @@ import math
 from .claims import LEARNING_FLOOR
 from .verdicts import SUMMARY_WORDS, display
 
-__all__ = ["SHORT", "findings_table", "ranking_table", "path_findings_table", "step_table",
+__all__ = ["SHORT", "findings_table", "quotation", "ranking_table", "path_findings_table", "step_table",
            "render_markdown",
            "summary_rows"]
 
@@ -25,33 +25,62 @@ def _f(x, spec=".3f") -> str:
 
 
 def findings_table(findings) -> str:
-    """One line per claim: verdict overall and per instance."""
-    lines = ["| claim | source | overall | per instance |", "|---|---|---|---|"]
+    """One line per claim and reading: verdict overall and per instance."""
+    lines = ["| claim | reading | source | overall | per instance |", "|---|---|---|---|---|"]
     for f in findings:
         d = f.to_dict() if hasattr(f, "to_dict") else f
         inst = d["numbers"].get("instances", {})
         per = ", ".join(f"{k}: {display(v)}" for k, v in inst.items()) or "–"
-        lines.append(f"| {d['inputs']['statement']} | {d['inputs']['source']} | **{display(d['verdict'])}** "
-                     f"| {per} |")
+        lines.append(f"| {d['inputs']['statement']} | {d['inputs'].get('reading', '–')} "
+                     f"| {d['inputs']['source']} | **{display(d['verdict'])}** | {per} |")
     return "\n".join(lines)
+
+
+def quotation(d: dict) -> list[str]:
+    """The paper's sentences a finding formalises (a Markdown quote) and what is not tested."""
+    inp = d["inputs"]
+    lines = [f"> {q}" for q in inp.get("quote", [])]
+    lines += [""] if lines else []
+    lines.append(f"Formalised as: {inp['statement']}; read {inp.get('reading', '–')}.")
+    if inp.get("note"):
+        lines += ["", f"Not tested here: {inp['note']}"]
+    return lines
+
+
+def _p_cells(r) -> str:
+    """``p for | p against`` (Holm-adjusted), the one that decided in bold."""
+    cells = {"for": _f(r["p_holm"], ".3g"), "against": _f(r["p_holm_against"], ".3g")}
+    cells[r["decided_by"]] = f"**{cells[r['decided_by']]}**"
+    return f"{cells['for']} | {cells['against']}"
 
 
 def _comparison_table(d) -> str:
-    lines = ["| instance | A vs B | mean A | mean B | mean diff [95 % CI] | rank-biserial | "
-             "detectable shift | p (Holm) | verdict |", "|---|---|---|---|---|---|---|---|---|"]
+    per_transition = d["inputs"].get("reading") == "per transition"
+    head = ("| instance | A vs B | mean A | mean B | mean diff [95 % CI] | rank-biserial | "
+            "detectable shift | " + ("budget B | " if per_transition else "")
+            + "p for (Holm) | p against (Holm) | verdict |")
+    lines = [head, "|" + "---|" * head.count(" | ") + "---|"]
     for r in d["rows"]:
+        ab = f"{SHORT.get(r['a'], r['a'])} vs {SHORT.get(r['b'], r['b'])}"
         if not r.get("checkable", True):
             why = f" ({r['reason']})" if r.get("reason") else ""
-            lines.append(f"| {r['instance']} | {SHORT.get(r['a'], r['a'])} vs "
-                         f"{SHORT.get(r['b'], r['b'])} | – | {_f(r.get('mean_b', 'nan'))} | – | – | – "
-                         f"| – | {display(r['verdict'])}{why} |")
+            dashes = " – |" * (4 if per_transition else 3)
+            lines.append(f"| {r['instance']} | {ab} | – | {_f(r.get('mean_b', 'nan'))} | – | – |"
+                         f"{dashes} – | {display(r['verdict'])}{why} |")
             continue
-        lines.append(f"| {r['instance']} | {SHORT.get(r['a'], r['a'])} vs {SHORT.get(r['b'], r['b'])} "
-                     f"| {_f(r['mean_a'])} | {_f(r['mean_b'])} | {_f(r['mean_diff'])} "
-                     f"[{_f(r['ci95_low'])}, {_f(r['ci95_high'])}] | {_f(r['rank_biserial'], '.2f')} "
-                     f"| {_f(r.get('detectable_shift'), '.3f')} | {_f(r['p_holm'], '.3g')} "
-                     f"| {display(r['verdict'])} |")
+        B = f"{r['budget']:.0f} | " if per_transition else ""
+        lines.append(f"| {r['instance']} | {ab} | {_f(r['mean_a'])} | {_f(r['mean_b'])} "
+                     f"| {_f(r['mean_diff'])} [{_f(r['ci95_low'])}, {_f(r['ci95_high'])}] "
+                     f"| {_f(r['rank_biserial'], '.2f')} | {_f(r.get('detectable_shift'), '.3f')} "
+                     f"| {B}{_p_cells(r)} | {display(r['verdict'])} |")
     return "\n".join(lines)
+
+
+_P_LEGEND = ("*p for* tests the claim, *p against* its opposite (for superiority each is the "
+             "one-sided Mann-Whitney p doubled; for non-inferiority the Welch t-test of "
+             "difference > −margin and of difference < −margin), each Holm-adjusted over the "
+             "family; the one in bold decided the verdict (for *no significant difference*: the "
+             "smaller, which did not reach the level).")
 
 
 def ranking_table(tables) -> str:
@@ -152,11 +181,15 @@ def render_markdown(meta: dict, instances, findings, tables, figures, path_findi
         f"policies from uniform logits; K = {p['iterations']} iterations, batches of m = "
         f"{p['batch_size']} trajectories, {p['runs']} runs per estimator (independent streams per "
         f"estimator). {_step_text(p)} J of every iterate is exact (linear solves).", "",
-        "Statistic: area under the normalised exact-J curve (J − J0)/(J* − J0), per iteration or "
-        "per sampled transition up to the smallest budget of the runs compared. Two-sample tests of "
-        "the independent runs (exact Mann-Whitney; Welch t for TOST / non-inferiority), Holm's "
-        f"correction over each claim's whole family at family-wise level {p['alpha_fw']}; "
-        f"equivalence and non-inferiority margin {p['margin']}; an equivalence or non-inferiority "
+        "Every claim quotes the paper's sentence and is tested in one reading: per iteration "
+        "(area under the normalised exact-J curve (J − J0)/(J* − J0) over the iterations) or per "
+        "sampled transition (the same area over the first B transitions, B the smallest total "
+        "any run of the compared estimators reaches, stated per comparison); a sentence about "
+        "sample complexity or sample efficiency is tested in both, each with its own verdict. "
+        "Two-sample tests of the independent runs (exact Mann-Whitney; Welch t for "
+        "non-inferiority), Holm's correction over each claim's whole family for each direction at "
+        f"family-wise level {p['alpha_fw']}; 'competitive' and 'not worse' are non-inferiority "
+        f"at the margin {p['margin']} of normalised area; a non-inferiority "
         f"comparison whose reference estimator's mean normalised area is below {LEARNING_FLOOR:g} "
         "(twice the margin: it learned too little) is not checkable. " + _design_text(meta, p) + " Verdicts: *holds* (significant in the claimed "
         "direction), *refuted* (significant in the opposite direction), *no significant "
@@ -169,11 +202,12 @@ def render_markdown(meta: dict, instances, findings, tables, figures, path_findi
     lines += ["## Findings", "", findings_table(findings), ""]
     for f in findings:
         d = f.to_dict()
-        lines += [f"### {d['name']}: {display(d['verdict'])}", "", d["detail"], "",
+        lines += [f"### {d['name']}: {display(d['verdict'])}", "", *quotation(d), "",
+                  d["detail"], "", f"Statistic: {d['inputs'].get('statistic', '–')}.", "",
                   f"Test: {d['inputs'].get('test', '')}.", ""]
         if d["name"].startswith("sec4.2"):
             continue
-        lines += [_comparison_table(d), ""]
+        lines += [_P_LEGEND, "", _comparison_table(d), ""]
     lines += ["## Three-way comparison: bound vs exact moments vs training", "",
               "Orders best first. Bound: ν of eq. (29) as printed × E[H] of Lemmas 1-2 (unbiased "
               "estimators only). Moments: exact E‖g − ∇J‖²·E[ℓ] of one trajectory at θ0 (includes "
@@ -203,7 +237,9 @@ def summary_rows(findings) -> list[dict]:
     for f in findings:
         d = f.to_dict() if hasattr(f, "to_dict") else f
         inst = d["numbers"].get("instances", {})
-        out.append({"id": f"experiments.{d['name']}", "claim": d["inputs"]["statement"],
+        reading = d["inputs"].get("reading")
+        out.append({"id": f"experiments.{d['name']}",
+                    "claim": d["inputs"]["statement"] + (f" ({reading})" if reading else ""),
                     "source": d["inputs"]["source"],
                     "verdict": SUMMARY_WORDS.get(d["verdict"], d["verdict"]),
                     "numbers": "; ".join(f"{k}: {display(v)}" for k, v in inst.items()) or d["detail"],
