@@ -28,8 +28,14 @@ import numpy as np
 from . import claims as claims_mod
 from . import (execution, outputs, path_moments, power, protocol as protocol_mod, ranking, report,
                stepsize, suite)
+from ..errors import UserInputError
+from .. import ownership
 from .training import prepare_instance
 from .verdicts import display
+
+#: The report files ``experiments`` writes at the top of ``--out`` (never over a user's own).
+REPORT_FILES = ("instances.json", "findings.json", "ranking.json", "path_moments.json",
+                "EXPERIMENTS.md")
 
 __all__ = ["run_experiments", "print_summary", "build_instances", "collect", "analyse",
            "check_design"]
@@ -151,7 +157,29 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     if design_notes and not quiet:
         print("\n".join(design_notes), file=sys.stderr)
     instances = build_instances(mdps, protocol)
+    _check_folders(Path(out))
     out = ensure_writable_dir(out)
+    with ownership.lock_output(out, "experiments"):
+        previous = ownership.read_manifest(out)
+        ownership.refuse_strangers(out, previous, [out / n for n in REPORT_FILES], "experiments")
+        return _run_locked(out, previous, instances, mdps, protocol, design_notes, seed, quick,
+                           jobs, quiet, stop_after, figures, command)
+
+
+def _check_folders(out: Path) -> None:
+    """Refuse, before any work, an output sub-folder that is a link or not a folder."""
+    for sub in ("runs", "data", "figures"):
+        p = out / sub
+        if p.is_symlink() or (p.exists() and not p.is_dir()):
+            raise UserInputError(f"{p} is a symbolic link or not a folder; experiments writes "
+                                 "only inside --out, so move it or choose another --out")
+
+
+def _run_locked(out, previous, instances, mdps, protocol, design_notes, seed, quick, jobs, quiet,
+                stop_after, figures, command) -> dict:
+    """The body of :func:`run_experiments` once ``out`` is locked and its report files are ours."""
+    from ..jsonio import dumps
+
     instances, steps, tuning = stepsize.tune_instances(instances, protocol, seed,
                                                        out / "runs" / "tuning", jobs=jobs,
                                                        quiet=quiet)
@@ -161,9 +189,10 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     all_curves = {i.key: outputs.instance_curves(i, data[i.key], protocol.labels(), protocol.grid)
                   for i in instances}
     (out / "data").mkdir(exist_ok=True)
+    written = []
     for i in instances:
-        outputs.write_curve_data(out / "data", i, all_curves[i.key])
-    outputs.write_statistics(out / "data", instances, data)
+        written += outputs.write_curve_data(out / "data", i, all_curves[i.key])
+    written += outputs.write_statistics(out / "data", instances, data)
     figs = outputs.write_figures(out / "figures", instances, all_curves, protocol) if figures else []
     meta = _meta(seed, quick, protocol, design_notes, command, instances, steps)
     outputs.write_text(out / "instances.json", dumps(meta))
@@ -174,6 +203,7 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
     outputs.write_text(out / "EXPERIMENTS.md",
                        report.render_markdown(meta, instances, found, tables, [p.name for p in figs],
                                               pair_found))
+    ownership.write_manifest(out, written + list(figs) + [out / n for n in REPORT_FILES])
     return {"out": out, "findings": found, "tables": tables, "counts": counts,
             "path_findings": pair_found, "paths": paths,
             "tuning_counts": tuning, "steps": steps, "figures": figs, "instances": instances}
