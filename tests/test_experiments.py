@@ -289,7 +289,10 @@ def test_cli_experiments_quick_writes_everything_and_the_readme_shows_its_tables
 
     assert main(["experiments", "--quick", "--quiet", "--jobs", "2", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "EXPERIMENTS.md").exists() and (tmp_path / "findings.json").exists()
-    assert len(list((tmp_path / "figures").glob("learning_*.png"))) == 12
+    from upg_theory.experiments.outputs import FIGURE_GROUPS
+
+    # every figure group at each of the two γ of --quick
+    assert len(list((tmp_path / "figures").glob("learning_*.png"))) == 2 * len(FIGURE_GROUPS)
     assert (tmp_path / "data" / "curves_riverswim_g0.99_interactions.csv").exists()
     md = (tmp_path / "EXPERIMENTS.md").read_text()
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
