@@ -332,14 +332,20 @@ def _alpha_ugpomdp_profile():
                 "Section 1 and Corollary 3 (Section 4.2): 'UGPOMDP achieves the best sample complexity "
                 "O(1/((1-gamma)^6 eps^4)) among the others when gamma is close to 1'")
 def ugpomdp_best():
-    e51 = declare(EQ51, "eq. (51)").subs(g, y**2)
+    e51_printed = declare(EQ51, "eq. (51)")
+    e51 = e51_printed.subs(g, y**2)
     e52 = EQ52.subs(g, y**2)
-    orders = all_hold(prove_limit(e51 / e52, y, 1, 0, _Y_P, rational=True),
+    # the sentence's order O(1/((1-gamma)^6 eps^4)) is (51)'s, and it is the smallest
+    orders = all_hold(prove_order(e51_printed, 1 / ((1 - g) ** 6 * eps**4), (g, eps)),
+                      prove_limit(e51 / e52, y, 1, 0, _Y_P, rational=True),
                       prove_limit(e51 / EQ53, y, 1, 0, _Y_P, rational=True))
     psi, v_psi = _alpha_ugpomdp_profile()
     a_star = sp.sqrt(5) - 2
-    ratio_at_star = sp.nsimplify(psi.subs(alpha, a_star) / psi.subs(alpha, 0))
-    better = prove_inequality(psi.subs(alpha, a_star), psi.subs(alpha, 0), Domain("constants", box={}), strict=True)
+    # (51)'s constant as printed, in units of 8 C: the profile psi of alpha-UGPOMDP is compared with it
+    psi51 = sp.cancel(e51_printed * (1 - g) ** 6 * eps**4 / (8 * J_gap * G2 * r_max**3 * (G2 + F)))
+    ratio_at_star = sp.nsimplify(psi.subs(alpha, a_star) / psi51) if psi51.is_number else sp.nan
+    better = prove_inequality(psi.subs(alpha, a_star), psi51, Domain("constants", box={}), strict=True) \
+        if psi51.is_number else Verdict(None, f"(51) is not a constant times C/(1-gamma)^6: {sp.sstr(psi51)}")
     same_order = Verdict(v_psi.holds, f"(1-gamma)^6 times alpha-UGPOMDP's (50) tends to 8 psi(alpha) C, finite and "
                                       f"non-zero on [0, 1): the same order as (51); {v_psi.method}", v_psi.detail)
     readings = (
@@ -349,7 +355,7 @@ def ugpomdp_best():
                          "order (1-gamma)^-6, alpha-QPGT has (1-gamma)^-7."),
         reading("best bound, alpha-UGPOMDP (0 < alpha < 1) among the others", Verdict(
             None if better.holds is None else not better.holds, "the gamma -> 1 profile psi(alpha) of (50) for "
-            "alpha-UGPOMDP against psi(0) = 3, i.e. (51)'s 24 = 8 psi(0)", better.detail),
+            "alpha-UGPOMDP against (51)'s constant over 8 C (24/8 = psi(0) = 3)", better.detail),
                 if_fails=f"At alpha = sqrt(5) - 2 ~ 0.236 the bound is smaller than UGPOMDP's (51) by the factor "
                          f"psi(sqrt(5)-2)/psi(0) = {sp.N(ratio_at_star, 6)} as gamma -> 1 (every alpha with "
                          "psi(alpha) < 3, about 0 < alpha < 0.47, does better): UGPOMDP is not the best among the "

@@ -32,7 +32,8 @@ from .sites import declare
 from .verdicts import HOLDS, HOLDS_LOOSELY, NOT_CHECKABLE, REFUTED
 
 __all__ = ["registry", "psi_limit_profile", "nu1", "nu2", "expected_horizon", "sample_complexity_1", "sample_complexity_2",
-           "sample_complexity_2_sampled", "optimal_alpha", "grid_argmin", "GRID_SCREEN_MARGIN", "GAMMA_TABLE"]
+           "sample_complexity_2_sampled", "optimal_alpha", "grid_argmin", "GRID_SCREEN_MARGIN", "GAMMA_TABLE",
+           "PLOTTED", "plotted", "mp_formula", "SLOPE"]
 
 registry = Registry()
 g = gamma
@@ -89,6 +90,38 @@ def sample_complexity_2(a, gg):
 def sample_complexity_2_sampled(a, gg):
     r""":math:`\nu_2\,\mathbb{E}[H_1+H_2-1]`, the length Algorithm 7 actually samples."""
     return nu2(a, gg) * (1 / (1 - gg) + gg ** (1 - a) / _one_minus_pow(gg, 1 - a))
+
+
+#: The plotted formulas as printed (sympy, in alpha and gamma). A check that evaluates one passes it
+#: through :func:`~proofs_check.sites.declare` (:func:`plotted`), so a mutation run can perturb it.
+PLOTTED = {
+    "nu1": (1 + g - g**2 - g ** (2 + alpha)) / ((1 - g) ** 2 * (1 - g ** (1 + alpha)) ** 2),
+    "nu2": (1 + g) / ((1 - g) ** 3 * (1 - g ** (1 + alpha))),
+    "E[H]": 1 / (1 - g ** (1 - alpha)),
+}
+_STABLE = {"nu1": nu1, "nu2": nu2, "E[H]": expected_horizon}
+
+
+def mp_formula(expr):
+    """``(alpha, gamma) -> value`` of a sympy expression, evaluated by mpmath at the working precision."""
+    fn = sp.lambdify((alpha, g), expr, modules="mpmath")
+    return lambda a, gg: fn(a, gg)
+
+
+def plotted(*names):
+    r"""The product of the plotted formulas ``names`` (keys of :data:`PLOTTED`) as an mpmath callable.
+
+    Each formula goes through :func:`~proofs_check.sites.declare`; as printed it is evaluated by its
+    cancellation-free form (:func:`nu1`, :func:`nu2`, :func:`expected_horizon`; equal to the printed
+    expression, tested), a mutant of it by :func:`mp_formula`.
+    """
+    fns = []
+    for name in names:
+        expr = declare(PLOTTED[name], f"{name} as plotted")
+        fns.append(_STABLE[name] if expr is PLOTTED[name] else mp_formula(expr))
+    if len(fns) == 1:
+        return fns[0]
+    return lambda a, gg: functools.reduce(lambda acc, f: acc * f(a, gg), fns[1:], fns[0](a, gg))
 
 
 #: Relative margin of the double-precision screen of :func:`optimal_alpha`'s grid. The closed forms
@@ -201,22 +234,33 @@ def _phi1():
     return sp.simplify(sp.limit(expr, s, 0, "+"))
 
 
+#: The level-set slope in the partial derivatives of F (implicit function theorem): d gamma/d alpha.
+F_ALPHA, F_GAMMA = sp.symbols("F_alpha F_gamma")
+SLOPE = -F_ALPHA / F_GAMMA
+
+
 def _slope_verdict(fn, limit_coefficient, alphas, label):
-    r"""Level-set slope :math:`d\gamma/d\alpha = -\partial_\alpha F/\partial_\gamma F` -> 0 like (1-gamma)."""
+    r"""Level-set slope :math:`d\gamma/d\alpha = -\partial_\alpha F/\partial_\gamma F` -> 0 like (1-gamma).
+
+    ``limit_coefficient`` (a sympy expression in alpha) is the toolkit's leading-order coefficient
+    of slope/(1-gamma); the slope formula, that coefficient and the limit 0 are declared (mutable).
+    """
     rows = []
     ok = True
     target = declare(0, "limit of the level-set slope (horizontal contour)")
+    slope_of = sp.lambdify((F_ALPHA, F_GAMMA), declare(SLOPE, "level-set slope -dF/dalpha / dF/dgamma"), "mpmath")
+    coef_of = sp.lambdify(alpha, declare(limit_coefficient, "slope/(1-gamma) as gamma -> 1"), "mpmath")
     with mp.workdps(MP_DIGITS):
         for a in alphas:
             a = _mpf(a)
-            c = limit_coefficient(a)
+            c = coef_of(a)
             prev = None
             for e in range(2, 7):
                 u = mp.mpf(10) ** (-e)
                 gg = 1 - u
                 da = mp.diff(lambda aa: fn(aa, gg), a)
                 dg = mp.diff(lambda g2: fn(a, g2), gg)
-                slope = -da / dg
+                slope = slope_of(da, dg)
                 if prev is not None and abs(slope) >= abs(prev):
                     ok = False
                 prev = slope
@@ -233,8 +277,8 @@ def _slope_verdict(fn, limit_coefficient, alphas, label):
 def fig1_contours():
     phi = _phi1()
     v_phi = prove_equal(phi, (3 + alpha) / (1 + alpha) ** 2, alpha_domain())
-    coef = lambda a: (5 + a) / (3 * (1 + a) * (3 + a))  # -phi'/(3 phi)
-    v = _slope_verdict(nu1, coef, ("0.1", "0.3", "0.5", "0.7", "0.9"), "nu1 = f1(gamma^alpha)")
+    coef = (5 + alpha) / (3 * (1 + alpha) * (3 + alpha))  # -phi'/(3 phi)
+    v = _slope_verdict(plotted("nu1"), coef, ("0.1", "0.3", "0.5", "0.7", "0.9"), "nu1 = f1(gamma^alpha)")
     both = all_hold(v_phi, v)
     return outcome("Eq(Limit(Derivative(gamma(alpha), alpha) on level sets of f1(gamma**alpha), gamma, 1), 0)",
                    Verdict(both.holds, f"(1-gamma)^3 nu1 -> phi(alpha) = (3+alpha)/(1+alpha)^2 (sympy limit; "
@@ -262,6 +306,8 @@ def ugpomdp_vs_gpomdp():
     ratio = f1_closed(g**a_ug, g) / f1_closed(g**a_gp, g)
     v_ratio = prove_equal(ratio, 1 + 2 * g, GAMMA)
     v = prove_limit(ratio, g, 1, 1, GAMMA, rational=True)
+    if v.holds is False and v_ratio.holds is not True:  # the explanation below states the exact ratio
+        v = Verdict(None, f"{v.method}; the exact ratio 1 + 2 gamma is not confirmed ({v_ratio.method})", v.detail)
     return outcome("Eq(Limit(f1(1)/f1(gamma), gamma, 1), 1)", v,
                    if_refuted=f"f1(1)/f1(gamma) = 1 + 2 gamma exactly ({v_ratio.method}), -> 3; with the printed "
                               "UGPOMDP nu 3/(1-gamma)^3 the ratio is exactly 3. The two bounds share the order "
@@ -376,18 +422,19 @@ def _optimal_alpha_rows():
     rows = ["gamma | alpha* of nu1 E[H] | (1-gamma)^4 * min | (alpha = 0.5)/min | (alpha = 0)/min | "
             "(alpha = sqrt(5)-2)/min | alpha* of nu2 E[H]", "--- | --- | --- | --- | --- | --- | ---"]
     stars, penalties = [], []
+    s1, s2 = plotted("nu1", "E[H]"), plotted("nu2", "E[H]")
     with mp.workdps(MP_DIGITS):
         fixed = mp.sqrt(5) - 2
         for gs in GAMMA_TABLE:
             gg = _mpf(declare(gs, f"gamma = {gs} of the table"))
-            a_star, val = optimal_alpha(sample_complexity_1, gg)
-            a2, _ = optimal_alpha(sample_complexity_2, gg)
+            a_star, val = optimal_alpha(s1, gg)
+            a2, _ = optimal_alpha(s2, gg)
             stars.append(a_star)
-            penalties.append(sample_complexity_1(fixed, gg) / val - 1)
+            penalties.append(s1(fixed, gg) / val - 1)
             a2_txt = "0 (boundary)" if a2 < mp.mpf("1e-12") else _fmt(a2, 3)
             rows.append(f"{gs} | {_fmt(a_star, 6)} | {_fmt(val * (1 - gg) ** 4, 6)} | "
-                        f"{_fmt(sample_complexity_1(mp.mpf('0.5'), gg) / val, 5)} | "
-                        f"{_fmt(sample_complexity_1(mp.mpf(0), gg) / val, 5)} | {_fmt(1 + penalties[-1], 8)} | {a2_txt}")
+                        f"{_fmt(s1(mp.mpf('0.5'), gg) / val, 5)} | "
+                        f"{_fmt(s1(mp.mpf(0), gg) / val, 5)} | {_fmt(1 + penalties[-1], 8)} | {a2_txt}")
         p_star = _psi(fixed)
         rows.append(f"-> 1 | sqrt(5) - 2 = {_fmt(fixed, 6)} | {_fmt(p_star, 6)} | "
                     f"{_fmt(_psi(mp.mpf('0.5')) / p_star, 5)} | {_fmt(_psi(mp.mpf(0)) / p_star, 5)} | 1 | 0 (boundary)")
@@ -436,10 +483,10 @@ def _psi_argmin():
                        f"d log psi/d alpha has numerator {sp.sstr(num)}, root in (0,1): {roots}")
 
 
-def _sc1_or_inf(a, gg):
-    """:func:`sample_complexity_1`, ``inf`` where E[H] diverges (alpha = 1)."""
+def _sc1_or_inf(a, gg, s1=sample_complexity_1):
+    """``s1`` (default :func:`sample_complexity_1`), ``inf`` where E[H] diverges (alpha = 1)."""
     try:
-        return sample_complexity_1(a, gg)
+        return s1(a, gg)
     except ZeroDivisionError:
         return mp.inf
 
@@ -448,11 +495,12 @@ def _half_vs_optimum():
     """At 16 gamma with 1 - gamma log-spaced in [1e-6, 0.1]: S(1/2)/S*, S(0)/S*, and whether S(0) < S(1/2)."""
     half = declare(HALF, "alpha = 0.5")
     ratios, zero_ratios, zero_better = [], [], True
+    s1 = plotted("nu1", "E[H]")
     with mp.workdps(MP_DIGITS):
         for e in range(0, 16):
             gg = 1 - mp.mpf("0.1") * mp.mpf(10) ** (-mp.mpf(e) / 3)
-            _, best = optimal_alpha(sample_complexity_1, gg, n=50)
-            s_half, s_zero = _sc1_or_inf(mp.mpf(half), gg), sample_complexity_1(mp.mpf(0), gg)
+            _, best = optimal_alpha(s1, gg, n=50)
+            s_half, s_zero = _sc1_or_inf(mp.mpf(half), gg, s1), s1(mp.mpf(0), gg)
             ratios.append((gg, s_half / best))
             zero_ratios.append(s_zero / best)
             zero_better = zero_better and s_zero < s_half
@@ -514,18 +562,19 @@ def fig2_worst():
 
 @registry.check("fig2.horizontal_contours", f"{_S42F2}: 'when gamma -> 1, we observe the same horizontal contour line'")
 def fig2_contours():
-    def coef(a):  # -psi'/(4 psi)
-        return -(1 / (3 + a) - 2 / (1 + a) + 1 / (1 - a)) / 4
-    v = _slope_verdict(sample_complexity_1, coef, ("0.1", "0.5", "0.7", "0.9"), "nu1 E[H]")
+    coef = -(1 / (3 + alpha) - 2 / (1 + alpha) + 1 / (1 - alpha)) / 4  # -psi'/(4 psi)
+    v = _slope_verdict(plotted("nu1", "E[H]"), coef, ("0.1", "0.5", "0.7", "0.9"), "nu1 E[H]")
     return outcome("Eq(Limit(Derivative(gamma(alpha), alpha) on level sets of f1(gamma**alpha)/(1 - gamma**(1 - alpha)), "
                    "gamma, 1), 0)", v,
                    note="Leading order: (1-gamma)^4 nu1 E[H] -> psi(alpha) = (3+alpha)/((1+alpha)^2(1-alpha)).")
 
 
-def _sc_table(gs, alphas=("0", "0.25", "0.5", "0.75")):
+def _sc_table(gs, alphas=("0", "0.25", "0.5", "0.75"), s1=None, gamma_printed=True):
+    """nu1 E[H] at ``alphas`` and gamma = ``gs`` (``s1``: the plotted formula; declared gamma if ``gamma_printed``)."""
+    s1 = s1 or plotted("nu1", "E[H]")
     with mp.workdps(MP_DIGITS):
-        gg = _mpf(declare(gs, f"gamma = {gs}"))
-        vals = {a: sample_complexity_1(_mpf(a), gg) for a in alphas}
+        gg = _mpf(declare(gs, f"gamma = {gs}") if gamma_printed else gs)
+        vals = {a: s1(_mpf(a), gg) for a in alphas}
         printed0 = 3 / (1 - gg) ** 4
     return gg, vals, printed0
 
@@ -573,24 +622,32 @@ HALF_VS_ZERO = ("0.5", "0")
 def half_vs_zero():
     better, worse = HALF_VS_ZERO
     rows, gaps = [], []
-    for gs in ("0.99", "0.95"):
-        gg, vals, printed0 = _sc_table(gs, alphas=(worse, better))
+    for gs in ("0.99", "0.95"):  # the experiments' gamma: illustration; the verdict is proved for every gamma
+        gg, vals, printed0 = _sc_table(gs, alphas=(worse, better), s1=sample_complexity_1, gamma_printed=False)
         gaps.append((gs, vals[better] / vals[worse] - 1, vals[better] / printed0 - 1))
         rows.append(_fmt_sc(gg, vals, printed0))
     gap_txt = "; ".join(f"gamma = {gs}: nu1 E[H] at alpha = {better} is {_fmt(100 * abs(gap), 3)}% "
                         f"{'above' if gap > 0 else 'below'} alpha = {worse}'s ({_fmt(100 * gp, 3)}% against the "
                         f"printed UGPOMDP nu)" for gs, gap, gp in gaps)
-    statement = f"Lt(S1({better}, gamma), S1({worse}, gamma)) for gamma in (0.99, 0.95)"
-    if all(gap < 0 for _, gap, _ in gaps):
-        # the analysis of Fig. 2 predicts the observed ranking at both gamma: it is consistent with it
-        return Outcome(statement, _EVAL, HOLDS, f"{gap_txt}: Fig. 2's nu1 E[H] ranks the two as the experiment "
-                       "does at both gamma. " + "; ".join(rows))
-    return Outcome(statement, _EVAL, NOT_CHECKABLE,
-                   f"{gap_txt}. A gap of a few per cent between two upper bounds cannot rank the estimators they "
-                   "bound: a bound says nothing about how far below it the true value lies (here the gap even "
-                   f"favours alpha = {worse}), so the experiment can "
-                   "neither validate nor contradict Fig. 2; that needs the estimators' actual second moments or "
-                   "sample complexities, which the paper does not give. " + "; ".join(rows))
+    s_b, s_w = (_s1_sym().subs(x, g ** sp.Rational(a)) for a in (better, worse))
+    agrees = prove_inequality(s_b, s_w, Y, strict=True)      # Fig. 2 ranks them as the experiment does
+    opposes = prove_inequality(s_w, s_b, Y, strict=True)     # Fig. 2 ranks them the other way round
+    statement = f"Lt(S1({better}, gamma), S1({worse}, gamma)) for 0 < gamma < 1 (the experiments: 0.99, 0.95)"
+    method = f"sign of S1({worse}) - S1({better}) for every gamma (positivity in y = sqrt(gamma)); {_EVAL} at 0.99, 0.95"
+    if agrees.holds is True:
+        return Outcome(statement, method, HOLDS, f"{gap_txt}: Fig. 2's nu1 E[H] ranks the two as the experiment does "
+                       f"at every gamma ({agrees.method}). " + "; ".join(rows))
+    if opposes.holds is True:
+        # as for Fig. 3: an upper bound implies no empirical ranking, but the one it gives is the opposite
+        return Outcome(statement, method, REFUTED,
+                       f"{gap_txt}. Fig. 2's nu1 E[H] ranks alpha = {worse} ahead of alpha = {better} at every gamma "
+                       f"({opposes.method}): the observed ranking does not validate the analysis, it is the opposite "
+                       "of the one the analysis gives. Being upper bounds, they imply no empirical ordering; the "
+                       "experiment can only be said to validate Fig. 2 if Fig. 2 ranks the estimators as observed. "
+                       + "; ".join(rows))
+    return Outcome(statement, method, NOT_CHECKABLE,
+                   f"{gap_txt}. The ranking of Fig. 2 is not one-signed in gamma ({agrees.method}; {opposes.method}). "
+                   + "; ".join(rows))
 
 
 @registry.check("sec5.fig3_variance_expectation",
@@ -600,8 +657,9 @@ def fig3_variance():
     with mp.workdps(MP_DIGITS):
         gg = _mpf(declare("0.99", "gamma = 0.99"))
         gpomdp = 1 / (1 - gg) ** 3  # f1(gamma), alpha -> 1
-        r0 = nu1(mp.mpf(declare(0, "alpha = 0")), gg) / gpomdp
-        r5 = nu1(mp.mpf(declare("0.5", "alpha = 0.5")), gg) / gpomdp
+        nu1_ = plotted("nu1")
+        r0 = nu1_(mp.mpf(declare(0, "alpha = 0")), gg) / gpomdp
+        r5 = nu1_(mp.mpf(declare("0.5", "alpha = 0.5")), gg) / gpomdp
     not_higher = declare(sp.Le(sp.Symbol("nu_alpha"), sp.Symbol("nu_GPOMDP")), "does not exhibit higher variance")
     cmp_ = (lambda a: a <= 1) if isinstance(not_higher, sp.LessThan) else (lambda a: a >= 1)
     ok = cmp_(r0) and cmp_(r5)
@@ -645,12 +703,16 @@ FIG7_SAMPLED_PROFILE = 2 * (2 - alpha) / (1 - alpha**2)
 
 
 def _fig7_sampled_reading():
+    nu2_ = plotted("nu2")
+
+    def sampled(a, gg):  # nu2 times E[H1 + H2 - 1], the length Algorithm 7 samples
+        return nu2_(a, gg) * (1 / (1 - gg) + gg ** (1 - a) / _one_minus_pow(gg, 1 - a))
     with mp.workdps(MP_DIGITS):
         gg = _mpf("0.99")
-        s0 = sample_complexity_2_sampled(mp.mpf(0), gg)
-        s25 = sample_complexity_2_sampled(mp.mpf("0.25"), gg)
-        s5 = sample_complexity_2_sampled(mp.mpf("0.5"), gg)
-        a_star, _ = optimal_alpha(sample_complexity_2_sampled, gg)
+        s0 = sampled(mp.mpf(0), gg)
+        s25 = sampled(mp.mpf("0.25"), gg)
+        s5 = sampled(mp.mpf("0.5"), gg)
+        a_star, _ = optimal_alpha(sampled, gg)
     s = sp.Symbol("s", positive=True)
     gs = sp.exp(-s)
     nu2_s = (1 + gs) / ((1 - gs) ** 3 * (1 - gs ** (1 + alpha)))

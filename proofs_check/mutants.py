@@ -15,10 +15,25 @@ would:
   :math:`>` exchanged in a printed comparison;
 * for a printed number :math:`v`: :math:`1-v` and :math:`v/2` for :math:`0<v<1`, else :math:`v\pm1`.
 
-:func:`run_mutants` re-runs each check once per mutant.  A mutant is *killed* when the verdict
-(the headline, or the verdict of one of the finding's readings, which the readings tally counts)
-differs from the unmutated one and is a decided verdict (a mutant that makes the check raise or
-time out is not counted as killed: it shows no ability to fail).
+:func:`run_mutants` re-runs each check once per mutant and :func:`classify` sorts each mutant:
+
+* *killed*: the verdict (the headline, the verdict of one of the finding's readings, which the
+  readings tally counts, or a reported factor) differs from the unmutated one and is decided, or
+  the check withholds a verdict (``not_checkable``, without raising) although the mutated
+  statement itself is decided: its evidence no longer supports the verdict, and it says so;
+* *invalid*: the mutated check raises, or the mutated statement does not evaluate (a divergent
+  series, a pole on the domain);
+* *equivalent*: the audit decides the mutated statement by its own route (the site's primitive, as
+  recorded in :attr:`proofs_check.sites.Plan.results`) and it has the printed statement's truth
+  value by a proof -- a symbolic proof or a counterexample; a "=" mutated to "<=" or ">=" is
+  implied by the "=" the audit decides true; for a declared number, the check re-decided at the
+  mutated value reaches the same verdict on changed evidence while another mutant of the same
+  value kills the check (the verdict is shown to depend on it).  Reported apart, with that route;
+* *survived*: the rest, each with its reason (a site whose verdict changed while the finding did
+  not, a mutated statement confirmed only numerically on a grid, a value the check ignores, a
+  time-out).  No list of mutants is written by hand: every class is computed.
+
+The score is killed / (total - equivalent - invalid) (:func:`mutation_score`).
 """
 
 from __future__ import annotations
@@ -34,7 +49,8 @@ from .verdicts import NOT_CHECKABLE
 
 __all__ = ["Mutant", "CheckScore", "mutants_of", "mutate_check", "score_check", "run_mutants", "score_line",
            "mutants_summary", "mutants_to_json", "format_mutants", "MAX_MUTANTS_PER_CHECK", "MUTANT_TIME_LIMIT",
-           "MUTANTS_SCHEMA"]
+           "MUTANTS_SCHEMA", "classify", "is_proof", "mutation_score", "KILLED", "EQUIVALENT", "INVALID", "SURVIVED",
+           "NUMERIC_ROUTES"]
 
 #: Mutants tried per check (spread round-robin over its sites); enough to reach every site of
 #: the checks with the most sites (Theorem 8, Part III: six) at least once.
@@ -65,13 +81,15 @@ class CheckScore:
     sites: int
     tried: int
     killed: int
-    killers: tuple  # descriptions of the killing mutants
-    survivors: tuple
+    killers: tuple  # descriptions of the killing mutants (with what each changed)
+    survivors: tuple  # dicts: site, mutation, reason
     seconds: float
+    equivalent: tuple = ()  # dicts: site, mutation, route (the proof that the mutated statement is as printed)
+    invalid: tuple = ()  # dicts: site, mutation, reason (the mutant does not evaluate)
 
     def to_dict(self) -> dict:
         """JSON-ready dict."""
-        return asdict(self) | {"killers": list(self.killers), "survivors": list(self.survivors)}
+        return asdict(self) | {k: list(getattr(self, k)) for k in ("killers", "survivors", "equivalent", "invalid")}
 
 
 # ----------------------------------------------------------------------------------------
@@ -128,7 +146,8 @@ def _expr_mutants(expr):
                                          _replace(expr, path, sp.Add(*terms))))
     if not any(out.values()) and isinstance(expr, sp.Symbol):
         out["coefficient"].append((f"{expr} -> 2*{expr}", 2 * expr))
-    return [(op, d, v) for op, items in out.items() for d, v in items[:_PER_OPERATOR]]
+    # a perturbation that sympy evaluates back to the printed expression (oo + 1 = oo) is no mutant
+    return [(op, d, v) for op, items in out.items() for d, v in [i for i in items if i[1] != expr][:_PER_OPERATOR]]
 
 
 def _number_mutants(value):
@@ -174,7 +193,8 @@ def mutants_of(value, slot: str = "value"):
         if type(value) in _FLIP:
             out.append(("relation", f"{type(value).__name__} -> {_FLIP[type(value)].__name__}",
                         _FLIP[type(value)](value.lhs, value.rhs)))
-        out += [(op, f"right side: {d}", value.func(value.lhs, new)) for op, d, new in _expr_mutants(value.rhs)]
+        if not (value.lhs.is_Symbol and value.rhs.is_Symbol):  # a comparison of two names: only its relation is printed
+            out += [(op, f"right side: {d}", value.func(value.lhs, new)) for op, d, new in _expr_mutants(value.rhs)]
         return out
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return _number_mutants(value)
@@ -195,10 +215,11 @@ def mutants_of(value, slot: str = "value"):
 # running
 # ----------------------------------------------------------------------------------------
 def _record(check: Check):
+    """The unmutated finding and the plan that recorded its sites and what each returned."""
     plan = Plan()
     with use_plan(plan):
         finding = run_check(check)
-    return finding, plan.sites
+    return finding, plan
 
 
 def _relation_mutants(site):
@@ -255,41 +276,178 @@ def _candidates(sites):
 
 
 def _changed(original, mutated) -> str:
-    """What a mutant changed to a decided verdict: ``"<headline>"``, ``"reading i: <verdict>"`` or ``""``."""
+    """What a mutant changed to a decided verdict: ``"<headline>"``, ``"reading i: <verdict>"``, a factor, or ``""``."""
     if mutated.status != original.status and mutated.status != NOT_CHECKABLE:
         return mutated.status
     if len(mutated.readings) == len(original.readings):
         for i, (a, b) in enumerate(zip(original.readings, mutated.readings)):
             if b.status != a.status and b.status != NOT_CHECKABLE:
                 return f"{mutated.status} (reading {i}: {a.status} -> {b.status})"
+            if b.status == a.status and b.factor != a.factor:
+                return f"{mutated.status} (reading {i}: factor {a.factor or '-'} -> {b.factor or '-'})"
+    if mutated.status == original.status and mutated.factor != original.factor:
+        return f"{mutated.status} (factor {original.factor or '-'} -> {mutated.factor or '-'})"
     return ""
 
 
-def mutate_check(check: Check, mutant: Mutant, time_limit: float = MUTANT_TIME_LIMIT):
-    """Run ``check`` with ``mutant`` applied; return its finding."""
-    plan = Plan(target=mutant.site, slot=mutant.slot, value=mutant.value)
+# ----------------------------------------------------------------------------------------
+# classifying the mutants that change nothing
+# ----------------------------------------------------------------------------------------
+KILLED, EQUIVALENT, INVALID, SURVIVED = "killed", "equivalent", "invalid", "survived"
+#: Methods of :mod:`proofs_check.primitives` that confirm a statement numerically (no proof).
+NUMERIC_ROUTES = ("mpmath agreement", "mpmath dense grid", "no counterexample on a grid")
+
+
+def is_proof(verdict) -> bool:
+    """Whether a decided :class:`~proofs_check.primitives.Verdict` is a proof of its answer.
+
+    ``False`` verdicts are counterexamples or symbolic disproofs; a ``True`` verdict is a proof
+    unless it rests on grid points (``instances > 0``, or a numeric route of :data:`NUMERIC_ROUTES`).
+    """
+    if verdict.holds is False:
+        return True
+    return verdict.holds is True and not verdict.instances and not any(r in verdict.method for r in NUMERIC_ROUTES)
+
+
+def _word(holds) -> str:
+    return {True: "holds", False: "fails", None: "undecided"}[holds]
+
+
+def _content(f) -> tuple:
+    return (f.statement, f.method, f.status, f.detail, f.factor, f.readings)
+
+
+def _classify_site(mutant: Mutant, before, after) -> tuple:
+    """``(kind, text)`` of a surviving mutant of a primitive site from the site's verdicts before and after."""
+    if after.holds is None:
+        return INVALID, f"the mutated statement cannot be decided ({after.method}{': ' + after.detail if after.detail else ''})"
+    if not hasattr(before, "holds") or before.holds is None:
+        return SURVIVED, "the printed statement at this site is undecided, so no mutant of it can change the verdict"
+    if mutant.slot == RELATION and before.holds is True and after.holds is True:
+        return EQUIVALENT, (f"implied by the printed '=', which the audit decides true ({before.method}); "
+                            f"the mutated relation: {after.method}")
+    if after.holds != before.holds:
+        return SURVIVED, (f"the site's verdict changed ({_word(before.holds)} -> {_word(after.holds)}: {after.method}) "
+                          "but the finding did not: the check does not act on this statement")
+    if is_proof(after):
+        what = "true" if after.holds else "false, as the printed statement is"
+        return EQUIVALENT, f"the mutated statement is {what}, by the audit's own route: {after.method}"
+    return SURVIVED, (f"the mutated statement is only confirmed numerically ({after.method}); a grid confirmation "
+                      "is not a proof, so the mutant is not equivalent: the grid does not tell it from the printed one")
+
+
+def _classify_declared(original, mutated) -> tuple:
+    """``(kind, text)`` of a surviving mutant of a declared (printed) value."""
+    if original.status == NOT_CHECKABLE:
+        return SURVIVED, "the check decides nothing (not_checkable), so no mutant of it can be killed"
+    if _content(mutated) == _content(original):
+        return SURVIVED, "the finding is the same with the mutated value: the check does not use it"
+    return EQUIVALENT, (f"re-decided at the mutated value by the check's own evaluation ({mutated.method}): "
+                        f"the same verdict, {mutated.status}, on changed evidence")
+
+
+def classify(original, original_results: dict, mutant: Mutant, mutated, plan: Plan) -> tuple:
+    """``(kind, text)`` of one mutant: killed, equivalent, invalid or survived, with why.
+
+    Parameters
+    ----------
+    original, mutated : Finding
+        The unmutated and the mutated run of the check.
+    original_results : dict
+        Site index -> what each site returned in the unmutated run (:attr:`Plan.results`).
+    mutant : Mutant
+    plan : Plan
+        The plan of the mutated run (its :attr:`~Plan.results` hold the mutated site's verdict).
+
+    Notes
+    -----
+    * killed: :func:`_changed` (the headline, a reading's verdict or a factor changed to a decided value),
+      or a decided verdict withheld (``not_checkable``) while the mutated statement is decided;
+    * invalid: the mutated check raises, or the mutated statement cannot be decided (it does not
+      evaluate: a divergent series, a pole on the domain, ...);
+    * equivalent: the audit decides the mutated statement by its own route and it has the printed
+      statement's truth value, by a proof (a symbolic proof, a counterexample; "=" mutated to "<="
+      or ">=" is implied by the "=" the audit decides true), or, for a declared value, the check
+      re-decides at the mutated value and reaches the same verdict on changed evidence;
+    * survived: everything else, with the reason (a site whose verdict changed while the finding did
+      not, a mutated statement confirmed only on a grid, a value the check ignores, a time-out).
+    """
+    change = _changed(original, mutated)
+    if change:
+        return KILLED, change
+    if mutated.method == "exception while checking":
+        if "CheckTimeout" in mutated.detail:
+            return SURVIVED, f"undecided: the mutated check exceeded its time limit ({mutated.detail})"
+        return INVALID, f"the mutated check raises ({mutated.detail})"
+    if not plan.applied or mutant.site not in plan.results:
+        return INVALID, "the mutated site is not reached"
+    after, before = plan.results[mutant.site], original_results.get(mutant.site)
+    if mutant.primitive.startswith("declare("):
+        return _classify_declared(original, mutated)
+    withheld = _withheld(original, mutated)
+    if withheld and getattr(after, "holds", None) is not None:
+        # the mutated statement is decided, and the check refuses the verdict it rested on: it noticed
+        return KILLED, f"{withheld} withheld: the check's evidence no longer supports its verdict"
+    return _classify_site(mutant, before, after)
+
+
+def _withheld(original, mutated) -> str:
+    """Which decided verdict of ``original`` became ``not_checkable`` in ``mutated`` (``""`` if none)."""
+    if mutated.status == NOT_CHECKABLE and original.status != NOT_CHECKABLE:
+        return f"headline {original.status}"
+    if len(mutated.readings) == len(original.readings):
+        for i, (a, b) in enumerate(zip(original.readings, mutated.readings)):
+            if b.status == NOT_CHECKABLE and a.status != NOT_CHECKABLE:
+                return f"reading {i} ({a.status})"
+    return ""
+
+
+# ----------------------------------------------------------------------------------------
+# scoring
+# ----------------------------------------------------------------------------------------
+def mutate_check(check: Check, mutant: Mutant, time_limit: float = MUTANT_TIME_LIMIT, plan: Plan | None = None):
+    """Run ``check`` with ``mutant`` applied; return its finding (``plan``: the plan to use, e.g. to read its results)."""
+    plan = plan or Plan(target=mutant.site, slot=mutant.slot, value=mutant.value)
     with use_plan(plan):
         return run_check(check, time_limit)
 
 
+def _entry(mutant: Mutant, key: str, text: str) -> dict:
+    return {"site": f"site {mutant.site} ({mutant.primitive}, {mutant.slot})",
+            "mutation": f"{mutant.operator}: {mutant.description}", key: text}
+
+
+def _declared_without_kill(mutant: Mutant, kind: str, live: set) -> bool:
+    """A declared value's mutant called equivalent although no mutant of that value kills the check."""
+    return kind == EQUIVALENT and mutant.primitive.startswith("declare(") and mutant.site not in live
+
+
 def score_check(check: Check, *, max_mutants: int = MAX_MUTANTS_PER_CHECK, stop_at_first_kill: bool = False,
                 time_limit: float = MUTANT_TIME_LIMIT) -> CheckScore:
-    """Mutation score of one check (see :func:`run_mutants`)."""
+    """Mutation score of one check: each mutant killed, equivalent, invalid or survived (:func:`classify`).
+
+    A declared value's mutant is equivalent only if the verdict is shown to depend on that value:
+    another mutant of the same value kills the check (otherwise it survives: the check may ignore it).
+    """
     start = time.perf_counter()
-    original, sites = _record(check)
-    killers, survivors = [], []
-    for mutant in _candidates(sites)[:max_mutants]:
-        f = mutate_check(check, mutant, time_limit)
-        label = f"site {mutant.site} ({mutant.primitive}, {mutant.slot}): {mutant.operator}: {mutant.description}"
-        change = _changed(original, f)
-        if change:
-            killers.append(f"{label} => {change}")
-            if stop_at_first_kill:
-                break
-        else:
-            survivors.append(label)
-    return CheckScore(check.id, original.status, len(sites), len(killers) + len(survivors), len(killers),
-                      tuple(killers), tuple(survivors), time.perf_counter() - start)
+    original, plan0 = _record(check)
+    done = []
+    for mutant in _candidates(plan0.sites)[:max_mutants]:
+        plan = Plan(target=mutant.site, slot=mutant.slot, value=mutant.value)
+        f = mutate_check(check, mutant, time_limit, plan)
+        done.append((mutant, *classify(original, plan0.results, mutant, f, plan)))
+        if stop_at_first_kill and done[-1][1] == KILLED:
+            break
+    live = {m.site for m, kind, _ in done if kind == KILLED}
+    out = {KILLED: [], EQUIVALENT: [], INVALID: [], SURVIVED: []}
+    for mutant, kind, text in done:
+        if _declared_without_kill(mutant, kind, live):
+            kind, text = SURVIVED, ("the check re-decided at the mutated value gives the same verdict, but no mutant of "
+                                    "this value kills the check: it is not shown that the verdict depends on it")
+        e = _entry(mutant, "route" if kind == EQUIVALENT else "change" if kind == KILLED else "reason", text)
+        out[kind].append(f"{e['site']}: {e['mutation']} => {text}" if kind == KILLED else e)
+    return CheckScore(check.id, original.status, len(plan0.sites), len(done), len(out[KILLED]), tuple(out[KILLED]),
+                      tuple(out[SURVIVED]), time.perf_counter() - start, tuple(out[EQUIVALENT]), tuple(out[INVALID]))
 
 
 def run_mutants(prefix: str | None = None, *, max_mutants: int = MAX_MUTANTS_PER_CHECK,
@@ -322,36 +480,68 @@ def run_mutants(prefix: str | None = None, *, max_mutants: int = MAX_MUTANTS_PER
             for c in checks]
 
 
-def score_line(scores) -> str:
-    """``"mutation score: K/T mutants killed; C/N checks killed by >= 1 mutant"``."""
-    scores = list(scores)
+def _counts(scores) -> tuple:
     killed = sum(s.killed for s in scores)
-    tried = sum(s.tried for s in scores)
+    total = sum(s.tried for s in scores)
+    equivalent = sum(len(s.equivalent) for s in scores)
+    invalid = sum(len(s.invalid) for s in scores)
+    return killed, total, equivalent, invalid
+
+
+def mutation_score(scores) -> float:
+    """killed / (total - equivalent - invalid): the share of the mutants that can be killed which are (nan if none)."""
+    killed, total, equivalent, invalid = _counts(list(scores))
+    rest = total - equivalent - invalid
+    return killed / rest if rest else float("nan")
+
+
+def score_line(scores) -> str:
+    """``"mutation score: K/(T - E - I) = s (K of T killed, E equivalent, I invalid); C/N checks ..."``."""
+    scores = list(scores)
+    killed, total, equivalent, invalid = _counts(scores)
     decided = [s for s in scores if s.status != NOT_CHECKABLE]
     n_killed = sum(1 for s in decided if s.killed)
-    return (f"mutation score: {killed}/{tried} mutants killed; {n_killed}/{len(decided)} decided paper-claim "
+    return (f"mutation score: {killed}/{total - equivalent - invalid} = {mutation_score(scores):.3f} of the mutants that "
+            f"can be killed ({killed} of {total} mutants killed, {equivalent} equivalent, {invalid} invalid, "
+            f"{total - killed - equivalent - invalid} survived); {n_killed}/{len(decided)} decided paper-claim "
             f"checks killed by at least one mutant ({len(scores) - len(decided)} not_checkable, nothing to kill)")
 
 
 #: Identifier of the JSON layout written by :func:`mutants_to_json`.
-MUTANTS_SCHEMA = "upg-theory/proofs-mutants/1"
+MUTANTS_SCHEMA = "upg-theory/proofs-mutants/2"
+
+
+def _listed(scores, field_name):
+    return [{"check": s.id} | e for s in scores for e in getattr(s, field_name)]
 
 
 def mutants_summary(scores) -> dict:
-    """Totals: mutants killed / tried, checks killed / scored, and the ids no mutant kills."""
+    """Totals and lists: mutants killed / total / equivalent / invalid, the score, the survivors with their reason.
+
+    Keys: ``mutants_killed``, ``mutants_total``, ``mutants_equivalent``, ``mutants_invalid``,
+    ``mutants_survived``, ``score`` (killed / (total - equivalent - invalid)), ``survivors``,
+    ``equivalent`` (each with its proof route), ``invalid``, ``checks_killed``, ``checks_total``,
+    ``unkilled`` (decided checks no mutant kills) and ``undecided`` (not_checkable checks).
+    """
     scores = list(scores)
-    return {"mutants_killed": sum(s.killed for s in scores), "mutants_total": sum(s.tried for s in scores),
+    killed, total, equivalent, invalid = _counts(scores)
+    score = mutation_score(scores)
+    return {"mutants_killed": killed, "mutants_total": total, "mutants_equivalent": equivalent,
+            "mutants_invalid": invalid, "mutants_survived": total - killed - equivalent - invalid,
+            "score": None if score != score else round(score, 6),
+            "survivors": _listed(scores, "survivors"), "equivalent": _listed(scores, "equivalent"),
+            "invalid": _listed(scores, "invalid"),
             "checks_killed": sum(1 for s in scores if s.killed), "checks_total": len(scores),
             "unkilled": [s.id for s in scores if not s.killed and s.status != NOT_CHECKABLE],
             "undecided": [s.id for s in scores if s.status == NOT_CHECKABLE]}
 
 
 def mutants_to_json(scores) -> str:
-    """JSON ``{"schema", "summary", "checks": [CheckScore.to_dict(), ...]}``."""
+    """JSON: ``schema``, the keys of :func:`mutants_summary` at the top level, and ``checks`` (one per check)."""
     import json
 
     scores = list(scores)
-    return json.dumps({"schema": MUTANTS_SCHEMA, "summary": mutants_summary(scores),
+    return json.dumps({"schema": MUTANTS_SCHEMA, **mutants_summary(scores),
                        "checks": [s.to_dict() for s in scores]}, indent=2, ensure_ascii=False)
 
 
@@ -359,12 +549,16 @@ def format_mutants(scores) -> str:
     """Plain-text report: the mutation score and the checks no mutant kills (with what was tried)."""
     scores = list(scores)
     out = [score_line(scores)]
+    survivors = _listed(scores, "survivors")
+    if survivors:
+        out.append(f"surviving mutants ({len(survivors)}), each with its reason:")
+        out.extend(f"  {e['check']} {e['site']}: {e['mutation']}\n      {e['reason']}" for e in survivors)
     unkilled = [s for s in scores if not s.killed and s.status != NOT_CHECKABLE]
     if unkilled:
         out.append("checks no mutant kills (they cannot be shown to fail):")
         for s in unkilled:
             out.append(f"  {s.id} ({s.status}; {s.sites} sites, {s.tried} mutants)")
-            out.extend(f"      survived: {d}" for d in s.survivors[:4])
+            out.extend(f"      survived: {e['site']}: {e['mutation']} ({e['reason']})" for e in s.survivors[:4])
     else:
         out.append("every decided paper-claim check is killed by at least one mutant")
     return "\n".join(out) + "\n"

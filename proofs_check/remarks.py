@@ -106,7 +106,9 @@ def remark10_limit():
         reading("the ratio (53)/(52) as printed (E[H] of the H2 horizon)",
                 prove_limit(REMARK10_LINES[-1], y, 1, target, _YP, rational=True), explicit=True),
         reading("with E[H] = E[H1 + H2 - 1], the state-action pairs Algorithms 4 and 7 visit",
-                all_hold(v_closed, prove_limit(closed, y, 1, target, _YP, rational=True)),
+                # the limit of the closed form decides only if the closed form is the ratio
+                prove_limit(closed, y, 1, target, _YP, rational=True) if v_closed.holds is True else
+                Verdict(None, f"the closed form of the ratio is not confirmed ({v_closed.method})", v_closed.detail),
                 if_fails=f"With the true expected lengths the RPG/Q-PGT ratio is (1+sqrt(gamma))/(1+gamma) "
                          f"({v_closed.method}), > 1 for every gamma in (0, 1) but tending to 1, not 4/3: Q-PGT keeps "
                          "its advantage, and the advantage vanishes as gamma -> 1."),

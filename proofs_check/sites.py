@@ -5,7 +5,9 @@ decides a claim without a primitive (a number read off the paper, e.g. "alpha = 
 gamma = 0.95") passes that number through :func:`declare`.  Outside a mutation run both are the
 identity.  Inside one (:mod:`proofs_check.mutants`) the outermost primitive calls and declarations
 of the running check are numbered; the run either records them or replaces the printed argument of
-one of them by a mutant.  Nested primitive calls (a primitive calling another) are not sites.
+one of them by a mutant, and keeps what each site returned (:attr:`Plan.results`: the verdict of a
+primitive, the value of a declaration), from which :mod:`proofs_check.mutants` tells an equivalent
+mutant from a surviving one.  Nested primitive calls (a primitive calling another) are not sites.
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ class Plan:
     slot: str = ""
     value: object = None
     sites: list = field(default_factory=list)
+    #: site index -> what the site returned (a primitive's Verdict, a declared value), outermost calls only
+    results: dict = field(default_factory=dict)
     counter: int = 0
     depth: int = 0
     applied: bool = False
@@ -112,9 +116,11 @@ def mutable(*slot_names: str):
                     bound.arguments[plan.slot] = plan.value
             plan.depth += 1
             try:
-                return call(*bound.args, **bound.kwargs)
+                result = call(*bound.args, **bound.kwargs)
             finally:
                 plan.depth -= 1
+            plan.results[site.index] = result
+            return result
         wrapper.mutation_slots = slot_names
         return wrapper
     return deco
@@ -132,5 +138,6 @@ def declare(value, label: str = "printed value"):
     site = _next_site(plan, f"declare({label})", [("value", value)])
     if plan.target == site.index:
         plan.applied = True
-        return plan.value
+        value = plan.value
+    plan.results[site.index] = value
     return value

@@ -437,8 +437,9 @@ def part3_line9():
     v_corrected = prove_equal(line8_k, corrected_k, _XPK)
     st = le_str((1 - p) * sp.Sum(p**k * (1 - x ** (k + 1)) / (1 - x) * sp.Sum(x**t * (t + 1), (t, 0, k)), (k, 0, oo)),
                 (1 - p) * sp.Sum(p**k * printed_k, (k, 0, oo)))
+    # the correction states the ratio too: it is verified only if the ratio check holds
     return outcome_with_correction(
-        st, v_printed, v_corrected,
+        st, v_printed, all_hold(v_corrected, v_ratio),
         correction="(1 - gamma^(alpha(k+1)))/(1 - gamma^alpha) * sum_(t=0)^k gamma^(alpha t)(t+1) = "
                    "(1 - gamma^(alpha(k+1)))/(1 - gamma^alpha)^2 * ((1 - gamma^(alpha(k+1)))/(1 - gamma^alpha) "
                    "- (k+1) gamma^(alpha(k+1))) by (57); the printed last line drops the factor "
@@ -479,8 +480,9 @@ def part3_star_line2():
     table = "; ".join(f"{n}: printed {cp:+d}, correct {cc:+d}"
                       for n, cp, cc in zip(terms, _STAR_LINE2_PRINTED, _STAR_LINE2_CORRECT))
     st = eq_str(summand, printed)
+    # the correction states the term-by-term difference too: verified only if that identity holds
     return outcome_with_correction(
-        st, v_printed, v_corrected,
+        st, v_printed, all_hold(v_corrected, v_term2),
         correction=f"coefficients ({table}); the expansion minus the printed line is exactly "
                    f"-gamma^(k+alpha)/(1-gamma^alpha) ({v_term2.method}). The -gamma^(k+alpha)/(1-gamma^alpha) "
                    "term arises twice: from gamma^((1-alpha)k) * (-gamma^(alpha(k+1)))/(1-gamma^alpha) and from "
@@ -510,6 +512,7 @@ def part3_upper_bound():
     printed_39 = (1 - p) * star
     v_ratio = prove_equal(sum(UPPER_BOUND_DISPLAY) / printed_39, 1 / (1 - x) ** 2, XP)
     st = eq_str(sum(UPPER_BOUND_DISPLAY), (1 - p) / (1 - x) ** 2 * sp.Symbol("STAR"))
+    v = all_hold(v, v_ratio)  # the ratio is the same statement divided by (1 - p) * (*): a second route
     return outcome(st, Verdict(v.holds, f"term by term: display term i == (1-gamma^(1-alpha))/(1-gamma^alpha)^2 "
                                         f"* term i of (*) line 3; {termwise[0].method}", v.detail),
                    if_verified="It is an equality in disguise, not a further relaxation: with "

@@ -81,10 +81,13 @@ REFUTED = {
     "sec5.pendulum_alpha075_better": "refuted",
     # f1(1)/f1(g) = 1 + 2g = 2.98 at g = 0.99: the bound for UGPOMDP exceeds GPOMDP's.
     "sec5.fig3_variance_expectation": "refuted",
+    # S1(0) < S1(1/2) for every gamma (positivity in y = sqrt(g); 3.8 % and 4.2 % at 0.99, 0.95): Fig. 2
+    # ranks UGPOMDP ahead, the opposite of the observation it is said to validate (as for Fig. 3).
+    "sec5.half_beats_zero_per_fig2": "refuted",
 }
 
-# Claims that need what the paper does not give: 0.5-UGPOMDP vs UGPOMDP upper bounds 4 % apart.
-NOT_CHECKABLE = {"sec5.half_beats_zero_per_fig2": "not_checkable"}
+# Claims that need what the paper does not give (none at present).
+NOT_CHECKABLE: dict = {}
 
 # Claims with several natural readings: headline and the verdict of each reading, in the order the
 # finding lists them (each derived in tests/test_proofs_regrades.py).  The headline is the verdict of

@@ -63,7 +63,7 @@ def test_alpha_half_good_choice_is_refuted_when_the_named_alpha_has_unbounded_sa
 
 
 def test_half_beats_zero_holds_when_fig2_predicts_the_stated_ranking(monkeypatch):
-    assert figures_claims.half_vs_zero().status == "not_checkable"
+    assert figures_claims.half_vs_zero().status == "refuted"   # Fig. 2 ranks alpha = 0 ahead at every gamma
     monkeypatch.setattr(figures_claims, "HALF_VS_ZERO", ("0", "0.5"))  # "UGPOMDP outperforms 0.5-UGPOMDP"
     assert figures_claims.half_vs_zero().status == "holds"
 

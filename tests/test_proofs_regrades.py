@@ -267,12 +267,15 @@ def test_alpha_half_is_a_loose_good_choice_and_alpha_zero_is_better(by_id):
     assert float(f.factor) == pytest.approx(float(max(ratios)), abs=5e-5)  # printed to 5 digits
 
 
-def test_half_beats_zero_is_not_checkable_because_the_bounds_are_4_percent_apart(by_id):
+def test_half_beats_zero_is_refuted_because_fig2_ranks_ugpomdp_ahead_at_every_gamma(by_id):
     gaps = [sample_complexity(mp.mpf("0.5"), mp.mpf(gs)) / sample_complexity(mp.mpf(0), mp.mpf(gs)) - 1
             for gs in ("0.99", "0.95")]
     assert all(mp.mpf("0.03") < gap < mp.mpf("0.05") for gap in gaps)   # 3.8 % and 4.2 %
+    # independently of the audit's positivity proof: the gap is positive on a grid of gamma in (0, 1)
+    grid = [mp.mpf(i) / 50 for i in range(1, 50)] + [1 - mp.mpf(10) ** -e for e in range(2, 7)]
+    assert all(sample_complexity(mp.mpf("0.5"), g) > sample_complexity(mp.mpf(0), g) for g in grid)
     f = by_id["sec5.half_beats_zero_per_fig2"]
-    assert f.status == "not_checkable"
-    assert "cannot rank the estimators" in f.detail
+    assert f.status == "refuted"   # as sec5.fig3_variance_expectation: the analysis ranks them the other way
+    assert "ranks alpha = 0 ahead of alpha = 0.5 at every gamma" in f.detail
     for gap in gaps:
         assert f"{mp.nstr(100 * gap, 3)}% above" in f.detail
