@@ -17,7 +17,7 @@ import math
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import EngFormatter, MaxNLocator
 
 from .ticks import plain_log_tick_labels
 
@@ -54,7 +54,9 @@ def _panel(ax, panel, labels, display, xlabel, ylabel) -> None:
     ax.set_xlabel(xlabel + (f"\n{note}" if note else ""), fontsize=8)
     ax.set_ylabel(ylabel, fontsize=9)
     ax.tick_params(labelsize=8)
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # iterations and transitions are counts
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=6, integer=True))  # counts: whole numbers
+    if panel.get("budget") is not None or np.nanmax(x, initial=0.0) >= 10_000:
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 120k, 1.2M: short tick labels
     ax.grid(alpha=0.3)
 
 

@@ -240,3 +240,15 @@ def test_report_bolds_the_deciding_p_and_shows_the_opposite_one():
     assert got["budget B"] == "3000" and got["verdict"] == "refuted"
     quote = "\n".join(report.quotation(res.to_dict()))
     assert quote.startswith("> Notably, 0.5-UGPOMDP outperforms UGPOMDP") and "per transition" in quote
+
+
+def test_report_rows_have_as_many_cells_as_the_header_checkable_or_not():
+    inst, low = _instance(), _instance("low@g0.99")
+    data = {inst.key: {"gpomdp_2H": _flat(0.5, seed=1), "ugpomdp": _flat(0.5, seed=2)},
+            low.key: {"gpomdp_2H": _flat(0.01, seed=3), "ugpomdp": _flat(0.01, seed=4)}}
+    for cid in ("fig11.gpomdp_2h_competitive",
+                "fig12.ugpomdp_not_worse_than_gpomdp_2h_per_interaction"):
+        res = claims.evaluate_claim(_by_id(cid), [inst, low], data)
+        assert [r["checkable"] for r in res.rows] == [True, False]
+        lines = report._comparison_table(res.to_dict()).splitlines()
+        assert len({ln.count("|") for ln in lines}) == 1, lines

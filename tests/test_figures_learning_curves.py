@@ -182,15 +182,17 @@ def test_the_caption_says_which_normalisation_and_band(trained):
     assert "(J − J0)/(J* − J0)" in title and "clipped to the attainable [J_min, J*]" in title
 
 
-@pytest.mark.parametrize("name, axis, labels", [
-    ("fig3", "iterations", LABELS),
-    ("fig4_per_transition", "interactions", ("ugpomdp", "gpomdp_H", "alpha_ugpomdp_0.5")),
+@pytest.mark.parametrize("name, axis, labels, scale", [
+    ("fig3", "iterations", LABELS, 1),
+    # transitions scaled to the hundreds of thousands of the default run: the longest tick labels
+    ("fig4_per_transition", "interactions", ("ugpomdp", "gpomdp_H", "alpha_ugpomdp_0.5"), 120),
 ])
 def test_learning_figure_no_legend_over_data_and_no_text_clipped(trained, tmp_path, name, axis,
-                                                                 labels):
+                                                                 labels, scale):
     from figures.output import write_figure
 
     insts, data = trained
+    data = {k: {lab: (J, inter * scale) for lab, (J, inter) in v.items()} for k, v in data.items()}
     fig, _, _ = _figure(insts, data, name, axis, labels)
     write_figure(fig, tmp_path, name, formats=("png",), dpi=110)
     with layout.at_dpi(fig, 110):
@@ -198,6 +200,12 @@ def test_learning_figure_no_legend_over_data_and_no_text_clipped(trained, tmp_pa
         covered = _covered_data(fig, renderer)
         clipped = _clipped_texts(fig, renderer)
     assert not covered and not clipped, (covered, clipped)
+    for ax in fig.axes:   # tick labels of an axis side by side, none over its neighbour
+        with layout.at_dpi(fig, 110):
+            boxes = sorted((t.get_window_extent(renderer) for t in ax.get_xticklabels()
+                            if t.get_visible() and t.get_text()), key=lambda b: b.x0)
+        assert all(a.x1 <= b.x0 for a, b in zip(boxes, boxes[1:])), [t.get_text() for t in
+                                                                      ax.get_xticklabels()]
 
 
 def test_shipped_figure_groups_cover_the_per_transition_claims():

@@ -42,8 +42,13 @@ def quotation(d: dict) -> list[str]:
     lines = [f"> {q}" for q in inp.get("quote", [])]
     lines += [""] if lines else []
     lines.append(f"Formalised as: {inp['statement']}; read {inp.get('reading', '–')}.")
+    if "margin" in inp:
+        lines += ["", f"Margin: {inp['margin']:g} of normalised area (A may trail B by less); a "
+                      f"comparison whose reference B has a mean normalised area below "
+                      f"{inp['learning_floor']:g} is not checkable (B learned too little for "
+                      "'competitive' to mean anything)."]
     if inp.get("note"):
-        lines += ["", f"Not tested here: {inp['note']}"]
+        lines += ["", f"Scope (what the formalisation leaves out, and why): {inp['note']}"]
     return lines
 
 
@@ -66,7 +71,7 @@ def _comparison_table(d) -> str:
             why = f" ({r['reason']})" if r.get("reason") else ""
             dashes = " – |" * (4 if per_transition else 3)
             lines.append(f"| {r['instance']} | {ab} | – | {_f(r.get('mean_b', 'nan'))} | – | – |"
-                         f"{dashes} – | {display(r['verdict'])}{why} |")
+                         f"{dashes} {display(r['verdict'])}{why} |")
             continue
         B = f"{r['budget']:.0f} | " if per_transition else ""
         lines.append(f"| {r['instance']} | {ab} | {_f(r['mean_a'])} | {_f(r['mean_b'])} "
