@@ -25,7 +25,8 @@ from numba import njit
 
 __all__ = ["as_kernel_array", "forward", "tail_costs", "total_costs", "q_pass", "scatter_dense",
            "add_key_base", "softmax_block_sums", "softmax_block_m2", "softmax_csr_sums",
-           "initial", "ranks_by_length"]
+           "initial", "ranks_by_length", "policy_alias", "softmax_batch_mean",
+           "block_layout"]
 
 #: forward-pass modes: joint table with rewards on pairs (threshold test), joint table with
 #: rewards on transitions, two stages (state table, then action table)
@@ -446,3 +447,111 @@ def softmax_csr_sums(data, indices, indptr, pif, pi2, off2, A):  # pragma: no co
             ws2_s[s] = ws2_s[s] + wse2
             e = g1
     return xa, xb, s1a, s2a, s3a, ws_s, ws2_s
+
+
+@njit(cache=True)
+def policy_alias(q, prob, out):  # pragma: no cover - compiled
+    """Alias tables of the rows of ``q`` (m, K), already scaled to sum K, written in place: the
+    flat ``prob`` (m K) and ``out`` (2 m K, ``out[2 (r K + c) + kept]``) of an
+    ``sampling._AliasSampler`` whose values are ``r K + c`` (the policy's pair table).
+
+    The operations of ``sampling.alias_table`` row by row, in the same order: a stable insertion
+    sort (the unique stable order, as ``np.argsort(kind="stable")``), then Vose's pairing with
+    ``min``/``max`` in place of ``np.minimum``/``np.clip``: bitwise the numpy table.
+    """
+    m, K = q.shape
+    order = np.empty(K, dtype=np.int64)
+    qs = np.empty(K)
+    ps = np.empty(K)
+    als = np.empty(K, dtype=np.int64)
+    for r in range(m):
+        for c in range(K):
+            order[c] = c
+        for c in range(1, K):
+            key = order[c]
+            v = q[r, key]
+            k = c - 1
+            while k >= 0 and q[r, order[k]] > v:
+                order[k + 1] = order[k]
+                k -= 1
+            order[k + 1] = key
+        for c in range(K):
+            qs[c] = q[r, order[c]]
+            ps[c] = 1.0
+            als[c] = c
+        i = 0
+        j = K - 1
+        res = qs[K - 1]
+        for _ in range(K - 1):
+            left = res >= 1.0
+            qi = min(qs[i], 1.0)
+            if left:
+                ps[i] = qi
+                als[i] = j
+                res = res - (1.0 - qi)
+                i += 1
+            else:
+                ps[j] = min(max(res, 0.0), 1.0)
+                als[j] = j - 1
+                res = qs[max(j - 1, 0)] - (1.0 - res)
+                j -= 1
+        base = r * K
+        for c in range(K):
+            col = order[c]
+            f = base + col
+            prob[f] = ps[c]
+            out[2 * f] = base + order[als[c]]
+            out[2 * f + 1] = f
+
+
+@njit(cache=True)
+def softmax_batch_mean(W, pi, A, out):  # pragma: no cover - compiled
+    """``out[p] = mean_i g_i[p]``, ``g_i = score_sum(W_i)`` of a tabular softmax policy, for dense
+    weights ``W`` (nb, S A): the operations of ``np.mean(estimators._softmax_score_sum(W, pi),
+    axis=0)`` in their order -- ``w_s`` as ``A - 1`` additions left to right, ``g = W - w_s pi``,
+    the rows added in order (numpy's axis-0 reduction), then one division by ``nb``."""
+    nb, SA = W.shape
+    for p in range(SA):
+        out[p] = 0.0
+    for i in range(nb):
+        for k0 in range(0, SA, A):
+            ws = W[i, k0]
+            for a in range(1, A):
+                ws = ws + W[i, k0 + a]
+            for a in range(A):
+                g = W[i, k0 + a] - ws * pi[k0 + a]
+                out[k0 + a] = g if i == 0 else out[k0 + a] + g
+    for p in range(SA):
+        out[p] = out[p] / nb
+
+
+@njit(cache=True)
+def block_layout(L, tau):  # pragma: no cover - compiled
+    """``(status, order, alive, T)`` of one block (``TrajectorySampler._draw_horizons``): status
+    1 if a length is below 1, 2 if a reward start lies outside its trajectory (checked in that
+    order, as the numpy path), else 0 with ``order = np.argsort(-L, kind="stable")`` (the
+    counting sort of :func:`ranks_by_length`), ``alive[t] = #{L > t}`` for ``t = 0..max L`` and
+    ``T = sum(alive)``."""
+    n = L.shape[0]
+    L_max = 0
+    status = 0
+    for i in range(n):
+        if L[i] < 1:
+            status = 1
+        L_max = max(L_max, L[i])
+    if status == 0:
+        for i in range(n):
+            if tau[i] < 0 or tau[i] >= L[i]:
+                status = 2
+    if status != 0:
+        return status, np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), 0
+    order = ranks_by_length(L, L_max)
+    alive = np.zeros(L_max + 1, dtype=np.int64)
+    for i in range(n):
+        alive[L[i] - 1] += 1
+    T = 0
+    for t in range(L_max - 1, -1, -1):   # alive[t] = #{L >= t + 1}: a suffix sum
+        if t < L_max - 1:
+            alive[t] += alive[t + 1]
+        T += alive[t]
+    return 0, order, alive, T

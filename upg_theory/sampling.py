@@ -621,10 +621,21 @@ class _AliasSampler:
                           _with_alias(np.asarray(extra, dtype=np.float64).reshape(m, K), tab.alias))
         self._tab, self._vals = tab, vals
 
+    @property
+    def table(self) -> AliasTable:
+        """The :class:`AliasTable` the flat arrays hold (read back from them after an in-place
+        update, :meth:`TrajectorySampler.update_policy`)."""
+        if self._tab is None:
+            m, K = self._vals.shape
+            prob = self.prob.reshape(m, K).copy()
+            alias = self.out.reshape(m, K, 2)[:, :, 0] - np.arange(0, m * K, K)[:, None]
+            self._tab = AliasTable(prob=prob, alias=alias)
+        return self._tab
+
     @cached_property
     def threshold(self) -> np.ndarray:
         """Column ``j`` is kept iff ``u K < j + prob`` (the fractional part of ``u K`` below prob)."""
-        return np.ascontiguousarray((self._tab.prob + np.arange(self.K)).ravel())
+        return np.ascontiguousarray((self.table.prob + np.arange(self.K)).ravel())
 
     @cached_property
     def direct(self) -> bool:
@@ -635,7 +646,7 @@ class _AliasSampler:
     @cached_property
     def alias_values(self) -> np.ndarray:
         """The value of each column's alias (flat): all a direct table needs to look up."""
-        return np.ascontiguousarray(np.take_along_axis(self._vals, self._tab.alias, axis=1).ravel())
+        return np.ascontiguousarray(np.take_along_axis(self._vals, self.table.alias, axis=1).ravel())
 
     def draw(self, rows: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Draw one column per entry of ``rows`` from uniforms ``u`` (``u`` is overwritten)."""
@@ -891,23 +902,77 @@ class TrajectorySampler:
             small = n is not None and n < JOINT_MIN_TRAJECTORIES
             method = "joint" if S * A * Kp * A <= JOINT_MAX_ENTRIES and not small else "two_stage"
         self.method = method
+        self.n_uniforms = 1 if method == "joint" else 2
+        if method != "joint":
+            self._state = tab.state
+        self._build_policy_tables(pi)
+
+    def _build_policy_tables(self, pi: np.ndarray) -> None:
+        """The tables of the policy ``pi`` (S, A): the joint table and initial inversion table, or
+        the action table; and their compiled-kernel arguments."""
+        S, A, tab = self.n_states, self.n_actions, self.tables
         pairs = np.arange(S * A, dtype=_INTP).reshape(S, A)
-        if method == "joint":
+        if self.n_uniforms == 1:
             # K[(s,a), (k, a')] = P(c_k|s,a) pi(a'|c_k), column value c_k*A + a'
             probs = (tab.Pp[:, :, None] * pi[tab.Pc]).reshape(S * A, -1)
             values = pairs[tab.Pc].reshape(S * A, -1)
             rew = None if tab.Rp is None else np.repeat(tab.Rp, A, axis=1)
             self._next = _AliasSampler(probs, values, rew)
             self._init = _CdfSampler((tab.rho[:, None] * pi).ravel())
-            self.n_uniforms = 1
         else:
-            self._state = tab.state
             self._action = _AliasSampler(pi, pairs)
-            self.n_uniforms = 2
         self._kernel_args = self._initial_args = None
         if self.backend == "numba":
             self._kernel_args = self._compiled_tables()
             self._initial_args = self._compiled_initial_tables()
+
+    def update_policy(self, policy: LogLinearPolicy) -> None:
+        """Draw from now on from ``policy`` (same MDP, same S and A): a PG run keeps one sampler.
+
+        Only the policy's tables change. Two-stage sampling (every PG batch below
+        :data:`JOINT_MIN_TRAJECTORIES`) rewrites the action table in place -- with the numba
+        backend by the compiled :func:`upg_theory._engine_numba.policy_alias`, bitwise the table
+        :func:`alias_table` builds -- so the compiled arguments stay valid; a joint sampler
+        rebuilds its tables. Draws equal those of a new ``TrajectorySampler(mdp, policy, ...)``
+        with the same method and backend, bitwise (``tests/test_sampler_update_policy.py``).
+        """
+        S, A = self.n_states, self.n_actions
+        if (policy.n_states, policy.n_actions) != (S, A):
+            raise ValueError(f"policy has shape ({policy.n_states}, {policy.n_actions}), the "
+                             f"sampler's MDP ({S}, {A})")
+        pi = _real_probs(policy)
+        self._policy = policy
+        if self.n_uniforms == 1:
+            self._build_policy_tables(pi)
+            return
+        act = self._action
+        if self.backend == "numba":
+            p = np.array(pi, dtype=np.float64, order="C")
+            if not (p.min() >= 0.0 and p.max() < np.inf):   # NaN fails both
+                raise ValueError("p must be finite and non-negative")
+            tot = p.sum(axis=1, keepdims=True)
+            if not tot.min() > 0.0:
+                raise ValueError(f"row {int(np.argmin(tot[:, 0]))} of p has no positive entry")
+            _compiled_kernels().policy_alias(p * (A / tot), act.prob, act.out)
+        else:
+            new = alias_table(pi)
+            act.prob[:] = new.prob.ravel()
+            act.out.reshape(S, A, 2)[:, :, 0] = new.alias + np.arange(0, S * A, A)[:, None]
+        act._tab = None   # read back from the flat arrays on request (``_AliasSampler.table``)
+        for stale in ("threshold", "alias_values"):
+            act.__dict__.pop(stale, None)
+
+    def _buffer(self, name: str, size: int, dtype) -> np.ndarray:
+        """A fresh array of ``size`` entries, or (``run(..., reuse=True)``) a prefix of the
+        sampler's kept buffer ``name``, grown when too small (``grown[:k] = buf[:k]`` in
+        :meth:`run` copies between distinct buffers: a grown one is new)."""
+        if not getattr(self, "_reusing", False):
+            return np.empty(size, dtype=dtype)
+        pool = self.__dict__.setdefault("_pool", {})
+        have = pool.get(name)
+        if have is None or have.shape[0] < size:
+            have = pool[name] = np.empty(max(size, 1), dtype=dtype)
+        return have[:size]
 
     def _compiled_initial_tables(self) -> tuple:
         """The initial-draw tables as the arguments of ``_engine_numba.initial``."""
@@ -946,7 +1011,8 @@ class TrajectorySampler:
 
     # --------------------------------------------------------------- public API
     def run(self, rule: TrajectoryRule, n: int, rng=None, *, chunk_size: int | None = None,
-            block_size: int = BLOCK_SIZE, record_paths: bool = False) -> Iterator[Block]:
+            block_size: int = BLOCK_SIZE, record_paths: bool = False,
+            reuse: bool = False) -> Iterator[Block]:
         """Simulate ``n`` trajectories; yield one :class:`Block` per block, in order.
 
         Parameters
@@ -963,6 +1029,11 @@ class TrajectorySampler:
             :data:`BLOCK_SIZE`).
         record_paths : bool
             Also return every trajectory as a :class:`Path` (small ``n`` only).
+        reuse : bool
+            Work in the sampler's own buffers, kept from call to call (numba backend): the ``W``
+            of a yielded block is overwritten by the next block or call, so read it first. For
+            a PG loop, whose fresh per-batch arrays (uniforms, pairs, rewards, ``W``) were
+            page-faulted in anew on every iterate. Results are the same.
         """
         n = _check_count(n, "n")
         block_size = _check_count(block_size, "block_size")
@@ -977,7 +1048,8 @@ class TrajectorySampler:
         mean_L = float(rule.horizons.mean_length())
         w_cap = int(min(max(2**16 * mean_L, 2**19), DENSE_W_CELLS)) if np.isfinite(mean_L) else 2**19
         nu = self.n_uniforms
-        buf = np.empty(0)
+        self._reusing = bool(reuse) and self.backend == "numba"
+        buf = self._buffer("U", 0, np.float64) if self._reusing else np.empty(0)
         pending, pend_traj, pend_T, used = [], 0, 0, 0
         for b in range(-(-n // block_size)):
             gen = np.random.default_rng(root.spawn(1)[0])
@@ -990,7 +1062,7 @@ class TrajectorySampler:
             need = (used + blk.n_draws) * nu
             if need > buf.shape[0]:  # a larger buffer; the pending blocks' uniforms move with it
                 size = need if per_chunk is not None else max(need, (cap + 2 * blk.n) * nu)
-                grown = np.empty(size)
+                grown = self._buffer("U", size, np.float64) if self._reusing else np.empty(size)
                 grown[:used * nu] = buf[:used * nu]
                 buf = grown
             # the block's stream: its uniforms, drawn after its horizons (class Notes)
@@ -1013,6 +1085,13 @@ class TrajectorySampler:
         H = law.draw(gen, nb)
         L = np.ascontiguousarray(law.lengths(H), dtype=_INTP)
         tau = np.ascontiguousarray(law.starts(H), dtype=_INTP)
+        if self.backend == "numba":  # checks, ranks and alive counts in one compiled pass
+            status, order, alive, T = _compiled_kernels().block_layout(
+                L.astype(np.int64, copy=False), tau.astype(np.int64, copy=False))
+            if status == 0:
+                n_draws = nb + (T if self.transition_rewards else T - nb)
+                return _BlockDraw(H=H, L=L, tau=tau, order=order, alive=alive, T=int(T),
+                                  n_draws=int(n_draws))
         if np.any(L < 1):
             raise ValueError("horizon law produced a trajectory with no state-action pair")
         if np.any(tau < 0) or np.any(tau >= L):
@@ -1172,8 +1251,8 @@ class TrajectorySampler:
         E = _compiled_kernels()
         T, M = lay.T, lay.alive
         n_c = int(M[0])
-        X = np.empty(T + n_c, dtype=_INTP)
-        Rw = np.empty(T + n_c)
+        X = self._buffer("X", T + n_c, _INTP)
+        Rw = self._buffer("Rw", T + n_c, np.float64)
         if lay.single:  # one block: rank i reads row (row0 + seg_off[t + 1]) * nu + i * nu
             seg_base = ((lay.row0 + lay.seg_off[0][:lay.L_max + 1]) * lay.nu).reshape(-1, 1)
             blk = np.zeros(n_c, dtype=_INTP)
@@ -1216,11 +1295,11 @@ class TrajectorySampler:
                 Qhat -= base[x_tau]
             return self._weights(traj * SA + x_tau, Qhat * scale, n_c)
         if kind == "tail":  # Python floats, as the numpy passes compute them
-            E.tail_costs(Rw, M, np.array([scale * beta**t for t in range(L_max)]))
+            E.tail_costs(Rw, M, _step_factors(beta, scale, L_max))
         else:
-            E.total_costs(Rw, M, np.array([beta**t for t in range(L_max)]), scale)
+            E.total_costs(Rw, M, _step_factors(beta, 1.0, L_max), scale)
         if SA <= DENSE_W_MAX_PAIRS:
-            W = np.empty((n_c, SA))
+            W = self._buffer("W", n_c * SA, np.float64).reshape(n_c, SA)
             E.scatter_dense(W, X, Rw, M, traj)
             return W.reshape(n_c, self.n_states, self.n_actions)
         E.add_key_base(X, M, traj * SA)  # CSR: numpy's sort + reduceat (_engine_numba doc)
@@ -1394,6 +1473,19 @@ class _ChunkLayout:
     def __init__(self, blocks: list, U: np.ndarray, nu: int, transition_rewards: bool):
         self.single = len(blocks) == 1
         self.U, self.nu, self.row0 = U, nu, blocks[0].row0
+        if self.single:   # the general code below with one block, without its concatenations
+            b = blocks[0]
+            self.n, self.L_max, self.T = b.n, b.alive.shape[0] - 1, b.T
+            self.alive = np.asarray(b.alive, dtype=_INTP)
+            d = b.alive[:-1] if transition_rewards else b.alive[1:]
+            off = np.empty(d.shape[0] + 2, dtype=_INTP)
+            off[0], off[1] = 0, b.n
+            np.cumsum(d, out=off[2:])
+            off[2:] += b.n
+            self.seg_off = [off]
+            self.traj_of_rank = np.asarray(b.order, dtype=_INTP)
+            self.tau_of_rank = b.tau[self.traj_of_rank]
+            return
         starts = np.cumsum([0] + [b.n for b in blocks])
         self.n = int(starts[-1])
         self.L_max = max(b.alive.shape[0] - 1 for b in blocks)
@@ -1424,6 +1516,26 @@ class _ChunkLayout:
                 base[:so.shape[0] - 1, k] = (b.row0 + so[:-1]) * nu
             self.seg_base = base
         self.tau_of_rank = tau[self.traj_of_rank]
+
+
+_FACTORS: dict = {}
+
+
+def _step_factors(beta: float, scale: float, L: int) -> np.ndarray:
+    """``[scale * beta**t for t in range(L)]`` (Python floats, as the numpy passes compute them)
+    as an array, kept per ``(beta, scale)`` and extended on demand (a PG batch at gamma = 0.99
+    has L_max near 1000, and the list cost 0.1 ms per batch); callers must not write to it (it
+    stays writable: the compiled kernels take one array type)."""
+    key = (float(beta), float(scale))
+    have = _FACTORS.get(key)
+    if have is None or have.shape[0] < L:
+        start = 0 if have is None else have.shape[0]
+        more = [scale * beta**t for t in range(start, max(L, 2 * start))]
+        have = np.concatenate([np.empty(0) if have is None else have, np.array(more, dtype=float)])
+        if len(_FACTORS) > 256:
+            _FACTORS.clear()
+        _FACTORS[key] = have
+    return have[:L]
 
 
 def _check_count(n, name: str) -> int:

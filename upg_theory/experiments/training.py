@@ -11,11 +11,14 @@ faster samplers and evaluations are used without change here.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Instance", "prepare_instance", "step_size", "RunTrace", "train", "kept_iterations"]
+__all__ = ["Instance", "prepare_instance", "step_size", "RunTrace", "train", "kept_iterations",
+           "exact_J", "LOOPS"]
 
 
 @dataclass(frozen=True)
@@ -114,9 +117,124 @@ def kept_iterations(K: int, every: int) -> np.ndarray:
     return np.unique(np.append(np.arange(0, K + 1, every), K)).astype(np.int64)
 
 
+#: Loops of :func:`train`: ``"fast"`` (one sampler per run, updated in place) and
+#: ``"straightforward"`` (``estimator.sample`` and ``PolicyEvaluation`` per iterate); their
+#: curves are bitwise equal (``tests/test_experiments_training_loop.py``).
+LOOPS = ("fast", "straightforward")
+
+
+def exact_J(mdp, pi: np.ndarray) -> float:
+    r""":math:`J = \rho^\top V^\pi`, :math:`(I-\gamma P_\pi)V = r_\pi` (one LU factorisation).
+
+    The operations of ``tabular_mdps.PolicyEvaluation(mdp, policy).J`` -- the same kernel
+    :math:`P_\pi`, the same LAPACK ``getrf``/``getrs`` on the same matrix -- without its checks
+    and look-ups (the policy is the run's own softmax policy): the value is bitwise the same.
+    """
+    from tabular_mdps.evaluation import state_kernel
+
+    K = state_kernel(mdp, pi)
+    r_pi = np.sum(pi * mdp.r, axis=1)
+    if isinstance(K, np.ndarray) and K.dtype == np.float64:
+        getrf, getrs = _lapack()
+        M = np.eye(K.shape[0]) - mdp.gamma * K
+        lu, piv, info = getrf(M, overwrite_a=True)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"I - gamma P_pi: LAPACK getrf info {info}")
+        V, info = getrs(lu, piv, r_pi, trans=0)
+    else:
+        from tabular_mdps.linalg import resolvent
+
+        V = resolvent(K, mdp.gamma).solve(r_pi)
+    J = mdp.rho @ V
+    return float(J.real if np.isrealobj(J) else J)
+
+
+_LAPACK: list = []
+
+
+def _lapack():
+    """LAPACK ``getrf``, ``getrs`` for float64 (looked up once)."""
+    if not _LAPACK:
+        from scipy.linalg import get_lapack_funcs
+
+        _LAPACK.extend(get_lapack_funcs(("getrf", "getrs"), (np.zeros((1, 1)),)))
+    return _LAPACK
+
+
+class _StraightforwardBatches:
+    """``estimator.sample`` per iterate (any estimator object with ``.sample``)."""
+
+    def __init__(self, mdp, estimator, m: int):
+        self.mdp, self.estimator, self.m = mdp, estimator, m
+
+    def __call__(self, pol, rng) -> tuple[np.ndarray, int]:
+        s = self.estimator.sample(self.mdp, pol, self.m, rng=rng)
+        return np.mean(s.grads, axis=0), int(np.sum(s.lengths))
+
+
+class _FastBatches:
+    """The batches of a :class:`~upg_theory.estimators.TrajectoryEstimator` from one sampler per
+    run: the rule and the per-MDP tables are made once, each iterate only rewrites the policy's
+    action table in place (:meth:`~upg_theory.sampling.TrajectorySampler.update_policy`). The
+    blocks, estimates and means are those of ``estimator.sample`` (same calls, same order)."""
+
+    def __init__(self, mdp, estimator, m: int, pol):
+        from tabular_mdps import SoftmaxPolicy
+
+        from ..sampling import TrajectorySampler
+
+        self.rule = estimator.rule(mdp)
+        self.m = m
+        self.sampler = TrajectorySampler(mdp, pol, method=estimator.method, n=m,
+                                         backend=estimator.backend)
+        self.first = pol
+        # one dense block of a real tabular softmax policy: the mean estimate by one compiled
+        # kernel (the numpy operations in their order, :func:`_engine_numba.softmax_batch_mean`)
+        self.compiled = (self.sampler.backend == "numba" and isinstance(pol, SoftmaxPolicy)
+                         and type(pol).score_sum is SoftmaxPolicy.score_sum)
+
+    @staticmethod
+    def _compiled_mean(W: np.ndarray, pi: np.ndarray) -> np.ndarray:
+        from .._engine_numba import as_kernel_array, softmax_batch_mean
+
+        nb, S, A = W.shape
+        out = np.empty(S * A)
+        softmax_batch_mean(as_kernel_array(W.reshape(nb, S * A), np.float64),
+                           as_kernel_array(pi.reshape(S * A), np.float64), A, out)
+        return out
+
+    def __call__(self, pol, rng) -> tuple[np.ndarray, int]:
+        from ..estimators import BLOCK_SIZE, grads_from_weights
+
+        if pol is not self.first:
+            self.sampler.update_policy(pol)
+        one = self.m <= BLOCK_SIZE
+        grads, total = [], 0
+        # reuse: the sampler's buffers are kept across iterates, so each block is read at once
+        for blk in self.sampler.run(self.rule, self.m, rng, block_size=BLOCK_SIZE, reuse=True):
+            total += int(np.sum(blk.lengths))
+            if one and self.compiled and isinstance(blk.W, np.ndarray):
+                return self._compiled_mean(blk.W, pol.probs), total
+            g = grads_from_weights(pol, blk.W)
+            grads.append(g.toarray() if hasattr(g, "toarray") else np.array(g))
+        g = grads[0] if len(grads) == 1 else np.concatenate(grads)
+        return np.mean(g, axis=0), total
+
+
+def _batches(mdp, estimator, m: int, pol, loop: str):
+    from ..estimators import TrajectoryEstimator
+
+    if loop not in LOOPS:
+        raise ValueError(f"loop is {loop!r}, expected one of {LOOPS}")
+    if loop == "fast" and type(estimator).sample is TrajectoryEstimator.sample \
+            and isinstance(estimator, TrajectoryEstimator):
+        return _FastBatches(mdp, estimator, m, pol)
+    return _StraightforwardBatches(mdp, estimator, m)
+
+
 def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
-          theta_every: int = 0) -> RunTrace:
-    """Run PG (eq. 10) for ``K`` updates with batches of ``m`` trajectories.
+          theta_every: int = 0, optimizer: str = "sgd", loop: str = "fast") -> RunTrace:
+    """Run PG (eq. 10, or Adam) for ``K`` updates with batches of ``m`` trajectories.
 
     Parameters
     ----------
@@ -124,11 +242,18 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
     theta0 : ndarray (S, A)
     estimator : object with ``.sample(mdp, policy, n, rng)``
     eta : float
+        The step (``"sgd"``) or learning rate (``"adam"``).
     K, m : int
     seed : SeedSequence, int or Generator
         The run's stream (``np.random.default_rng(seed)``).
     theta_every : int, optional
         Keep θ of every ``theta_every``-th iterate and the last (0: none).
+    optimizer : {"sgd", "adam"}
+        :mod:`.optimizers`.
+    loop : {"fast", "straightforward"}
+        ``"fast"`` keeps one sampler per run for a
+        :class:`~upg_theory.estimators.TrajectoryEstimator` (other estimators use
+        ``.sample``); results are bitwise those of ``"straightforward"``.
 
     Returns
     -------
@@ -136,20 +261,49 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
     """
     from tabular_mdps import PolicyEvaluation, SoftmaxPolicy
 
+    from .optimizers import make_optimizer
+
     rng = np.random.default_rng(seed)
     theta = np.array(theta0, dtype=np.float64)
+    opt = make_optimizer(optimizer, eta)
     J = np.empty(K + 1)
     inter = np.zeros(K + 1, dtype=np.int64)
     keep = kept_iterations(K, int(theta_every))
+    slot = {int(k): i for i, k in enumerate(keep)}
     thetas = np.empty((len(keep),) + theta.shape)
-    for k in range(K + 1):
-        pol = SoftmaxPolicy(theta)
-        J[k] = float(PolicyEvaluation(mdp, pol).J)
-        if k in keep:
-            thetas[int(np.searchsorted(keep, k))] = theta
-        if k == K:
-            break
-        s = estimator.sample(mdp, pol, m, rng=rng)
-        inter[k + 1] = inter[k] + int(np.sum(s.lengths))
-        theta = theta + eta * np.mean(s.grads, axis=0).reshape(theta.shape)
+    pol = SoftmaxPolicy(theta)
+    batches = _batches(mdp, estimator, m, pol, loop)
+    fast = isinstance(batches, _FastBatches)
+    with _collector_paused(fast):
+        for k in range(K + 1):
+            if k:
+                pol = SoftmaxPolicy(theta)
+            J[k] = exact_J(mdp, pol.probs) if fast else float(PolicyEvaluation(mdp, pol).J)
+            if k in slot:
+                thetas[slot[k]] = theta
+            if k == K:
+                break
+            g, n_trans = batches(pol, rng)
+            inter[k + 1] = inter[k] + n_trans
+            theta = opt.step(theta, g.reshape(theta.shape))
     return RunTrace(J=J, interactions=inter, theta_iterations=keep, thetas=thetas)
+
+
+@contextlib.contextmanager
+def _collector_paused(pause: bool):
+    """Python's cyclic garbage collector off for the loop (``pause``), back as it was after.
+
+    The loop allocates a few dozen short-lived objects per iterate, freed by reference counting;
+    they trigger a collection every few iterates, and each one traverses the tens of thousands of
+    long-lived objects numpy, scipy and numba keep: measured on 50 x 5 at gamma = 0.99, about
+    0.1 ms of a 0.5 ms iterate (a horizon draw of the loop: 122 us with the collector, 14 without).
+    Results do not depend on it; cycles made meanwhile are collected later.
+    """
+    was = gc.isenabled()
+    if pause and was:
+        gc.disable()
+    try:
+        yield
+    finally:
+        if pause and was:
+            gc.enable()

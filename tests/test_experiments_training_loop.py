@@ -1,0 +1,95 @@
+"""The training loop (upg_theory.experiments.training.train): deterministic, and the fast loop
+(one sampler per run, its policy table rewritten in place) gives bitwise the curves of the
+straightforward one (estimator.sample and PolicyEvaluation per iterate)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tabular_mdps import PolicyEvaluation, SoftmaxPolicy, random_mdp
+from upg_theory import estimators, sampling
+from upg_theory.experiments import training
+
+HAVE_NUMBA = sampling.resolve_backend("auto") == "numba"
+BACKENDS = ("numpy", "numba") if HAVE_NUMBA else ("numpy",)
+
+#: every estimator of the protocol (GPOMDP at a fixed horizon), one-phase and two-phase laws
+CASES = (("gpomdp", {"horizon": 10}), ("ugpomdp", {}), ("alpha_ugpomdp", {"alpha": 0.5}),
+         ("qpgt", {}), ("rpg", {}), ("alpha_qpgt", {"alpha": 0.25}))
+
+
+def _mdp(gamma=0.9, S=6, A=3, seed=4):
+    return random_mdp(S, A, gamma=gamma, rng=np.random.default_rng(seed))
+
+
+def _same(a, b):
+    return (np.array_equal(a.J, b.J) and np.array_equal(a.interactions, b.interactions)
+            and np.array_equal(a.theta_iterations, b.theta_iterations)
+            and np.array_equal(a.thetas, b.thetas))
+
+
+def _run(mdp, est, loop, optimizer="sgd", K=12, m=12, seed=3, eta=0.5):
+    # m = 12, not a power of 2: a mean taken as a product by 1/m would round differently
+    return training.train(mdp, np.zeros(mdp.shape), est, eta, K, m, np.random.SeedSequence(seed),
+                          theta_every=1, optimizer=optimizer, loop=loop)
+
+
+@pytest.mark.parametrize("name,params", CASES)
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("optimizer", ("sgd", "adam"))
+def test_fast_loop_gives_bitwise_the_straightforward_loops_curves(name, params, backend, optimizer):
+    mdp = _mdp()
+    est = estimators.make(name, backend=backend, **params)
+    fast = _run(mdp, est, "fast", optimizer)
+    plain = _run(mdp, est, "straightforward", optimizer)
+    assert _same(fast, plain)
+    # and the run moved: the comparison is not between two copies of theta0
+    assert np.ptp(fast.J) > 0 and np.abs(fast.thetas[-1]).max() > 0
+
+
+def test_fast_loop_equals_straightforward_over_several_blocks_and_sparse_weights():
+    """A batch larger than one random-number block (two blocks, the second read after the first's
+    buffers are reused) and a policy above DENSE_W_MAX_PAIRS pairs (CSR weights)."""
+    est = estimators.make("ugpomdp")
+    small = _mdp(gamma=0.5, S=3, A=2)
+    m = estimators.BLOCK_SIZE + 100
+    assert _same(_run(small, est, "fast", K=2, m=m), _run(small, est, "straightforward", K=2, m=m))
+    big = random_mdp(300, 4, gamma=0.6, branching=3, rng=1)
+    assert big.n_states * big.n_actions > sampling.DENSE_W_MAX_PAIRS
+    assert _same(_run(big, est, "fast", K=3, m=8), _run(big, est, "straightforward", K=3, m=8))
+
+
+def test_same_seed_gives_identical_training_curves_and_another_seed_does_not():
+    mdp, est = _mdp(gamma=0.95), estimators.make("qpgt")
+    a, b = _run(mdp, est, "fast", seed=11), _run(mdp, est, "fast", seed=11)
+    assert _same(a, b)
+    c = _run(mdp, est, "fast", seed=12)
+    assert not np.array_equal(a.interactions, c.interactions)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_numba_and_numpy_backends_train_bitwise_the_same_curves():
+    mdp = _mdp(gamma=0.95)
+    runs = [_run(mdp, estimators.make("ugpomdp", backend=b), "fast") for b in ("numpy", "numba")]
+    assert _same(*runs)
+
+
+def test_exact_J_is_bitwise_policy_evaluations_J():
+    mdp = _mdp(gamma=0.99)
+    for seed in range(5):
+        pol = SoftmaxPolicy(np.random.default_rng(seed).standard_normal(mdp.shape) * 3)
+        assert training.exact_J(mdp, pol.probs) == float(PolicyEvaluation(mdp, pol).J)
+
+
+def test_unknown_loop_is_refused():
+    with pytest.raises(ValueError, match="loop"):
+        _run(_mdp(), estimators.make("ugpomdp"), "quick")
+
+
+def test_the_loop_restores_the_garbage_collector():
+    import gc
+
+    was = gc.isenabled()
+    _run(_mdp(), estimators.make("ugpomdp"), "fast", K=2)
+    assert gc.isenabled() == was
