@@ -1,7 +1,8 @@
 """The whole audit: collect the checks of every module and run them.
 
 Modules, in report order: :mod:`~proofs_check.lemma7`, :mod:`~proofs_check.lemmas12`,
-:mod:`~proofs_check.theorem8`, :mod:`~proofs_check.f1f2`, :mod:`~proofs_check.corollary3`,
+:mod:`~proofs_check.gradient_forms`, :mod:`~proofs_check.iteration_complexity`,
+:mod:`~proofs_check.policy_constants`, :mod:`~proofs_check.batch_variance`, :mod:`~proofs_check.theorem8`, :mod:`~proofs_check.f1f2`, :mod:`~proofs_check.corollary3`,
 :mod:`~proofs_check.remarks`, :mod:`~proofs_check.figures_claims`,
 :mod:`~proofs_check.bounds_agreement`.
 """
@@ -16,8 +17,8 @@ from .registry import DEFAULT_TIME_LIMIT, Check, run_check
 __all__ = ["MODULES", "TOOLKIT_MODULES", "all_checks", "run_all", "run_checks"]
 
 #: Check modules in report order.
-MODULES = ("lemma7", "lemmas12", "theorem8", "f1f2", "corollary3", "remarks", "figures_claims",
-           "bounds_agreement")
+MODULES = ("lemma7", "lemmas12", "gradient_forms", "iteration_complexity", "policy_constants", "batch_variance",
+           "theorem8", "f1f2", "corollary3", "remarks", "figures_claims", "bounds_agreement")
 #: Modules whose checks compare the toolkit with the audit (not claims of the paper).
 TOOLKIT_MODULES = ("bounds_agreement",)
 
