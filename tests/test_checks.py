@@ -85,7 +85,7 @@ def test_check_result_rejects_unknown_verdict():
 
 def test_combine_verdicts_reports_the_worst():
     assert checks.combine_verdicts(["holds", "inconclusive", "holds"]) == "inconclusive"
-    assert checks.combine_verdicts(["holds", "violated", "inconsistent"]) == "violated"
+    assert checks.combine_verdicts(["holds", "violated", "mc_disagrees"]) == "violated"
     assert checks.combine_verdicts(["no_counterexample", "counterexample"]) == "counterexample"
     assert checks.combine_verdicts([]) == "not_applicable"
 
@@ -157,7 +157,7 @@ def test_second_moment_check_reports_bound_over_10_as_violated():
     assert bad.numbers["mc_verdict"] == checks.VIOLATED
 
 
-def test_second_moment_check_rare_actions_give_inconclusive_not_inconsistent():
+def test_second_moment_check_rare_actions_give_inconclusive_not_mc_disagrees():
     # action probability ~ 2e-9: 2000 draws see the rare action with probability ~4e-6, whose
     # contribution dominates E||g||^2; the check must not blame the sampler
     mdp, pol = single_state_mdp(2, 0.0, r=[[1.0, -1.0]]), SoftmaxPolicy(np.array([[10.0, -10.0]]))

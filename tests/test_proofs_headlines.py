@@ -130,11 +130,13 @@ def test_verify_summary_heads_a_claim_by_its_failing_printed_reading_and_tallies
                                 "1 holds, 1 inconsistent")
 
 
-def test_report_legend_tells_the_two_uses_of_inconsistent_apart_and_explains_tally():
+def test_report_legend_gives_inconsistent_one_meaning_and_monte_carlo_its_own_word_and_explains_tally():
     from upg_theory.verify.report import VERDICT_LEGEND
     (summary_title, summary_words), (_, section_words) = VERDICT_LEGEND
     summary_words, section_words = dict(summary_words), dict(section_words)
     assert "two statements of the paper disagree" in summary_words[INCONSISTENT]
-    assert "Monte Carlo" in section_words[INCONSISTENT] and "toolkit" in section_words[INCONSISTENT]
+    assert INCONSISTENT not in section_words      # the sections' Monte Carlo word is another one
+    assert section_words["mc_disagrees"].startswith("Monte Carlo disagrees")
+    assert "toolkit" in section_words["mc_disagrees"]
     assert summary_words["tally"].startswith("not a verdict")
     assert "no significant difference" in summary_words

@@ -2,8 +2,9 @@
 
 * the legend names every verdict once, and ``kindest`` picks a finding's headline unless a reading
   that the paper prints fails (tests/test_proofs_headlines.py);
-* the measurement verdicts of the checks map into the vocabulary (``inconsistent`` of a check is a
-  toolkit error, not a statement of the paper);
+* the measurement verdicts of the checks map into the vocabulary (``mc_disagrees`` of a check is a
+  toolkit error, not a statement of the paper; results of earlier versions that called it
+  ``inconsistent`` still load, with today's word);
 * REPORT.md and the README table print the legend once and only words of the vocabulary;
 * findings files written before the vocabulary (``verified`` ...) still load, with today's words.
 """
@@ -52,7 +53,9 @@ def test_measurement_verdicts_map_into_the_vocabulary():
     assert mapped["violated"] == mapped["counterexample"] == "refuted"
     assert mapped["holds"] == mapped["no_counterexample"] == "holds"
     assert mapped["inconclusive"] == mapped["not_applicable"] == "not_checkable"
-    assert mapped["inconsistent"] == TOOLKIT_ERROR   # exact vs MC disagree: the toolkit's fault
+    assert mapped["mc_disagrees"] == TOOLKIT_ERROR   # exact vs MC disagree: the toolkit's fault
+    assert "inconsistent" not in MEASUREMENTS           # the paper's word only
+    assert claim_verdict("inconsistent") == TOOLKIT_ERROR   # a results.json of an earlier version
     with pytest.raises(ValueError, match="verdict"):
         claim_verdict("partly")
 

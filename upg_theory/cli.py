@@ -17,7 +17,9 @@ from .errors import CaseError, UserInputError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
-EXIT_OK, EXIT_INCONSISTENT, EXIT_BAD_INPUT = 0, 1, 2
+#: Exit codes: 0 done; 1 a check failed (the toolkit's exact and Monte Carlo answers disagree, a
+#: paper-claim check no mutant kills) or an internal error; 2 bad input.
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 #: Work limits checked before anything runs (the command refuses with its estimate beyond them).
 MAX_MEMORY_BYTES = 1 << 30          # one array-heavy computation (fixed-horizon tables, a grid)
@@ -398,7 +400,7 @@ def _cmd_proofs(args) -> int:
         if args.json:
             write_text_atomic(args.json, mutants_to_json(scores))
         # a paper-claim check that no mutant kills cannot be shown to fail: the audit is not sound there
-        return EXIT_OK if not mutants_summary(scores)["unkilled"] else EXIT_INCONSISTENT
+        return EXIT_OK if not mutants_summary(scores)["unkilled"] else EXIT_FAILED
     findings = proofs_check.run_all(prefix=args.prefix)
     print(proofs_check.format_table(findings))
     if args.json:
@@ -594,11 +596,16 @@ def _add_proofs_parser(sub) -> None:
     p = _add_command(sub, "proofs", "symbolic audit of the paper's derivations", _cmd_proofs,
                      loads_scipy=False)
     p.add_argument("--json", metavar="FILE",
-                   help="write the findings (with --mutants: the mutation scores) as JSON (default: not written)")
+                   help="write the findings as JSON (with --mutants: the mutation score, mutants_killed, "
+                        "mutants_total, mutants_equivalent, mutants_invalid, the survivors with their reason, "
+                        "the equivalent mutants with their proof route; default: not written)")
     p.add_argument("--markdown", metavar="FILE", help="write the findings as a Markdown table (default: not written)")
     p.add_argument("--mutants", action="store_true",
-                   help="mutation testing of the audit: perturb each printed statement and count the checks "
-                        "whose verdict flips (slow, minutes; exit 1 if a paper-claim check is killed by no mutant)")
+                   help="mutation testing of the audit: perturb each printed statement; each mutant is killed "
+                        "(the verdict changes), equivalent (the audit proves the mutated statement as it does the "
+                        "printed one), invalid (it does not evaluate) or survives, with its reason; the score is "
+                        "killed / (total - equivalent - invalid) (a few minutes; exit 1 if a paper-claim check is "
+                        "killed by no mutant)")
     p.add_argument("--prefix", metavar="ID", help="only the checks whose finding id starts with ID, "
                    "which must match one (default: all)")
 
@@ -701,7 +708,7 @@ def main(argv=None) -> int:
         # checked before ValueError: a failing case is the toolkit's fault, whatever it raised
         print(f"upg-theory: internal error: {str(exc).splitlines()[0]} (finished cases are kept; "
               "please report this)", file=sys.stderr)
-        return EXIT_INCONSISTENT
+        return EXIT_FAILED
     except (ValueError, OSError) as exc:
         # input problems surface as ValueError subclasses (MDPValidationError, MDPFileError,
         # UserInputError, unknown estimator, alpha out of range) or OSError (unreadable file)
@@ -730,7 +737,7 @@ def _unexpected(exc: BaseException) -> int:
     else:
         print(f"upg-theory: internal error: {type(exc).__name__}: {text} (please report this)",
               file=sys.stderr)
-    return EXIT_INCONSISTENT
+    return EXIT_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -18,14 +18,14 @@ from .instances import (Instance, default_instances, deterministic_mdp, random_i
                         single_state_mdp, softmax_sup_constants)
 from .mse_budget import mse, mse_budget
 from .pg import PGRun, run_pg, run_pg_many
-from .result import (COUNTEREXAMPLE, HOLDS, INCONCLUSIVE, INCONSISTENT, NO_COUNTEREXAMPLE, NOT_APPLICABLE,
+from .result import (COUNTEREXAMPLE, HOLDS, INCONCLUSIVE, MC_DISAGREES, NO_COUNTEREXAMPLE, NOT_APPLICABLE,
                      VERDICTS, VIOLATED, CheckResult, combine_verdicts)
 from .smoothness import hessian_spectral_norm, smoothness_check, smoothness_suite
 from .tightness import (best_reward_vertex, constant_reward_ratio, proof_chain_ratio_bound, ratio_analysis,
                         reward_quadratic_form, tightness_search, tightness_suite)
 
 __all__ = [
-    "CheckResult", "VERDICTS", "HOLDS", "VIOLATED", "INCONCLUSIVE", "INCONSISTENT", "COUNTEREXAMPLE",
+    "CheckResult", "VERDICTS", "HOLDS", "VIOLATED", "INCONCLUSIVE", "MC_DISAGREES", "COUNTEREXAMPLE",
     "NO_COUNTEREXAMPLE", "NOT_APPLICABLE", "combine_verdicts",
     "GEOMETRIC_ESTIMATORS", "DEFAULT_ALPHAS", "estimator_configs", "second_moment_check",
     "second_moment_suite",

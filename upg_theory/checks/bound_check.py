@@ -25,7 +25,7 @@ from .. import bounds
 from ._exact import exact_moments
 from .instances import Instance, default_instances
 from ..statistics import compare_to_exact
-from .result import (HOLDS, INCONCLUSIVE, INCONSISTENT, VIOLATED, CheckResult, combine_verdicts, describe_mdp,
+from .result import (HOLDS, INCONCLUSIVE, MC_DISAGREES, VIOLATED, CheckResult, combine_verdicts, describe_mdp,
                      interval_verdict)
 
 __all__ = [
@@ -151,7 +151,7 @@ def second_moment_check(mdp, policy, estimator: str, alpha=None, *, n_mc: int = 
         ``mc_se``, ``ci_low``, ``ci_high``, ``level``, ``mc_verdict``, ``mc_covers_exact`` (the
         z-test of :func:`upg_theory.statistics.compare_to_exact` at level ``1 - level``),
         ``mc_reliable``.  ``verdict``: ``violated`` if the exact value exceeds the bound, else
-        ``inconsistent`` if the Monte Carlo interval misses the exact value (``inconclusive`` if
+        ``mc_disagrees`` if the Monte Carlo interval misses the exact value (``inconclusive`` if
         rare actions make the interval unreliable), else ``holds``.
     """
     if not (np.isfinite(bound_scale) and bound_scale > 0):
@@ -195,7 +195,7 @@ def second_moment_check(mdp, policy, estimator: str, alpha=None, *, n_mc: int = 
                    + ("covers" if covers else "misses") + " the exact value")
         if exact_verdict == HOLDS and not covers:
             if reliable:
-                verdict = INCONSISTENT
+                verdict = MC_DISAGREES
             else:
                 verdict = INCONCLUSIVE
                 detail += (f" (but n * min pi = {n_mc * p_min:.3g} < {rare_count:g}: rare actions are "

@@ -2,9 +2,13 @@
 
 A check compares an exact quantity (linear solves), optionally a Monte Carlo estimate, and a
 bound or claim of the paper.  Its verdict is a *measurement* word (:data:`VERDICTS`: holds,
-violated, inconclusive, ...); :func:`claim_verdict` translates it into the graded vocabulary of
-findings about the paper (:mod:`upg_theory.verdicts`: holds, holds_loosely, misprint,
-inconsistent, refuted, not_checkable), which the report and the README print with its legend.  Its outcome is a :class:`CheckResult`, a frozen dataclass whose
+violated, inconclusive, mc_disagrees, ...); :func:`claim_verdict` translates it into the graded
+vocabulary of findings about the paper (:mod:`upg_theory.verdicts`), which the report and the
+README print with its legend.  ``mc_disagrees`` ("Monte Carlo disagrees": the Monte Carlo interval
+misses the exact value) is a finding about the toolkit, never about the paper; the word
+"inconsistent" belongs to the paper's vocabulary alone (two statements of the paper disagree).
+Results written by earlier versions, which called it "inconsistent", are read through
+:data:`LEGACY_VERDICTS` (:func:`measurement_verdict`).  Its outcome is a :class:`CheckResult`, a frozen dataclass whose
 :meth:`CheckResult.to_dict` is JSON-ready (numpy arrays and scalars converted, non-finite floats
 as strings), so results can be written to reports without further processing.
 """
@@ -20,7 +24,10 @@ __all__ = [
     "HOLDS",
     "VIOLATED",
     "INCONCLUSIVE",
-    "INCONSISTENT",
+    "MC_DISAGREES",
+    "MC_DISAGREES_TEXT",
+    "LEGACY_VERDICTS",
+    "measurement_verdict",
     "COUNTEREXAMPLE",
     "NO_COUNTEREXAMPLE",
     "NOT_APPLICABLE",
@@ -40,8 +47,10 @@ HOLDS = "holds"
 VIOLATED = "violated"
 #: A confidence interval straddles the bound: neither conclusion at the stated level.
 INCONCLUSIVE = "inconclusive"
-#: Monte Carlo and the exact value disagree (the interval misses the exact value).
-INCONSISTENT = "inconsistent"
+#: Monte Carlo disagrees with the exact value (the interval misses it): a toolkit error, not the paper's.
+MC_DISAGREES = "mc_disagrees"
+#: How :data:`MC_DISAGREES` is written out in prose (legends).
+MC_DISAGREES_TEXT = "Monte Carlo disagrees"
 #: A search found an instance on which a bound of the paper fails.
 COUNTEREXAMPLE = "counterexample"
 #: A search found no instance on which the bound fails.
@@ -49,13 +58,16 @@ NO_COUNTEREXAMPLE = "no_counterexample"
 #: The claim does not apply (e.g. Corollary 2 for a biased estimator).
 NOT_APPLICABLE = "not_applicable"
 
-VERDICTS = (HOLDS, VIOLATED, INCONCLUSIVE, INCONSISTENT, COUNTEREXAMPLE, NO_COUNTEREXAMPLE,
+VERDICTS = (HOLDS, VIOLATED, INCONCLUSIVE, MC_DISAGREES, COUNTEREXAMPLE, NO_COUNTEREXAMPLE,
             NOT_APPLICABLE)
 #: Verdicts under which the paper's claim survives the check.
 PASSING_VERDICTS = (HOLDS, NO_COUNTEREXAMPLE, NOT_APPLICABLE)
 
-#: Each measurement verdict as a verdict on the paper's claim (``inconsistent`` here means the
-#: toolkit's exact and Monte Carlo answers disagree: a toolkit error, not a statement of the paper).
+#: Words of results written by earlier versions and their measurement verdict today.
+LEGACY_VERDICTS = {"inconsistent": MC_DISAGREES}
+
+#: Each measurement verdict as a verdict on the paper's claim (``mc_disagrees``: the toolkit's exact
+#: and Monte Carlo answers disagree, a toolkit error, not a statement of the paper).
 CLAIM_VERDICT = {
     HOLDS: _claims.HOLDS,
     NO_COUNTEREXAMPLE: _claims.HOLDS,
@@ -63,8 +75,13 @@ CLAIM_VERDICT = {
     COUNTEREXAMPLE: _claims.REFUTED,
     INCONCLUSIVE: _claims.NOT_CHECKABLE,
     NOT_APPLICABLE: _claims.NOT_CHECKABLE,
-    INCONSISTENT: _claims.TOOLKIT_ERROR,
+    MC_DISAGREES: _claims.TOOLKIT_ERROR,
 }
+
+
+def measurement_verdict(word: str) -> str:
+    """``word`` as a measurement verdict of today, reading earlier results' words (:data:`LEGACY_VERDICTS`)."""
+    return LEGACY_VERDICTS.get(word, word)
 
 
 def claim_verdict(verdict: str) -> str:
@@ -75,13 +92,14 @@ def claim_verdict(verdict: str) -> str:
     ValueError
         If ``verdict`` is not in :data:`VERDICTS`.
     """
+    verdict = measurement_verdict(verdict)  # results.json of earlier versions
     if verdict not in CLAIM_VERDICT:
         raise ValueError(f"verdict must be one of {', '.join(VERDICTS)}; got {verdict!r}")
     return CLAIM_VERDICT[verdict]
 
 
 # severity order used by combine_verdicts (worst first)
-_SEVERITY = (COUNTEREXAMPLE, VIOLATED, INCONSISTENT, INCONCLUSIVE, HOLDS, NO_COUNTEREXAMPLE,
+_SEVERITY = (COUNTEREXAMPLE, VIOLATED, MC_DISAGREES, INCONCLUSIVE, HOLDS, NO_COUNTEREXAMPLE,
              NOT_APPLICABLE)
 
 
@@ -113,6 +131,7 @@ class CheckResult:
     rows: tuple = field(default_factory=tuple)
 
     def __post_init__(self):
+        object.__setattr__(self, "verdict", measurement_verdict(self.verdict))  # earlier versions' words
         if self.verdict not in VERDICTS:
             raise ValueError(f"verdict must be one of {', '.join(VERDICTS)}; got {self.verdict!r}")
         if not isinstance(self.rows, tuple):
@@ -131,7 +150,7 @@ class CheckResult:
 
 
 def combine_verdicts(verdicts) -> str:
-    """The worst of several verdicts (counterexample > violated > inconsistent > inconclusive > holds).
+    """The worst of several verdicts (counterexample > violated > mc_disagrees > inconclusive > holds).
 
     Parameters
     ----------
@@ -142,7 +161,7 @@ def combine_verdicts(verdicts) -> str:
     str
         :data:`NOT_APPLICABLE` for an empty input.
     """
-    return _claims.first_in_order(verdicts, _SEVERITY, NOT_APPLICABLE)
+    return _claims.first_in_order((measurement_verdict(v) for v in verdicts), _SEVERITY, NOT_APPLICABLE)
 
 
 def interval_verdict(low: float, high: float, bound: float) -> str:

@@ -23,13 +23,13 @@ from typing import Callable
 import numpy as np
 
 from .. import verdicts as _v
-from ..checks.result import claim_verdict
+from ..checks.result import MC_DISAGREES, MC_DISAGREES_TEXT, claim_verdict, measurement_verdict
 
-__all__ = ["summarise", "inconsistent", "render_markdown", "render_terminal", "proof_findings",
+__all__ = ["summarise", "mc_disagrees", "inconsistent", "render_markdown", "render_terminal", "proof_findings",
            "VERDICT_LEGEND", "MAX_TABLE_ROWS"]
 
 # claim verdicts in the graded vocabulary of upg_theory.verdicts (its legend heads the legend section)
-CONFIRMED, REFUTED, PARTLY, INCONSISTENT = _v.HOLDS, _v.REFUTED, _v.HOLDS_LOOSELY, _v.TOOLKIT_ERROR
+CONFIRMED, REFUTED, PARTLY, TOOLKIT_ERROR = _v.HOLDS, _v.REFUTED, _v.HOLDS_LOOSELY, _v.TOOLKIT_ERROR
 #: The claim cannot be tested on the instances run (e.g. every gradient is zero).
 NOT_APPLICABLE = _v.NOT_CHECKABLE
 
@@ -109,7 +109,7 @@ def _unbiased_row(label: str, rs: list) -> dict:
                  f"{_num(rs[0]['test']['min_expected_contributions']):g} draws of their rare "
                  "score values (far states, rare actions) are expected in the sample (exact law)")
     if not consistent:
-        verdict = INCONSISTENT
+        verdict = TOOLKIT_ERROR
         nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
     return _row(f"unbiased.{label}", claim, _ESTIMATOR_SOURCES.get(name, ""), verdict, nums, consistent)
 
@@ -186,7 +186,7 @@ def _bound_rows(results: dict) -> list[dict]:
                          REFUTED if violated else CONFIRMED, nums))
     consistent = not_cover == 0
     rows.append(_row("theorem8.mc_intervals", "Monte Carlo E||g||^2 intervals cover the exact value",
-                     "(toolkit consistency)", CONFIRMED if consistent else INCONSISTENT,
+                     "(toolkit consistency)", CONFIRMED if consistent else TOOLKIT_ERROR,
                      f"{n_int - not_cover} of {n_int} Bonferroni intervals cover", consistent))
     return rows
 
@@ -314,9 +314,14 @@ def summarise(results: dict, mdps=None) -> list[dict]:
             + _proof_rows(results) + _experiment_rows(results))
 
 
-def inconsistent(summary: list[dict]) -> bool:
+def mc_disagrees(summary: list[dict]) -> bool:
     """Whether the toolkit's own exact and Monte Carlo answers disagree anywhere (exit code 1)."""
     return any(not r["consistent"] for r in summary)
+
+
+#: Former name of :func:`mc_disagrees` (kept for callers; "inconsistent" now means only two
+#: statements of the paper disagreeing).
+inconsistent = mc_disagrees
 
 
 def _md_escape(s: str) -> str:
@@ -437,9 +442,8 @@ VERDICT_LEGEND = (
         ("violated", "the inequality or claim fails (exactly, or at the stated confidence)"),
         ("inconclusive", "the confidence interval straddles the bound, or the Monte Carlo test is "
                          "not trustworthy at this sample size (heavy tails, rare events never drawn)"),
-        ("inconsistent", "in a section table: a Monte Carlo interval misses the exact value, a finding "
-                         "about the toolkit (toolkit_error in the summary), not two statements of the paper "
-                         "disagreeing as in the summary"),
+        (MC_DISAGREES, f"{MC_DISAGREES_TEXT}: the Monte Carlo interval misses the exact value, a finding "
+                       "about the toolkit (toolkit_error in the summary), not about the paper"),
         ("counterexample", "the search found an instance on which a bound of the paper fails"),
         ("no_counterexample", "the search found no instance on which the bound fails"),
         ("not_applicable", "the claim does not apply to this configuration"),
@@ -447,6 +451,11 @@ VERDICT_LEGEND = (
         ("reject", "a z-test of Monte Carlo against the exact value rejects"),
     )),
 )
+
+
+def _section_word(word):
+    """A section table's verdict word, results of earlier versions read in today's words ("inconsistent" -> mc_disagrees)."""
+    return measurement_verdict(word) if isinstance(word, str) else word
 
 
 def _legend_section(doc: dict | None = None) -> list[str]:
@@ -567,7 +576,7 @@ def _bounds_section(cases: dict) -> list[str]:
         _Col("MC E‖g‖² [interval]", mc),
         _Col("ν (eq. 29)", _g(".5g", "nu")),
         _Col("exact E‖g‖²/ν", _g(".3g", "ratio")),
-        _Col("verdict", lambda r: r["verdict"]),
+        _Col("verdict", lambda r: _section_word(r["verdict"])),
     ]
     return ["## Second moments against the bound ν of eq. (29)", ""] + note + _table(rows, cols)
 
@@ -588,7 +597,7 @@ def _tightness_section(cases: dict) -> list[str]:
             _Col("on instance", lambda x: x.get("best_instance")),
             _Col("counterexample file", lambda x: x.get("saved_to"),
                  dash="none written (a file is saved only for a counterexample)"),
-            _Col("verdict", lambda x: x.get("verdict")),
+            _Col("verdict", lambda x: _section_word(x.get("verdict"))),
         ]
         lines += _table(r.get("rows") or [], cols)
     return lines
@@ -626,7 +635,7 @@ def _smoothness_section(cases: dict) -> list[str]:
         _Col("L", _g(".4g", "L")),
         _Col("‖∇²J‖₂", _g(".4g", "hessian_norm")),
         _Col("ratio ‖∇²J‖₂/L", _g(".4g", "ratio")),
-        _Col("verdict", lambda x: x["verdict"]),
+        _Col("verdict", lambda x: _section_word(x["verdict"])),
     ]
     return lines + _table(shown, cols)
 
@@ -654,7 +663,7 @@ def _convergence_section(cases: dict) -> list[str]:
             _Col("ratio", _g(".3g", "ratio_to_rhs"), dash="not run (the corollary does not apply)"),
             _Col("GPOMDP, same transitions", _g(".4g", "gpomdp_estimate"),
                  dash="no GPOMDP comparison was run"),
-            _Col("verdict", lambda x: x.get("verdict")),
+            _Col("verdict", lambda x: _section_word(x.get("verdict"))),
         ]
         lines += _table(r.get("rows") or [], cols)
     return lines
