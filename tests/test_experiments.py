@@ -296,7 +296,7 @@ def test_cli_experiments_quick_writes_everything_and_the_readme_shows_its_tables
     assert (tmp_path / "data" / "curves_riverswim_g0.99_interactions.csv").exists()
     md = (tmp_path / "EXPERIMENTS.md").read_text()
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    for header in ("| MDP | γ |", "| claim | source |"):
+    for header in ("| MDP | γ |", "| claim | reading | source |"):
         assert _md_table(md, header) in readme
 
 
