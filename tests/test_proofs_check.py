@@ -56,6 +56,12 @@ MISPRINT = {
     # Corollary 3: eps^2 m/(2 L nu) <= m/(L(m-1)) <=> m <= 1 + 2 nu/eps^2, so m <= 2 nu/eps^2 is
     # sufficient, not implied (m = 2 nu/eps^2 + 1/2 satisfies the premise).
     "corollary3.batch_condition": "misprint",
+    # Corollary 1: with eta = eps/(2LC) the term LC eta/(2 - LB eta) of (15) is >= eps/4 (A = B = 0: RHS of (15)
+    # = 1/(eta K) + eps/4 > eps^2 for eps < 1/4); eta = eps^2/(2LC) makes it <= eps^2/2 (tests/test_proofs_coverage.py).
+    "corollary1.eq17": "misprint",
+    # The display after Theorem 6 writes Var[||G_hat||^2] for E||G_hat - G||^2 (two-point counterexample in
+    # tests/test_proofs_coverage.py); the bound nu/m stands for the total variance.
+    "theorem6.batch_variance": "misprint",
 }
 
 # A printed "=" that is a valid "<=" (or a constant relaxed by a factor): the factor printed/exact.
@@ -105,6 +111,8 @@ READINGS = {
     "fig2.alpha_half_good_choice": ("holds_loosely", ("holds_loosely", "refuted")),
     "fig7.sample_complexity_increasing_in_alpha": ("holds", ("holds", "refuted")),
     "remark10.qpgt_below_rpg_any_gamma": ("holds", ("holds", "holds", "holds")),
+    # 'nu and L are provided in Lemma 3 and Theorem 6 respectively': the sources are swapped (Appendix G.2).
+    "corollary2.constants_provenance": ("inconsistent", ("inconsistent",)),
 }
 
 VERIFIED = [
@@ -145,6 +153,27 @@ VERIFIED = [
     "lemma2.exchange",
     "lemma2.ugpomdp_unbiased",
     "lemma2.qhat_unbiased",
+    # tests/test_proofs_coverage.py recomputes each of these independently
+    "lemma4.eq2",
+    "lemma4.eq3",
+    "lemma4.eq4",
+    "lemma4.eq5",
+    "lemma4.proof.future_actions",
+    "lemma4.proof.visitation",
+    "sec2_2.eq22_eq23",
+    "sec2_2.pgt_equals_gpomdp",
+    "sec2_2.truncation_bias",
+    "sec3_2.alpha_to_1_recovers_gpomdp",
+    "prop1.proof.descent",
+    "prop1.eq25",
+    "prop1.eq26",
+    "prop1.eq27_eq28",
+    "prop1.eq15",
+    "prop1.eq16",
+    "corollary2.eq20",
+    "lemma3.smoothness",
+    "lemma5.eq54",
+    "lemma5.eq55",
     "theorem8.eq32",
     "theorem8.part1.cauchy_schwarz",
     "theorem8.part1.r_max",
