@@ -79,13 +79,9 @@ def _unbiased_row(label: str, rs: list) -> dict:
     worst_rel = max(r["exact"]["bias_rel"] for r in rs)
     rejected = [r for r in rs if r["test"]["verdict"] == "reject"]
     shaky = [r for r in rs if r["test"]["verdict"] == "inconclusive"]
-    zs = [_num(r["test"]["max_abs_z"]) for r in rs]
-    max_z = max((z for z in zs if z == z), default=float("nan"))  # z == z drops nan
-    crit = min(_num(r["test"]["critical_z"]) for r in rs)
     consistent = not rejected
-    mc_txt = (f"MC vs exact (mean, E||g||^2, length): max |z| = {max_z:.2f} "
-              f"(critical {crit:.2f}) on {len(rs)} MDPs, {_counts(sorted({int(r['mc']['n']) for r in rs}))} "
-              "trajectories each")
+    mc_txt = (f"MC vs exact (mean, E||g||^2, length): {_closest_z_text(rs)} on {len(rs)} MDPs, "
+              f"{_counts(sorted({int(r['mc']['n']) for r in rs}))} trajectories each")
     if rs[0]["unbiased"]:
         verdict = CONFIRMED if worst_rel < UNBIASED_RTOL else REFUTED
         claim = f"{label} is unbiased: E[g] = grad J"
@@ -112,6 +108,21 @@ def _unbiased_row(label: str, rs: list) -> dict:
         verdict = TOOLKIT_ERROR
         nums += f"; REJECTED on {', '.join(sorted(set(str(r['test']['rejected']) for r in rejected)))}"
     return _row(f"unbiased.{label}", claim, _ESTIMATOR_SOURCES.get(name, ""), verdict, nums, consistent)
+
+
+def _closest_z_text(rs: list) -> str:
+    """``"max |z| = Z (critical C, MDP M)"``: the case closest to rejection, with its own critical value.
+
+    Each case (MDP, estimator) has one critical value (Bonferroni over its own tests, so it depends on
+    the MDP's size); the summary quotes the z and the critical value of the same case, the one with the
+    largest |z| / critical, exactly as that case's row of the section table shows them.
+    """
+    cases = [(_num(r["test"]["max_abs_z"]), _num(r["test"]["critical_z"]), r.get("mdp", "?")) for r in rs]
+    cases = [c for c in cases if c[0] == c[0]]  # z == z drops nan (no coordinate tested)
+    if not cases:
+        return "no z-test (no coordinate could be tested)"
+    z, crit, mdp = max(cases, key=lambda c: c[0] / c[1])
+    return f"max |z| = {z:.2f} (critical {crit:.2f}, MDP {mdp})"
 
 
 def _horizon_row(label: str, rs: list) -> dict:
