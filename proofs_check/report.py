@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import textwrap
 
+from .coverage import coverage_rows
 from .findings import Finding
 from .verdicts import HOLDS, legend_markdown, legend_text, tally
 
@@ -68,15 +69,18 @@ def tally_line(findings, what: str = "claims of the paper") -> str:
 
 
 def to_json(findings) -> str:
-    """JSON ``{"schema", "summary", "readings_summary", "toolkit_summary", "findings": [...]}``.
+    """JSON ``{"schema", "summary", "readings_summary", "toolkit_summary", "findings": [...], "coverage": [...]}``.
 
     ``summary`` counts the paper's claims by headline, ``readings_summary`` the readings of the
-    claims read several ways by verdict; each finding is :meth:`Finding.to_dict`.
+    claims read several ways by verdict; each finding is :meth:`Finding.to_dict`; ``coverage`` is
+    the table of :mod:`proofs_check.coverage` (every numbered item of the paper with the ids of
+    these findings that audit it, or why it is not a claim).  :func:`from_json` reads files with
+    or without it.
     """
     findings = list(findings)
     doc = {"schema": SCHEMA, "summary": summary(findings), "readings_summary": readings_summary(findings),
            "toolkit_summary": toolkit_summary(findings),
-           "findings": [f.to_dict() for f in findings]}
+           "findings": [f.to_dict() for f in findings], "coverage": coverage_rows(f.id for f in findings)}
     return json.dumps(doc, indent=2, ensure_ascii=False)
 
 

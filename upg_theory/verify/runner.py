@@ -443,7 +443,7 @@ def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
         doc["meta"]["cost_model"] = notes
     write_text_atomic(out / "results.json", dumps(doc))
     findings = report.proof_findings(results)
-    write_text_atomic(out / "findings.json", dumps(findings))
+    write_text_atomic(out / "findings.json", dumps(_findings_document(findings)))
     write_text_atomic(out / "timings.json", dumps({"total_seconds": time.perf_counter() - t0,
                                                     "cases": timings}))
     write_text_atomic(out / "REPORT.md", report.render_markdown(doc, out) + _cost_section(notes))
@@ -454,3 +454,13 @@ def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
     print(report.render_terminal(summary))
     print(f"\nreport: {out / 'REPORT.md'}")
     return 1 if report.inconsistent(summary) else 0
+
+
+def _findings_document(findings: list) -> dict:
+    """``findings.json``: the audit's findings and the coverage table of the paper (:mod:`proofs_check.coverage`).
+
+    :func:`proofs_check.from_json` reads this object as well as the bare list earlier versions wrote.
+    """
+    from proofs_check.coverage import coverage_rows
+
+    return {"findings": findings, "coverage": coverage_rows(f["id"] for f in findings)}
