@@ -321,6 +321,9 @@ def test_report_and_instances_file_state_the_step_of_every_estimator_and_its_rul
     inst = meta["instances"]["tiny@g0.9"]
     assert inst["step_rule"] == "tuned" and set(inst["steps"]) == set(proto.labels())
     for s in inst["steps"].values():
-        assert s["factor"] in proto.step_grid and len(s["tuning_scores"]) == len(proto.step_grid)
+        # the grid, and the ladder points added beyond an end that was chosen (stepsize doc)
+        tried = [c for c, _ in s["tuning_scores"]]
+        assert set(proto.step_grid) <= set(tried) and s["factor"] in tried
+        assert s["at_edge"] in ("", "upper", "lower")
     md = (outs["a"] / "EXPERIMENTS.md").read_text()
     assert "## Step sizes" in md and "rule *tuned*" in md

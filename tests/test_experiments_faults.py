@@ -54,8 +54,9 @@ def test_jobs_1000_starts_no_more_workers_than_the_usable_cores(tmp_path, monkey
     proto, mdps = _tiny()
     s = run_experiments(tmp_path, seed=1, jobs=1000, protocol=proto, mdps=mdps, quiet=True,
                         figures=False)
-    # one pool for the step-size tuning runs, one for the evaluation runs: both capped
-    assert asked == [2, 2] and s["counts"]["computed"] == 12
+    # one pool per round of step-size tuning runs (the grid, then its extensions), one for the
+    # evaluation runs: every one capped
+    assert len(asked) >= 2 and set(asked) == {2} and s["counts"]["computed"] == 12
 
 
 def test_a_rerun_sweeps_the_temporary_file_of_a_run_killed_mid_write(tmp_path):

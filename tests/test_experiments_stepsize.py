@@ -52,7 +52,9 @@ def test_a_rerun_makes_the_same_step_choice_and_reuses_the_tuning_runs(tmp_path)
     again = stepsize.tune_instances([inst], proto, seed=0, folder=tmp_path)
     fresh = stepsize.tune_instances([inst], proto, seed=0)
     assert first[1] == again[1] == fresh[1]
-    n = len(proto.step_grid) * proto.tuning_runs * len(proto.estimators)
+    # every point tried (the grid and its extensions), 3 runs each
+    n = sum(len(c.scores) for c in first[1][inst.key].values()) * proto.tuning_runs
+    assert n > len(proto.step_grid) * proto.tuning_runs * len(proto.estimators)   # one extended
     assert first[2] == {"computed": n, "reused": 0} and again[2] == {"computed": 0, "reused": n}
 
 
@@ -82,3 +84,73 @@ def test_nu_rule_scales_each_step_by_one_over_nu_as_corollary_3():
     assert ch["gpomdp_H"].eta == inst.eta                 # no nu: the base step
     assert max(c.eta for c in ch.values()) == pytest.approx(inst.eta, rel=1e-15)
     assert tuned[0].step_rule == "nu" and replace(proto, step_rule="shared").step_rule == "shared"
+
+
+def test_a_choice_at_the_top_of_the_grid_extends_it_until_an_interior_optimum():
+    """Grid (0.03, 0.1): both estimators first choose 0.1, its top; the ladder adds 0.3, 1, ...
+    until a smaller point wins (Q-PGT: 0.3 of 0.03-1) or the extensions run out (GPOMDP(H=1))."""
+    inst, proto = _case()
+    from dataclasses import replace
+
+    _, choices, _ = stepsize.tune_instances([inst], replace(proto, step_grid=(0.03, 0.1)), 0)
+    q, g = choices[inst.key]["qpgt"], choices[inst.key]["g1"]
+    tried_q = [c for c, _ in q.scores]
+    assert tried_q[:2] == [0.03, 0.1] and len(tried_q) > 2          # extended
+    assert q.factor not in (min(tried_q), max(tried_q)) and q.edge == ""
+    assert q.factor == max(q.scores, key=lambda cs: cs[1])[0]
+    # the extensions follow the 1-3-10 ladder of the grid
+    assert tried_q[2:] == [0.3, 1.0][:len(tried_q) - 2]
+    # GPOMDP(H=1) keeps gaining from larger steps: three extensions, then flagged
+    assert [c for c, _ in g.scores] == [0.03, 0.1, 0.3, 1.0, 3.0] and g.edge == "upper"
+
+
+def test_a_choice_still_at_the_edge_after_the_extensions_is_flagged():
+    """Steps 1e-6 of 1/L barely move: the largest point wins at every stage; after
+    MAX_EXTENSIONS points the choice is reported as at the upper edge, not silently kept."""
+    from dataclasses import replace
+
+    inst, proto = _case()
+    _, choices, _ = stepsize.tune_instances([inst], replace(proto, step_grid=(1e-6, 3e-6)), 0)
+    for ch in choices[inst.key].values():
+        tried = [c for c, _ in ch.scores]
+        assert len(tried) == 2 + stepsize.MAX_EXTENSIONS
+        assert ch.factor == max(tried) == 1e-4 and ch.edge == "upper"
+
+
+def test_an_interior_choice_is_not_flagged_and_a_lower_end_is():
+    assert stepsize.edge_of({0.1: 1, 0.3: 2, 1.0: 3}, 0.3) == ""
+    assert stepsize.edge_of({0.1: 1, 0.3: 2, 1.0: 3}, 0.1) == "lower"
+    assert stepsize.edge_of({0.1: 1, 0.3: 2, 1.0: 3}, 1.0) == "upper"
+    assert stepsize.edge_of({0.1: 1}, 0.1) == ""          # a one-point grid has no choice to make
+
+
+def test_ladder_neighbours_continue_the_grid_spacing():
+    up = [stepsize.next_factor(c, True) for c in (0.003, 0.01, 0.03, 0.1, 0.3, 1.0)]
+    assert up == [0.01, 0.03, 0.1, 0.3, 1.0, 3.0]
+    down = [stepsize.next_factor(c, False) for c in (3.0, 1.0, 0.3, 0.01)]
+    assert down == [1.0, 0.3, 0.1, 0.003]
+
+
+def test_adam_learning_rates_are_tuned_per_estimator_on_the_tuning_seeds_without_a_1_over_L():
+    from dataclasses import replace
+
+    inst, proto = _case()
+    adam = replace(proto, optimizer="adam", adam_grid=(0.01, 0.1, 1.0))
+    tuned, choices, counts = stepsize.tune_instances([inst], adam, seed=0)
+    for lab, ch in choices[inst.key].items():
+        assert ch.eta == ch.factor                       # Adam's rate itself, not c / L0
+        assert tuned[0].eta_for(lab) == ch.eta
+        assert {c for c, _ in ch.scores} >= {0.01, 0.1, 1.0}
+    # the Adam runs are other runs than the SGD ones (the optimiser is in the run key)
+    sgd = stepsize.tuning_tasks([inst], proto, 0, None)
+    ada = stepsize.tuning_tasks([inst], replace(adam, adam_grid=proto.step_grid), 0, None)
+    assert {t.spec_hash for _, _, t in sgd}.isdisjoint({t.spec_hash for _, _, t in ada})
+    assert all(t.optimizer == "adam" for _, _, t in ada)
+
+
+def test_nu_rule_is_refused_with_adam():
+    from dataclasses import replace
+
+    inst, proto = _case()
+    with pytest.raises(ValueError, match="nu"):
+        stepsize.tune_instances([inst], replace(proto, optimizer="adam", step_rule="nu"), 0)

@@ -503,10 +503,12 @@ def _cmd_experiments(args) -> int:
     from .experiments import print_summary, run_experiments
 
     cmd = " ".join(["upg-theory experiments", f"--seed {args.seed}"] + (["--quick"] if args.quick else [])
+                   + ([f"--optimizer {args.optimizer}"] if args.optimizer != "sgd" else [])
                    + ([f"--mdp {' '.join(args.mdp)}"] if args.mdp else []))
     try:
         summary = run_experiments(args.out, seed=args.seed, quick=args.quick, jobs=args.jobs,
-                                  mdp_files=args.mdp, quiet=args.quiet, command=cmd)
+                                  mdp_files=args.mdp, quiet=args.quiet, command=cmd,
+                                  optimizer=args.optimizer)
     except KeyboardInterrupt:
         print(f"upg-theory: interrupted; finished runs are kept in {Path(args.out) / 'runs'} "
               "(rerun the same command to resume)", file=sys.stderr)
@@ -534,6 +536,9 @@ def _add_experiments_parser(sub) -> None:
     p.add_argument("--jobs", type=int, default=1, help="worker processes (results do not depend on it)")
     p.add_argument("--mdp", nargs="+", metavar="FILE",
                    help="MDP files to train on (default: the built-in list)")
+    p.add_argument("--optimizer", choices=("sgd", "adam"), default="sgd",
+                   help="update rule: plain PG, eq. (10), or Adam (the paper's optimiser), its "
+                        "learning rate tuned per estimator like the SGD step")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 

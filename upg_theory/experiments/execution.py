@@ -45,6 +45,7 @@ class RunTask:
     spec_hash: str
     path: str | None
     theta_every: int = 0
+    optimizer: str = "sgd"
 
 
 def root_seed(seed) -> np.random.SeedSequence:
@@ -74,7 +75,8 @@ def plan(instances, protocol, seed, folder: Path | None, *, runs: int | None = N
          seeds=run_seeds, tag: str = "") -> list[RunTask]:
     """Every run of the experiment, in a fixed order (``folder`` None: nothing is stored).
 
-    Each estimator trains with its own step :meth:`~.training.Instance.eta_for`. ``runs``,
+    Each estimator trains with its own step :meth:`~.training.Instance.eta_for` (Adam's learning
+    rate with ``protocol.optimizer = "adam"``, part of the run key). ``runs``,
     ``seeds`` and ``tag`` (appended to the label in the file name) serve the tuning runs of
     :mod:`.stepsize`; the defaults are the evaluation runs.
     """
@@ -94,14 +96,14 @@ def plan(instances, protocol, seed, folder: Path | None, *, runs: int | None = N
                 spec = {"mdp": digest, "gamma": inst.gamma, "estimator": cfg.name, "params": params,
                         "theta0": inst.theta0.tolist(), "eta": repr(eta),
                         "K": protocol.iterations, "m": protocol.batch_size,
-                        "theta_every": protocol.theta_every,
+                        "theta_every": protocol.theta_every, "optimizer": protocol.optimizer,
                         "seed": [child.entropy, list(child.spawn_key)], **code}
                 tasks.append(RunTask(inst.key, name, i, inst.mdp, inst.theta0, cfg.name, params,
                                      eta, protocol.iterations, protocol.batch_size,
                                      child.entropy, tuple(child.spawn_key), store.spec_hash(spec),
                                      None if folder is None
                                      else str(store.run_path(folder, inst.key, name, i)),
-                                     protocol.theta_every))
+                                     protocol.theta_every, protocol.optimizer))
     return tasks
 
 
@@ -129,7 +131,7 @@ def run_task(task: RunTask):
     seed = np.random.SeedSequence(task.seed_entropy, spawn_key=task.seed_key)
     with one_blas_thread():
         tr = train(task.mdp, task.theta0, est, task.eta, task.K, task.m, seed,
-                   theta_every=task.theta_every)
+                   theta_every=task.theta_every, optimizer=task.optimizer)
     return tr.J, tr.interactions, tr.theta_iterations, tr.thetas
 
 

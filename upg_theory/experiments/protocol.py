@@ -17,9 +17,14 @@ What transfers from Appendix H and what does not
 * **Evaluation**: the paper estimates the discounted return every 25 episodes with 128 test
   episodes; here :math:`J(\theta^{(k)})` is computed exactly at *every* iterate (no evaluation noise).
 * **Optimiser**: the paper uses Adam (lr 1e-3) on an MLP policy, outside its own theory (Section
-  A); here it is plain PG, eq. (10), :math:`\theta^{(k+1)} = \theta^{(k)} + \eta\,\widehat G`, on a
-  tabular softmax policy started at uniform logits :math:`\theta^{(0)} = 0` -- the setting of the
-  theorems.
+  A); by default (``optimizer = "sgd"``) here it is plain PG, eq. (10),
+  :math:`\theta^{(k+1)} = \theta^{(k)} + \eta\,\widehat G`, on a tabular softmax policy started
+  at uniform logits :math:`\theta^{(0)} = 0` -- the setting of the theorems. ``optimizer =
+  "adam"`` (``--optimizer adam``) trains with Adam (:mod:`~.optimizers`) instead, its learning
+  rate tuned per estimator exactly as the SGD step (:data:`ADAM_GRID` of absolute learning
+  rates: Adam's step is about the learning rate per coordinate whatever the gradient's scale, so
+  no 1/||∇²J|| factor; the paper's 1e-3 is the grid's lower end extended, see
+  :mod:`~.stepsize`).
 * **Step size** (does not transfer: lr 1e-3 of Adam has no meaning for plain PG on a tabular
   policy): the scale is :math:`\eta_0 = c/\|\nabla^2 J(\theta^{(0)})\|_2` with
   :data:`STEP_FACTOR` c = 0.1: a tenth of the classical step 1/L of exact gradient ascent, with L
@@ -37,10 +42,13 @@ What transfers from Appendix H and what does not
   per grid point on seeds disjoint from the evaluation seeds (:mod:`~.stepsize`: 15 tuning runs per
   instance and estimator, deterministic, reported). ``step_rule = "shared"`` restores the one
   step :math:`\eta_0` for all.
-* **Batch size**: the paper's 64 trajectories per iteration is cut to :data:`BATCH_SIZE` = 16 and
-  the paper's 501-10001 iterations to :data:`ITERATIONS` = 75 so that 8 estimators x 2 γ x
-  :data:`RUNS` runs on the whole suite fit an hour of CPU; ``--quick`` uses fewer iterations and
-  MDPs, and the runs its smaller families need (:data:`QUICK_RUNS`).
+* **Batch size and iterations**: the paper's 64 trajectories per iteration (App. H, Table 1,
+  every environment) -- :data:`BATCH_SIZE` = 64 -- and the lower end of its 501-10001
+  iterations (501 for CartPole) -- :data:`ITERATIONS` = 500 updates, 501 iterates. The GPOMDP
+  horizons are Table 1's :math:`H = 1/(1-\gamma)` (100 at γ = 0.99, 20 at γ = 0.95) and twice
+  that (Fig. 11). Run files keep θ of every :data:`THETA_EVERY` = 25th iterate. ``--quick``
+  stays small: :data:`QUICK_BATCH_SIZE` = 16 trajectories, 20 iterations, two MDPs and the runs
+  its smaller families need (:data:`QUICK_RUNS`); the ``verify`` stage (:data:`TINY`) likewise.
 """
 
 from __future__ import annotations
@@ -51,12 +59,18 @@ from . import power, stepsize
 
 __all__ = ["EstimatorConfig", "ESTIMATORS", "Protocol", "DEFAULT", "QUICK", "TINY", "GAMMAS",
            "BATCH_SIZE", "ITERATIONS", "RUNS", "QUICK_RUNS", "TINY_RUNS", "STEP_FACTOR", "THETA_EVERY",
+           "QUICK_BATCH_SIZE", "QUICK_ITERATIONS", "QUICK_THETA_EVERY", "ADAM_GRID", "ADAM_LR",
            "effective_horizon"]
 
 #: The paper's discount factors (App. H.1, Table 1).
 GAMMAS = (0.99, 0.95)
-BATCH_SIZE = 16
-ITERATIONS = 75
+#: Trajectories per update (App. H, Table 1: train_batch_size 64).
+BATCH_SIZE = 64
+#: PG updates (App. H, Table 1: n_iterations 501-10001; 500 updates give 501 iterates).
+ITERATIONS = 500
+#: ``--quick`` and the ``verify`` stage: small batches and few iterations.
+QUICK_BATCH_SIZE = 16
+QUICK_ITERATIONS = 20
 #: The power design of the default suite's families (12, 24, 36 comparisons): 77.
 RUNS = power.design_runs(power.SHIPPED_FAMILIES)
 #: ``--quick``: RiverSwim and one random MDP at two γ, 4 instances (families of 4, 8 and 12): 58.
@@ -65,8 +79,15 @@ QUICK_RUNS = power.design_runs((("superiority", 12), ("superiority", 8), ("super
 #: The ``verify`` stage: the two Fig. 3 claims on one instance (families of 2 and 1): 29.
 TINY_RUNS = power.design_runs((("superiority", 2), ("superiority", 1)))
 STEP_FACTOR = 0.1
-#: Run files keep θ of every 5th iterate and the last (16 of the 76 iterates at K = 75).
-THETA_EVERY = 5
+#: Run files keep θ of every 25th iterate and the last (21 of the 501 iterates at K = 500).
+THETA_EVERY = 25
+#: ``--quick`` and the ``verify`` stage keep every 5th (5 of 21 at K = 20).
+QUICK_THETA_EVERY = 5
+#: Adam's learning rates tried per estimator (absolute: Adam moves each logit by about the
+#: learning rate per update); extended beyond its ends like the SGD grid (:mod:`~.stepsize`).
+ADAM_GRID = (0.003, 0.01, 0.03, 0.1, 0.3)
+#: Adam's learning rate of every estimator under ``step_rule = "shared"``.
+ADAM_LR = 0.01
 
 
 def effective_horizon(gamma: float, factor: int = 1) -> int:
@@ -160,6 +181,12 @@ class Protocol:
         Tuning runs per (instance, estimator, c), on streams disjoint from the evaluation runs.
     theta_every : int
         Run files keep θ of every ``theta_every``-th iterate and the last (0: none).
+    optimizer : str
+        ``"sgd"`` (eq. 10) or ``"adam"`` (:mod:`~.optimizers`).
+    adam_grid : tuple of float
+        Adam's learning rates tried per estimator (``optimizer = "adam"``, rule ``"tuned"``).
+    adam_lr : float
+        Adam's learning rate of every estimator under the rule ``"shared"``.
     """
 
     iterations: int = ITERATIONS
@@ -175,6 +202,21 @@ class Protocol:
     step_grid: tuple = stepsize.GRID
     tuning_runs: int = stepsize.TUNING_RUNS
     theta_every: int = THETA_EVERY
+    optimizer: str = "sgd"
+    adam_grid: tuple = ADAM_GRID
+    adam_lr: float = ADAM_LR
+
+    def tuning_grid(self) -> tuple:
+        """The grid the rule ``"tuned"`` starts from: factors c of 1/||∇²J(θ0)|| (SGD) or Adam's
+        absolute learning rates."""
+        return tuple(self.adam_grid if self.optimizer == "adam" else self.step_grid)
+
+    def step_of(self, smoothness0: float, c: float) -> float:
+        """The step of grid point ``c``: ``c / ||∇²J(θ0)||₂`` (SGD; ``c`` for a flat objective)
+        or ``c`` itself (Adam's learning rate)."""
+        if self.optimizer == "adam" or not smoothness0 > 0:
+            return float(c)
+        return float(c) / smoothness0
 
     def labels(self) -> tuple[str, ...]:
         return tuple(e.label for e in self.estimators)
@@ -191,13 +233,16 @@ class Protocol:
                 "alpha_fw": self.alpha_fw, "margin": self.margin, "grid": self.grid,
                 "step_factor": self.step_factor, "step_rule": self.step_rule,
                 "step_grid": list(self.step_grid), "tuning_runs": self.tuning_runs,
-                "theta_every": self.theta_every}
+                "theta_every": self.theta_every, "optimizer": self.optimizer,
+                "adam_grid": list(self.adam_grid), "adam_lr": self.adam_lr}
 
 
 DEFAULT = Protocol()
 #: ``--quick``: the same estimators and γ; fewer iterations, a smaller suite and its runs.
-QUICK = Protocol(iterations=20, runs=QUICK_RUNS)
+QUICK = Protocol(iterations=QUICK_ITERATIONS, batch_size=QUICK_BATCH_SIZE, runs=QUICK_RUNS,
+                 theta_every=QUICK_THETA_EVERY)
 #: The stage of ``upg-theory verify``: the claims of Fig. 3 only, few iterations.
-TINY = Protocol(iterations=25, gammas=(0.95,), runs=TINY_RUNS,
+TINY = Protocol(iterations=25, batch_size=QUICK_BATCH_SIZE, gammas=(0.95,), runs=TINY_RUNS,
+                theta_every=QUICK_THETA_EVERY,
                 estimators=tuple(e for e in ESTIMATORS
                                  if e.label in ("gpomdp_H", "ugpomdp", "alpha_ugpomdp_0.5")))

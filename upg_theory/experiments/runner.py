@@ -109,7 +109,8 @@ def _meta(seed, quick, protocol, design_notes, command, instances, steps=None) -
                                   "J0": i.J0, "J_star": i.J_star, "eta": i.eta,
                                   "smoothness0": i.smoothness0, "step_rule": i.step_rule,
                                   "steps": {lab: {"factor": ch.factor, "eta": ch.eta,
-                                                  "tuning_scores": [list(x) for x in ch.scores]}
+                                                  "tuning_scores": [list(x) for x in ch.scores],
+                                                  "at_edge": ch.edge}
                                             for lab, ch in (steps or {}).get(i.key, {}).items()}}
                           for i in instances}}
 
@@ -125,7 +126,8 @@ def _check_args(seed, jobs):
 
 def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_files=None, *,
                     protocol=None, mdps=None, quiet: bool = False, figures: bool = True,
-                    command: str | None = None, stop_after: int | None = None) -> dict:
+                    command: str | None = None, stop_after: int | None = None,
+                    optimizer: str | None = None) -> dict:
     """Run the experiment into folder ``out``; returns a summary dict.
 
     Parameters
@@ -142,11 +144,24 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         Overrides the preset.
     mdps : list of ExperimentMDP, optional
         Overrides the MDP list (ignored when ``mdp_files`` is given).
+    optimizer : {"sgd", "adam"}, optional
+        Overrides the protocol's update rule (``--optimizer``; :mod:`~.optimizers`).
     """
     from ..jsonio import dumps, ensure_writable_dir
 
     _check_args(seed, jobs)
     protocol = protocol or (protocol_mod.QUICK if quick else protocol_mod.DEFAULT)
+    if optimizer is not None:
+        from dataclasses import replace
+
+        from .optimizers import check_optimizer
+
+        try:
+            protocol = replace(protocol, optimizer=check_optimizer(optimizer))
+        except ValueError as exc:
+            from ..errors import UserInputError
+
+            raise UserInputError(f"--optimizer: {exc}") from None
     # inputs first: every bad-input error happens before anything is written
     if mdp_files:
         mdps = suite.mdps_from_files(mdp_files, protocol.gammas)
