@@ -20,6 +20,15 @@ the paper's two gammas -- it prints
 Each figure is the best of ``--repeat`` back-to-back rounds (sampler, then both loops). The
 two loops' curves are bitwise equal (``tests/test_experiments_training_loop.py``); the first call
 of each loop (kernel loading) is not timed.
+
+``--cost`` (only that section) estimates the CPU time of the default ``upg-theory experiments``
+without running it: one run of ``--slice`` updates (default 100) of every (instance, estimator)
+of the default suite and protocol, scaled to the protocol's K (the trajectory lengths do not
+depend on the policy, so the time per update is about constant along a run) and multiplied by
+the runs of each (instance, estimator): R evaluation runs plus ``len(grid) x tuning_runs`` tuning
+runs (grid extensions add 3 runs each, not counted). The host reference loop
+(``host_speed.py``) is printed before and after, and the estimate is also given scaled to a
+quiet host.
 """
 
 from __future__ import annotations
@@ -35,7 +44,7 @@ if __name__ == "__main__":  # before numpy loads its BLAS
 
 import numpy as np  # noqa: E402
 
-__all__ = ["CASES", "BATCH", "LARGE_N", "sampler_rates", "train_rate", "main"]
+__all__ = ["CASES", "BATCH", "LARGE_N", "sampler_rates", "train_rate", "cost_section", "main"]
 
 CLOCK = time.process_time
 #: (label, builder name, gamma): the MDPs timed
@@ -80,6 +89,43 @@ def train_rate(est, mdp, K: int, m: int, loop: str, seed: int = 0) -> tuple[floa
     return float(tr.interactions[-1]) / dt, dt / K
 
 
+def cost_section(K_slice: int = 100) -> None:
+    """Print the ``--cost`` estimate (module doc)."""
+    from host_speed import QUIET_HOST_SECONDS, describe, reference_loop_seconds
+
+    from upg_theory.experiments import protocol as P, suite, training
+
+    proto = P.DEFAULT
+    ref0 = reference_loop_seconds()
+    print(describe(ref0))
+    per, t_all = {}, CLOCK()
+    for m in suite.default_mdps():
+        for g in proto.gammas:
+            inst = training.prepare_instance(m.name, m.mdp, g, m.description, proto.step_factor)
+            for cfg in proto.estimators:
+                est = cfg.make(g)
+                training.train(inst.mdp, inst.theta0, est, inst.eta, 2, proto.batch_size, 0)
+                t0 = CLOCK()
+                training.train(inst.mdp, inst.theta0, est, inst.eta, K_slice, proto.batch_size, 1,
+                               theta_every=proto.theta_every)
+                per[inst.key, cfg.label] = (CLOCK() - t0) / K_slice * proto.iterations
+    ref1 = reference_loop_seconds()
+    print(describe(ref1))
+    tune = len(proto.tuning_grid()) * proto.tuning_runs
+    runs = proto.runs + tune
+    total = sum(per.values()) * runs
+    quiet = total * QUIET_HOST_SECONDS / min(ref0, ref1)
+    insts = sorted({k for k, _ in per})
+    print(f"\ndefault protocol: batch {proto.batch_size}, K = {proto.iterations}, "
+          f"{len(insts)} instances x {len(proto.estimators)} estimators, R = {proto.runs} + "
+          f"{tune} tuning runs each; slices of {K_slice} updates took {CLOCK() - t_all:.1f} CPU s")
+    print(f"mean CPU s per run: {sum(per.values()) / len(per):.3f}")
+    for k in insts:
+        print(f"  {k:24s} {sum(v for (i, _), v in per.items() if i == k) * runs / 60:6.2f} CPU min")
+    print(f"estimated runs of the default: {total / 60:.1f} CPU min as measured "
+          f"({quiet / 60:.1f} on a quiet host), wall about half with --jobs 2")
+
+
 def main(argv=None) -> int:
     from tabular_mdps import SoftmaxPolicy
 
@@ -90,7 +136,14 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--batch", type=int, default=BATCH)
+    ap.add_argument("--cost", action="store_true",
+                    help="only the cost estimate of the default experiments (module doc)")
+    ap.add_argument("--slice", type=int, default=100, help="updates timed per run for --cost")
     args = ap.parse_args(argv)
+    if args.cost:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        cost_section(args.slice)
+        return 0
     load = f", load average {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else ""
     print(f"train vs sampler, ugpomdp, batch {args.batch}, {args.iterations} iterations, backend "
           f"{resolve_backend('auto')}, best of {args.repeat}{load}")

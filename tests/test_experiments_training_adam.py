@@ -74,3 +74,33 @@ def test_unknown_optimizer_is_refused():
     with pytest.raises(ValueError, match="optimizer"):
         training.train(random_mdp(3, 2, gamma=0.9, rng=0), np.zeros((3, 2)),
                        estimators.make("ugpomdp"), 0.1, 2, 2, 0, optimizer="rmsprop")
+
+
+def test_experiments_with_adam_tune_and_record_adams_learning_rate(tmp_path):
+    """run_experiments(optimizer="adam") -- the --optimizer adam of the CLI -- trains with Adam:
+    the protocol in instances.json says so and each step is an Adam rate of the grid (no 1/L)."""
+    import json
+
+    from upg_theory.experiments import ESTIMATORS, ExperimentMDP, Protocol, run_experiments
+
+    proto = Protocol(iterations=3, batch_size=2, runs=6, gammas=(0.9,), grid=5,
+                     estimators=tuple(e for e in ESTIMATORS if e.label in ("gpomdp_H", "ugpomdp")),
+                     adam_grid=(0.01, 0.1))
+    mdp = ExperimentMDP("tiny", random_mdp(3, 2, gamma=0.9, rng=np.random.default_rng(7)), "tiny")
+    s = run_experiments(tmp_path, seed=1, protocol=proto, mdps=[mdp], quiet=True, figures=False,
+                        optimizer="adam")
+    meta = json.loads((tmp_path / "instances.json").read_text())
+    assert meta["protocol"]["optimizer"] == "adam"
+    for st in meta["instances"]["tiny@g0.9"]["steps"].values():
+        assert st["eta"] == st["factor"] and {0.01, 0.1} <= {c for c, _ in st["tuning_scores"]}
+    assert s["counts"]["computed"] == 12
+
+
+def test_cli_experiments_accepts_only_sgd_or_adam():
+    from upg_theory import cli
+
+    parser = cli.build_parser()
+    assert parser.parse_args(["experiments", "--optimizer", "adam"]).optimizer == "adam"
+    assert parser.parse_args(["experiments"]).optimizer == "sgd"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["experiments", "--optimizer", "rmsprop"])
