@@ -26,7 +26,7 @@ from numba import njit
 __all__ = ["as_kernel_array", "forward", "tail_costs", "total_costs", "q_pass", "scatter_dense",
            "add_key_base", "softmax_block_sums", "softmax_block_m2", "softmax_csr_sums",
            "initial", "ranks_by_length", "policy_alias", "softmax_batch_mean",
-           "block_layout"]
+           "block_layout", "pg_batch_mean"]
 
 #: forward-pass modes: joint table with rewards on pairs (threshold test), joint table with
 #: rewards on transitions, two stages (state table, then action table)
@@ -555,3 +555,54 @@ def block_layout(L, tau):  # pragma: no cover - compiled
             alive[t] += alive[t + 1]
         T += alive[t]
     return 0, order, alive, T
+
+
+@njit(cache=True)
+def pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, init, table, pi, A,
+                  X, Rw, W, out):  # pragma: no cover - compiled
+    """One PG batch of one block, from its layout (:func:`block_layout`) and uniforms ``U`` to
+    the mean estimate ``out`` (S A,): the single-block path of ``TrajectorySampler.run`` --
+    :func:`initial`, :func:`forward`, the accumulator of ``kind`` (0 tail, 1 total, 2 q) and the
+    dense ``W`` -- followed by :func:`softmax_batch_mean`, the same kernels in the same order, so
+    ``out`` is bitwise the mean of ``estimator.sample``. ``init`` and ``table`` are the
+    sampler's ``_initial_args`` and ``_kernel_args``; ``f`` the step factors of ``kind`` (tail:
+    ``scale beta^t``, total: ``beta^t``); ``X``, ``Rw`` (T + n) and ``W`` (n, S A) are scratch."""
+    n = order.shape[0]
+    L_max = alive.shape[0] - 1
+    trans = table[1]
+    seg_base = np.empty((L_max + 1, 1), dtype=np.int64)
+    seg_base[0, 0] = 0
+    acc = n
+    for t in range(L_max):
+        seg_base[t + 1, 0] = acc * nu
+        acc += alive[t] if trans else alive[t + 1]
+    blk = np.zeros(n, dtype=np.int64)
+    local = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        local[i] = i * nu
+    initial(X[:n], U, seg_base, blk, local, init[0], init[1], init[2], init[3], init[4],
+            init[5], init[6])
+    forward(X, Rw, alive, U, seg_base, blk, local, table[0], table[1], table[2], table[3],
+            table[4], table[5], table[6], table[7], table[8], table[9], table[10], table[11],
+            table[12])
+    SA = W.shape[1]
+    if kind == 2:
+        Qhat = np.empty(n)
+        x_tau = np.empty(n, dtype=np.int64)
+        tau_of_rank = np.empty(n, dtype=np.int64)
+        for i in range(n):
+            tau_of_rank[i] = tau[order[i]]
+        q_pass(X, Rw, alive, beta, tau_of_rank, Qhat, x_tau)
+        for i in range(n):      # np.bincount of the keys traj * SA + x_tau: from zeros, in order
+            for k in range(SA):
+                W[i, k] = 0.0
+        for i in range(n):
+            r = order[i]
+            W[r, x_tau[i]] = W[r, x_tau[i]] + Qhat[i] * scale
+    else:
+        if kind == 0:
+            tail_costs(Rw, alive, f)
+        else:
+            total_costs(Rw, alive, f, scale)
+        scatter_dense(W, X, Rw, alive, order)
+    softmax_batch_mean(W, pi, A, out)

@@ -947,7 +947,7 @@ class TrajectorySampler:
             return
         act = self._action
         if self.backend == "numba":
-            p = np.array(pi, dtype=np.float64, order="C")
+            p = np.ascontiguousarray(pi, dtype=np.float64)   # read only: no copy needed
             if not (p.min() >= 0.0 and p.max() < np.inf):   # NaN fails both
                 raise ValueError("p must be finite and non-negative")
             tot = p.sum(axis=1, keepdims=True)

@@ -130,23 +130,36 @@ def exact_J(mdp, pi: np.ndarray) -> float:
     :math:`P_\pi`, the same LAPACK ``getrf``/``getrs`` on the same matrix -- without its checks
     and look-ups (the policy is the run's own softmax policy): the value is bitwise the same.
     """
-    from tabular_mdps.evaluation import state_kernel
+    return _ExactJ(mdp)(pi)
 
-    K = state_kernel(mdp, pi)
-    r_pi = np.sum(pi * mdp.r, axis=1)
-    if isinstance(K, np.ndarray) and K.dtype == np.float64:
-        getrf, getrs = _lapack()
-        M = np.eye(K.shape[0]) - mdp.gamma * K
-        lu, piv, info = getrf(M, overwrite_a=True)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"I - gamma P_pi: LAPACK getrf info {info}")
-        V, info = getrs(lu, piv, r_pi, trans=0)
-    else:
-        from tabular_mdps.linalg import resolvent
 
-        V = resolvent(K, mdp.gamma).solve(r_pi)
-    J = mdp.rho @ V
-    return float(J.real if np.isrealobj(J) else J)
+class _ExactJ:
+    """:func:`exact_J` on one MDP, with what does not depend on the policy looked up once."""
+
+    def __init__(self, mdp):
+        self.mdp = mdp
+        self.dense = not mdp.is_sparse
+        self.gamma, self.r, self.rho = mdp.gamma, mdp.r, mdp.rho
+        if self.dense:
+            self.P = mdp.P
+            self.I = np.eye(mdp.n_states)
+            self.getrf, self.getrs = _lapack()
+
+    def __call__(self, pi: np.ndarray) -> float:
+        r_pi = np.sum(pi * self.r, axis=1)
+        if self.dense:   # state_kernel and Resolvent of tabular_mdps for a dense float64 kernel
+            K = np.einsum("sa,sat->st", pi, self.P)
+            lu, piv, info = self.getrf(self.I - self.gamma * K, overwrite_a=True)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"I - gamma P_pi: LAPACK getrf info {info}")
+            V, info = self.getrs(lu, piv, r_pi, trans=0)
+        else:
+            from tabular_mdps.evaluation import state_kernel
+            from tabular_mdps.linalg import resolvent
+
+            V = resolvent(state_kernel(self.mdp, pi), self.gamma).solve(r_pi)
+        J = self.rho @ V
+        return float(J.real if np.isrealobj(J) else J)
 
 
 _LAPACK: list = []
@@ -192,6 +205,56 @@ class _FastBatches:
         # kernel (the numpy operations in their order, :func:`_engine_numba.softmax_batch_mean`)
         self.compiled = (self.sampler.backend == "numba" and isinstance(pol, SoftmaxPolicy)
                          and type(pol).score_sum is SoftmaxPolicy.score_sum)
+        # the whole batch in one compiled call (one block, dense W, no baseline: every
+        # estimator of the protocol), :func:`_engine_numba.pg_batch_mean`
+        from ..estimators import BLOCK_SIZE
+        from ..sampling import DENSE_W_MAX_PAIRS
+
+        self.fused = (self.compiled and m <= BLOCK_SIZE and self.rule.baseline is None
+                      and self.sampler.n_pairs <= DENSE_W_MAX_PAIRS)
+        self._scratch: dict = {}
+        if self.fused:
+            from .. import _engine_numba
+            from ..sampling import _step_factors, root_seed_sequence
+
+            self._kernels = (_engine_numba, _step_factors, root_seed_sequence)
+
+    def _buf(self, name: str, size: int, dtype) -> np.ndarray:
+        have = self._scratch.get(name)
+        if have is None or have.shape[0] < size:
+            have = self._scratch[name] = np.empty(max(size, 1), dtype=dtype)
+        return have[:size]
+
+    def _fused(self, pol, rng) -> tuple[np.ndarray, int]:
+        """``TrajectorySampler.run`` for one block (the same seeds, horizons, uniforms and
+        kernels) with the accumulator, ``W`` and the batch mean in one compiled call."""
+        E, _step_factors, root_seed_sequence = self._kernels
+        smp, rule, m = self.sampler, self.rule, self.m
+        gen = np.random.default_rng(root_seed_sequence(rng).spawn(1)[0])
+        law = rule.horizons
+        H = law.draw(gen, m)
+        L = np.ascontiguousarray(law.lengths(H), dtype=np.int64)
+        tau = np.ascontiguousarray(law.starts(H), dtype=np.int64)
+        status, order, alive, T = E.block_layout(L, tau)
+        if status:
+            raise ValueError("horizon law produced a trajectory with no state-action pair"
+                             if status == 1 else
+                             "horizon law produced a reward start outside its trajectory")
+        nu, trans = smp.n_uniforms, bool(smp.transition_rewards)
+        U = self._buf("U", (m + (T if trans else T - m)) * nu, np.float64)
+        gen.random(out=U)
+        kind = {"tail": 0, "total": 1, "q": 2}[rule.kind]
+        beta, scale = float(rule.discount), float(rule.scale)
+        L_max = alive.shape[0] - 1
+        f = (_step_factors(beta, scale, L_max) if kind == 0 else _step_factors(beta, 1.0, L_max)
+             if kind == 1 else self._buf("f", 0, np.float64))
+        S, A = pol.probs.shape
+        out = np.empty(S * A)
+        E.pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, smp._initial_args,
+                        smp._kernel_args, E.as_kernel_array(pol.probs.reshape(S * A), np.float64),
+                        A, self._buf("X", T + m, np.int64), self._buf("Rw", T + m, np.float64),
+                        self._buf("W", m * S * A, np.float64).reshape(m, S * A), out)
+        return out, int(T)
 
     @staticmethod
     def _compiled_mean(W: np.ndarray, pi: np.ndarray) -> np.ndarray:
@@ -204,10 +267,12 @@ class _FastBatches:
         return out
 
     def __call__(self, pol, rng) -> tuple[np.ndarray, int]:
-        from ..estimators import BLOCK_SIZE, grads_from_weights
-
         if pol is not self.first:
             self.sampler.update_policy(pol)
+        if self.fused:
+            return self._fused(pol, rng)
+        from ..estimators import BLOCK_SIZE, grads_from_weights
+
         one = self.m <= BLOCK_SIZE
         grads, total = [], 0
         # reuse: the sampler's buffers are kept across iterates, so each block is read at once
@@ -274,11 +339,12 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
     pol = SoftmaxPolicy(theta)
     batches = _batches(mdp, estimator, m, pol, loop)
     fast = isinstance(batches, _FastBatches)
+    exact = _ExactJ(mdp) if fast else None
     with _collector_paused(fast):
         for k in range(K + 1):
             if k:
                 pol = SoftmaxPolicy(theta)
-            J[k] = exact_J(mdp, pol.probs) if fast else float(PolicyEvaluation(mdp, pol).J)
+            J[k] = exact(pol.probs) if fast else float(PolicyEvaluation(mdp, pol).J)
             if k in slot:
                 thetas[slot[k]] = theta
             if k == K:
