@@ -15,8 +15,10 @@ from .rational_mdp import Fr
 
 __all__ = ["ONE_POINT", "rational", "identity_on_instances", "ratio_bound_on_instances"]
 
-#: The domain of a claim about numbers already computed on the instances (no free variable).
-ONE_POINT = Domain("the computed instances (no free variable)")
+_C = sp.Symbol("c", positive=True)
+#: The domain of a claim about numbers already computed on the instances (no free variable); its
+#: (unused) positive substitution lets the positivity argument decide the sign of an exact number.
+ONE_POINT = Domain("the computed instances (no free variable)", to_positive={_C: _C})
 
 
 def rational(value) -> sp.Rational:

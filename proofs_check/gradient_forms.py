@@ -99,9 +99,16 @@ def _forms_default():
     return tuple((m.name, lemma4_forms(m)) for m in premise_instances())
 
 
-def _forms(disc_label: str, scale_label: str):
-    disc = declare(g, disc_label)
-    scale = declare(1 / (1 - g), scale_label)
+def _forms(key: str):
+    """The forms on every instance, with the printed constant that ``key``'s form uses declared.
+
+    (2)-(4) use the reward discount gamma, (5) the factor 1/(1 - gamma); ``"k_psi"`` uses neither.
+    """
+    disc, scale = g, 1 / (1 - g)
+    if key in ("eq2", "eq3", "eq4"):
+        disc = declare(g, f"reward discount gamma of ({key[2:]})")
+    elif key == "eq5":
+        scale = declare(1 / (1 - g), "the factor 1/(1 - gamma) of (5)")
     if disc == g and scale == 1 / (1 - g):
         return _forms_default()
     return tuple((m.name, lemma4_forms(m, disc, scale)) for m in premise_instances())
@@ -114,7 +121,7 @@ _NOTE4 = ("Instances: rational_mdp.premise_instances (1-3 states, 2-3 actions, g
 
 
 def _lemma4_check(key: str, lhs_text: str, what: str):
-    forms = _forms(f"reward discount gamma of {key.replace('eq', '(')})", "the factor 1/(1 - gamma) of (5)")
+    forms = _forms(key)
     v = identity_on_instances(((name, f[key], f["grad"]) for name, f in forms), what)
     st = eq_str(sp.Symbol(lhs_text), sp.Symbol("grad J(theta)"), paper=False)
     return outcome(st, v, note=_NOTE4)
@@ -149,7 +156,7 @@ def lemma4_eq5():
 @registry.check("lemma4.proof.future_actions",
                 f"proof of Lemma 4, Appendix C: E[grad log pi(a_l|s_l) gamma^k r(s_k, a_k)] = 0 for 0 <= k < l")
 def lemma4_future_actions():
-    forms = _forms("reward discount gamma of (2)", "the factor 1/(1 - gamma) of (5)")
+    forms = _forms("k_psi")
     zero = declare(0, "the printed value 0 of E_(a_l)[grad log pi(a_l|s_l) | s_(0:l), a_(0:l-1)]")
     rows = []
     for name, f in forms:
@@ -184,12 +191,15 @@ _PATH_DOMAIN = Domain("0 < gamma < 1, rewards and score coordinates real",
                       box={g: (0, 1), **{s: (-1, 1) for s in _R + _PSI}})
 
 
-def _pathwise(weight):
-    """all_hold over H of sum_t w^t r_t sum_(t'<=t) psi_t' = sum_t (sum_(t'>=t) w^t' r_t') psi_t."""
+def _pathwise(weight, offset):
+    """all_hold over H of sum_t w^t r_t sum_(t'<=t) psi_t' = sum_t (sum_(t'=t+offset)^(H-1) w^t' r_t') psi_t.
+
+    ``offset`` is the printed lower index of the inner sum of (23) / (8) relative to t (0).
+    """
     verdicts = []
     for H in range(1, H_PATHWISE + 1):
         lhs = sum(weight**t * _R[t] * sum(_PSI[u] for u in range(t + 1)) for t in range(H))
-        rhs = sum(sum(weight**u * _R[u] for u in range(t, H)) * _PSI[t] for t in range(H))
+        rhs = sum(sum(weight**u * _R[u] for u in range(t + offset, H)) * _PSI[t] for t in range(H))
         verdicts.append(prove_equal(sp.expand(lhs), sp.expand(rhs), _PATH_DOMAIN))
     v = all_hold(*verdicts)
     return Verdict(v.holds, f"symbolic rewards r_0..r_(H-1), scores psi_0..psi_(H-1) (one coordinate; the identity is "
@@ -199,18 +209,20 @@ def _pathwise(weight):
 
 @registry.check("sec2_2.eq22_eq23", "eqs. (22)-(23), Appendix D.1: (23) from (22) by the change in order of summation")
 def eq22_eq23():
-    w = declare(sp.Integer(1), "the reward weight 1 of (22)-(23) (undiscounted)")
+    offset = declare(0, "the lower index t' = t + 0 of the inner sum of (23)")
     st = eq_str(sp.Symbol("sum_(t<H) r_t sum_(t'<=t) psi_t'"), sp.Symbol("sum_(t<H) (sum_(t'=t)^(H-1) r_t') psi_t"),
                 paper=False)
-    return outcome(st, _pathwise(w), note="Trajectory by trajectory, so Algorithms 2 and 3 give the same estimate.")
+    return outcome(st, _pathwise(sp.Integer(1), int(offset)),
+                   note="Trajectory by trajectory, so Algorithms 2 and 3 give the same estimate.")
 
 
 @registry.check("sec2_2.pgt_equals_gpomdp", "Section 2.2 after eq. (8): 'PGT (8) is equivalent to GPOMDP (7)'")
 def pgt_equals_gpomdp():
-    w = declare(g, "the discount gamma^t of (7) and gamma^t' of (8)")
+    offset = declare(0, "the lower index t' = t + 0 of the inner sum of (8)")
     st = eq_str(sp.Symbol("sum_(t<H) gamma^t r_t sum_(t'<=t) psi_t'"),
                 sp.Symbol("sum_(t<H) (sum_(t'=t)^(H-1) gamma^t' r_t') psi_t"), paper=False)
-    return outcome(st, _pathwise(w), note="Trajectory by trajectory, hence equal in law (equal means, second moments).")
+    return outcome(st, _pathwise(g, int(offset)),
+                   note="Trajectory by trajectory, hence equal in law (equal means, second moments).")
 
 
 # ----------------------------------------------------------------------------------------

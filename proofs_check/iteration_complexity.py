@@ -14,14 +14,12 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .notation import F, G2, L, a_, eq_str, eps, eta, gamma, le_str, m, nu, r_max
+from .notation import L, a_, eq_str, eps, eta, le_str, m, nu
 from .primitives import Domain, Verdict, all_hold, prove_equal, prove_inequality
-from .registry import Registry, outcome, outcome_readings, outcome_with_correction, reading
-from .sample_complexity import NU_PRINTED, smoothness_L
+from .registry import Registry, outcome, outcome_with_correction
 from .sites import declare
-from .verdicts import INCONSISTENT
 
-__all__ = ["registry", "K_MAX", "rhs15", "rhs16", "rhs20", "corollary1_gap"]
+__all__ = ["registry", "K_MAX", "rhs15", "rhs16", "rhs20", "corollary1_gap", "Largest"]
 
 registry = Registry()
 #: Telescoping sums and weight products are decided for K = 1, ..., K_MAX.
@@ -196,6 +194,23 @@ _COR1_VALUES = {a4: (3**_ia - 1) / 8, b4: _ib / 2, c4: (4**_ic - 1) / 12, eps: 2
                 delta0: sp.Integer(1)}
 
 
+class Largest(sp.Function):
+    """``max`` of its arguments, never evaluated symbolically (numerically: Python's ``max`` on mpmath numbers).
+
+    The step of Corollary 1 is a minimum of three entries; as an unevaluated function its grid
+    expression is built, decided and mutated without sympy comparing symbolic arguments.
+    """
+
+    @classmethod
+    def eval(cls, *args):
+        return None
+
+    def _mpmathcode(self, printer):
+        return "max(" + ", ".join(printer._print(a) for a in self.args) + ")"
+
+    _lambdacode = _numpycode = _mpmathcode
+
+
 def corollary1_gap(third_entry, values=None):
     """RHS of (15) minus epsilon^2 at the step of Corollary 1 and K = kappa * (17), with L = 1 (a, b, c = A, B, C).
 
@@ -204,15 +219,14 @@ def corollary1_gap(third_entry, values=None):
     third_entry : sympy expression
         The third entry of the minimum defining eta (printed: epsilon/(2 L C) = epsilon/(2c)).
     values : dict, optional
-        Substituted into every variable before the maxima are formed (unevaluated maxima: their
-        comparison logic is not run symbolically on the grid's index variables).
+        Substituted into every variable first.
     """
     v = dict(values or {})
     a_v, b_v, c_v, d_v, e_v, k_v = (v.get(s_, s_) for s_ in (a4, b4, c4, delta0, eps, kappa))
     third = sp.sympify(third_entry).subs(v)
-    K17 = 12 * d_v / e_v**2 * sp.Max(b_v, 12 * a_v * d_v / e_v**2, 2 * c_v / e_v**2, evaluate=False)
+    K17 = 12 * d_v / e_v**2 * Largest(b_v, 12 * a_v * d_v / e_v**2, 2 * c_v / e_v**2)
     K = k_v * K17
-    step = 1 / sp.Max(sp.sqrt(a_v * K), b_v, 1 / third, evaluate=False)
+    step = 1 / Largest(sp.sqrt(a_v * K), b_v, 1 / third)
     rhs = 2 * d_v * (1 + step**2 * a_v) ** K / (step * K * (2 - b_v * step)) + c_v * step / (2 - b_v * step)
     return rhs - e_v**2
 
@@ -256,18 +270,7 @@ def corollary2():
                               positive_parameters=(L, a_)))
     v = all_hold(plug, as14, step)
     return outcome(le_str(sp.Symbol("E||grad J(theta_U)||^2"), printed, paper=False), v,
-                   note="At m = 1, B = 0 and the step range is (0, oo) as Proposition 1 allows.")
-
-
-@registry.check("corollary2.constants_provenance",
-                "Corollary 2, Section 4.2: 'where nu and L are provided in Lemma 3 and Theorem 6 respectively'")
-def corollary2_provenance():
-    said_nu = declare(smoothness_L(), "the constant Lemma 3 provides, which the sentence calls nu")
-    dom = Domain("0 < gamma < 1", box={gamma: (0, 1)}, positive_parameters=(G2, F, r_max))
-    r = reading("'nu and L are provided in Lemma 3 and Theorem 6 respectively' (nu of Theorem 6, eq. (29), is the "
-                "constant of Lemma 3)", prove_equal(said_nu, NU_PRINTED["ugpomdp"], dom),
-                fail_status=INCONSISTENT, explicit=True,
-                if_fails="Lemma 3 provides L = r_max (G^2 + F)/(1 - gamma)^2 and Theorem 6 provides nu (eq. 29), as the "
-                         "proof in Appendix G.2 uses them: the sentence swaps the two sources (UGPOMDP's nu shown)")
-    return outcome_readings(eq_str(sp.Symbol("nu (Corollary 2)"), sp.Symbol("the constant of Lemma 3"), paper=False),
-                            "the constant Lemma 3 defines against nu of Theorem 6, by prove_equal", (r,))
+                   note="At m = 1, B = 0 and the step range is (0, oo) as Proposition 1 allows. The sentence of Corollary 2 "
+                        "'where nu and L are provided in Lemma 3 and Theorem 6 respectively' swaps the two sources: "
+                        "L is Lemma 3's r_max (G^2 + F)/(1 - gamma)^2 and nu is Theorem 6's (eq. 29), as the proof "
+                        "in Appendix G.2 uses them.")

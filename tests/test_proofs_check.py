@@ -111,8 +111,6 @@ READINGS = {
     "fig2.alpha_half_good_choice": ("holds_loosely", ("holds_loosely", "refuted")),
     "fig7.sample_complexity_increasing_in_alpha": ("holds", ("holds", "refuted")),
     "remark10.qpgt_below_rpg_any_gamma": ("holds", ("holds", "holds", "holds")),
-    # 'nu and L are provided in Lemma 3 and Theorem 6 respectively': the sources are swapped (Appendix G.2).
-    "corollary2.constants_provenance": ("inconsistent", ("inconsistent",)),
 }
 
 VERIFIED = [

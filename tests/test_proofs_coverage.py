@@ -23,7 +23,7 @@ import sympy as sp
 from proofs_check import from_json, to_json
 from proofs_check.audit import all_checks
 from proofs_check.coverage import COVERAGE, coverage_markdown, coverage_rows, unmatched_patterns
-from proofs_check.notation import F, G2, eps, gamma, m, nu, r_max
+from proofs_check.notation import F, G2, eps, gamma, m, nu
 from proofs_check.primitives import Domain, prove_equal
 from proofs_check.rational_mdp import GAMMAS, N_INSTANCES, PI_MIN, premise_instances
 from proofs_check.registry import run_check
@@ -36,7 +36,7 @@ if not PAPER.exists():  # the paper sits beside the project (DESIGN.md: ../share
 NEW = ("lemma4.eq2", "lemma4.eq3", "lemma4.eq4", "lemma4.eq5", "lemma4.proof.future_actions",
        "lemma4.proof.visitation", "sec2_2.eq22_eq23", "sec2_2.pgt_equals_gpomdp", "sec2_2.truncation_bias",
        "sec3_2.alpha_to_1_recovers_gpomdp", "prop1.proof.descent", "prop1.eq25", "prop1.eq26", "prop1.eq27_eq28",
-       "prop1.eq15", "prop1.eq16", "corollary1.eq17", "corollary2.eq20", "corollary2.constants_provenance",
+       "prop1.eq15", "prop1.eq16", "corollary1.eq17", "corollary2.eq20",
        "lemma3.smoothness", "lemma5.eq54", "lemma5.eq55", "theorem6.batch_variance")
 
 
@@ -188,6 +188,11 @@ def test_eq22_eq23_and_pgt_gpomdp_agree_on_random_numpy_trajectories(found):
             assert np.abs(gpomdp - pgt).max() < 1e-10 * (1 + np.abs(gpomdp).max())   # 40 terms of O(1)
 
 
+def test_an_off_by_one_inner_sum_of_eq23_and_eq8_is_not_graded_holds(checks):
+    for fid in ("sec2_2.eq22_eq23", "sec2_2.pgt_equals_gpomdp"):
+        assert _broken(checks[fid], "lower index", 1).status == "refuted"
+
+
 def test_an_off_by_one_eq23_is_refuted_by_the_same_route():
     rs, ps = sp.symbols("r0:4", real=True), sp.symbols("p0:4", real=True)
     H = 4
@@ -311,17 +316,6 @@ def test_corollary2_is_eq16_with_theorem6_constants_in_float64(found, checks):
         assert abs(eq16 - eq20) <= 1e-12 * abs(eq20)          # the same ~10 operations in another order
     out = _broken(checks["corollary2.eq20"], "right-hand side of (20)", rhs20().subs(m, m**2))
     assert out.status == "refuted"
-
-
-def test_corollary2_names_the_sources_of_nu_and_l_the_wrong_way_round(found, checks):
-    from proofs_check.sample_complexity import NU_PRINTED
-
-    f = found["corollary2.constants_provenance"]
-    assert f.status == "inconsistent" and f.readings[0].explicit
-    at = {gamma: 0.5, G2: 1.0, F: 1.0, r_max: 1.0}
-    assert float((r_max * (G2 + F) / (1 - gamma) ** 2).subs(at)) != float(NU_PRINTED["ugpomdp"].subs(at))
-    fixed = _broken(checks["corollary2.constants_provenance"], "Lemma 3 provides", NU_PRINTED["ugpomdp"])
-    assert fixed.status == "holds"                     # a sentence naming the right source would hold
 
 
 # ------------------------------------------------------------------------------------------
