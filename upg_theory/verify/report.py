@@ -253,8 +253,14 @@ def _mse_rows(results):
         parts.append(f"{r['mdp']}: {winner_summary(r.get('numbers') or {})}")
     v = max((claim_verdict(x) for x in verdicts), key=_v.VERDICTS.index)  # violated: GPOMDP(H) wins a budget
     return [_row("mse_budget", "Unbiased estimators beat truncated GPOMDP at a fixed budget of transitions "
-                 "(exact MSE = bias^2 + Var E[len]/B)", "Sections 1, 5 (motivation; Fig. 9)", v,
-                 " | ".join(parts))]
+                 "(exact MSE = bias^2 + Var E[len]/B)", MSE_BUDGET_SOURCE, v, " | ".join(parts))]
+
+
+#: Where the paper makes the claim the ``mse_budget`` row reads, and whose reading it is: the
+#: paper states no fixed-budget MSE comparison, so the row is the toolkit's exact reading of it.
+MSE_BUDGET_SOURCE = ("the toolkit's exact reading of the Abstract: \"both UGPOMDP and α-UGPOMDP "
+                     "outperform its known vanilla PG counterpart, GPOMDP\"; the bias of "
+                     "truncation \"limits actual performance\"")
 
 
 def proof_findings(results: dict) -> list[dict]:
