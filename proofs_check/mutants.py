@@ -26,9 +26,11 @@ would:
 * *equivalent*: the audit decides the mutated statement by its own route (the site's primitive, as
   recorded in :attr:`proofs_check.sites.Plan.results`) and it has the printed statement's truth
   value by a proof -- a symbolic proof or a counterexample; a "=" mutated to "<=" or ">=" is
-  implied by the "=" the audit decides true; for a declared number, the check re-decided at the
-  mutated value reaches the same verdict on changed evidence while another mutant of the same
-  value kills the check (the verdict is shown to depend on it).  Reported apart, with that route;
+  implied by the "=" the audit decides true; for a declared value, either the mutated value
+  reaches the check's primitives and every one of them decides by proof as unmutated, or the
+  check re-decided at the mutated value reaches the same verdict (on changed evidence, or on the
+  same when the mutation cancels) while another mutant of the same value kills the check (the
+  verdict is shown to depend on it).  Reported apart, with that route;
 * *survived*: the rest, each with its reason (a site whose verdict changed while the finding did
   not, a mutated statement confirmed only numerically on a grid, a value the check ignores, a
   time-out).  No list of mutants is written by hand: every class is computed.
@@ -43,6 +45,7 @@ from dataclasses import asdict, dataclass
 
 import sympy as sp
 
+from .memo import memo_key
 from .registry import Check, run_check
 from .sites import RELATION, Plan, use_plan
 from .verdicts import NOT_CHECKABLE
@@ -50,13 +53,16 @@ from .verdicts import NOT_CHECKABLE
 __all__ = ["Mutant", "CheckScore", "mutants_of", "mutate_check", "score_check", "run_mutants", "score_line",
            "mutants_summary", "mutants_to_json", "format_mutants", "MAX_MUTANTS_PER_CHECK", "MUTANT_TIME_LIMIT",
            "MUTANTS_SCHEMA", "classify", "is_proof", "mutation_score", "KILLED", "EQUIVALENT", "INVALID", "SURVIVED",
-           "NUMERIC_ROUTES"]
+           "NUMERIC_ROUTES", "EXTEND_FACTOR"]
 
 #: Mutants tried per check (spread round-robin over its sites); enough to reach every site of
 #: the checks with the most sites (Theorem 8, Part III: six) at least once.
 MAX_MUTANTS_PER_CHECK = 8
 #: Seconds a mutated check may take; an undecided mutant is not a kill.
 MUTANT_TIME_LIMIT = 20.0
+#: A check no mutant of the budget kills is given up to this many times the budget, stopping at the
+#: first kill (every mutant tried is counted and classified).
+EXTEND_FACTOR = 3
 _PER_OPERATOR = 3
 
 
@@ -251,12 +257,28 @@ def _round_robin(groups):
     return out
 
 
-def _candidates(sites):
+def _reach(new, old) -> int:
+    """How many free symbols of ``old`` the ratio ``new/old`` depends on (-1 if not computed).
+
+    A mutant that rescales a formula by a factor of some of its variables only (e.g. a function of
+    gamma in a formula of alpha and gamma) cancels in every comparison at fixed values of those
+    variables; mutants reaching more variables are tried first.
+    """
+    try:
+        if not isinstance(old, sp.Expr) or not old.free_symbols or sp.count_ops(old) > 60:
+            return -1
+        return len(sp.cancel(sp.together(new / old)).free_symbols & old.free_symbols)
+    except (TypeError, ValueError, ZeroDivisionError, sp.PolynomialError):
+        return -1
+
+
+def _candidates(sites, results=None):
     """Mutants of every site, interleaved so that a short budget still covers every site and operator.
 
     Within a site the mutants are grouped by (argument, operator), the printed argument and the
     relation mutants first, and taken round-robin over the groups; the sites are then taken
-    round-robin too.
+    round-robin too.  ``results`` (what each site returned unmutated) puts the relation mutants of
+    an "=" the audit decides true last: they are implied by it and cannot change the verdict.
     """
     per_site = []
     for site in sites:
@@ -266,11 +288,15 @@ def _candidates(sites):
                 found = mutants_of(value, slot)
             except (TypeError, ValueError, sp.SympifyError):
                 found = []
+            if site.primitive.startswith("declare("):  # a printed formula: its strongest mutants first
+                found = sorted(found, key=lambda item: -_reach(item[2], value))
             for op, d, v in found:
                 groups.setdefault((slot, op), []).append(Mutant(site.index, site.primitive, slot, op, d, v))
         printed = site.slots[0][0]
+        # a proven "=" read as "<=" or ">=" is implied by it (equivalent): its relation mutants go last
+        weak = site.primitive == "prove_equal" and getattr((results or {}).get(site.index), "holds", None) is True
         order = sorted(groups, key=lambda key: 0 if key[0] == printed and key[1] in ("coefficient", "value")
-                       else 1 if key[0] == RELATION else 2 if key[0] == printed else 3)
+                       else (4 if weak else 1) if key[0] == RELATION else 2 if key[0] == printed else 3)
         per_site.append(_round_robin([groups[key] for key in order]))
     return _round_robin(per_site)
 
@@ -302,9 +328,14 @@ def is_proof(verdict) -> bool:
     """Whether a decided :class:`~proofs_check.primitives.Verdict` is a proof of its answer.
 
     ``False`` verdicts are counterexamples or symbolic disproofs; a ``True`` verdict is a proof
-    unless it rests on grid points (``instances > 0``, or a numeric route of :data:`NUMERIC_ROUTES`).
+    unless it rests on grid points (``instances > 1``, or a numeric route of :data:`NUMERIC_ROUTES`);
+    one grid point means a statement without variables, which a 50-digit evaluation decides.
     """
     if verdict.holds is False:
+        return True
+    if verdict.holds is True and verdict.instances == 1:
+        # a grid of one point: the statement has no free variable, and its 50-digit evaluation
+        # (relative margin 1e-30) decides a comparison of two constants
         return True
     return verdict.holds is True and not verdict.instances and not any(r in verdict.method for r in NUMERIC_ROUTES)
 
@@ -336,17 +367,60 @@ def _classify_site(mutant: Mutant, before, after) -> tuple:
                       "is not a proof, so the mutant is not equivalent: the grid does not tell it from the printed one")
 
 
+#: Provisional text of a declared value's mutant whose finding is unchanged (see :func:`score_check`).
+_UNCHANGED = "the finding is the same with the mutated value"
+
+
 def _classify_declared(original, mutated) -> tuple:
-    """``(kind, text)`` of a surviving mutant of a declared (printed) value."""
+    """``(kind, text)`` of a surviving mutant of a declared (printed) value (provisional: see :func:`score_check`)."""
     if original.status == NOT_CHECKABLE:
         return SURVIVED, "the check decides nothing (not_checkable), so no mutant of it can be killed"
     if _content(mutated) == _content(original):
-        return SURVIVED, "the finding is the same with the mutated value: the check does not use it"
+        return EQUIVALENT, (f"{_UNCHANGED}, evidence included: the mutation cancels in everything the check "
+                            "computes from this value")
     return EQUIVALENT, (f"re-decided at the mutated value by the check's own evaluation ({mutated.method}): "
                         f"the same verdict, {mutated.status}, on changed evidence")
 
 
-def classify(original, original_results: dict, mutant: Mutant, mutated, plan: Plan) -> tuple:
+def _same_argument(a, b) -> bool:
+    try:
+        return memo_key(a) == memo_key(b)
+    except TypeError:
+        try:
+            return bool(a == b)
+        except Exception:  # noqa: BLE001 -- an incomparable argument counts as changed
+            return False
+
+
+def _decided_by_primitives(mutant: Mutant, original_sites, original_results: dict, plan: Plan) -> str:
+    """The proof route when a declared value's mutant reaches the check's primitives and they decide alike.
+
+    Returns the route text if (a) some primitive site of the mutated run received other arguments
+    than in the unmutated run (the mutated value reaches the decision), and (b) every primitive site
+    of the mutated run decides by proof (:func:`is_proof`) with the truth value it had unmutated;
+    else ``""``.
+    """
+    before = {st.index: st for st in original_sites or ()}
+    reached, methods = [], []
+    for st in plan.sites:
+        if st.primitive.startswith("declare(") or st.index == mutant.site:
+            continue
+        old, after = before.get(st.index), plan.results.get(st.index)
+        if old is None or old.primitive != st.primitive or not hasattr(after, "holds"):
+            return ""
+        prior = original_results.get(st.index)
+        if not hasattr(prior, "holds") or after.holds != prior.holds or not is_proof(after):
+            return ""
+        if not all(_same_argument(a[1], b[1]) for a, b in zip(old.slots, st.slots)):
+            reached.append(st.index)
+            methods.append(after.method)
+    if not reached:
+        return ""
+    return (f"the mutated value reaches the check's primitives (sites {', '.join(map(str, reached))}), which decide "
+            f"the mutated claim by proof as they decide the printed one: {methods[0]}")
+
+
+def classify(original, original_results: dict, mutant: Mutant, mutated, plan: Plan, original_sites=()) -> tuple:
     """``(kind, text)`` of one mutant: killed, equivalent, invalid or survived, with why.
 
     Parameters
@@ -383,6 +457,9 @@ def classify(original, original_results: dict, mutant: Mutant, mutated, plan: Pl
         return INVALID, "the mutated site is not reached"
     after, before = plan.results[mutant.site], original_results.get(mutant.site)
     if mutant.primitive.startswith("declare("):
+        route = _decided_by_primitives(mutant, original_sites, original_results, plan)
+        if route and original.status != NOT_CHECKABLE:
+            return EQUIVALENT, route
         return _classify_declared(original, mutated)
     withheld = _withheld(original, mutated)
     if withheld and getattr(after, "holds", None) is not None:
@@ -417,14 +494,18 @@ def _entry(mutant: Mutant, key: str, text: str) -> dict:
             "mutation": f"{mutant.operator}: {mutant.description}", key: text}
 
 
-def _declared_without_kill(mutant: Mutant, kind: str, live: set) -> bool:
-    """A declared value's mutant called equivalent although no mutant of that value kills the check."""
-    return kind == EQUIVALENT and mutant.primitive.startswith("declare(") and mutant.site not in live
+def _declared_without_kill(mutant: Mutant, kind: str, text: str, live: set) -> bool:
+    """A declared value's mutant called equivalent on its evidence alone although no mutant of that value kills."""
+    return (kind == EQUIVALENT and mutant.primitive.startswith("declare(") and mutant.site not in live
+            and not text.startswith("the mutated value reaches the check's primitives"))
 
 
 def score_check(check: Check, *, max_mutants: int = MAX_MUTANTS_PER_CHECK, stop_at_first_kill: bool = False,
                 time_limit: float = MUTANT_TIME_LIMIT) -> CheckScore:
     """Mutation score of one check: each mutant killed, equivalent, invalid or survived (:func:`classify`).
+
+    ``max_mutants`` mutants are tried; if none of them kills, further ones (up to
+    :data:`EXTEND_FACTOR` times as many) until the first kill.
 
     A declared value's mutant is equivalent only if the verdict is shown to depend on that value:
     another mutant of the same value kills the check (otherwise it survives: the check may ignore it).
@@ -432,18 +513,25 @@ def score_check(check: Check, *, max_mutants: int = MAX_MUTANTS_PER_CHECK, stop_
     start = time.perf_counter()
     original, plan0 = _record(check)
     done = []
-    for mutant in _candidates(plan0.sites)[:max_mutants]:
+    candidates = _candidates(plan0.sites, plan0.results)
+    for rank, mutant in enumerate(candidates[:EXTEND_FACTOR * max_mutants]):
+        if rank >= max_mutants and any(kind == KILLED for _, kind, _ in done):
+            break  # beyond the budget only while no mutant has killed the check yet
         plan = Plan(target=mutant.site, slot=mutant.slot, value=mutant.value)
         f = mutate_check(check, mutant, time_limit, plan)
-        done.append((mutant, *classify(original, plan0.results, mutant, f, plan)))
+        done.append((mutant, *classify(original, plan0.results, mutant, f, plan, plan0.sites)))
         if stop_at_first_kill and done[-1][1] == KILLED:
             break
     live = {m.site for m, kind, _ in done if kind == KILLED}
     out = {KILLED: [], EQUIVALENT: [], INVALID: [], SURVIVED: []}
     for mutant, kind, text in done:
-        if _declared_without_kill(mutant, kind, live):
-            kind, text = SURVIVED, ("the check re-decided at the mutated value gives the same verdict, but no mutant of "
-                                    "this value kills the check: it is not shown that the verdict depends on it")
+        if _declared_without_kill(mutant, kind, text, live):
+            kind, text = SURVIVED, ((f"{_UNCHANGED}: the check does not use it" if text.startswith(_UNCHANGED) else
+                                     "the check re-decided at the mutated value gives the same verdict")
+                                    + ", and no mutant of this value kills the check: it is not shown that the "
+                                      "verdict depends on it")
+        elif kind == EQUIVALENT and text.startswith(_UNCHANGED):
+            text += " (another mutant of it kills the check, so the check does use it)"
         e = _entry(mutant, "route" if kind == EQUIVALENT else "change" if kind == KILLED else "reason", text)
         out[kind].append(f"{e['site']}: {e['mutation']} => {text}" if kind == KILLED else e)
     return CheckScore(check.id, original.status, len(plan0.sites), len(done), len(out[KILLED]), tuple(out[KILLED]),
@@ -521,7 +609,9 @@ def mutants_summary(scores) -> dict:
     Keys: ``mutants_killed``, ``mutants_total``, ``mutants_equivalent``, ``mutants_invalid``,
     ``mutants_survived``, ``score`` (killed / (total - equivalent - invalid)), ``survivors``,
     ``equivalent`` (each with its proof route), ``invalid``, ``checks_killed``, ``checks_total``,
-    ``unkilled`` (decided checks no mutant kills) and ``undecided`` (not_checkable checks).
+    ``unkilled`` (decided checks no mutant kills, with no mutant or a surviving one: not shown to
+    fail), ``all_equivalent`` (decided checks every mutant of which is equivalent or invalid: no
+    mutant tried can change the verdict, each by a proof) and ``undecided`` (not_checkable checks).
     """
     scores = list(scores)
     killed, total, equivalent, invalid = _counts(scores)
@@ -532,8 +622,19 @@ def mutants_summary(scores) -> dict:
             "survivors": _listed(scores, "survivors"), "equivalent": _listed(scores, "equivalent"),
             "invalid": _listed(scores, "invalid"),
             "checks_killed": sum(1 for s in scores if s.killed), "checks_total": len(scores),
-            "unkilled": [s.id for s in scores if not s.killed and s.status != NOT_CHECKABLE],
+            "unkilled": [s.id for s in scores if _unkilled(s)],
+            "all_equivalent": [s.id for s in scores if _all_equivalent(s)],
             "undecided": [s.id for s in scores if s.status == NOT_CHECKABLE]}
+
+
+def _unkilled(s) -> bool:
+    """A decided check that no mutant kills and that has no mutant, or a real survivor: it is not shown to fail."""
+    return not s.killed and s.status != NOT_CHECKABLE and (not s.tried or bool(s.survivors))
+
+
+def _all_equivalent(s) -> bool:
+    """A decided check none of whose mutants can change its verdict: each one is equivalent (proved) or invalid."""
+    return not s.killed and s.status != NOT_CHECKABLE and bool(s.tried) and not s.survivors
 
 
 def mutants_to_json(scores) -> str:
@@ -553,12 +654,17 @@ def format_mutants(scores) -> str:
     if survivors:
         out.append(f"surviving mutants ({len(survivors)}), each with its reason:")
         out.extend(f"  {e['check']} {e['site']}: {e['mutation']}\n      {e['reason']}" for e in survivors)
-    unkilled = [s for s in scores if not s.killed and s.status != NOT_CHECKABLE]
+    unkilled = [s for s in scores if _unkilled(s)]
+    for s in scores:
+        if _all_equivalent(s):
+            out.append(f"no mutant can change the verdict of {s.id} ({s.status}): each of its {s.tried} mutants is "
+                       "equivalent (proved as the printed statement) or invalid")
     if unkilled:
         out.append("checks no mutant kills (they cannot be shown to fail):")
         for s in unkilled:
             out.append(f"  {s.id} ({s.status}; {s.sites} sites, {s.tried} mutants)")
             out.extend(f"      survived: {e['site']}: {e['mutation']} ({e['reason']})" for e in s.survivors[:4])
     else:
-        out.append("every decided paper-claim check is killed by at least one mutant")
+        out.append("every decided paper-claim check is killed by at least one mutant"
+                   + (" or has only equivalent and invalid mutants" if any(_all_equivalent(s) for s in scores) else ""))
     return "\n".join(out) + "\n"
