@@ -75,7 +75,8 @@ def batch_variance():
     chain = _chain()
     printed = all_hold(printed_identity(), chain)
     corrected = all_hold(corrected_identity(), chain)
-    st = eq_str(sp.Symbol("Var[||G_hat||^2]"), sp.Symbol("E||G_hat||^2 - ||G||^2"), paper=False) + " <= (nu - ||G||^2)/m <= nu/m"
+    st = (eq_str(sp.Symbol("Var[||G_hat||^2]"), sp.Symbol("E||G_hat||^2 - ||G||^2"), paper=False)
+          + " <= (nu - ||G||^2)/m <= nu/m")
     return outcome_with_correction(
         st, printed, corrected,
         correction="Var[G_hat] = E||G_hat - G||^2 (the trace of the covariance of G_hat), not Var[||G_hat||^2]",

@@ -198,7 +198,8 @@ def lemma5_eq55():
         b = sp.sympify(bound).subs(F, sp.Max(*per_state))
         for t, law in enumerate(_state_laws(m, T_MAX)):
             rows.append((f"{m.name}, t={t}", sp.Add(*[rational(p) * v for p, v in zip(law, per_state)]), b))
-    v = ratio_bound_on_instances(rows, "exact E_tau ||grad^2 log pi(a_t|s_t)||_2 = sum_s Pr(s_t = s) ||grad^2 log pi(.|s)||_2")
+    v = ratio_bound_on_instances(rows, "exact E_tau ||grad^2 log pi(a_t|s_t)||_2 = "
+                                       "sum_s Pr(s_t = s) ||grad^2 log pi(.|s)||_2")
     return outcome(le_str(sp.Symbol("E_tau ||grad^2 log pi(a_t|s_t)||"), F, paper=False), v,
                    note=f"Instances: rational_mdp.premise_instances at t = 0..{T_MAX}; F = max_s ||grad^2 log pi(.|s)||_2 "
                         "(the tightest constant of eq. (18); the softmax log-Hessian does not depend on a).")

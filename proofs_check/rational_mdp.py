@@ -1,7 +1,8 @@
 r"""Small finite MDPs in exact rational arithmetic: the exact objects of Sections 2 and 4.2.
 
 A :class:`RationalMDP` holds :math:`\mathcal P(s'|s,a)`, :math:`r(s,a)`, :math:`\rho`, :math:`\gamma`
-and a policy :math:`\pi(a|s)` as exact rationals (:class:`fractions.Fraction`, or gmpy2's ``mpq`` when installed); a tabular softmax policy with logits
+and a policy :math:`\pi(a|s)` as exact rationals (:class:`fractions.Fraction`, or gmpy2's ``mpq`` when
+installed); a tabular softmax policy with logits
 :math:`\theta_{s,a} = \log\pi(a|s)` has the rational score
 :math:`\nabla\log\pi(a|s) = e_{s,a} - \sum_b \pi(b|s) e_{s,b}` and the rational log-Hessian
 :math:`-(\mathrm{diag}\,\pi_s - \pi_s\pi_s^\top)` on the block of state :math:`s`.  Every quantity

@@ -235,7 +235,8 @@ def test_alpha_ugpomdp_moments_tend_to_untruncated_gpomdp_as_alpha_tends_to_1(fo
     gaps = [abs(alpha_ugpomdp_moments(mdp, pol, alpha=1 - d).second_moment - ref.second_moment)
             for d in (1e-1, 1e-2, 1e-3, 1e-4)]
     assert all(b < a for a, b in zip(gaps, gaps[1:])) and gaps[-1] < 1e-3 * ref.second_moment
-    broken = _broken(checks["sec3_2.alpha_to_1_recovers_gpomdp"], "reward discount", gamma ** (2 * sp.Symbol("alpha", positive=True)))
+    alpha = sp.Symbol("alpha", positive=True)
+    broken = _broken(checks["sec3_2.alpha_to_1_recovers_gpomdp"], "reward discount", gamma ** (2 * alpha))
     assert broken.status != "holds"
 
 
@@ -264,7 +265,8 @@ def test_proposition1_follows_from_recursion_25_on_random_sequences(found):
         bound = _rhs15(d0, L, A, B, C, eta, K)
         assert min(gs) <= bound * (1 + 1e-12)                                # (15); rounding of ~30 steps
         if A == 0:
-            assert np.mean(gs) <= (2 * d0 / (eta * K * (2 - L * B * eta)) + L * C * eta / (2 - L * B * eta)) * (1 + 1e-12)
+            rhs16 = 2 * d0 / (eta * K * (2 - L * B * eta)) + L * C * eta / (2 - L * B * eta)
+            assert np.mean(gs) <= rhs16 * (1 + 1e-12)
 
 
 def test_a_broken_eq15_is_not_graded_holds(checks):
