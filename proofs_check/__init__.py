@@ -1,8 +1,12 @@
 """Sympy audit of the derivations of "Unbiased Policy Gradient with Random Horizon".
 
 Every displayed step of Lemma 7, Lemmas 1-2, Theorem 8 (Parts I-V), eqs. (30)-(31), Corollary 3,
-Remarks 9-10, and the statements about Figs. 1, 2, 6, 7 is checked, and the float64 constants of
-:mod:`upg_theory.bounds` are compared with the verified expressions.  The result is a list of
+Remarks 9-10, and the statements about Figs. 1, 2, 6, 7 is checked; Lemma 4 (eqs. 2-5) and Lemmas 3
+and 5 are decided exactly on rational finite MDPs (:mod:`~proofs_check.rational_mdp`), eqs. (6)-(8)
+and (22)-(23) pathwise and in expectation, Proposition 1 with its proof, Corollaries 1-2 and the
+batch-variance display after Theorem 6 symbolically; and the float64 constants of
+:mod:`upg_theory.bounds` are compared with the verified expressions.  :mod:`proofs_check.coverage`
+maps every numbered item of the paper to its findings.  The result is a list of
 :class:`Finding` records::
 
     from proofs_check import run_all, to_markdown, summary

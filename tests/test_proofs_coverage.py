@@ -436,6 +436,16 @@ def test_findings_json_carries_the_coverage_table_and_loads_with_or_without_it(f
     assert from_json(json.dumps(doc)) == findings
 
 
+def test_verify_findings_json_is_an_object_with_the_coverage_table(found):
+    from upg_theory.verify.runner import _findings_document
+
+    records = [f.to_dict() for f in found.values()]
+    doc = json.loads(json.dumps(_findings_document(records)))
+    assert doc["findings"] == records and {r["item"] for r in doc["coverage"]} == {row.item for row in COVERAGE}
+    assert from_json(json.dumps(doc)) == list(found.values())          # and the bare list of earlier files
+    assert from_json(json.dumps(records)) == list(found.values())
+
+
 def test_coverage_markdown_has_one_row_per_item(checks):
     md = coverage_markdown(list(checks))
     lines = [ln for ln in md.splitlines() if ln.startswith("| ") and not ln.startswith(("| item", "| ---"))]
