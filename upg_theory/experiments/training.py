@@ -2,11 +2,21 @@ r"""One training run: policy gradient, eq. (10), with the exact :math:`J` of eve
 
 .. math::
     \theta^{(k+1)} = \theta^{(k)} + \eta\,\frac1m\sum_{i=1}^m g(\tau_i \mid \theta^{(k)}),
-    \qquad J^{(k)} = \rho^\top V^{\pi_{\theta^{(k)}}} \ \text{(a linear solve)}.
+    \qquad J^{(k)} = \rho^\top V^{\pi_{\theta^{(k)}}} \ \text{(a linear solve)},
 
-The estimates come from the public ``estimator.sample`` of :mod:`upg_theory.estimators` and the
-exact values from :class:`tabular_mdps.PolicyEvaluation` (one factorisation per iterate), so
-faster samplers and evaluations are used without change here.
+or Adam on the same batch means (``optimizer="adam"``, :mod:`.optimizers`).
+
+Two loops give bitwise the same curves (``tests/test_experiments_training_loop.py``):
+
+* ``"straightforward"``: the public ``estimator.sample`` of :mod:`upg_theory.estimators` and
+  :class:`tabular_mdps.PolicyEvaluation` on every iterate (any estimator object);
+* ``"fast"`` (the default, for a :class:`~upg_theory.estimators.TrajectoryEstimator`): one
+  :class:`~upg_theory.sampling.TrajectorySampler` per run whose policy table is rewritten in
+  place per iterate (:meth:`~upg_theory.sampling.TrajectorySampler.update_policy`), the same
+  LAPACK factorisation for J with the MDP's parts looked up once (:func:`exact_J`), a batch of
+  one random-number block drawn and averaged in one compiled call with the numba backend
+  (:func:`upg_theory._engine_numba.pg_batch_mean`: the sampler's own kernels in its order), and
+  Python's cyclic collector paused in the loop. ``benchmarks/bench_training.py`` times both.
 """
 
 from __future__ import annotations
