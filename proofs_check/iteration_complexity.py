@@ -186,8 +186,9 @@ a4, b4, c4, kappa = sp.symbols("a b c kappa", nonnegative=True)
 _ia, _ib, _ic, _ie, _ik = sp.symbols("i_a i_b i_c i_eps i_kappa", integer=True, nonnegative=True)
 _COR1_DOMAIN = Domain("L = 1 and delta_0 = 1 without loss of generality (eta = zeta/L, a = A/L, delta' = L delta_0; "
                       "then (delta, eps^2, C) -> lambda (delta, eps^2, C) leaves the corrected claim unchanged); "
-                      "A in {0, 1/4, 1}, B in {0, 1/2, 1}, C in {0, 1/4, 5/4}, eps in {2, 0.02, 0.0002}, "
-                      "K = kappa K_(17) with kappa in {1, 4} (162 points)",
+                      "A = (3^i_a - 1)/8 in {0, 1/4, 1}, B = i_b/2 in {0, 1/2, 1}, C = (4^i_c - 1)/12 in "
+                      "{0, 1/4, 5/4}, eps = 2/100^i_eps in {2, 0.02, 0.0002}, K = kappa K_(17) with kappa = 4^i_kappa "
+                      "in {1, 4} (162 points; A = B = C = 0 leaves eta undefined)",
                       integers={_ia: (0, 2), _ib: (0, 2), _ic: (0, 2), _ie: (0, 2), _ik: (0, 1)})
 #: The grid values of the premise's variables, in the index variables of ``_COR1_DOMAIN``.
 _COR1_VALUES = {a4: (3**_ia - 1) / 8, b4: _ib / 2, c4: (4**_ic - 1) / 12, eps: 2 / 100**_ie, kappa: 4**_ik,
