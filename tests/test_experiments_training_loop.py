@@ -60,6 +60,19 @@ def test_fast_loop_equals_straightforward_over_several_blocks_and_sparse_weights
     assert _same(_run(big, est, "fast", K=3, m=8), _run(big, est, "straightforward", K=3, m=8))
 
 
+@pytest.mark.parametrize("name,params", CASES[1:4:2])
+def test_fast_loop_equals_straightforward_with_the_joint_table_of_a_large_batch(name, params):
+    """m = 300 >= JOINT_MIN_TRAJECTORIES: the sampler draws from the joint state-action table
+    (rebuilt per policy), in one block; and rewards on transitions (two-stage, extra table)."""
+    est = estimators.make(name, **params)
+    mdp = _mdp(gamma=0.8, S=4, A=2)
+    assert sampling.TrajectorySampler(mdp, SoftmaxPolicy(np.zeros((4, 2))), n=300).method == "joint"
+    assert _same(_run(mdp, est, "fast", K=3, m=300), _run(mdp, est, "straightforward", K=3, m=300))
+    trans = mdp.with_rewards(np.random.default_rng(1).uniform(-1, 1, (4, 2, 4)))
+    assert trans.has_transition_rewards
+    assert _same(_run(trans, est, "fast", K=3), _run(trans, est, "straightforward", K=3))
+
+
 def test_same_seed_gives_identical_training_curves_and_another_seed_does_not():
     mdp, est = _mdp(gamma=0.95), estimators.make("qpgt")
     a, b = _run(mdp, est, "fast", seed=11), _run(mdp, est, "fast", seed=11)
