@@ -451,3 +451,17 @@ def test_coverage_markdown_has_one_row_per_item(checks):
     lines = [ln for ln in md.splitlines() if ln.startswith("| ") and not ln.startswith(("| item", "| ---"))]
     assert len(lines) == len(COVERAGE)
     assert "| eq. (17) | `corollary1.eq17` |  |" in md
+
+
+def test_the_new_verdicts_are_the_same_without_gmpy2(found):
+    """gmpy2 (the ``fast`` extra) only speeds up the exact rationals: without it, Fraction gives the same verdicts."""
+    import subprocess
+    import sys
+
+    child = ("import sys; sys.modules['gmpy2'] = None\n"
+             "from proofs_check.audit import all_checks\nfrom proofs_check.registry import run_check\n"
+             f"ids = {list(NEW)!r}\n"
+             "checks = {c.id: c for c in all_checks()[0]}\n"
+             "print('|'.join(run_check(checks[i]).headline for i in ids))")
+    out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, check=True).stdout
+    assert out.strip().split("|") == [found[i].headline for i in NEW]
