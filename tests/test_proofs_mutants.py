@@ -198,6 +198,20 @@ def test_mutants_of_the_plotted_formulas_and_of_the_contour_slope_are_killed():
     assert not score.survivors, score.survivors
 
 
+#: Checks whose stated reason (a ratio, a term-by-term difference, a closed form, an order) once only
+#: reached the detail: a mutant of it changed a site's verdict and nothing else. Now they rest on it.
+RESTING_ON_THEIR_REASON = ("theorem8.part3.eq39.line9", "theorem8.part3.star.line2", "theorem8.part3.upper_bound_display",
+                           "remark10.limit", "sec4_2.ugpomdp_matches_gpomdp", "corollary3.ugpomdp_best_near_1",
+                           "sec5.half_beats_zero_per_fig2")
+
+
+@pytest.mark.parametrize("fid", RESTING_ON_THEIR_REASON)
+def test_a_check_that_states_a_reason_rests_on_it_no_mutant_survives(fid):
+    check = next(c for c in all_checks()[0] if c.id == fid)
+    score = score_check(check)
+    assert score.killed >= 1 and not score.survivors, score.survivors
+
+
 # ------------------------------------------------------------------------------------------
 # the command line
 # ------------------------------------------------------------------------------------------
