@@ -168,6 +168,7 @@ def test_visitation_identity_of_the_proof_of_eq5(found, checks):
     mu0 = (np.asarray(mdp.rho)[:, None] * pol.probs).ravel()
     nu_ = np.linalg.solve((np.eye(S * A) - mdp.gamma * K).T, mu0)
     d = np.asarray(evaluate(mdp, pol).state_visitation)
+    # two 9 x 9 float64 solves at gamma = 9/10 (condition number < 1e2): rounding stays below 1e-13
     assert np.abs(nu_ - (d[:, None] * pol.probs).ravel() / (1 - mdp.gamma)).max() < 1e-12
     assert _broken(checks["lemma4.proof.visitation"], "factor", 1 / (1 - gamma) ** 2).status == "refuted"
 
@@ -218,7 +219,8 @@ def test_truncated_gpomdp_and_reinforce_are_biased_on_the_instances_the_finding_
         mdp, pol = _float_mdp(inst)
         G = policy_gradient(mdp, pol)
         g7, g6 = gpomdp_moments(mdp, pol, horizon=H).mean, reinforce_moments(mdp, pol, horizon=H).mean
-        assert np.abs(g6 - g7).max() < 1e-12 * (1 + np.abs(G).max())      # the terms t' > t of (6) vanish
+        # the terms t' > t of (6) vanish; both recursions round at ~1e-15 per step over H <= 10 steps
+        assert np.abs(g6 - g7).max() < 1e-12 * (1 + np.abs(G).max())
         count += bool(np.abs(g7 - G).max() > 1e-9 * (1 + np.abs(G).max()))  # far above rounding (see _TOL)
     assert (count, total) == (n_biased, n) and 0 < count < total          # gamma = 0: H = 1 is exact
 
@@ -234,6 +236,7 @@ def test_alpha_ugpomdp_moments_tend_to_untruncated_gpomdp_as_alpha_tends_to_1(fo
     ref = gpomdp_moments(mdp, pol, horizon=200)                          # 0.5^200: the truncation is below rounding
     gaps = [abs(alpha_ugpomdp_moments(mdp, pol, alpha=1 - d).second_moment - ref.second_moment)
             for d in (1e-1, 1e-2, 1e-3, 1e-4)]
+    # the gap is O(1 - alpha) (the weights move by O(1 - alpha)); at 1 - alpha = 1e-4 it is far below 1e-3
     assert all(b < a for a, b in zip(gaps, gaps[1:])) and gaps[-1] < 1e-3 * ref.second_moment
     alpha = sp.Symbol("alpha", positive=True)
     broken = _broken(checks["sec3_2.alpha_to_1_recovers_gpomdp"], "reward discount", gamma ** (2 * alpha))
@@ -362,7 +365,8 @@ def test_lemma5_expectations_recomputed_with_numpy(found, checks):
         for _ in range(9):
             worst54, worst55 = max(worst54, law @ g2 / g2.max()), max(worst55, law @ f / f.max())
             law = law @ Ppi
-    assert worst54 <= 1 + 1e-12 and worst55 <= 1 + 1e-12 and worst54 > 1 - 1e-12   # attained at t = 0
+    # convex combinations of <= 3 float64 numbers over 8 steps: rounding below 1e-14; the bound is attained at t = 0
+    assert worst54 <= 1 + 1e-12 and worst55 <= 1 + 1e-12 and worst54 > 1 - 1e-12
     assert _broken(checks["lemma5.eq54"], "bound G^2", G2 / 2).status == "refuted"
     assert _broken(checks["lemma5.eq55"], "bound F", F / 2).status == "refuted"
 
@@ -380,7 +384,7 @@ def test_batch_variance_display_misprints_the_variance_of_the_norm(found, checks
     mean = p @ x
     var_norm = p @ sq**2 - (p @ sq) ** 2
     total = p @ ((x - mean) ** 2).sum(axis=1)
-    assert abs(total - (p @ sq - mean @ mean)) < 1e-12 and abs(var_norm - total) > 1
+    assert abs(total - (p @ sq - mean @ mean)) < 1e-12 and abs(var_norm - total) > 1   # O(10) numbers: rounding 1e-15
     broken = _broken(checks["theorem6.batch_variance"], "nu/m of the display", nu / (2 * m))
     assert broken.status not in ("holds", "misprint")
 
