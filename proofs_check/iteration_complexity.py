@@ -92,8 +92,8 @@ def eq25():
     subtracted = -(1 + L * eta**2 * A4) * (Jstar - J_k) + eta * (1 - L * B4 * eta / 2) * gn - L * C4 * eta**2 / 2
     dom = Domain("all real", box={J_k: (-1, 1), Jstar: (-1, 1), gn: (0, 2)}, positive_parameters=(L, eta, A4, B4, C4))
     v = all_hold(prove_equal(line, subtracted, dom), prove_equal(printed, before, _POS))
-    return outcome(eq_str(sp.Symbol("eta(1 - LB eta/2) g_k"), sp.Symbol("(1 + L eta^2 A) delta_k - delta_(k+1) + LC eta^2/2"),
-                          paper=False) + " (as <=)", v)
+    return outcome(le_str(sp.Symbol("eta(1 - LB eta/2) g_k"),
+                          sp.Symbol("(1 + L eta^2 A) delta_k - delta_(k+1) + LC eta^2/2"), paper=False), v)
 
 
 def _weights(K, c):
