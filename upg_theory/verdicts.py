@@ -56,7 +56,8 @@ LEGEND = {
 }
 #: The extra line of the ``verify`` legend.
 TOOLKIT_LEGEND = {TOOLKIT_ERROR: "not about the paper: the toolkit's own exact and Monte Carlo answers "
-                                 "disagree beyond the stated error rate (verify exits 1)"}
+                                 "disagree beyond the stated error rate (verify exits 1); the section "
+                                 "tables of REPORT.md call such a check mc_disagrees (Monte Carlo disagrees)"}
 
 
 def first_in_order(verdicts, order, empty: str) -> str:
