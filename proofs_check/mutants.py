@@ -638,11 +638,15 @@ def _all_equivalent(s) -> bool:
 
 
 def mutants_to_json(scores) -> str:
-    """JSON: ``schema``, the keys of :func:`mutants_summary` at the top level, and ``checks`` (one per check)."""
+    """JSON: ``schema``, the keys of :func:`mutants_summary` at the top level, ``summary`` (its counts, where
+    schema 1 had them) and ``checks`` (one per check)."""
     import json
 
     scores = list(scores)
-    return json.dumps({"schema": MUTANTS_SCHEMA, **mutants_summary(scores),
+    summary = mutants_summary(scores)
+    counts = {k: v for k, v in summary.items() if not isinstance(v, list) or k in ("unkilled", "undecided")}
+    # "summary": the counts where schema 1 had them, for readers of that layout
+    return json.dumps({"schema": MUTANTS_SCHEMA, **summary, "summary": counts,
                        "checks": [s.to_dict() for s in scores]}, indent=2, ensure_ascii=False)
 
 

@@ -259,6 +259,7 @@ def test_proofs_mutants_json_goes_through_the_atomic_writer(capsys, tmp_path, mo
     assert len(doc["survivors"]) == doc["mutants_survived"] and len(doc["equivalent"]) == doc["mutants_equivalent"]
     assert all(set(e) == {"check", "site", "mutation", "reason"} for e in doc["survivors"] + doc["invalid"])
     assert all(set(e) == {"check", "site", "mutation", "route"} for e in doc["equivalent"])
+    assert doc["summary"]["mutants_killed"] == doc["mutants_killed"]   # where schema 1 had the counts
     k, e, i, _ = counts
     assert doc["score"] == pytest.approx(k / (doc["mutants_total"] - e - i))
     assert (f"mutation score: {k}/{doc['mutants_total'] - e - i} = {doc['score']:.3f} of the mutants that can be "
