@@ -469,3 +469,9 @@ def test_the_new_verdicts_are_the_same_without_gmpy2(found):
              "print('|'.join(run_check(checks[i]).headline for i in ids))")
     out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, check=True).stdout
     assert out.strip().split("|") == [found[i].headline for i in NEW]
+
+
+def test_the_readme_shows_the_coverage_table_as_generated(checks):
+    """The README's coverage table is the generated one, row for row (regenerate it when it fails)."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    assert coverage_markdown(list(checks)) in readme
