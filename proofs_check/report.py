@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import textwrap
 
-from .coverage import coverage_rows
+from .coverage import coverage_markdown, coverage_rows
 from .findings import Finding
 from .verdicts import HOLDS, legend_markdown, legend_text, tally
 
@@ -116,7 +116,8 @@ def _md_rows(findings) -> list:
 
 
 def to_markdown(findings) -> str:
-    """The legend, the tally, a table of the paper's claims, and the toolkit-consistency table."""
+    """The legend, the tally, a table of the paper's claims, the toolkit-consistency table, and the
+    coverage table (every numbered item of the paper and the findings that decide it)."""
     findings = list(findings)
     paper, toolkit = paper_findings(findings), toolkit_findings(findings)
     lines = [legend_markdown(), "", f"**{tally_line(paper)}**", ""] + _md_rows(paper)
@@ -124,6 +125,8 @@ def to_markdown(findings) -> str:
         lines += ["", "**Toolkit consistency** (the float64 implementation against the audited expressions; "
                       f"not claims of the paper, not in the tally): {tally_line(toolkit, 'checks')}", ""]
         lines += _md_rows(toolkit)
+    lines += ["", "**Coverage of the paper** (each item, the findings that decide it, or why it is "
+                  "not a claim):", "", coverage_markdown(f.id for f in findings).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 

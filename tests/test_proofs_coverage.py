@@ -475,3 +475,12 @@ def test_the_readme_shows_the_coverage_table_as_generated(checks):
     """The README's coverage table is the generated one, row for row (regenerate it when it fails)."""
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
     assert coverage_markdown(list(checks)) in readme
+
+
+def test_the_markdown_report_ends_with_the_coverage_table(checks):
+    from proofs_check.report import to_markdown
+
+    found = [run_check(checks[fid]) for fid in NEW]
+    md = to_markdown(found)
+    assert md.rstrip("\n").endswith(coverage_markdown([f.id for f in found]).rstrip("\n"))
+    assert "| eq. (17) | `corollary1.eq17` |  |" in md
