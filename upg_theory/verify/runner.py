@@ -453,7 +453,7 @@ def _verify_locked(args, mdps: dict, executor, out: Path) -> int:
     _name_strangers(out, removed, kept, cases)
     print(report.render_terminal(summary))
     print(f"\nreport: {out / 'REPORT.md'}")
-    return 1 if report.inconsistent(summary) else 0
+    return 1 if report.mc_disagrees(summary) else 0
 
 
 def _findings_document(findings: list) -> dict:
