@@ -102,8 +102,12 @@ def path_table(inst, thetas: dict, protocol) -> dict:
     for name, _, _, a, b in PAIRS:
         if a in labels and b in labels:
             r0 = at0[a]["var_x_length"] / at0[b]["var_x_length"]
-            rs = [c[a]["var_x_length"] / c[b]["var_x_length"] for c in crit]
+            # a policy deterministic to float64 (saturated softmax: every score is 0) gives
+            # every estimator variance 0: no ratio, the comparison is void there (counted)
+            rs = [c[a]["var_x_length"] / c[b]["var_x_length"] for c in crit
+                  if c[b]["var_x_length"] > 0]
             pairs[name] = {"ratio_theta0": r0, "ratios_path": rs, "n_path": len(rs),
+                           "n_path_zero_variance": len(crit) - len(rs),
                            "share_below_1": float(np.mean(np.array(rs) < 1.0)) if rs else None,
                            "min": float(min(rs, default=r0)), "max": float(max(rs, default=r0)),
                            "verdict_theta0": pair_verdict([r0]),
