@@ -559,14 +559,18 @@ def block_layout(L, tau):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, init, table, pi, A,
-                  X, Rw, W, out):  # pragma: no cover - compiled
+                  X, Rw, W, out, q, rewrite):  # pragma: no cover - compiled
     """One PG batch of one block, from its layout (:func:`block_layout`) and uniforms ``U`` to
     the mean estimate ``out`` (S A,): the single-block path of ``TrajectorySampler.run`` --
     :func:`initial`, :func:`forward`, the accumulator of ``kind`` (0 tail, 1 total, 2 q) and the
     dense ``W`` -- followed by :func:`softmax_batch_mean`, the same kernels in the same order, so
     ``out`` is bitwise the mean of ``estimator.sample``. ``init`` and ``table`` are the
     sampler's ``_initial_args`` and ``_kernel_args``; ``f`` the step factors of ``kind`` (tail:
-    ``scale beta^t``, total: ``beta^t``); ``X``, ``Rw`` (T + n) and ``W`` (n, S A) are scratch."""
+    ``scale beta^t``, total: ``beta^t``); ``X``, ``Rw`` (T + n) and ``W`` (n, S A) are scratch.
+    ``rewrite``: first rewrite the two-stage action table (``table[10]``, ``table[11]``, the
+    arrays ``init`` shares) from ``q`` by :func:`policy_alias`, as ``update_policy`` does."""
+    if rewrite:
+        policy_alias(q, table[10], table[11])
     n = order.shape[0]
     L_max = alive.shape[0] - 1
     trans = table[1]

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Instance", "prepare_instance", "step_size", "RunTrace", "train", "kept_iterations",
-           "exact_J", "LOOPS"]
+           "exact_J", "softmax_probs", "LOOPS"]
 
 
 @dataclass(frozen=True)
@@ -221,7 +221,8 @@ class _FastBatches:
         from ..sampling import DENSE_W_MAX_PAIRS
 
         self.fused = (self.compiled and m <= BLOCK_SIZE and self.rule.baseline is None
-                      and self.sampler.n_pairs <= DENSE_W_MAX_PAIRS)
+                      and self.sampler.n_pairs <= DENSE_W_MAX_PAIRS
+                      and self.sampler.n_uniforms == 2)
         self._scratch: dict = {}
         if self.fused:
             from .. import _engine_numba
@@ -235,7 +236,21 @@ class _FastBatches:
             have = self._scratch[name] = np.empty(max(size, 1), dtype=dtype)
         return have[:size]
 
-    def _fused(self, pol, rng) -> tuple[np.ndarray, int]:
+    def fused_batch(self, pi: np.ndarray, rng, rewrite: bool) -> tuple[np.ndarray, int]:
+        """:meth:`__call__` of the fused path from the policy's probabilities ``pi`` (S, A) (the
+        run owns the sampler; ``rewrite``: the policy changed since the last batch): the action
+        table is rewritten by the batch's compiled call itself (``update_policy``'s kernel on
+        ``update_policy``'s input, without its checks: ``pi`` is a softmax of finite logits)."""
+        A = pi.shape[1]
+        q = pi * (A / pi.sum(axis=1, keepdims=True)) if rewrite else pi
+        if rewrite:
+            act = self.sampler._action
+            act._tab = None
+            for stale in ("threshold", "alias_values"):
+                act.__dict__.pop(stale, None)
+        return self._fused(pi, rng, q, rewrite)
+
+    def _fused(self, pi, rng, q=None, rewrite: bool = False) -> tuple[np.ndarray, int]:
         """``TrajectorySampler.run`` for one block (the same seeds, horizons, uniforms and
         kernels) with the accumulator, ``W`` and the batch mean in one compiled call."""
         E, _step_factors, root_seed_sequence = self._kernels
@@ -258,12 +273,13 @@ class _FastBatches:
         L_max = alive.shape[0] - 1
         f = (_step_factors(beta, scale, L_max) if kind == 0 else _step_factors(beta, 1.0, L_max)
              if kind == 1 else self._buf("f", 0, np.float64))
-        S, A = pol.probs.shape
+        S, A = pi.shape
         out = np.empty(S * A)
         E.pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, smp._initial_args,
-                        smp._kernel_args, E.as_kernel_array(pol.probs.reshape(S * A), np.float64),
+                        smp._kernel_args, E.as_kernel_array(pi.reshape(S * A), np.float64),
                         A, self._buf("X", T + m, np.int64), self._buf("Rw", T + m, np.float64),
-                        self._buf("W", m * S * A, np.float64).reshape(m, S * A), out)
+                        self._buf("W", m * S * A, np.float64).reshape(m, S * A), out,
+                        E.as_kernel_array(pi if q is None else q, np.float64), bool(rewrite))
         return out, int(T)
 
     @staticmethod
@@ -280,7 +296,7 @@ class _FastBatches:
         if pol is not self.first:
             self.sampler.update_policy(pol)
         if self.fused:
-            return self._fused(pol, rng)
+            return self._fused(pol.probs, rng)
         from ..estimators import BLOCK_SIZE, grads_from_weights
 
         one = self.m <= BLOCK_SIZE
@@ -349,20 +365,35 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
     pol = SoftmaxPolicy(theta)
     batches = _batches(mdp, estimator, m, pol, loop)
     fast = isinstance(batches, _FastBatches)
+    fused = fast and batches.fused      # the policy as its probabilities only (see fused_batch)
     exact = _ExactJ(mdp) if fast else None
+    pi = pol.probs
     with _collector_paused(fast):
         for k in range(K + 1):
             if k:
-                pol = SoftmaxPolicy(theta)
-            J[k] = exact(pol.probs) if fast else float(PolicyEvaluation(mdp, pol).J)
+                if fused:
+                    pi = softmax_probs(theta)
+                else:
+                    pol = SoftmaxPolicy(theta)
+                    pi = pol.probs
+            J[k] = exact(pi) if fast else float(PolicyEvaluation(mdp, pol).J)
             if k in slot:
                 thetas[slot[k]] = theta
             if k == K:
                 break
-            g, n_trans = batches(pol, rng)
+            g, n_trans = batches.fused_batch(pi, rng, k > 0) if fused else batches(pol, rng)
             inter[k + 1] = inter[k] + n_trans
             theta = opt.step(theta, g.reshape(theta.shape))
     return RunTrace(J=J, interactions=inter, theta_iterations=keep, thetas=thetas)
+
+
+def softmax_probs(theta: np.ndarray) -> np.ndarray:
+    """``SoftmaxPolicy(theta).probs`` -- the same operations, bitwise -- without building the
+    policy object; the same ValueError for non-finite logits."""
+    if not np.isfinite(theta).all():
+        raise ValueError("theta contains NaN or inf")
+    z = np.exp(theta - np.max(theta, axis=-1, keepdims=True))
+    return z / z.sum(axis=-1, keepdims=True)
 
 
 @contextlib.contextmanager
