@@ -40,7 +40,8 @@ What transfers from Appendix H and what does not
   estimator gets its own step, :math:`c_e/\|\nabla^2 J(\theta^{(0)})\|_2` with :math:`c_e` the
   best of the grid (0.01, 0.03, 0.1, 0.3, 1) by the mean per-iteration area of 3 tuning runs
   per grid point on seeds disjoint from the evaluation seeds (:mod:`~.stepsize`: 15 tuning runs per
-  instance and estimator, deterministic, reported). ``step_rule = "shared"`` restores the one
+  instance and estimator, deterministic, reported); a choice at an end of the grid extends it
+  along the 1-3-10 ladder (up to 3 points, 3 runs each) or is reported as at the edge. ``step_rule = "shared"`` restores the one
   step :math:`\eta_0` for all.
 * **Batch size and iterations**: the paper's 64 trajectories per iteration (App. H, Table 1,
   every environment) -- :data:`BATCH_SIZE` = 64 -- and the lower end of its 501-10001
