@@ -128,6 +128,13 @@ def _step_text(p: dict) -> str:
         return (f"Each estimator has a step of its own (rule *nu*, Corollary 3's η ∝ 1/ν): "
                 f"η = {p['step_factor']:g}·ν_min/ν_e/‖∇²J(θ0)‖₂ with ν of eq. (29), "
                 f"{p['step_factor']:g}/‖∇²J(θ0)‖₂ for GPOMDP (no ν); see *Step sizes*.")
+    if p.get("optimizer", "sgd") == "adam":
+        grid = ", ".join(f"{c:g}" for c in p["adam_grid"])
+        return ("Each estimator is trained with Adam (`upg_theory.experiments.optimizers`), its "
+                f"learning rate of its own: the best of ({grid}) by the mean per-iteration area of "
+                f"{p['tuning_runs']} tuning runs per grid point, on seeds disjoint from the "
+                "evaluation runs (ties: the smaller rate; a best rate at an end of the grid extends "
+                "it); the chosen rate of every estimator is in *Step sizes*.")
     grid = ", ".join(f"{c:g}" for c in p["step_grid"])
     return (f"Each estimator has a step of its own (rule *tuned*, `upg_theory.experiments.stepsize`): "
             f"η = c/‖∇²J(θ0)‖₂ with c the best of ({grid}) by the mean per-iteration area of "
@@ -143,13 +150,22 @@ def step_table(meta: dict) -> str:
              "|---|---|" + "---|" * len(labels)]
     for key, d in insts.items():
         steps = d.get("steps", {})
-        grid = meta["protocol"].get("step_grid", [])
-        edge = {min(grid, default=None), max(grid, default=None)} if len(grid) > 1 else set()
-        cells = [f"{steps[lab]['factor']:.3g}{'*' if steps[lab]['factor'] in edge and d.get('step_rule') == 'tuned' else ''}"
-                 f" ({steps[lab]['eta']:.3g})" if lab in steps else "–" for lab in labels]
+        cells = [_step_cell(steps[lab]) if lab in steps else "–" for lab in labels]
         lines.append(f"| {key} | {d.get('step_rule', 'shared')} | " + " | ".join(cells) + " |")
-    return ("Chosen c and, in brackets, η = c/‖∇²J(θ0)‖₂; * marks a choice at an end of the grid "
-            "(a better step may lie outside it).\n\n" + "\n".join(lines))
+    if meta["protocol"].get("optimizer", "sgd") == "adam":
+        head = "Chosen Adam learning rate of every estimator"
+    else:
+        head = "Chosen c and, in brackets, η = c/‖∇²J(θ0)‖₂"
+    return (f"{head}; * marks a choice still at an end of the points tried after the grid was "
+            "extended (a better step may lie outside them).\n\n" + "\n".join(lines))
+
+
+def _step_cell(step: dict) -> str:
+    """``c* (η)``: the chosen factor, * when the tuning left it at an end (``at_edge``)."""
+    mark = "*" if step.get("at_edge") else ""
+    if step.get("eta") is None or step["eta"] == step["factor"]:
+        return f"{step['factor']:.3g}{mark}"
+    return f"{step['factor']:.3g}{mark} ({step['eta']:.3g})"
 
 
 def _disagreements(tables) -> list[str]:
