@@ -508,7 +508,7 @@ def _cmd_experiments(args) -> int:
     try:
         summary = run_experiments(args.out, seed=args.seed, quick=args.quick, jobs=args.jobs,
                                   mdp_files=args.mdp, quiet=args.quiet, command=cmd,
-                                  optimizer=args.optimizer)
+                                  optimizer=args.optimizer, scheduler=args.scheduler)
     except KeyboardInterrupt:
         print(f"upg-theory: interrupted; finished runs are kept in {Path(args.out) / 'runs'} "
               "(rerun the same command to resume)", file=sys.stderr)
@@ -539,6 +539,8 @@ def _add_experiments_parser(sub) -> None:
     p.add_argument("--optimizer", choices=("sgd", "adam"), default="sgd",
                    help="update rule: plain PG, eq. (10), or Adam (the paper's optimiser), its "
                         "learning rate tuned per estimator like the SGD step")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address, "
+                   "optional extra (default: local processes, see --jobs)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 

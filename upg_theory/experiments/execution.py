@@ -169,10 +169,12 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def effective_jobs(jobs: int, n_tasks: int) -> int:
+def effective_jobs(jobs: int, n_tasks: int, scheduler: str | None = None) -> int:
     """Worker processes for ``n_tasks`` runs: ``jobs`` capped at the usable cores and the tasks
-    (``--jobs 1000`` starts as many workers as there are cores, not a thousand)."""
-    return max(1, min(int(jobs), usable_cores(), int(n_tasks)))
+    (``--jobs 1000`` starts as many workers as there are cores, not a thousand). With a Dask
+    ``scheduler`` the cluster's workers run the tasks, so only the tasks cap ``jobs``."""
+    cap = int(n_tasks) if scheduler else min(usable_cores(), int(n_tasks))
+    return max(1, min(int(jobs), cap))
 
 
 class Terminated(KeyboardInterrupt):
@@ -183,7 +185,7 @@ def _raise_terminated(signum, frame):
     raise Terminated
 
 
-def _run_pool(todo, jobs: int, finish) -> None:
+def _run_pool(todo, jobs: int, finish, scheduler: str | None = None) -> None:
     """The runs on verify's process pool (:func:`upg_theory.verify.executors.make_executor`):
     workers die with the parent, even by SIGKILL; an interrupt, SIGTERM or an error kills them
     at once (:func:`~upg_theory.verify.executors.terminate`)."""
@@ -193,7 +195,7 @@ def _run_pool(todo, jobs: int, finish) -> None:
         old = signal.signal(signal.SIGTERM, _raise_terminated)
     except ValueError:  # not the main thread: leave signals alone
         old = None
-    executor = make_executor(jobs)
+    executor = make_executor(jobs, scheduler)
     try:
         futures = {executor.submit(run_task, t): t for t in todo}
         for fut in cf.as_completed(futures):
@@ -209,8 +211,12 @@ def _run_pool(todo, jobs: int, finish) -> None:
 
 
 def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
-            stop_after: int | None = None) -> tuple[dict, dict]:
+            stop_after: int | None = None, scheduler: str | None = None) -> tuple[dict, dict]:
     """Run (or reuse) every task; returns ``(results, counts)``.
+
+    ``scheduler``: the address of a Dask distributed scheduler (the ``dask`` extra) whose workers
+    run the tasks (:func:`upg_theory.verify.executors.make_executor`); the results do not depend
+    on where the runs execute.
 
     ``results[(instance, label, run)] = (J, interactions, theta_iterations, thetas)``; ``counts = {"computed", "reused"}``.
     ``stop_after`` (testing aid) raises ``KeyboardInterrupt`` after that many computed runs.
@@ -223,7 +229,7 @@ def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
         else:
             results[(t.instance, t.label, t.run)] = got
     counts = {"computed": 0, "reused": len(results)}
-    jobs = effective_jobs(jobs, len(todo))
+    jobs = effective_jobs(jobs, len(todo), scheduler)
     if todo and todo[0].path is not None:
         folder = Path(todo[0].path).parent
         folder.mkdir(parents=True, exist_ok=True)
@@ -241,11 +247,11 @@ def execute(tasks: list[RunTask], jobs: int = 1, quiet: bool = False,
             raise KeyboardInterrupt
 
     try:
-        if jobs <= 1:
+        if jobs <= 1 and not scheduler:
             for t in todo:
                 finish(t, run_task(t))
         else:
-            _run_pool(todo, jobs, finish)
+            _run_pool(todo, jobs, finish, scheduler)
     finally:
         bar.close()
     return results, counts

@@ -127,7 +127,7 @@ def _check_args(seed, jobs):
 def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_files=None, *,
                     protocol=None, mdps=None, quiet: bool = False, figures: bool = True,
                     command: str | None = None, stop_after: int | None = None,
-                    optimizer: str | None = None) -> dict:
+                    optimizer: str | None = None, scheduler: str | None = None) -> dict:
     """Run the experiment into folder ``out``; returns a summary dict.
 
     Parameters
@@ -146,6 +146,10 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         Overrides the MDP list (ignored when ``mdp_files`` is given).
     optimizer : {"sgd", "adam"}, optional
         Overrides the protocol's update rule (``--optimizer``; :mod:`~.optimizers`).
+    scheduler : str, optional
+        A Dask distributed scheduler's address (``--scheduler``, the ``dask`` extra): its workers
+        run the training runs instead of ``jobs`` local processes. Checked before anything is
+        written.
     """
     from ..jsonio import dumps, ensure_writable_dir
 
@@ -173,12 +177,22 @@ def run_experiments(out, seed: int = 0, quick: bool = False, jobs: int = 1, mdp_
         print("\n".join(design_notes), file=sys.stderr)
     instances = build_instances(mdps, protocol)
     _check_folders(Path(out))
+    _check_scheduler(scheduler)
     out = ensure_writable_dir(out)
     with ownership.lock_output(out, "experiments"):
         previous = ownership.read_manifest(out)
         ownership.refuse_strangers(out, previous, [out / n for n in REPORT_FILES], "experiments")
         return _run_locked(out, previous, instances, mdps, protocol, design_notes, seed, quick,
-                           jobs, quiet, stop_after, figures, command)
+                           {"jobs": jobs, "scheduler": scheduler}, quiet, stop_after, figures,
+                           command)
+
+
+def _check_scheduler(scheduler: str | None) -> None:
+    """Refuse, before any folder is made, a scheduler address where no Dask scheduler answers."""
+    if scheduler:
+        from ..verify.executors import make_executor
+
+        make_executor(1, scheduler).shutdown(wait=False)
 
 
 def _check_folders(out: Path) -> None:
@@ -190,16 +204,17 @@ def _check_folders(out: Path) -> None:
                                  "only inside --out, so move it or choose another --out")
 
 
-def _run_locked(out, previous, instances, mdps, protocol, design_notes, seed, quick, jobs, quiet,
-                stop_after, figures, command) -> dict:
-    """The body of :func:`run_experiments` once ``out`` is locked and its report files are ours."""
+def _run_locked(out, previous, instances, mdps, protocol, design_notes, seed, quick, workers,
+                quiet, stop_after, figures, command) -> dict:
+    """The body of :func:`run_experiments` once ``out`` is locked and its report files are ours
+    (``workers``: the ``jobs`` and ``scheduler`` of :func:`~.execution.execute`)."""
     from ..jsonio import dumps
 
     instances, steps, tuning = stepsize.tune_instances(instances, protocol, seed,
-                                                       out / "runs" / "tuning", jobs=jobs,
-                                                       quiet=quiet)
+                                                       out / "runs" / "tuning", quiet=quiet,
+                                                       **workers)
     tasks = execution.plan(instances, protocol, seed, out / "runs")
-    results, counts = execution.execute(tasks, jobs=jobs, quiet=quiet, stop_after=stop_after)
+    results, counts = execution.execute(tasks, quiet=quiet, stop_after=stop_after, **workers)
     data, found, tables, paths, pair_found = _analyse_runs(tasks, results, instances, protocol)
     all_curves = {i.key: outputs.instance_curves(i, data[i.key], protocol.labels(), protocol.grid)
                   for i in instances}

@@ -204,7 +204,8 @@ def _extension_tasks(areas, instances, protocol, seed, folder, added) -> list:
     return pairs
 
 
-def tune_instances(instances, protocol, seed, folder=None, jobs: int = 1, quiet: bool = True):
+def tune_instances(instances, protocol, seed, folder=None, jobs: int = 1, quiet: bool = True,
+                   scheduler: str | None = None):
     """``(instances with per-estimator steps, choices, counts)`` under ``protocol.step_rule``.
 
     ``choices[instance][label]`` is a :class:`StepChoice` (``"shared"``: the single factor
@@ -229,7 +230,8 @@ def tune_instances(instances, protocol, seed, folder=None, jobs: int = 1, quiet:
     added: dict = {}
     pairs = tuning_tasks(instances, protocol, seed, folder)
     while pairs:
-        results, got = execution.execute([t for _, _, t in pairs], jobs=jobs, quiet=quiet)
+        results, got = execution.execute([t for _, _, t in pairs], jobs=jobs, quiet=quiet,
+                                         scheduler=scheduler)
         counts = {k: counts[k] + got[k] for k in counts}
         _areas(pairs, results, by_inst, areas)
         pairs = _extension_tasks(areas, instances, protocol, seed, folder, added)
