@@ -106,3 +106,49 @@ def test_the_loop_restores_the_garbage_collector():
     was = gc.isenabled()
     _run(_mdp(), estimators.make("ugpomdp"), "fast", K=2)
     assert gc.isenabled() == was
+
+
+def _seed_cases():
+    """Seeds of every kind ``train`` takes: ints (small, above 2**64), SeedSequences with a spawn
+    key, earlier children, a sequence entropy and a larger pool, and a Generator."""
+    ss = np.random.SeedSequence(2**70 + 5, spawn_key=(3, 2**40))
+    ss.spawn(7)
+    return (lambda: 0, lambda: 2**100 + 1, lambda: np.random.SeedSequence([1, 2, 3, 4, 5, 6]),
+            lambda: np.random.SeedSequence(9, spawn_key=(1,), pool_size=8),
+            lambda: np.random.SeedSequence(ss.entropy, spawn_key=ss.spawn_key,
+                                           n_children_spawned=ss.n_children_spawned),
+            lambda: np.random.default_rng(np.random.SeedSequence(4, spawn_key=(0, 1))))
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("make_seed", _seed_cases())
+def test_batch_generators_are_bitwise_numpys_spawned_generators(make_seed):
+    """The K batch generators made at once (one compiled SeedSequence hash) against numpy's own
+    ``default_rng(root_seed_sequence(rng).spawn(1)[0])``, K times: same draws, bitwise; and a
+    caller's seed sequence ends with the same spawn counter and the same next child."""
+    K = 40
+    fast_rng, plain_rng = np.random.default_rng(make_seed()), np.random.default_rng(make_seed())
+    gens = training._BatchGenerators.make(fast_rng, K, visible=True)
+    for _ in range(K):
+        plain = np.random.default_rng(sampling.root_seed_sequence(plain_rng).spawn(1)[0])
+        a = gens.next()
+        assert np.array_equal(a.random(5), plain.random(5))
+        assert np.array_equal(a.geometric(0.01, 3), plain.geometric(0.01, 3))
+    ss_f, ss_p = fast_rng.bit_generator.seed_seq, plain_rng.bit_generator.seed_seq
+    assert ss_f.n_children_spawned == ss_p.n_children_spawned
+    assert ss_f.spawn(1)[0].generate_state(4).tolist() == ss_p.spawn(1)[0].generate_state(4).tolist()
+
+
+@pytest.mark.parametrize("make_seed", _seed_cases())
+def test_fast_loop_equals_straightforward_for_every_kind_of_seed(make_seed):
+    """Int seeds (the run's own seed sequence), SeedSequences and a Generator: bitwise the same
+    curves, and a caller's SeedSequence has spawned as many children after either loop."""
+    mdp, est = _mdp(gamma=0.95), estimators.make("ugpomdp")
+    seeds = make_seed(), make_seed()
+    runs = [training.train(mdp, np.zeros(mdp.shape), est, 0.5, 9, 12, s, theta_every=1, loop=lp)
+            for s, lp in zip(seeds, ("fast", "straightforward"))]
+    assert _same(*runs)
+    assert np.ptp(runs[0].J) > 0
+    seqs = [getattr(getattr(s, "bit_generator", None), "seed_seq", s) for s in seeds]
+    if isinstance(seqs[0], np.random.SeedSequence):
+        assert seqs[0].n_children_spawned == seqs[1].n_children_spawned > 0

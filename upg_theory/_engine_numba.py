@@ -610,3 +610,63 @@ def pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, init, table, p
             total_costs(Rw, alive, f, scale)
         scatter_dense(W, X, Rw, alive, order)
     softmax_batch_mean(W, pi, A, out)
+
+
+# SeedSequence's hash constants (numpy.random.bit_generator, after M. E. O'Neill's seed_seq_fe)
+_INIT_A, _MULT_A = 0x43B0D7E5, 0x931E8875
+_INIT_B, _MULT_B = 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R = 0xCA01F9DD, 0x4973F715
+_M32 = 0xFFFFFFFF
+
+
+@njit(cache=True)
+def _seed_pool(entropy, pool_size):  # pragma: no cover - compiled
+    """``SeedSequence(...).pool`` from its assembled entropy words (uint32 arithmetic in uint64,
+    masked): numpy's ``mix_entropy``, word for word."""
+    h = np.uint64(_INIT_A)
+    mixer = np.zeros(pool_size, dtype=np.uint64)
+    n = entropy.shape[0]
+    for i in range(pool_size):
+        v = np.uint64(entropy[i]) if i < n else np.uint64(0)
+        v ^= h
+        h = (h * np.uint64(_MULT_A)) & np.uint64(_M32)
+        v = (v * h) & np.uint64(_M32)
+        mixer[i] = v ^ (v >> np.uint64(16))
+    for s in range(pool_size + max(n - pool_size, 0)):
+        for d in range(pool_size):
+            if s < pool_size and s == d:
+                continue
+            v = mixer[s] if s < pool_size else np.uint64(entropy[s])
+            v ^= h
+            h = (h * np.uint64(_MULT_A)) & np.uint64(_M32)
+            v = (v * h) & np.uint64(_M32)
+            v ^= v >> np.uint64(16)
+            r = (np.uint64(_MIX_L) * mixer[d] - np.uint64(_MIX_R) * v) & np.uint64(_M32)
+            mixer[d] = r ^ (r >> np.uint64(16))
+    return mixer
+
+
+@njit(cache=True)
+def grandchild_states(base, first, K, pool_size):  # pragma: no cover - compiled
+    """``generate_state(4, np.uint64)`` (K, 4) of the ``SeedSequence`` s
+    ``SeedSequence(entropy, spawn_key=key + (first + k, 0), pool_size)`` for ``k < K``: the
+    seed of ``np.random.default_rng(ss.spawn(1)[0].spawn(1)[0])`` for K successive spawns from
+    ``ss``. ``base``: the words of ``entropy`` (padded to ``pool_size``) then of ``key`` (numpy's
+    assembled entropy without the last two key entries); ``first + K < 2**32``."""
+    nb = base.shape[0]
+    words = np.zeros(nb + 2, dtype=np.uint64)
+    words[:nb] = base
+    out = np.empty((K, 4), dtype=np.uint64)
+    for k in range(K):
+        words[nb] = np.uint64(first + k)
+        pool = _seed_pool(words, pool_size)
+        h = np.uint64(_INIT_B)
+        half = np.empty(8, dtype=np.uint64)
+        for i in range(8):
+            v = pool[i % pool_size] ^ h
+            h = (h * np.uint64(_MULT_B)) & np.uint64(_M32)
+            v = (v * h) & np.uint64(_M32)
+            half[i] = v ^ (v >> np.uint64(16))
+        for j in range(4):
+            out[k, j] = half[2 * j] | (half[2 * j + 1] << np.uint64(32))
+    return out

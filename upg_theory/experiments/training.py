@@ -156,13 +156,15 @@ class _ExactJ:
             self.getrf, self.getrs = _lapack()
 
     def __call__(self, pi: np.ndarray) -> float:
-        r_pi = np.sum(pi * self.r, axis=1)
+        r_pi = np.add.reduce(pi * self.r, 1)     # np.sum(..., axis=1): the same reduction
         if self.dense:   # state_kernel and Resolvent of tabular_mdps for a dense float64 kernel
-            K = np.einsum("sa,sat->st", pi, self.P)
-            lu, piv, info = self.getrf(self.I - self.gamma * K, overwrite_a=True)
+            lu, piv, info = self.getrf(self.I - self.gamma * np.einsum("sa,sat->st", pi, self.P),
+                                       overwrite_a=True)
             if info != 0:
                 raise np.linalg.LinAlgError(f"I - gamma P_pi: LAPACK getrf info {info}")
-            V, info = self.getrs(lu, piv, r_pi, trans=0)
+            V = self.getrs(lu, piv, r_pi, trans=0)[0]
+            if V.dtype == np.float64 and self.rho.dtype == np.float64:
+                return float(self.rho @ V)
         else:
             from tabular_mdps.evaluation import state_kernel
             from tabular_mdps.linalg import resolvent
@@ -182,6 +184,65 @@ def _lapack():
 
         _LAPACK.extend(get_lapack_funcs(("getrf", "getrs"), (np.zeros((1, 1)),)))
     return _LAPACK
+
+
+_PCG_MULT = 0x2360ED051FC65DA44385DF649FCCF645    # PCG64's 128-bit LCG multiplier
+_MASK128 = (1 << 128) - 1
+
+
+def _pcg64_state(words) -> dict:
+    """``PCG64(ss).state`` from ``w = ss.generate_state(4, np.uint64)``: ``pcg64_set_seed`` --
+    initstate ``w0 w1``, initseq ``w2 w3`` (high word first), two LCG steps -- in Python ints (``words``)."""
+    w0, w1, w2, w3 = words
+    inc = ((((w2 << 64) | w3) << 1) | 1) & _MASK128
+    state = (inc + ((w0 << 64) | w1)) & _MASK128          # (0 * M + inc) + initstate
+    state = (state * _PCG_MULT + inc) & _MASK128
+    return {"bit_generator": "PCG64", "state": {"state": state, "inc": inc},
+            "has_uint32": 0, "uinteger": 0}
+
+
+class _BatchGenerators:
+    r"""The generators ``np.random.default_rng(root_seed_sequence(rng).spawn(1)[0])`` of ``K``
+    successive batches, computed at once: batch ``k`` uses the grandchild ``(n_0 + k, 0)`` of
+    ``rng``'s seed sequence (``n_0`` its children spawned so far), whose seed words are hashed
+    by one compiled call (:func:`upg_theory._engine_numba.grandchild_states`, numpy's
+    ``SeedSequence`` algorithm) and loaded into one reused ``PCG64``: bitwise the same streams,
+    about 2 us instead of 25 per batch. The seed sequence's spawn counter advances by ``K`` as
+    the ``K`` calls would (one ``spawn(K)``) when the caller can see it (``visible``).
+
+    ``None`` from :meth:`make` when ``rng`` has no ``SeedSequence`` (the per-batch path then).
+    """
+
+    def __init__(self, states: np.ndarray):
+        self.states, self.k = states.tolist(), 0     # Python ints
+        self.bits = np.random.PCG64(0)
+        self.gen = np.random.Generator(self.bits)
+
+    @classmethod
+    def make(cls, rng, K: int, visible: bool):
+        """The generators of ``K`` batches drawn from ``rng`` (or None, see the class)."""
+        from numpy.random import bit_generator
+
+        from .. import _engine_numba
+
+        ss = getattr(rng.bit_generator, "seed_seq", None)
+        coerce = getattr(bit_generator, "_coerce_to_uint32_array", None)
+        if not isinstance(ss, np.random.SeedSequence) or coerce is None \
+                or ss.n_children_spawned + K >= 2**32:
+            return None
+        run = coerce(ss.entropy)          # numpy's assembled entropy: padded run entropy, key
+        run = np.concatenate([run, np.zeros(max(ss.pool_size - run.size, 0), np.uint32)])
+        base = np.concatenate([run, coerce(ss.spawn_key)]).astype(np.uint64)
+        states = _engine_numba.grandchild_states(base, ss.n_children_spawned, K, ss.pool_size)
+        if visible:
+            ss.spawn(K)
+        return cls(states)
+
+    def next(self) -> np.random.Generator:
+        """The generator of the next batch."""
+        self.bits.state = _pcg64_state(self.states[self.k])
+        self.k += 1
+        return self.gen
 
 
 class _StraightforwardBatches:
@@ -224,11 +285,15 @@ class _FastBatches:
                       and self.sampler.n_pairs <= DENSE_W_MAX_PAIRS
                       and self.sampler.n_uniforms == 2)
         self._scratch: dict = {}
+        self.generators = None      # the batches' generators at once (:class:`_BatchGenerators`)
         if self.fused:
             from .. import _engine_numba
             from ..sampling import _step_factors, root_seed_sequence
 
             self._kernels = (_engine_numba, _step_factors, root_seed_sequence)
+            rule, smp = self.rule, self.sampler   # what a batch reads of the rule and sampler
+            self._consts = ({"tail": 0, "total": 1, "q": 2}[rule.kind], float(rule.discount),
+                            float(rule.scale), smp.n_uniforms, bool(smp.transition_rewards))
 
     def _buf(self, name: str, size: int, dtype) -> np.ndarray:
         have = self._scratch.get(name)
@@ -255,7 +320,8 @@ class _FastBatches:
         kernels) with the accumulator, ``W`` and the batch mean in one compiled call."""
         E, _step_factors, root_seed_sequence = self._kernels
         smp, rule, m = self.sampler, self.rule, self.m
-        gen = np.random.default_rng(root_seed_sequence(rng).spawn(1)[0])
+        gen = (self.generators.next() if self.generators is not None
+               else np.random.default_rng(root_seed_sequence(rng).spawn(1)[0]))
         law = rule.horizons
         H = law.draw(gen, m)
         L = np.ascontiguousarray(law.lengths(H), dtype=np.int64)
@@ -265,11 +331,9 @@ class _FastBatches:
             raise ValueError("horizon law produced a trajectory with no state-action pair"
                              if status == 1 else
                              "horizon law produced a reward start outside its trajectory")
-        nu, trans = smp.n_uniforms, bool(smp.transition_rewards)
+        kind, beta, scale, nu, trans = self._consts
         U = self._buf("U", (m + (T if trans else T - m)) * nu, np.float64)
         gen.random(out=U)
-        kind = {"tail": 0, "total": 1, "q": 2}[rule.kind]
-        beta, scale = float(rule.discount), float(rule.scale)
         L_max = alive.shape[0] - 1
         f = (_step_factors(beta, scale, L_max) if kind == 0 else _step_factors(beta, 1.0, L_max)
              if kind == 1 else self._buf("f", 0, np.float64))
@@ -367,6 +431,9 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
     fast = isinstance(batches, _FastBatches)
     fused = fast and batches.fused      # the policy as its probabilities only (see fused_batch)
     exact = _ExactJ(mdp) if fast else None
+    if fused:   # a caller's SeedSequence or Generator sees its spawn counter advance by K
+        batches.generators = _BatchGenerators.make(rng, K, isinstance(
+            seed, (np.random.SeedSequence, np.random.BitGenerator, np.random.Generator)))
     pi = pol.probs
     with _collector_paused(fast):
         for k in range(K + 1):
@@ -392,7 +459,7 @@ def softmax_probs(theta: np.ndarray) -> np.ndarray:
     policy object; the same ValueError for non-finite logits."""
     if not np.isfinite(theta).all():
         raise ValueError("theta contains NaN or inf")
-    z = np.exp(theta - np.max(theta, axis=-1, keepdims=True))
+    z = np.exp(theta - theta.max(axis=-1, keepdims=True))    # np.max's reduction, one call less
     return z / z.sum(axis=-1, keepdims=True)
 
 
