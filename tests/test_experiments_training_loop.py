@@ -136,7 +136,7 @@ def test_batch_generators_are_bitwise_numpys_spawned_generators(make_seed):
         assert np.array_equal(a.geometric(0.01, 3), plain.geometric(0.01, 3))
     ss_f, ss_p = fast_rng.bit_generator.seed_seq, plain_rng.bit_generator.seed_seq
     assert ss_f.n_children_spawned == ss_p.n_children_spawned
-    assert ss_f.spawn(1)[0].generate_state(4).tolist() == ss_p.spawn(1)[0].generate_state(4).tolist()
+    assert np.array_equal(ss_f.spawn(1)[0].generate_state(4), ss_p.spawn(1)[0].generate_state(4))
 
 
 @pytest.mark.parametrize("make_seed", _seed_cases())

@@ -15,8 +15,10 @@ Two loops give bitwise the same curves (``tests/test_experiments_training_loop.p
   place per iterate (:meth:`~upg_theory.sampling.TrajectorySampler.update_policy`), the same
   LAPACK factorisation for J with the MDP's parts looked up once (:func:`exact_J`), a batch of
   one random-number block drawn and averaged in one compiled call with the numba backend
-  (:func:`upg_theory._engine_numba.pg_batch_mean`: the sampler's own kernels in its order), and
-  Python's cyclic collector paused in the loop. ``benchmarks/bench_training.py`` times both.
+  (:func:`upg_theory._engine_numba.pg_batch_mean`: the sampler's own kernels in its order), the
+  run's batch generators made at once (:class:`_BatchGenerators`: numpy's ``SeedSequence`` hash
+  compiled, one ``PCG64`` reused; the same streams), and Python's cyclic collector paused in the
+  loop. ``benchmarks/bench_training.py`` times both.
 """
 
 from __future__ import annotations
@@ -191,8 +193,9 @@ _MASK128 = (1 << 128) - 1
 
 
 def _pcg64_state(words) -> dict:
-    """``PCG64(ss).state`` from ``w = ss.generate_state(4, np.uint64)``: ``pcg64_set_seed`` --
-    initstate ``w0 w1``, initseq ``w2 w3`` (high word first), two LCG steps -- in Python ints (``words``)."""
+    """``PCG64(ss).state`` from ``words = ss.generate_state(4, np.uint64)`` (Python ints):
+    numpy's ``pcg64_set_seed`` -- initstate ``w0 w1``, initseq ``w2 w3`` (high word first),
+    two LCG steps."""
     w0, w1, w2, w3 = words
     inc = ((((w2 << 64) | w3) << 1) | 1) & _MASK128
     state = (inc + ((w0 << 64) | w1)) & _MASK128          # (0 * M + inc) + initstate
@@ -294,6 +297,14 @@ class _FastBatches:
             rule, smp = self.rule, self.sampler   # what a batch reads of the rule and sampler
             self._consts = ({"tail": 0, "total": 1, "q": 2}[rule.kind], float(rule.discount),
                             float(rule.scale), smp.n_uniforms, bool(smp.transition_rewards))
+
+    def plan_generators(self, rng, K: int, seed) -> None:
+        """Make the generators of the run's ``K`` fused batches at once (:class:`_BatchGenerators`);
+        a caller's ``seed`` (SeedSequence, BitGenerator, Generator) sees its spawn counter advance
+        by ``K``, as the per-batch spawns would advance it."""
+        visible = isinstance(seed, (np.random.SeedSequence, np.random.BitGenerator,
+                                    np.random.Generator))
+        self.generators = _BatchGenerators.make(rng, K, visible)
 
     def _buf(self, name: str, size: int, dtype) -> np.ndarray:
         have = self._scratch.get(name)
@@ -431,9 +442,8 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
     fast = isinstance(batches, _FastBatches)
     fused = fast and batches.fused      # the policy as its probabilities only (see fused_batch)
     exact = _ExactJ(mdp) if fast else None
-    if fused:   # a caller's SeedSequence or Generator sees its spawn counter advance by K
-        batches.generators = _BatchGenerators.make(rng, K, isinstance(
-            seed, (np.random.SeedSequence, np.random.BitGenerator, np.random.Generator)))
+    if fused:
+        batches.plan_generators(rng, K, seed)
     pi = pol.probs
     with _collector_paused(fast):
         for k in range(K + 1):
