@@ -16,7 +16,6 @@ error of the Monte Carlo is not what decides them.
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,12 +24,10 @@ from upg_theory.experiments import claims, ranking, report, verdicts
 from upg_theory.experiments.claims import CLAIMS, LEARNING_FLOOR
 from upg_theory.experiments.training import Instance
 
+from paper_text import paper_text
+
 ALPHA = 0.05
 MARGIN = 0.05
-PAPER_NAME = "unbiased-policy-gradient-random-horizon.txt"
-_ROOT = Path(__file__).resolve().parents[1]
-#: Where the paper's text is kept: in the repository, or beside it (the shared copy).
-PAPER_PLACES = (_ROOT / "paper" / PAPER_NAME, _ROOT.parent / "shared" / "paper" / PAPER_NAME)
 
 
 def _squash(text: str) -> str:
@@ -39,10 +36,7 @@ def _squash(text: str) -> str:
 
 @pytest.fixture(scope="module")
 def paper() -> str:
-    for p in PAPER_PLACES:
-        if p.is_file():
-            return _squash(p.read_text(encoding="utf-8"))
-    pytest.skip(f"the paper's text is not at {', '.join(map(str, PAPER_PLACES))}")
+    return _squash(paper_text())
 
 
 def _by_id(cid):

@@ -29,9 +29,8 @@ from proofs_check.rational_mdp import GAMMAS, N_INSTANCES, PI_MIN, premise_insta
 from proofs_check.registry import run_check
 from proofs_check.sites import Plan, use_plan
 
-PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper" / "unbiased-policy-gradient-random-horizon.txt"
-if not PAPER.exists():  # the paper sits beside the project (DESIGN.md: ../shared/paper)
-    PAPER = Path(__file__).resolve().parents[1] / "paper" / "unbiased-policy-gradient-random-horizon.txt"
+from paper_text import paper_text
+
 
 NEW = ("lemma4.eq2", "lemma4.eq3", "lemma4.eq4", "lemma4.eq5", "lemma4.proof.future_actions",
        "lemma4.proof.visitation", "sec2_2.eq22_eq23", "sec2_2.pgt_equals_gpomdp", "sec2_2.truncation_bias",
@@ -394,7 +393,7 @@ def test_batch_variance_display_misprints_the_variance_of_the_norm(found, checks
 # ------------------------------------------------------------------------------------------
 def _paper_items():
     """Numbered statements and displayed equations of the paper, parsed from its text."""
-    text = PAPER.read_text(encoding="utf-8")
+    text = paper_text()
     heads = re.findall(r"(?m)(?:^|\*\*)(Lemma|Theorem|Proposition|Corollary|Remark) (\d+)(?:\*\*)?[ .]", text)
     numbered = {f"{kind} {n}" for kind, n in heads}
     tags = re.findall(r"(?m)\\tag\{(\d+)\}|(?:^|\$\$|\\quad|\$)\s*\((\d+)\)\s*(?:\\end\{\w+\})?\s*(?:\$\$)?\s*$",

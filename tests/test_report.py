@@ -277,15 +277,9 @@ def test_verify_reports_the_stochastic_reward_finding_from_its_case():
 def test_the_mse_budget_row_quotes_the_paper_and_says_whose_reading_it_is():
     """The paper states no fixed-budget MSE comparison: the row must say it is the toolkit's
     reading, and every phrase it quotes must be the paper's, word for word."""
-    from pathlib import Path
+    from paper_text import paper_text
 
-    name = "unbiased-policy-gradient-random-horizon.txt"
-    root = Path(__file__).resolve().parents[1]
-    places = [root / "paper" / name, root.parent / "shared" / "paper" / name]
-    text = next((p.read_text(encoding="utf-8") for p in places if p.is_file()), None)
-    if text is None:
-        pytest.skip(f"the paper's text is not at {', '.join(map(str, places))}")
-    text = re.sub(r"\s+", " ", text).replace("α -", "α-")
+    text = re.sub(r"\s+", " ", paper_text()).replace("α -", "α-")
     source = report.MSE_BUDGET_SOURCE
     assert source.startswith("the toolkit's exact reading of")
     quotes = re.findall(r'"([^"]+)"', source)
