@@ -5,6 +5,8 @@ Select with ``HYPOTHESIS_PROFILE=thorough pytest``.
 
 import os
 
+import pytest
+
 import numpy  # noqa: F401  (loads numpy's BLAS so that the limit below reaches it)
 import scipy.linalg  # noqa: F401  (and scipy's)
 from hypothesis import HealthCheck, settings
@@ -22,3 +24,20 @@ settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True
 settings.register_profile("thorough", max_examples=500, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture()
+def unreachable_dask(monkeypatch):
+    """``dask.distributed`` with every connection refused: the probe and the client both fail as
+    they do against an address where no scheduler answers (skips without the ``dask`` extra)."""
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is an optional extra")
+
+    def refuse(address, timeout=None, **kwargs):
+        raise OSError(f"Timed out trying to connect to {address}")
+
+    async def refuse_comm(address, timeout=None, **kwargs):
+        refuse(address)
+
+    monkeypatch.setattr(distributed, "Client", refuse)
+    monkeypatch.setattr(distributed.comm, "connect", refuse_comm)   # the probe before the client
+    return distributed

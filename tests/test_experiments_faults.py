@@ -138,3 +138,37 @@ def test_an_mdp_file_says_its_own_gamma_and_the_gammas_the_runs_used(tmp_path):
     assert inst["gamma"] == 0.9                        # the protocol's γ ran
     assert "γ = 0.8 is not used" in inst["description"] and "γ = 0.9" in inst["description"]
     assert "γ = 0.8 is not used" in (out / "EXPERIMENTS.md").read_text()
+
+
+def _data_files(folder):
+    return sorted(p.relative_to(folder) for p in folder.rglob("*")
+                  if p.is_file() and p.suffix in (".npz", ".csv", ".json", ".md"))
+
+
+def test_runs_on_a_dask_cluster_write_the_local_runs_files(tmp_path):
+    """``experiments --scheduler``: the runs on a Dask cluster give the local run's files."""
+    import filecmp
+
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is an optional extra")
+    proto, mdps = _tiny()
+    run_experiments(tmp_path / "local", seed=2, protocol=proto, mdps=mdps, quiet=True, figures=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        run_experiments(tmp_path / "dask", seed=2, protocol=proto, mdps=mdps, quiet=True,
+                        figures=False, jobs=2, scheduler=cluster.scheduler_address)
+    local, remote = _data_files(tmp_path / "local"), _data_files(tmp_path / "dask")
+    assert local == remote and local
+    assert not [str(f) for f in local if not filecmp.cmp(tmp_path / "local" / f,
+                                                         tmp_path / "dask" / f, shallow=False)]
+
+
+def test_an_unreachable_scheduler_is_refused_before_anything_is_written(capsys, tmp_path,
+                                                                        unreachable_dask):
+    from upg_theory.cli import main
+
+    out = tmp_path / "exp"
+    code = main(["experiments", "--quick", "--quiet", "--scheduler", "tcp://192.0.2.1:8786",
+                 "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "tcp://192.0.2.1:8786" in err, err
+    assert not out.exists()

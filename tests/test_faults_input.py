@@ -471,17 +471,7 @@ def test_an_empty_out_is_refused_and_nothing_is_written(capsys, tmp_path, monkey
     assert os.listdir(tmp_path) == []
 
 
-def test_an_unreachable_scheduler_leaves_nothing_behind(capsys, tmp_path, monkeypatch):
-    distributed = pytest.importorskip("distributed", reason="dask[distributed] is an optional extra")
-
-    def refuse(address, timeout=None, **kwargs):
-        raise OSError(f"Timed out trying to connect to {address}")
-
-    async def refuse_comm(address, timeout=None, **kwargs):
-        refuse(address)
-
-    monkeypatch.setattr(distributed, "Client", refuse)
-    monkeypatch.setattr(distributed.comm, "connect", refuse_comm)   # the probe before the client
+def test_an_unreachable_scheduler_leaves_nothing_behind(capsys, tmp_path, unreachable_dask):
     out = tmp_path / "report"
     code, _, err = _run(capsys, ["verify", "--quick", "--quiet", "--scheduler", "tcp://192.0.2.1:8786",
                                  "--out", out])
