@@ -150,3 +150,23 @@ def test_files_written_before_a_stop_stay_owned(tmp_path):
     (out / "mdps" / "m.theta.npy").write_text("a stranger")
     with pytest.raises(UserInputError, match=r"1 file\(s\).*mdps/m\.theta\.npy"):
         outputs.check_targets(out, previous, ["m"], [])
+
+
+def test_an_interrupt_inside_the_atomic_writer_leaves_no_temporary_case_file(tmp_path, monkeypatch,
+                                                                           capsys):
+    """SIGTERM can strike inside ``mkstemp``, after the temporary file exists: the interrupted
+    run still removes it (it was seen once in a SIGTERM test of ``verify --jobs 2``)."""
+    from upg_theory.verify import runner
+
+    real = runner.write_text_atomic
+
+    def struck(path, text):
+        if path.parent.name == "cases":
+            (path.parent / f".{path.name}.k3y9x.tmp").write_text("partial")
+            raise KeyboardInterrupt
+        return real(path, text)
+
+    monkeypatch.setattr(runner, "write_text_atomic", struck)
+    out = tmp_path / "paper"
+    assert main(["verify", "--quick", "--quiet", "--out", str(out)]) == 130
+    assert list((out / "cases").iterdir()) == []

@@ -362,6 +362,7 @@ def run_verify(args) -> int:
     except KeyboardInterrupt as exc:
         terminate(executor)
         out = Path(args.out)
+        _sweep_case_temporaries(out / "cases")
         print("upg-theory: interrupted; finished cases are kept in "
               f"{out / 'cases'} (rerun with --resume)", file=sys.stderr)
         return 143 if isinstance(exc, _Terminated) else 130
@@ -370,6 +371,14 @@ def run_verify(args) -> int:
         raise
     finally:
         undo()
+
+
+def _sweep_case_temporaries(case_dir: Path) -> None:
+    """Remove the temporary case files an interrupt left (a signal can strike inside ``mkstemp``,
+    after the file exists and before the atomic writer could remove it)."""
+    if case_dir.is_dir() and not case_dir.is_symlink():
+        for tmp in case_dir.glob(".*.json.*.tmp"):
+            tmp.unlink(missing_ok=True)
 
 
 def _verify(args, mdps: dict, executor) -> int:
