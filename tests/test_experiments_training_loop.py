@@ -81,7 +81,8 @@ def test_same_seed_gives_identical_training_curves_and_another_seed_does_not():
     assert not np.array_equal(a.interactions, c.interactions)
 
 
-@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba (the 'fast' extra) is not installed: there is "
+                    "no compiled backend to compare with the numpy one")
 def test_numba_and_numpy_backends_train_bitwise_the_same_curves():
     mdp = _mdp(gamma=0.95)
     runs = [_run(mdp, estimators.make("ugpomdp", backend=b), "fast") for b in ("numpy", "numba")]
@@ -120,7 +121,8 @@ def _seed_cases():
             lambda: np.random.default_rng(np.random.SeedSequence(4, spawn_key=(0, 1))))
 
 
-@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba (the 'fast' extra) is not installed: the batch "
+                    "generators' compiled hash is not used, training falls back to numpy's spawn")
 @pytest.mark.parametrize("make_seed", _seed_cases())
 def test_batch_generators_are_bitwise_numpys_spawned_generators(make_seed):
     """The K batch generators made at once (one compiled SeedSequence hash) against numpy's own
