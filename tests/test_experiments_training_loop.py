@@ -154,3 +154,81 @@ def test_fast_loop_equals_straightforward_for_every_kind_of_seed(make_seed):
     seqs = [getattr(getattr(s, "bit_generator", None), "seed_seq", s) for s in seeds]
     if isinstance(seqs[0], np.random.SeedSequence):
         assert seqs[0].n_children_spawned == seqs[1].n_children_spawned > 0
+
+
+needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="the compiled iterate needs numba "
+                                 "(the fast extra)")
+
+
+def _skip_unless_numpy_exp_is_libms():
+    """Skip where numpy's exp is a SIMD routine of its own (there the loop rightly keeps numpy's
+    softmax); where it is the C library's, the compiled softmax must agree."""
+    import math
+
+    x = np.random.default_rng(7).normal(scale=8.0, size=20_000)
+    if not np.array_equal(np.exp(x), np.array([math.exp(v) for v in x])):
+        pytest.skip("this host's numpy exp is not the C library's: train keeps numpy's softmax")
+
+
+@needs_numba
+@pytest.mark.parametrize("A", (2, 3, 7, 8, 9, 17, 64, 128))
+def test_compiled_softmax_is_bitwise_numpys_for_every_row_length(A):
+    # numpy sums a row of 8 or more pairwise (8 accumulators): A = 8, 9, 17, 64, 128 take that path
+    from upg_theory._engine_numba import softmax_rows
+
+    _skip_unless_numpy_exp_is_libms()
+    theta = np.random.default_rng(A).normal(scale=5.0, size=(200, A))
+    pi = np.empty_like(theta)
+    assert softmax_rows(theta, pi)
+    assert np.array_equal(pi, training.softmax_probs(theta))
+
+
+@needs_numba
+def test_compiled_softmax_refuses_non_finite_logits_as_the_loop_does():
+    from upg_theory._engine_numba import softmax_rows
+
+    for bad in (np.nan, np.inf, -np.inf):
+        theta = np.zeros((3, 4))
+        theta[1, 2] = bad
+        pi = np.full((3, 4), 7.0)
+        assert not softmax_rows(theta, pi)
+        assert np.all(pi == 7.0)        # untouched
+    mdp = _mdp()
+    with pytest.raises(ValueError, match="theta contains NaN or inf"):
+        training.train(mdp, np.full(mdp.shape, np.nan), estimators.make("ugpomdp"), 0.5, 3, 12, 0)
+
+
+@needs_numba
+def test_compiled_exact_value_is_bitwise_exact_J():
+    from upg_theory._engine_numba import exact_value
+
+    for S, A, gamma in ((6, 3, 0.99), (25, 4, 0.95), (7, 9, 0.999)):
+        mdp = random_mdp(S, A, gamma=gamma, rng=np.random.default_rng(S))
+        args = (np.ascontiguousarray(mdp.P), float(mdp.gamma), np.ascontiguousarray(mdp.r),
+                np.ascontiguousarray(mdp.rho), np.empty((S, S)), np.empty(S))
+        for seed in range(5):
+            pi = training.softmax_probs(np.random.default_rng(seed).normal(scale=3, size=(S, A)))
+            assert exact_value(pi, *args) == training.exact_J(mdp, pi)
+
+
+@needs_numba
+@pytest.mark.parametrize("A", (9, 130))
+def test_fast_loop_equals_straightforward_with_many_actions(A):
+    # 9 actions: the compiled iterate's pairwise row sums; 130: above its one block of 128,
+    # where the loop keeps numpy's softmax
+    mdp = random_mdp(4, A, gamma=0.95, rng=np.random.default_rng(A))
+    est = estimators.make("ugpomdp")
+    assert _same(*(_run(mdp, est, loop) for loop in training.LOOPS))
+
+
+@needs_numba
+def test_the_default_fast_loop_takes_the_compiled_iterate():
+    # otherwise the bitwise comparisons above would not test it
+    from tabular_mdps import SoftmaxPolicy as Pol
+
+    _skip_unless_numpy_exp_is_libms()
+    mdp = _mdp()
+    pol = Pol(np.zeros(mdp.shape))
+    fb = training._batches(mdp, estimators.make("ugpomdp"), 12, pol, "fast")
+    assert training._compiled_softmax_agrees()
+    assert fb.fused and fb.prepare_steps(mdp, training._ExactJ(mdp)) and fb._value

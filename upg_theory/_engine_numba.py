@@ -20,13 +20,16 @@ pays once in its first run. CSR weights (S*A > DENSE_W_MAX_PAIRS) are built by n
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 __all__ = ["as_kernel_array", "forward", "tail_costs", "total_costs", "q_pass", "scatter_dense",
            "add_key_base", "softmax_block_sums", "softmax_block_m2", "softmax_csr_sums",
            "initial", "ranks_by_length", "policy_alias", "softmax_batch_mean",
-           "block_layout", "pg_batch_mean"]
+           "block_layout", "pg_batch_mean", "softmax_rows", "exact_value", "pg_step",
+           "grandchild_states"]
 
 #: forward-pass modes: joint table with rewards on pairs (threshold test), joint table with
 #: rewards on transitions, two stages (state table, then action table)
@@ -64,59 +67,57 @@ def forward(X, Rw, M, U, seg_base, blk, local, mode, trans, K1, thr1, prob1, out
         if not trans:
             for i in range(m):
                 Rw[pos + i] = rewards[X[pos + i]]
-        sb = seg_base[t + 1]
-        xa = X[pos:pos + d]
-        xn = X[pos + m:pos + m + d]
+        sb = t + 1     # no slices: a view per step costs as much as a short step's draws
+        xa = pos
+        xn = pos + m
         if mode == JOINT_PAIRS:
             if direct1:
                 for i in range(d):
-                    v = U[sb[blk[i]] + local[i]] * K1
+                    v = U[seg_base[sb, blk[i]] + local[i]] * K1
                     j = np.int64(v)  # truncation = floor for v >= 0
-                    idx = xa[i] * K1 + j
+                    idx = X[xa + i] * K1 + j
                     a = np.int64(alias1[idx])
-                    xn[i] = a ^ ((a ^ j) & -np.int64(v < thr1[idx]))
+                    X[xn + i] = a ^ ((a ^ j) & -np.int64(v < thr1[idx]))
             else:
                 for i in range(d):
-                    v = U[sb[blk[i]] + local[i]] * K1
+                    v = U[seg_base[sb, blk[i]] + local[i]] * K1
                     j = np.int64(v)
-                    idx = xa[i] * K1 + j
-                    xn[i] = out1[2 * idx + np.int64(v < thr1[idx])]
+                    idx = X[xa + i] * K1 + j
+                    X[xn + i] = out1[2 * idx + np.int64(v < thr1[idx])]
         elif mode == JOINT_TRANSITIONS:
-            rw = Rw[pos:pos + d]
             for i in range(d):
-                v = U[sb[blk[i]] + local[i]] * K1
+                v = U[seg_base[sb, blk[i]] + local[i]] * K1
                 j = np.int64(v)
-                idx = xa[i] * K1 + j
+                idx = X[xa + i] * K1 + j
                 k = 2 * idx + np.int64(v - j < prob1[idx])
-                xn[i] = out1[k]
-                rw[i] = extra1[k]
+                X[xn + i] = out1[k]
+                Rw[pos + i] = extra1[k]
         elif direct1 and not trans:
             for i in range(d):
-                p = sb[blk[i]] + local[i]
+                p = seg_base[sb, blk[i]] + local[i]
                 v = U[p] * K1
                 j = np.int64(v)
-                idx = xa[i] * K1 + j
+                idx = X[xa + i] * K1 + j
                 a = np.int64(alias1[idx])
                 y = a ^ ((a ^ j) & -np.int64(v - j < prob1[idx]))
                 v = U[p + 1] * K2
                 j = np.int64(v)
                 idx = y * K2 + j
-                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
+                X[xn + i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
         else:
-            rw = Rw[pos:pos + d]
             for i in range(d):
-                p = sb[blk[i]] + local[i]
+                p = seg_base[sb, blk[i]] + local[i]
                 v = U[p] * K1
                 j = np.int64(v)
-                idx = xa[i] * K1 + j
+                idx = X[xa + i] * K1 + j
                 k = 2 * idx + np.int64(v - j < prob1[idx])
                 y = out1[k]
                 if trans:
-                    rw[i] = extra1[k]
+                    Rw[pos + i] = extra1[k]
                 v = U[p + 1] * K2
                 j = np.int64(v)
                 idx = y * K2 + j
-                xn[i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
+                X[xn + i] = out2[2 * idx + np.int64(v - j < prob2[idx])]
         pos += m
 
 
@@ -610,6 +611,113 @@ def pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, init, table, p
             total_costs(Rw, alive, f, scale)
         scatter_dense(W, X, Rw, alive, order)
     softmax_batch_mean(W, pi, A, out)
+
+
+@njit(cache=True, inline="always")
+def _short_pairwise_sum(a, lo, n):  # pragma: no cover - compiled
+    """:func:`_pairwise_sum` for ``n <= 128`` (one block: no recursion, which numba's cache
+    cannot reload into a new caller)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res = res + a[lo + i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    stop = n - n % 8
+    while i < stop:
+        r0 = r0 + a[lo + i]
+        r1 = r1 + a[lo + i + 1]
+        r2 = r2 + a[lo + i + 2]
+        r3 = r3 + a[lo + i + 3]
+        r4 = r4 + a[lo + i + 4]
+        r5 = r5 + a[lo + i + 5]
+        r6 = r6 + a[lo + i + 6]
+        r7 = r7 + a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res = res + a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def softmax_rows(theta, pi):  # pragma: no cover - compiled
+    """``pi <- softmax(theta)`` row by row (S, A), the operations of
+    ``experiments.training.softmax_probs`` in their order -- the row's maximum, ``exp(theta -
+    max)``, numpy's pairwise row sum (:func:`_short_pairwise_sum`: at most 128 actions), one division -- so bitwise
+    ``SoftmaxPolicy(theta).probs`` wherever numpy's ``exp`` is the C library's (checked before
+    use, ``training._compiled_softmax_agrees``). False, ``pi`` untouched, if ``theta`` has a NaN
+    or an infinity."""
+    S, A = theta.shape
+    for s in range(S):
+        for a in range(A):
+            if not np.isfinite(theta[s, a]):
+                return False
+    z = np.empty(A)
+    for s in range(S):
+        mx = theta[s, 0]
+        for a in range(1, A):
+            mx = max(mx, theta[s, a])
+        for a in range(A):
+            z[a] = math.exp(theta[s, a] - mx)
+        tot = _short_pairwise_sum(z, 0, A)
+        for a in range(A):
+            pi[s, a] = z[a] / tot
+    return True
+
+
+@njit(cache=True)
+def exact_value(pi, P, gamma, r, rho, M, r_pi):  # pragma: no cover - compiled
+    r""":math:`J = \rho^\top V`, :math:`(I - \gamma P_\pi) V = r_\pi`, for a dense kernel ``P``
+    (S, A, S): the operations of ``experiments.training.exact_J`` -- ``P_pi`` summed over the
+    actions in order (``np.einsum``), ``I - gamma P_pi``, ``r_pi`` by numpy's pairwise row sum,
+    LAPACK's ``gesv`` (``getrf`` then ``getrs``), ``rho @ V`` by BLAS -- so bitwise its value
+    on the same LAPACK (tested). ``M`` (S, S) and ``r_pi`` (S,) are scratch."""
+    S, A = pi.shape
+    for s in range(S):
+        for t in range(S):
+            acc = 0.0
+            for a in range(A):
+                acc += pi[s, a] * P[s, a, t]
+            M[s, t] = (1.0 if s == t else 0.0) - gamma * acc
+    tmp = np.empty(A)
+    for s in range(S):
+        for a in range(A):
+            tmp[a] = pi[s, a] * r[s, a]
+        r_pi[s] = _short_pairwise_sum(tmp, 0, A)
+    V = np.linalg.solve(M, r_pi)
+    return np.dot(rho, V)
+
+
+@njit(cache=True)
+def pg_step(theta, pi, q, rewrite, value, P, gamma, r, rho, M, r_pi, order, alive, tau, U, nu,
+            kind, f, beta, scale, init, table, A, X, Rw, W, out):  # pragma: no cover - compiled
+    """One iterate of a fused PG run: ``pi = softmax(theta)`` (:func:`softmax_rows`), its exact
+    ``J`` (:func:`exact_value`, when ``value``), the two-stage action table rewritten from ``pi``
+    (``rewrite``: ``q = pi (A / row sums)`` as ``update_policy``, then :func:`policy_alias`) and
+    the batch mean ``out`` (:func:`pg_batch_mean`). ``(ok, J)``: ``ok`` False (nothing else
+    done) when ``theta`` is not finite; ``J`` is NaN when not ``value``."""
+    if not softmax_rows(theta, pi):
+        return False, np.nan
+    J = exact_value(pi, P, gamma, r, rho, M, r_pi) if value else np.nan
+    S = pi.shape[0]
+    if rewrite:
+        for s in range(S):
+            c = A / _short_pairwise_sum(pi[s], 0, A)
+            for a in range(A):
+                q[s, a] = pi[s, a] * c
+    pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, init, table,
+                  pi.reshape(S * A), A, X, Rw, W, out, q, rewrite)
+    return True, J
 
 
 # SeedSequence's hash constants (numpy.random.bit_generator, after M. E. O'Neill's seed_seq_fe)

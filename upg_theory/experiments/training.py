@@ -13,9 +13,11 @@ Two loops give bitwise the same curves (``tests/test_experiments_training_loop.p
 * ``"fast"`` (the default, for a :class:`~upg_theory.estimators.TrajectoryEstimator`): one
   :class:`~upg_theory.sampling.TrajectorySampler` per run whose policy table is rewritten in
   place per iterate (:meth:`~upg_theory.sampling.TrajectorySampler.update_policy`), the same
-  LAPACK factorisation for J with the MDP's parts looked up once (:func:`exact_J`), a batch of
-  one random-number block drawn and averaged in one compiled call with the numba backend
-  (:func:`upg_theory._engine_numba.pg_batch_mean`: the sampler's own kernels in its order), the
+  LAPACK factorisation for J with the MDP's parts looked up once (:func:`exact_J`); with the
+  numba backend each iterate is one compiled call (:func:`upg_theory._engine_numba.pg_step`:
+  the softmax, J, the table's rewrite and the batch of one random-number block, drawn and
+  averaged by the sampler's own kernels in its order; numpy's softmax where the host's numpy
+  ``exp`` is not the C library's, :func:`_compiled_softmax_agrees`), the
   run's batch generators made at once (:class:`_BatchGenerators`: numpy's ``SeedSequence`` hash
   compiled, one ``PCG64`` reused; the same streams), and Python's cyclic collector paused in the
   loop. ``benchmarks/bench_training.py`` times both.
@@ -326,14 +328,15 @@ class _FastBatches:
                 act.__dict__.pop(stale, None)
         return self._fused(pi, rng, q, rewrite)
 
-    def _fused(self, pi, rng, q=None, rewrite: bool = False) -> tuple[np.ndarray, int]:
-        """``TrajectorySampler.run`` for one block (the same seeds, horizons, uniforms and
-        kernels) with the accumulator, ``W`` and the batch mean in one compiled call."""
+    def _block(self, rng):
+        """The next block's layout and uniforms as ``TrajectorySampler.run`` draws them: its
+        generator, horizons, ``(order, alive, tau)`` (:func:`_engine_numba.block_layout`), the
+        uniforms ``U`` after the horizons, the step factors and ``T`` transitions."""
         E, _step_factors, root_seed_sequence = self._kernels
-        smp, rule, m = self.sampler, self.rule, self.m
+        m = self.m
         gen = (self.generators.next() if self.generators is not None
                else np.random.default_rng(root_seed_sequence(rng).spawn(1)[0]))
-        law = rule.horizons
+        law = self.rule.horizons
         H = law.draw(gen, m)
         L = np.ascontiguousarray(law.lengths(H), dtype=np.int64)
         tau = np.ascontiguousarray(law.starts(H), dtype=np.int64)
@@ -348,14 +351,71 @@ class _FastBatches:
         L_max = alive.shape[0] - 1
         f = (_step_factors(beta, scale, L_max) if kind == 0 else _step_factors(beta, 1.0, L_max)
              if kind == 1 else self._buf("f", 0, np.float64))
+        return order, alive, tau, U, f, int(T)
+
+    def _scratch_args(self, T: int) -> tuple:
+        """``X``, ``Rw`` (T + m) and ``W`` (m, S A) scratch of a block of ``T`` transitions."""
+        m, SA = self.m, self.sampler.n_pairs
+        return (self._buf("X", T + m, np.int64), self._buf("Rw", T + m, np.float64),
+                self._buf("W", m * SA, np.float64).reshape(m, SA))
+
+    def _fused(self, pi, rng, q=None, rewrite: bool = False) -> tuple[np.ndarray, int]:
+        """``TrajectorySampler.run`` for one block (the same seeds, horizons, uniforms and
+        kernels) with the accumulator, ``W`` and the batch mean in one compiled call."""
+        E = self._kernels[0]
+        order, alive, tau, U, f, T = self._block(rng)
+        kind, beta, scale, nu, _ = self._consts
         S, A = pi.shape
         out = np.empty(S * A)
-        E.pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, smp._initial_args,
-                        smp._kernel_args, E.as_kernel_array(pi.reshape(S * A), np.float64),
-                        A, self._buf("X", T + m, np.int64), self._buf("Rw", T + m, np.float64),
-                        self._buf("W", m * S * A, np.float64).reshape(m, S * A), out,
+        E.pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, self.sampler._initial_args,
+                        self.sampler._kernel_args, E.as_kernel_array(pi.reshape(S * A), np.float64),
+                        A, *self._scratch_args(T), out,
                         E.as_kernel_array(pi if q is None else q, np.float64), bool(rewrite))
-        return out, int(T)
+        return out, T
+
+    def prepare_steps(self, mdp, exact) -> bool:
+        """Make :meth:`step` available (True) when its compiled softmax gives bitwise numpy's on
+        this host (:func:`_compiled_softmax_agrees`); its compiled J is used when it gives bitwise
+        ``exact``'s value at the run's first policy (a dense real kernel), else ``exact``."""
+        S, A = self.sampler.n_states, self.sampler.n_actions
+        if A > 128 or not _compiled_softmax_agrees():   # the kernel's row sum: one block of 128
+            return False
+        E = self._kernels[0]
+        self._pi, self._q, self._exact = np.empty((S, A)), np.empty((S, A)), exact
+        real = (not mdp.is_sparse and all(np.asarray(x).dtype == np.float64
+                                          for x in (mdp.P, mdp.r, mdp.rho)))
+        if real:
+            self._J_args = (E.as_kernel_array(mdp.P, np.float64), float(mdp.gamma),
+                            E.as_kernel_array(mdp.r, np.float64),
+                            E.as_kernel_array(mdp.rho, np.float64), np.empty((S, S)), np.empty(S))
+            pi0 = self.first.probs
+            real = E.exact_value(np.ascontiguousarray(pi0), *self._J_args) == exact(pi0)
+        if not real:
+            self._J_args = (np.zeros((1, 1, 1)), 0.0, np.zeros((1, 1)), np.zeros(1),
+                            np.zeros((1, 1)), np.zeros(1))
+        self._value = bool(real)
+        return True
+
+    def step(self, theta: np.ndarray, rng, rewrite: bool) -> tuple[float, np.ndarray, int]:
+        """``(J, mean estimate (S A,), transitions)`` of the iterate ``theta`` in one compiled
+        call (:func:`_engine_numba.pg_step`): bitwise :meth:`fused_batch` on
+        ``softmax_probs(theta)`` and :func:`exact_J` of it (:meth:`prepare_steps` first)."""
+        E = self._kernels[0]
+        order, alive, tau, U, f, T = self._block(rng)
+        kind, beta, scale, nu, _ = self._consts
+        out = np.empty(self.sampler.n_pairs)
+        ok, J = E.pg_step(E.as_kernel_array(theta, np.float64), self._pi, self._q, bool(rewrite),
+                          self._value, *self._J_args, order, alive, tau, U, nu, kind, f, beta,
+                          scale, self.sampler._initial_args, self.sampler._kernel_args,
+                          self.sampler.n_actions, *self._scratch_args(T), out)
+        if not ok:
+            raise ValueError("theta contains NaN or inf")
+        if rewrite:                       # the sampler's table now holds this policy
+            act = self.sampler._action
+            act._tab = None
+            for stale in ("threshold", "alias_values"):
+                act.__dict__.pop(stale, None)
+        return (float(J) if self._value else self._exact(self._pi)), out, T
 
     @staticmethod
     def _compiled_mean(W: np.ndarray, pi: np.ndarray) -> np.ndarray:
@@ -444,24 +504,50 @@ def train(mdp, theta0, estimator, eta: float, K: int, m: int, seed, *,
     exact = _ExactJ(mdp) if fast else None
     if fused:
         batches.plan_generators(rng, K, seed)
+    stepped = fused and batches.prepare_steps(mdp, exact)
     pi = pol.probs
     with _collector_paused(fast):
         for k in range(K + 1):
-            if k:
-                if fused:
-                    pi = softmax_probs(theta)
-                else:
-                    pol = SoftmaxPolicy(theta)
-                    pi = pol.probs
-            J[k] = exact(pi) if fast else float(PolicyEvaluation(mdp, pol).J)
             if k in slot:
                 thetas[slot[k]] = theta
-            if k == K:
-                break
-            g, n_trans = batches.fused_batch(pi, rng, k > 0) if fused else batches(pol, rng)
+            if stepped and k < K:       # J, the batch and the table rewrite in one call
+                J[k], g, n_trans = batches.step(theta, rng, k > 0)
+            else:
+                if k:
+                    if fused:
+                        pi = softmax_probs(theta)
+                    else:
+                        pol = SoftmaxPolicy(theta)
+                        pi = pol.probs
+                J[k] = exact(pi) if fast else float(PolicyEvaluation(mdp, pol).J)
+                if k == K:
+                    break
+                g, n_trans = (batches.fused_batch(pi, rng, k > 0) if fused
+                              else batches(pol, rng))
             inter[k + 1] = inter[k] + n_trans
             theta = opt.step(theta, g.reshape(theta.shape))
     return RunTrace(J=J, interactions=inter, theta_iterations=keep, thetas=thetas)
+
+
+_SOFTMAX_AGREES: list = []
+
+
+def _compiled_softmax_agrees() -> bool:
+    """Whether the compiled softmax (:func:`upg_theory._engine_numba.softmax_rows`: the C
+    library's ``exp``) gives bitwise :func:`softmax_probs` (numpy's ``exp``, which may be a SIMD
+    routine of its own on some CPUs) on a probe of 24 000 logits, rows of 2 to 9 actions (once
+    per process). Where it does not, :func:`train` keeps the numpy softmax."""
+    if not _SOFTMAX_AGREES:
+        from .._engine_numba import softmax_rows
+
+        rng = np.random.default_rng(20261218)
+        ok = True
+        for A in range(2, 10):
+            theta = rng.normal(scale=4.0, size=(3000 // A, A)) * rng.random((3000 // A, 1)) ** 2
+            pi = np.empty_like(theta)
+            ok = ok and softmax_rows(theta, pi) and bool(np.array_equal(pi, softmax_probs(theta)))
+        _SOFTMAX_AGREES.append(ok)
+    return _SOFTMAX_AGREES[0]
 
 
 def softmax_probs(theta: np.ndarray) -> np.ndarray:
