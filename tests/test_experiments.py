@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import filecmp
+import json
 from pathlib import Path
 
 import numpy as np
@@ -219,6 +220,21 @@ def test_a_changed_protocol_does_not_reuse_stale_run_files(tiny_runs, tmp_path):
     assert s["counts"]["reused"] == 0
 
 
+def test_the_power_design_is_read_at_each_instances_pilot_sd_from_its_tuning_runs(tiny_runs):
+    # recomputed from instances.json's own parts: the chosen steps' pilot SDs, pooled
+    base, proto, outs = tiny_runs
+    meta = json.loads((outs["a"] / "instances.json").read_text())
+    by = meta["design"]["by_instance"]
+    assert set(by) == set(meta["instances"])
+    for key, row in by.items():
+        steps = meta["instances"][key]["steps"]
+        assert steps and all(s["pilot_sd"] >= 0 for s in steps.values())
+        sd = np.sqrt(np.mean([s["pilot_sd"] ** 2 for s in steps.values()]))
+        assert row["pilot_sd"] == pytest.approx(sd, rel=1e-12)   # the same sums, reordered
+    md = (outs["a"] / "EXPERIMENTS.md").read_text()
+    assert "## Power by instance" in md and "| instance | pilot SD |" in md
+
+
 def test_findings_cover_every_claim_with_a_verdict_per_instance(tiny_runs):
     import json
 
@@ -296,7 +312,7 @@ def test_cli_experiments_quick_writes_everything_and_the_readme_shows_its_tables
     assert (tmp_path / "data" / "curves_riverswim_g0.99_interactions.csv").exists()
     md = (tmp_path / "EXPERIMENTS.md").read_text()
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    for header in ("| MDP | γ |", "| claim | reading | source |"):
+    for header in ("| MDP | γ |", "| claim | reading | source |", "| instance | pilot SD |"):
         assert _md_table(md, header) in readme
 
 

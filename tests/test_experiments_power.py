@@ -33,10 +33,10 @@ N_NULL, MAX_FALSE = 200, 21
 SHIPPED_M = {c.id: 12 * len(c.pairs(0.99)) for c in CLAIMS}
 
 
-def _families(kind, m, shift, n_families, runs, seed):
-    """``n_families`` lists of m comparisons (a ~ N(shift, SD), b ~ N(0, SD), ``runs`` each)."""
+def _families(kind, m, shift, n_families, runs, seed, sd=SD):
+    """``n_families`` lists of m comparisons (a ~ N(shift, sd), b ~ N(0, sd), ``runs`` each)."""
     rng = np.random.default_rng(seed)
-    return [[(rng.normal(shift, SD, runs), rng.normal(0.0, SD, runs)) for _ in range(m)]
+    return [[(rng.normal(shift, sd, runs), rng.normal(0.0, sd, runs)) for _ in range(m)]
             for _ in range(n_families)]
 
 
@@ -44,10 +44,10 @@ def _verdicts(kind, family):
     return [r["verdict"] for r in claims.decide(kind, family, alpha_fw=ALPHA, margin=power.EFFECT)]
 
 
-def _decided(kind, m, shift, runs, seed, n=N_POWER):
+def _decided(kind, m, shift, runs, seed, n=N_POWER, sd=SD):
     """How many of ``n`` families have every comparison declared (the claim holds everywhere)."""
     return sum(all(v == verdicts.HOLDS for v in _verdicts(kind, f))
-               for f in _families(kind, m, shift, n, runs, seed))
+               for f in _families(kind, m, shift, n, runs, seed, sd))
 
 
 def _false_families(kind, m, shift, seed, wrong):
@@ -299,3 +299,47 @@ def test_competitive_and_not_worse_cannot_be_supported_when_the_reference_learne
     inst, data = _flat_instance_data(area_b=0.5)
     assert claims.evaluate_claim(c, [inst], data).verdict == verdicts.HOLDS
     assert claims.LEARNING_FLOOR == 2 * power.EFFECT
+
+
+# ----------------------------------------------------------------------------- the stated effect
+@pytest.mark.parametrize("sd", (0.01, 0.3))
+def test_fig4_family_of_36_decides_a_one_sd_shift_at_any_spread(sd):
+    # the design's effect is one per-run SD: the rank test sees only ranks, so RiverSwim's
+    # spread (0.3) and a quiet instance's (0.01) are decided alike at the shipped runs
+    assert power.STANDARDISED_EFFECT == 1.0
+    decided = _decided("superiority", 36, power.STANDARDISED_EFFECT * sd, protocol.RUNS,
+                       seed=21, sd=sd)
+    assert decided >= MIN_DECIDED, f"{decided}/{N_POWER}"
+
+
+def test_at_riverswims_spread_a_shift_of_the_margin_is_hardly_ever_decided():
+    # the power check of the test above: in area units, 0.05 at SD 0.3 is a sixth of an SD
+    assert _decided("superiority", 36, power.EFFECT, protocol.RUNS, seed=22, n=30, sd=0.3) <= 3
+
+
+@pytest.mark.parametrize("kind, sd", [("noninferiority", 0.12), ("noninferiority", 0.08),
+                                      ("equivalence", 0.06)])
+def test_margin_power_is_the_simulated_power_of_the_shipped_rule(kind, sd):
+    # equal estimators, families of 12 through claims.decide: the share of comparisons declared
+    # lies between margin_power (each at level alpha/m, Bonferroni: a lower bound) and what
+    # Holm's later, larger levels add (measured: +0.09 at SD 0.08, +0.12 at 0.12); with
+    # 100 x 12 comparisons, correlated within a family, the share's standard error is about 0.02
+    m, n = 12, N_POWER
+    fams = _families(kind, m, 0.0, n, protocol.RUNS, seed=23, sd=sd)
+    share = np.mean([v == verdicts.HOLDS for f in fams for v in _verdicts(kind, f)])
+    p = power.margin_power(kind, m, protocol.RUNS, sd)
+    assert p - 0.05 <= share <= p + 0.15, (share, p)
+
+
+def test_margin_tests_are_flagged_underpowered_at_riverswims_spread_and_not_at_the_design_sd():
+    fams = [power.Family("a", "superiority", 36), power.Family("b", "noninferiority", 12),
+            power.Family("c", "equivalence", 12)]
+    quiet = power.instance_power(power.ASSUMED_SD, fams, protocol.RUNS)
+    loud = power.instance_power(0.3, fams, protocol.RUNS)
+    assert quiet["margin_powered"] and not loud["margin_powered"]
+    # the shift the largest family decides is one SD at the shipped runs (77 are the design
+    # of m = 36 at d = 1; the normal quantiles of detectable_shift, not the integer R, give
+    # the last 1 %)
+    assert quiet["superiority_shift"] == pytest.approx(power.ASSUMED_SD, rel=0.01)
+    assert loud["superiority_shift"] == pytest.approx(0.3, rel=0.01)
+    assert power.pooled_sd([0.3, float("nan"), 0.4]) == pytest.approx(np.sqrt(0.125), rel=1e-15)

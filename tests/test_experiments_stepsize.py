@@ -154,3 +154,21 @@ def test_nu_rule_is_refused_with_adam():
     inst, proto = _case()
     with pytest.raises(ValueError, match="nu"):
         stepsize.tune_instances([inst], replace(proto, optimizer="adam", step_rule="nu"), 0)
+
+
+def test_pilot_sd_is_the_spread_of_the_tuning_runs_at_the_chosen_step():
+    # recomputed by training the tuning streams again, outside the tuning code
+    from upg_theory.experiments import curves, training
+
+    inst, proto = _case()
+    _, choices, _ = stepsize.tune_instances([inst], proto, seed=0)
+    for cfg in proto.estimators:
+        ch = choices[inst.key][cfg.label]
+        est = cfg.make(inst.gamma)
+        areas = [curves.auc_iterations(curves.normalise(
+                     training.train(inst.mdp, inst.theta0, est, ch.eta, proto.iterations,
+                                    proto.batch_size, s).J, inst.J0, inst.J_star))
+                 for s in stepsize.tuning_seeds(0, cfg.label, proto.tuning_runs)]
+        # the same runs and the same sums: equal up to the order of numpy's reductions
+        assert ch.pilot_sd == pytest.approx(float(np.std(areas, ddof=1)), rel=1e-12, abs=1e-15)
+        assert ch.pilot_sd > 0

@@ -17,15 +17,27 @@ Holm's step-down method at family-wise error rate :data:`ALPHA_FW`
    :math:`\alpha/m` (the strictest Holm step), is missed with probability at most
    :math:`(1 - 0.8)/m`; no independence between comparisons is assumed.
 
-Stated effect and variance assumption
--------------------------------------
-The effect is a shift of :data:`EFFECT` = 0.05 of normalised area (the equivalence margin) and
-the per-run standard deviation of the area is taken to be :data:`ASSUMED_SD` = 0.05 (a
-standardised effect of 1). The pilot (seed 0, 75 iterations, 10 runs, RiverSwim and the random
-MDP of ``--quick``) measured SDs of 0.014-0.088 for the GPOMDP / UGPOMDP / α-UGPOMDP areas on the
-random MDP and 0.19-0.33 on RiverSwim, whose runs either find the distant reward or do not: there
-the design detects shifts about six times larger; each comparison of the report states the shift
-it could detect (:func:`detectable_shift`). Per comparison, with :math:`z_q` the normal quantile,
+Stated effect: one per-run SD
+-----------------------------
+The effect is a shift of one per-run standard deviation of the normalised area (a standardised
+effect d = :data:`STANDARDISED_EFFECT` = 1; the constants :data:`EFFECT` = 0.05 and
+:data:`ASSUMED_SD` = 0.05 are that ratio and the area scale of the equivalence margin). The
+Mann-Whitney test depends on the runs only through their ranks, so its power against a shift of
+d SDs is the same at every spread: the design holds on every instance, whatever its variance.
+What d = 1 is in area units varies with the instance, and the design says so before any
+evaluation run, from the **pilot variance** -- the areas of the tuning runs of every estimator at
+its chosen step (:mod:`~.stepsize`, seeds disjoint from the evaluation seeds), pooled over the
+estimators (:func:`instance_power`): the random MDP of ``--quick`` had pilot SDs of 0.01-0.09,
+RiverSwim, whose runs either find the distant reward or do not, 0.2-0.3, where the design
+decides shifts of about 0.25 of area, not 0.05. Deciding 0.05 there would need about
+77 (0.33/0.05)^2 = 3400 runs per estimator, about 2 CPU-hours for RiverSwim alone. The tests of "competitive" and "not worse" have a fixed margin in area
+units (0.05), so their power does depend on the spread: at the shipped runs it is 0.8 only
+where the per-run SD is at most about the margin, and :func:`instance_power` states, per
+instance, the power of those tests at the pilot SD (a "no significant difference" there is then
+read as underpowered, not as evidence). Each comparison of the report also states the shift it
+could detect at the spread of its evaluation runs (:func:`detectable_shift`).
+
+Per comparison, with :math:`z_q` the normal quantile,
 
 .. math::
     R \ge \frac{2\sigma^2}{\delta^2}\,\frac{(z_{1-\alpha/(2m)} + z_{1-\beta/m})^2}{e}
@@ -42,17 +54,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..distributions import norm_isf, t_ppf
+from ..distributions import norm_isf, norm_sf, t_ppf
 from .twosample import mannwhitney_min_p
 
-__all__ = ["ALPHA_FW", "POWER", "EFFECT", "ASSUMED_SD", "MW_EFFICIENCY", "SHIPPED_FAMILIES",
-           "Family", "min_pvalue", "runs_to_decide", "runs_for_power", "design_runs",
-           "detectable_shift", "claim_families", "check_design"]
+__all__ = ["ALPHA_FW", "POWER", "EFFECT", "ASSUMED_SD", "STANDARDISED_EFFECT", "MW_EFFICIENCY",
+           "SHIPPED_FAMILIES", "Family", "min_pvalue", "runs_to_decide", "runs_for_power",
+           "design_runs", "detectable_shift", "margin_power", "pooled_sd", "instance_power",
+           "claim_families", "check_design"]
 
 ALPHA_FW = 0.05
 POWER = 0.8
 EFFECT = 0.05
 ASSUMED_SD = 0.05
+#: The design's effect in per-run SDs (module doc): EFFECT / ASSUMED_SD.
+STANDARDISED_EFFECT = EFFECT / ASSUMED_SD
 MW_EFFICIENCY = 0.864
 #: (kind, m) of the claims on the default suite: 6 MDPs x 2 γ = 12 instances; Figs. 3 and 5 have
 #: two pairs per instance (24), Fig. 4 three (36), the others one (12).
@@ -127,6 +142,60 @@ def detectable_shift(kind: str, m: int, runs: int, sd: float, alpha: float = ALP
     the per-run SD is ``sd`` (the inverse of :func:`runs_for_power`, normal quantiles)."""
     e = MW_EFFICIENCY if kind == "superiority" else 1.0
     return float(sd * math.sqrt(2.0 / (runs * e)) * _quantile_sum(kind, m, alpha, power, None))
+
+
+def margin_power(kind: str, m: int, runs: int, sd: float, margin: float = EFFECT,
+                 alpha: float = ALPHA_FW) -> float:
+    r"""Power of one comparison of a family of ``m`` margin tests (``"noninferiority"``: one
+    Welch test; ``"equivalence"``: TOST, both) when the two estimators are equal, at per-run SD
+    ``sd``: normal approximation at level :math:`\alpha/m` per side, with
+    :math:`s = \sigma\sqrt{2/R}`: :math:`\Phi(\delta/s - z)` and
+    :math:`\max(0, 2\Phi(\delta/s - z) - 1)`. A lower bound for the shipped rule: Holm's
+    later steps test at levels above :math:`\alpha/m` (``tests/test_experiments_power.py``)."""
+    if kind not in ("noninferiority", "equivalence"):
+        raise ValueError(f"kind is {kind!r}, expected 'noninferiority' or 'equivalence'")
+    if not sd > 0:
+        return 1.0
+    x = margin / (sd * math.sqrt(2.0 / runs)) - norm_isf(alpha / m)
+    one = 1.0 - norm_sf(x)
+    return one if kind == "noninferiority" else max(0.0, 2.0 * one - 1.0)
+
+
+def pooled_sd(sds) -> float:
+    """The pooled SD of samples of equal size, ``sqrt(mean of the variances)``, over the finite
+    entries of ``sds`` (NaN when there is none)."""
+    v = [float(x) ** 2 for x in sds if math.isfinite(float(x))]
+    return math.sqrt(sum(v) / len(v)) if v else float("nan")
+
+
+def instance_power(pilot_sd: float, families, runs: int, alpha: float = ALPHA_FW,
+                   power: float = POWER) -> dict:
+    """The design read at one instance's pilot SD (module doc), before any evaluation run.
+
+    ``families``: the experiment's :class:`Family` list (the largest of each kind counts).
+    Returns ``pilot_sd``; ``superiority_shift``, the shift in area units that the largest
+    superiority family decides with probability ``power`` (about one pilot SD); and per margin kind ``{"m", "power", "family_power"}``, the power of one
+    comparison at equal estimators and its union bound for the whole family,
+    :math:`1 - m(1 - p)`, with ``margin_powered`` whether every such bound reaches ``power``.
+    """
+    largest: dict = {}
+    for f in families:
+        if f.kind != "ranking":
+            largest[f.kind] = max(largest.get(f.kind, 0), f.m)
+    out = {"pilot_sd": pilot_sd, "superiority_shift": float("nan"), "margin": {},
+           "margin_powered": True}
+    if not math.isfinite(pilot_sd):
+        return out
+    if "superiority" in largest:
+        out["superiority_shift"] = detectable_shift("superiority", largest["superiority"], runs,
+                                                    pilot_sd, alpha, power)
+    for kind in ("noninferiority", "equivalence"):
+        if kind in largest:
+            m = largest[kind]
+            p = margin_power(kind, m, runs, pilot_sd, alpha=alpha)
+            out["margin"][kind] = {"m": m, "power": p, "family_power": max(0.0, 1 - m * (1 - p))}
+            out["margin_powered"] &= out["margin"][kind]["family_power"] >= power
+    return out
 
 
 def claim_families(claims, gammas_of_instances, labels, ranked_labels=()) -> list[Family]:

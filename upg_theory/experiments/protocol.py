@@ -10,8 +10,10 @@ What transfers from Appendix H and what does not
 * **Runs**: not the paper's 10 (App. H.1: "the same 10 randomly sampled seeds"), which cannot
   decide a Holm family of 24 or 36 comparisons; :data:`RUNS` = 77 is the power design of
   :mod:`upg_theory.experiments.power` (every family of the default suite -- 12, 24 and 36
-  comparisons -- decided at family-wise level 0.05 with probability >= 0.8 for a shift of 0.05
-  of normalised area at a per-run SD of 0.05), checked again before any training. Run ``i`` of
+  comparisons -- decided at family-wise level 0.05 with probability >= 0.8 for a shift of one
+  per-run SD of the normalised area, at any spread; what that is in area units, and the power
+  of the margin tests, is read from the tuning runs per instance before any evaluation run),
+  checked again before any training. Run ``i`` of
   estimator ``e`` uses the stream :func:`~.execution.run_seeds` ``(seed, e, R)[i]``: independent
   streams per estimator, so that the unpaired tests are exact.
 * **Evaluation**: the paper estimates the discounted return every 25 episodes with 128 test

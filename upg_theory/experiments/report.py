@@ -8,7 +8,7 @@ from .claims import LEARNING_FLOOR
 from .verdicts import SUMMARY_WORDS, display
 
 __all__ = ["SHORT", "findings_table", "quotation", "ranking_table", "path_findings_table", "step_table",
-           "render_markdown",
+           "design_table", "render_markdown",
            "summary_rows"]
 
 #: Short estimator names of the ranking table.
@@ -185,12 +185,42 @@ def _design_text(meta: dict, p: dict) -> str:
         return ""
     text = (f"The {p['runs']} runs are chosen so that every claim family is decided (each of its m "
             f"comparisons declared) with probability ≥ {d['power']:g} when each has a true shift of "
-            f"{d['effect']:g} in normalised area at a per-run SD of {d['assumed_sd']:g}; the "
-            "column *detectable shift* gives the shift each family could decide at the observed "
-            "spread.")
+            f"{d.get('standardised_effect', 1.0):g} per-run SD of the normalised area; the rank "
+            "test's power depends only on that ratio, so this holds on every instance, and the "
+            "*Power by instance* table below says what it is in area units, from the tuning runs' "
+            "spread, before any evaluation run. The column *detectable shift* gives the shift each "
+            "family could decide at the spread of its evaluation runs.")
     for note in d.get("notes", []):
         text += f" {note}."
     return text
+
+
+def design_table(meta: dict) -> str:
+    """The *Power by instance* table: the design read at each instance's pilot SD
+    (:func:`upg_theory.experiments.power.instance_power`); "" when nothing was tuned."""
+    rows = (meta.get("design") or {}).get("by_instance") or {}
+    if not rows:
+        return ""
+    kinds = sorted({k for r in rows.values() for k in r["margin"]})
+    head = ("| instance | pilot SD | shift decided (superiority) | "
+            + "".join(f"power of one {k} test (family of {next(iter(rows.values()))['margin'][k]['m']}) | "
+                      for k in kinds) + "margin tests powered |")
+    out = [head, "|" + "---|" * (4 + len(kinds))]
+    for key, r in rows.items():
+        cells = "".join(f"{r['margin'][k]['power']:.2f} | " for k in kinds)
+        out.append(f"| {key} | {r['pilot_sd']:.3f} | {r['superiority_shift']:.3f} | {cells}"
+                   f"{'yes' if r['margin_powered'] else '**no**'} |")
+    return "\n".join(out)
+
+
+_DESIGN_LEGEND = (
+    "Pilot SD: the SD of the normalised area of the tuning runs at each estimator's chosen step "
+    "(seeds disjoint from the evaluation seeds), pooled over the estimators. Shift decided: the "
+    "shift in normalised area that the largest superiority family decides with probability 0.8 "
+    "at that SD (about one SD). The margin tests ('competitive', 'not worse') have a fixed margin "
+    "in area units: their power at equal estimators depends on the SD, and where a family's "
+    "union bound 1 − m(1 − power) is below 0.8 (*no*), a *no significant difference* of those "
+    "tests on that instance is a lack of power, not evidence.")
 
 
 def render_markdown(meta: dict, instances, findings, tables, figures, path_findings=None) -> str:
@@ -220,6 +250,9 @@ def render_markdown(meta: dict, instances, findings, tables, figures, path_findi
         lines.append(f"| {i.key} | {i.description} | {i.J0:.4g} | {i.J_star:.4g} | {i.eta:.3g} "
                      f"| {i.smoothness0:.3g} |")
     lines += ["", "## Step sizes", "", step_table(meta), ""]
+    dt = design_table(meta)
+    if dt:
+        lines += ["## Power by instance", "", _DESIGN_LEGEND, "", dt, ""]
     lines += ["## Findings", "", findings_table(findings), ""]
     for f in findings:
         d = f.to_dict()

@@ -38,7 +38,7 @@ REPORT_FILES = ("instances.json", "findings.json", "ranking.json", "path_moments
                 "EXPERIMENTS.md")
 
 __all__ = ["run_experiments", "print_summary", "build_instances", "collect", "analyse",
-           "check_design"]
+           "check_design", "claim_families", "design_by_instance"]
 
 
 def build_instances(mdps, protocol) -> list:
@@ -80,12 +80,31 @@ def check_design(mdps, protocol, adjust: bool = True):
     no number of runs can decide. Runs before anything is trained or written."""
     from dataclasses import replace
 
-    gammas = [g for _ in mdps for g in protocol.gammas]
-    labels = protocol.labels()
-    ranked = [lab for lab in labels if ranking.bound_criterion(protocol.config(lab), 0.9) is not None]
-    fams = power.claim_families(claims_mod.CLAIMS, gammas, labels, ranked)
+    fams = claim_families(protocol, [g for _ in mdps for g in protocol.gammas])
     runs, notes = power.check_design(fams, protocol.runs, protocol.alpha_fw, adjust=adjust)
     return (replace(protocol, runs=runs) if runs != protocol.runs else protocol), notes
+
+
+def claim_families(protocol, gammas) -> list:
+    """The claim families (:class:`~.power.Family`) of an experiment whose instances have the
+    discount factors ``gammas``."""
+    labels = protocol.labels()
+    ranked = [lab for lab in labels if ranking.bound_criterion(protocol.config(lab), 0.9) is not None]
+    return power.claim_families(claims_mod.CLAIMS, gammas, labels, ranked)
+
+
+def design_by_instance(instances, steps, protocol) -> dict:
+    """The power design read at every instance's pilot SD (:func:`~.power.instance_power`): the
+    tuning runs' SDs at the chosen steps, pooled over the estimators; empty when nothing was
+    tuned (the ``shared`` and ``nu`` step rules)."""
+    fams = claim_families(protocol, [i.gamma for i in instances])
+    out = {}
+    for i in instances:
+        sds = [ch.pilot_sd for ch in (steps or {}).get(i.key, {}).values()]
+        sd = power.pooled_sd(sds)
+        if sds and sd == sd:
+            out[i.key] = power.instance_power(sd, fams, protocol.runs, protocol.alpha_fw)
+    return out
 
 
 def _analyse_runs(tasks, results, instances, protocol):
@@ -103,14 +122,16 @@ def _meta(seed, quick, protocol, design_notes, command, instances, steps=None) -
     the step of every estimator (``steps``: the choices of :func:`~.stepsize.tune_instances`)."""
     return {"seed": seed, "quick": bool(quick), "protocol": protocol.to_dict(),
             "design": {"effect": power.EFFECT, "assumed_sd": power.ASSUMED_SD,
-                       "power": power.POWER, "notes": design_notes},
+                       "standardised_effect": power.STANDARDISED_EFFECT,
+                       "power": power.POWER, "notes": design_notes,
+                       "by_instance": design_by_instance(instances, steps, protocol)},
             "command": command or f"upg-theory experiments --seed {seed}" + (" --quick" if quick else ""),
             "instances": {i.key: {"mdp": i.name, "gamma": i.gamma, "description": i.description,
                                   "J0": i.J0, "J_star": i.J_star, "eta": i.eta,
                                   "smoothness0": i.smoothness0, "step_rule": i.step_rule,
                                   "steps": {lab: {"factor": ch.factor, "eta": ch.eta,
                                                   "tuning_scores": [list(x) for x in ch.scores],
-                                                  "at_edge": ch.edge}
+                                                  "at_edge": ch.edge, "pilot_sd": ch.pilot_sd}
                                             for lab, ch in (steps or {}).get(i.key, {}).items()}}
                           for i in instances}}
 

@@ -83,12 +83,17 @@ class StepChoice:
     edge : str
         ``"upper"`` / ``"lower"``: the choice is the largest / smallest point tried even after
         the extensions (:data:`MAX_EXTENSIONS`); ``""`` otherwise.
+    pilot_sd : float
+        The SD (ddof 1) of the tuning runs' areas at the chosen step: the pilot variance of the
+        power design (:func:`upg_theory.experiments.power.instance_power`); NaN when the rule
+        tunes nothing or fewer than 2 runs were made.
     """
 
     factor: float
     eta: float
     scores: tuple
     edge: str = ""
+    pilot_sd: float = float("nan")
 
 
 def _eta(inst, c: float, protocol=None) -> float:
@@ -187,6 +192,13 @@ def _areas(pairs, results, by_inst, areas: dict) -> None:
         areas.setdefault(t.instance, {}).setdefault(lab, {}).setdefault(c, []).append(a)
 
 
+def _with_pilot(choice: StepChoice, per: dict) -> StepChoice:
+    """``choice`` with the SD of its tuning areas at the chosen step (``per[c]``: the areas)."""
+    runs = per[choice.factor]
+    sd = float(np.std(runs, ddof=1)) if len(runs) >= 2 else float("nan")
+    return replace(choice, pilot_sd=sd)
+
+
 def _extension_tasks(areas, instances, protocol, seed, folder, added) -> list:
     """The tuning runs of the next ladder point beyond the end an estimator chose (module doc)."""
     pairs = []
@@ -235,8 +247,8 @@ def tune_instances(instances, protocol, seed, folder=None, jobs: int = 1, quiet:
         counts = {k: counts[k] + got[k] for k in counts}
         _areas(pairs, results, by_inst, areas)
         pairs = _extension_tasks(areas, instances, protocol, seed, folder, added)
-    choices = {k: {lab: choose(by_inst[k], {c: float(np.mean(v)) for c, v in per.items()},
-                               protocol, edge=True)
+    choices = {k: {lab: _with_pilot(choose(by_inst[k], {c: float(np.mean(v)) for c, v in
+                                               per.items()}, protocol, edge=True), per)
                    for lab, per in labs.items()} for k, labs in areas.items()}
     out = [replace(i, etas=tuple((lab, ch.eta) for lab, ch in choices[i.key].items()),
                    step_rule="tuned") for i in instances]
