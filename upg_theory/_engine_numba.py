@@ -281,40 +281,48 @@ def add_key_base(X, M, key_base):  # pragma: no cover - compiled
         pos += m
 
 
-@njit(cache=True)
-def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
-    """numpy's pairwise summation of ``a[lo:lo+n]`` (``pairwise_sum_DOUBLE``, unroll 8, blocks 128)."""
+@njit(cache=True, inline="always")
+def _short_pairwise_sum(a, lo, n):  # pragma: no cover - compiled
+    """The one-block case of :func:`_pairwise_sum` (``n <= 128``), without its recursion: a
+    kernel compiled with ``cache=True`` that calls the recursive function crashed when numba
+    reloaded it from its cache in a new process."""
     if n < 8:
         res = 0.0
         for i in range(n):
             res = res + a[lo + i]
         return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    stop = n - n % 8
+    while i < stop:
+        r0 = r0 + a[lo + i]
+        r1 = r1 + a[lo + i + 1]
+        r2 = r2 + a[lo + i + 2]
+        r3 = r3 + a[lo + i + 3]
+        r4 = r4 + a[lo + i + 4]
+        r5 = r5 + a[lo + i + 5]
+        r6 = r6 + a[lo + i + 6]
+        r7 = r7 + a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res = res + a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
+    """numpy's pairwise summation of ``a[lo:lo+n]`` (``pairwise_sum_DOUBLE``, unroll 8, blocks 128)."""
     if n <= 128:
-        r0 = a[lo]
-        r1 = a[lo + 1]
-        r2 = a[lo + 2]
-        r3 = a[lo + 3]
-        r4 = a[lo + 4]
-        r5 = a[lo + 5]
-        r6 = a[lo + 6]
-        r7 = a[lo + 7]
-        i = 8
-        stop = n - n % 8
-        while i < stop:
-            r0 = r0 + a[lo + i]
-            r1 = r1 + a[lo + i + 1]
-            r2 = r2 + a[lo + i + 2]
-            r3 = r3 + a[lo + i + 3]
-            r4 = r4 + a[lo + i + 4]
-            r5 = r5 + a[lo + i + 5]
-            r6 = r6 + a[lo + i + 6]
-            r7 = r7 + a[lo + i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res = res + a[lo + i]
-            i += 1
-        return res
+        return _short_pairwise_sum(a, lo, n)
     n2 = n // 2
     n2 -= n2 % 8
     return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
@@ -611,42 +619,6 @@ def pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, init, table, p
             total_costs(Rw, alive, f, scale)
         scatter_dense(W, X, Rw, alive, order)
     softmax_batch_mean(W, pi, A, out)
-
-
-@njit(cache=True, inline="always")
-def _short_pairwise_sum(a, lo, n):  # pragma: no cover - compiled
-    """:func:`_pairwise_sum` for ``n <= 128`` (one block: no recursion, which numba's cache
-    cannot reload into a new caller)."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res = res + a[lo + i]
-        return res
-    r0 = a[lo]
-    r1 = a[lo + 1]
-    r2 = a[lo + 2]
-    r3 = a[lo + 3]
-    r4 = a[lo + 4]
-    r5 = a[lo + 5]
-    r6 = a[lo + 6]
-    r7 = a[lo + 7]
-    i = 8
-    stop = n - n % 8
-    while i < stop:
-        r0 = r0 + a[lo + i]
-        r1 = r1 + a[lo + i + 1]
-        r2 = r2 + a[lo + i + 2]
-        r3 = r3 + a[lo + i + 3]
-        r4 = r4 + a[lo + i + 4]
-        r5 = r5 + a[lo + i + 5]
-        r6 = r6 + a[lo + i + 6]
-        r7 = r7 + a[lo + i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res = res + a[lo + i]
-        i += 1
-    return res
 
 
 @njit(cache=True)
