@@ -232,3 +232,16 @@ def test_the_default_fast_loop_takes_the_compiled_iterate():
     fb = training._batches(mdp, estimators.make("ugpomdp"), 12, pol, "fast")
     assert training._compiled_softmax_agrees()
     assert fb.fused and fb.prepare_steps(mdp, training._ExactJ(mdp)) and fb._value
+
+
+@needs_numba
+def test_fast_loop_equals_straightforward_on_a_sparse_kernel_where_J_stays_with_scipy():
+    # a sparse P: the compiled iterate draws the batch but J comes from the sparse resolvent
+    mdp = _mdp(gamma=0.95).to_sparse()
+    assert mdp.is_sparse
+    pol = SoftmaxPolicy(np.zeros(mdp.shape))
+    fb = training._batches(mdp, estimators.make("ugpomdp"), 12, pol, "fast")
+    if training._compiled_softmax_agrees():
+        assert fb.prepare_steps(mdp, training._ExactJ(mdp)) and not fb._value
+    est = estimators.make("ugpomdp")
+    assert _same(_run(mdp, est, "fast"), _run(mdp, est, "straightforward"))
