@@ -343,3 +343,23 @@ def test_report_and_instances_file_state_the_step_of_every_estimator_and_its_rul
         assert s["at_edge"] in ("", "upper", "lower")
     md = (outs["a"] / "EXPERIMENTS.md").read_text()
     assert "## Step sizes" in md and "rule *tuned*" in md
+
+
+def test_a_margin_tests_no_difference_on_an_underpowered_instance_says_so():
+    from upg_theory.experiments import report
+
+    row = {"instance": "x@g0.99", "a": "ugpomdp", "b": "gpomdp_2H", "checkable": True,
+           "mean_a": 0.4, "mean_b": 0.41, "mean_diff": -0.01, "ci95_low": -0.1, "ci95_high": 0.08,
+           "rank_biserial": 0.0, "detectable_shift": 0.2, "p_holm": 0.3, "p_holm_against": 1.0,
+           "decided_by": "for",
+           "verdict": verdicts.NOT_SIGNIFICANT}
+
+    def table(kind, flagged, verdict=verdicts.NOT_SIGNIFICANT):
+        d = {"inputs": {"kind": kind, "reading": "per iteration"}, "rows": [dict(row, verdict=verdict)]}
+        return report._comparison_table(d, frozenset(flagged))
+
+    assert "underpowered" in table("noninferiority", {"x@g0.99"})
+    assert "underpowered" in table("equivalence", {"x@g0.99"})
+    assert "underpowered" not in table("noninferiority", set())
+    assert "underpowered" not in table("superiority", {"x@g0.99"})     # rank test: any spread
+    assert "underpowered" not in table("noninferiority", {"x@g0.99"}, verdicts.HOLDS)

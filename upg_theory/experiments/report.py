@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .claims import LEARNING_FLOOR
-from .verdicts import SUMMARY_WORDS, display
+from .verdicts import NOT_SIGNIFICANT, SUMMARY_WORDS, display
 
 __all__ = ["SHORT", "findings_table", "quotation", "ranking_table", "path_findings_table", "step_table",
            "design_table", "render_markdown",
@@ -59,8 +59,11 @@ def _p_cells(r) -> str:
     return f"{cells['for']} | {cells['against']}"
 
 
-def _comparison_table(d) -> str:
+def _comparison_table(d, underpowered=frozenset()) -> str:
+    """One claim's comparisons; a *no significant difference* of a margin test on an instance of
+    ``underpowered`` (the *Power by instance* table's **no**) says so."""
     per_transition = d["inputs"].get("reading") == "per transition"
+    margin = d["inputs"].get("kind") in ("noninferiority", "equivalence")
     head = ("| instance | A vs B | mean A | mean B | mean diff [95 % CI] | rank-biserial | "
             "detectable shift | " + ("budget B | " if per_transition else "")
             + "p for (Holm) | p against (Holm) | verdict |")
@@ -74,10 +77,12 @@ def _comparison_table(d) -> str:
                          f"{dashes} {display(r['verdict'])}{why} |")
             continue
         B = f"{r['budget']:.0f} | " if per_transition else ""
+        weak = (" (underpowered at this spread)" if margin and r["instance"] in underpowered
+                and r["verdict"] == NOT_SIGNIFICANT else "")
         lines.append(f"| {r['instance']} | {ab} | {_f(r['mean_a'])} | {_f(r['mean_b'])} "
                      f"| {_f(r['mean_diff'])} [{_f(r['ci95_low'])}, {_f(r['ci95_high'])}] "
                      f"| {_f(r['rank_biserial'], '.2f')} | {_f(r.get('detectable_shift'), '.3f')} "
-                     f"| {B}{_p_cells(r)} | {display(r['verdict'])} |")
+                     f"| {B}{_p_cells(r)} | {display(r['verdict'])}{weak} |")
     return "\n".join(lines)
 
 
@@ -220,7 +225,8 @@ _DESIGN_LEGEND = (
     "at that SD (about one SD). The margin tests ('competitive', 'not worse') have a fixed margin "
     "in area units: their power at equal estimators depends on the SD, and where a family's "
     "union bound 1 − m(1 − power) is below 0.8 (*no*), a *no significant difference* of those "
-    "tests on that instance is a lack of power, not evidence.")
+    "tests on that instance is a lack of power, not evidence (marked *underpowered at this "
+    "spread* in the comparison tables).")
 
 
 def render_markdown(meta: dict, instances, findings, tables, figures, path_findings=None) -> str:
@@ -253,6 +259,8 @@ def render_markdown(meta: dict, instances, findings, tables, figures, path_findi
     dt = design_table(meta)
     if dt:
         lines += ["## Power by instance", "", _DESIGN_LEGEND, "", dt, ""]
+    weak = frozenset(k for k, r in ((meta.get("design") or {}).get("by_instance") or {}).items()
+                     if not r["margin_powered"])
     lines += ["## Findings", "", findings_table(findings), ""]
     for f in findings:
         d = f.to_dict()
@@ -261,7 +269,7 @@ def render_markdown(meta: dict, instances, findings, tables, figures, path_findi
                   f"Test: {d['inputs'].get('test', '')}.", ""]
         if d["name"].startswith("sec4.2"):
             continue
-        lines += [_P_LEGEND, "", _comparison_table(d), ""]
+        lines += [_P_LEGEND, "", _comparison_table(d, weak), ""]
     lines += ["## Three-way comparison: bound vs exact moments vs training", "",
               "Orders best first. Bound: ν of eq. (29) as printed × E[H] of Lemmas 1-2 (unbiased "
               "estimators only). Moments: exact E‖g − ∇J‖²·E[ℓ] of one trajectory at θ0 (includes "
