@@ -342,4 +342,8 @@ def test_margin_tests_are_flagged_underpowered_at_riverswims_spread_and_not_at_t
     # the last 1 %)
     assert quiet["superiority_shift"] == pytest.approx(power.ASSUMED_SD, rel=0.01)
     assert loud["superiority_shift"] == pytest.approx(0.3, rel=0.01)
+    # at the design's SD an absolute 0.05 is one SD: the shipped runs; at 0.3, 36 times as many
+    # (R = ceil(2 q^2 / e): 77 rounds up 76.2, so 36 times that lies between 36 * 76 and 36 * 77)
+    assert quiet["runs_for_margin_shift"] == protocol.RUNS
+    assert 36 * (protocol.RUNS - 1) <= loud["runs_for_margin_shift"] <= 36 * protocol.RUNS
     assert power.pooled_sd([0.3, float("nan"), 0.4]) == pytest.approx(np.sqrt(0.125), rel=1e-15)

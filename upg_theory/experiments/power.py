@@ -174,7 +174,9 @@ def instance_power(pilot_sd: float, families, runs: int, alpha: float = ALPHA_FW
 
     ``families``: the experiment's :class:`Family` list (the largest of each kind counts).
     Returns ``pilot_sd``; ``superiority_shift``, the shift in area units that the largest
-    superiority family decides with probability ``power`` (about one pilot SD); and per margin kind ``{"m", "power", "family_power"}``, the power of one
+    superiority family decides with probability ``power`` (about one pilot SD);
+    ``runs_for_margin_shift``, the runs that family would need to decide a shift of
+    :data:`EFFECT` in area units at this SD (what an absolute effect would cost); and per margin kind ``{"m", "power", "family_power"}``, the power of one
     comparison at equal estimators and its union bound for the whole family,
     :math:`1 - m(1 - p)`, with ``margin_powered`` whether every such bound reaches ``power``.
     """
@@ -189,6 +191,8 @@ def instance_power(pilot_sd: float, families, runs: int, alpha: float = ALPHA_FW
     if "superiority" in largest:
         out["superiority_shift"] = detectable_shift("superiority", largest["superiority"], runs,
                                                     pilot_sd, alpha, power)
+        out["runs_for_margin_shift"] = runs_for_power("superiority", largest["superiority"],
+                                                      EFFECT, max(pilot_sd, 1e-12), alpha, power)
     for kind in ("noninferiority", "equivalence"):
         if kind in largest:
             m = largest[kind]

@@ -207,13 +207,14 @@ def design_table(meta: dict) -> str:
     if not rows:
         return ""
     kinds = sorted({k for r in rows.values() for k in r["margin"]})
-    head = ("| instance | pilot SD | shift decided (superiority) | "
+    head = ("| instance | pilot SD | shift decided (superiority) | runs to decide 0.05 | "
             + "".join(f"power of one {k} test (family of {next(iter(rows.values()))['margin'][k]['m']}) | "
                       for k in kinds) + "margin tests powered |")
-    out = [head, "|" + "---|" * (4 + len(kinds))]
+    out = [head, "|" + "---|" * (5 + len(kinds))]
     for key, r in rows.items():
         cells = "".join(f"{r['margin'][k]['power']:.2f} | " for k in kinds)
-        out.append(f"| {key} | {r['pilot_sd']:.3f} | {r['superiority_shift']:.3f} | {cells}"
+        out.append(f"| {key} | {r['pilot_sd']:.3f} | {r['superiority_shift']:.3f} | "
+                   f"{r.get('runs_for_margin_shift', '–')} | {cells}"
                    f"{'yes' if r['margin_powered'] else '**no**'} |")
     return "\n".join(out)
 
@@ -222,7 +223,8 @@ _DESIGN_LEGEND = (
     "Pilot SD: the SD of the normalised area of the tuning runs at each estimator's chosen step "
     "(seeds disjoint from the evaluation seeds), pooled over the estimators. Shift decided: the "
     "shift in normalised area that the largest superiority family decides with probability 0.8 "
-    "at that SD (about one SD). The margin tests ('competitive', 'not worse') have a fixed margin "
+    "at that SD (about one SD); runs to decide 0.05: the runs per estimator that family would "
+    "need for a shift of 0.05 of area at that SD. The margin tests ('competitive', 'not worse') have a fixed margin "
     "in area units: their power at equal estimators depends on the SD, and where a family's "
     "union bound 1 − m(1 − power) is below 0.8 (*no*), a *no significant difference* of those "
     "tests on that instance is a lack of power, not evidence (marked *underpowered at this "
