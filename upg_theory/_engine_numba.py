@@ -624,11 +624,11 @@ def pg_batch_mean(order, alive, tau, U, nu, kind, f, beta, scale, init, table, p
 @njit(cache=True)
 def softmax_rows(theta, pi):  # pragma: no cover - compiled
     """``pi <- softmax(theta)`` row by row (S, A), the operations of
-    ``experiments.training.softmax_probs`` in their order -- the row's maximum, ``exp(theta -
-    max)``, numpy's pairwise row sum (:func:`_short_pairwise_sum`: at most 128 actions), one division -- so bitwise
-    ``SoftmaxPolicy(theta).probs`` wherever numpy's ``exp`` is the C library's (checked before
-    use, ``training._compiled_softmax_agrees``). False, ``pi`` untouched, if ``theta`` has a NaN
-    or an infinity."""
+    ``experiments.training.softmax_probs`` in their order -- the row's maximum,
+    ``exp(theta - max)``, numpy's pairwise row sum (:func:`_short_pairwise_sum`: at most 128
+    actions), one division -- so bitwise ``SoftmaxPolicy(theta).probs`` wherever numpy's ``exp``
+    is the C library's (checked before use, ``training._compiled_softmax_agrees``). False, ``pi``
+    untouched, if ``theta`` has a NaN or an infinity."""
     S, A = theta.shape
     for s in range(S):
         for a in range(A):

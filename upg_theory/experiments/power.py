@@ -27,15 +27,17 @@ d SDs is the same at every spread: the design holds on every instance, whatever 
 What d = 1 is in area units varies with the instance, and the design says so before any
 evaluation run, from the **pilot variance** -- the areas of the tuning runs of every estimator at
 its chosen step (:mod:`~.stepsize`, seeds disjoint from the evaluation seeds), pooled over the
-estimators (:func:`instance_power`): the random MDP of ``--quick`` had pilot SDs of 0.01-0.09,
-RiverSwim, whose runs either find the distant reward or do not, 0.2-0.3, where the design
-decides shifts of about 0.25 of area, not 0.05. Deciding 0.05 there would need about
-77 (0.33/0.05)^2 = 3400 runs per estimator, about 2 CPU-hours for RiverSwim alone. The tests of "competitive" and "not worse" have a fixed margin in area
-units (0.05), so their power does depend on the spread: at the shipped runs it is 0.8 only
-where the per-run SD is at most about the margin, and :func:`instance_power` states, per
-instance, the power of those tests at the pilot SD (a "no significant difference" there is then
-read as underpowered, not as evidence). Each comparison of the report also states the shift it
-could detect at the spread of its evaluation runs (:func:`detectable_shift`).
+estimators (:func:`instance_power`). At the paper's scale the pilot SDs run from 0.002
+(CliffWalking) to 0.19 (RiverSwim, whose runs either find the distant reward or do not), so the
+design decides shifts of 0.002-0.19 of area. Deciding an absolute 0.05 everywhere would need
+7-1159 runs per estimator by instance, about 4.4 times the default's runs (the column *runs to
+decide 0.05* of the report), beyond its budget. The tests of "competitive" and "not worse" have
+a fixed margin in area units (0.05), so their power does depend on the spread: at the shipped
+runs it is 0.8 only where the per-run SD is at most about the margin, and
+:func:`instance_power` states, per instance, the power of those tests at the pilot SD (a "no
+significant difference" there is then read as underpowered, not as evidence). Each comparison
+of the report also states the shift it could detect at the spread of its evaluation runs
+(:func:`detectable_shift`).
 
 Per comparison, with :math:`z_q` the normal quantile,
 
@@ -176,8 +178,9 @@ def instance_power(pilot_sd: float, families, runs: int, alpha: float = ALPHA_FW
     Returns ``pilot_sd``; ``superiority_shift``, the shift in area units that the largest
     superiority family decides with probability ``power`` (about one pilot SD);
     ``runs_for_margin_shift``, the runs that family would need to decide a shift of
-    :data:`EFFECT` in area units at this SD (what an absolute effect would cost); and per margin kind ``{"m", "power", "family_power"}``, the power of one
-    comparison at equal estimators and its union bound for the whole family,
+    :data:`EFFECT` in area units at this SD (what an absolute effect would cost); and per
+    margin kind ``{"m", "power", "family_power"}``, the power of one comparison at equal
+    estimators and its union bound for the whole family,
     :math:`1 - m(1 - p)`, with ``margin_powered`` whether every such bound reaches ``power``.
     """
     largest: dict = {}

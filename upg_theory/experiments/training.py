@@ -322,11 +322,16 @@ class _FastBatches:
         A = pi.shape[1]
         q = pi * (A / pi.sum(axis=1, keepdims=True)) if rewrite else pi
         if rewrite:
-            act = self.sampler._action
-            act._tab = None
-            for stale in ("threshold", "alias_values"):
-                act.__dict__.pop(stale, None)
+            self._table_rewritten()
         return self._fused(pi, rng, q, rewrite)
+
+    def _table_rewritten(self) -> None:
+        """Drop what the sampler's action table cached of its former contents (a compiled call
+        rewrote it in place, as ``update_policy`` does)."""
+        act = self.sampler._action
+        act._tab = None
+        for stale in ("threshold", "alias_values"):
+            act.__dict__.pop(stale, None)
 
     def _block(self, rng):
         """The next block's layout and uniforms as ``TrajectorySampler.run`` draws them: its
@@ -411,10 +416,7 @@ class _FastBatches:
         if not ok:
             raise ValueError("theta contains NaN or inf")
         if rewrite:                       # the sampler's table now holds this policy
-            act = self.sampler._action
-            act._tab = None
-            for stale in ("threshold", "alias_values"):
-                act.__dict__.pop(stale, None)
+            self._table_rewritten()
         return (float(J) if self._value else self._exact(self._pi)), out, T
 
     @staticmethod
